@@ -1,0 +1,53 @@
+"""Command line: ``spectralcells run | plot | analyze | sweep | bench``.
+
+Each sub-command lives in the module that owns its idea and registers itself through
+an ``add_parser(subparsers)`` function listed in ``COMMANDS``; this file only
+dispatches and turns user errors into one-line messages with exit status 2.
+"""
+from __future__ import annotations
+
+import argparse
+import importlib
+import sys
+
+from .scene import SceneError
+
+# sub-command -> module providing add_parser(subparsers) that sets ``func``
+COMMANDS = {
+    "run": "spectralcells.runner",
+    "plot": "spectralcells.plotting",
+}
+
+
+class UsageError(SystemExit):
+    pass
+
+
+class _Parser(argparse.ArgumentParser):
+    def error(self, message):  # one line, status 2, like every other user error
+        sys.stderr.write(f"{self.prog}: error: {message}\n")
+        raise SystemExit(2)
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = _Parser(prog="spectralcells",
+                     description="Multi-phase-field simulations of cell monolayers.")
+    from . import __version__
+    parser.add_argument("--version", action="version", version=f"spectralcells {__version__}")
+    sub = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
+    for name, module in COMMANDS.items():
+        importlib.import_module(module).add_parser(sub)
+    return parser
+
+
+def main(argv=None) -> int:
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    try:
+        return int(args.func(args) or 0)
+    except SceneError as exc:
+        sys.stderr.write(f"spectralcells: error: {exc}\n")
+        return 2
+    except KeyboardInterrupt:
+        sys.stderr.write("spectralcells: interrupted\n")
+        return 130

@@ -1,0 +1,211 @@
+"""The periodic grid: coordinates, wavenumbers, batched pyFFTW plans, spectral operators.
+
+Arrays are ``(..., ny, nx)`` in real space and ``(..., ny, nx//2 + 1)`` in Fourier space
+(``rfft2`` over the last two axes). Transforms are unnormalised forward and
+``1/(nx ny)`` backward, so ``irfft2(rfft2(f)) == f``.
+
+First derivatives use wavenumbers with the Nyquist mode set to zero: a real field's
+Nyquist mode has no well-defined odd derivative, and zeroing it keeps
+``int f_x g_y`` computed in Fourier space (Parseval) equal to the same integral
+computed from real-space derivatives. The Laplacian keeps the full ``-k^2``.
+"""
+from __future__ import annotations
+
+import os
+import pickle
+import threading
+from pathlib import Path
+
+import numpy as np
+
+try:
+    import pyfftw
+except ImportError:  # pragma: no cover - pyFFTW is a hard dependency; this is for a clear error
+    pyfftw = None
+
+_FLAGS = {"estimate": "FFTW_ESTIMATE", "measure": "FFTW_MEASURE", "patient": "FFTW_PATIENT"}
+_wisdom_lock = threading.Lock()
+_wisdom_loaded = False
+
+
+def wisdom_path() -> Path:
+    base = os.environ.get("SPECTRALCELLS_CACHE") or os.environ.get("XDG_CACHE_HOME") \
+        or os.path.join(os.path.expanduser("~"), ".cache")
+    return Path(base) / "spectralcells" / "fftw-wisdom.pickle"
+
+
+def load_wisdom() -> None:
+    """Import FFTW wisdom once per process; a stale or corrupt file is ignored."""
+    global _wisdom_loaded
+    with _wisdom_lock:
+        if _wisdom_loaded:
+            return
+        _wisdom_loaded = True
+        try:
+            with open(wisdom_path(), "rb") as fh:
+                pyfftw.import_wisdom(pickle.load(fh))
+        except Exception:
+            pass
+
+
+def save_wisdom() -> None:
+    path = wisdom_path()
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        tmp = path.with_suffix(f".tmp{os.getpid()}")
+        with open(tmp, "wb") as fh:
+            pickle.dump(pyfftw.export_wisdom(), fh)
+        os.replace(tmp, path)
+    except OSError:
+        pass  # a read-only home only costs planning time
+
+
+class Grid:
+    """Geometry and spectral operators of an ``Lx x Ly`` periodic box with spacing ``h``.
+
+    Parameters are physical lengths, so refining ``h`` at fixed ``size`` keeps the
+    physics fixed.
+    """
+
+    def __init__(self, size, spacing, threads: int = 1, planner: str = "measure",
+                 wisdom: bool = True, dtype=np.float64):
+        self.Lx, self.Ly = float(size[0]), float(size[1])
+        self.h = float(spacing)
+        self.nx = round(self.Lx / self.h)
+        self.ny = round(self.Ly / self.h)
+        self.shape = (self.ny, self.nx)
+        self.dtype = np.dtype(dtype)
+        self.cdtype = np.result_type(self.dtype, np.complex64)
+        self.threads = int(threads)
+        self.flags = (_FLAGS[planner], "FFTW_DESTROY_INPUT")
+        self.use_wisdom = wisdom
+        self.dA = self.h * self.h
+        self.x = np.arange(self.nx) * self.h
+        self.y = np.arange(self.ny) * self.h
+        kx = 2 * np.pi * np.fft.rfftfreq(self.nx, d=self.h)
+        ky = 2 * np.pi * np.fft.fftfreq(self.ny, d=self.h)
+        self.kx_full, self.ky_full = kx, ky
+        kx1, ky1 = kx.copy(), ky.copy()
+        if self.nx % 2 == 0:
+            kx1[-1] = 0.0
+        if self.ny % 2 == 0:
+            ky1[self.ny // 2] = 0.0
+        dt = self.dtype
+        self.kx = kx1[None, :].astype(dt)            # (1, nkx), first-derivative wavenumbers
+        self.ky = ky1[:, None].astype(dt)            # (ny, 1)
+        self.k2 = (kx[None, :] ** 2 + ky[:, None] ** 2).astype(dt)  # (ny, nkx), Laplacian
+        self.ikx = (1j * self.kx).astype(self.cdtype)
+        self.iky = (1j * self.ky).astype(self.cdtype)
+        # Parseval weights of the half spectrum: columns 1..nx/2-1 stand for two modes.
+        w = np.full(kx.shape, 2.0)
+        w[0] = 1.0
+        if self.nx % 2 == 0:
+            w[-1] = 1.0
+        self.parseval_w = (w[None, :] * self.dA / (self.nx * self.ny)).astype(dt)
+        self._plans: dict = {}
+
+    @property
+    def fshape(self) -> tuple[int, int]:
+        return (self.ny, self.nx // 2 + 1)
+
+    # -- plans ----------------------------------------------------------------------
+    def plans(self, batch: int):
+        """``(forward, inverse)`` FFTW objects for ``batch`` fields, built once.
+
+        ``forward.input_array`` / ``inverse.output_array`` are real ``(batch, ny, nx)``,
+        the other ends complex ``(batch, ny, nkx)``. Each object owns its arrays, so
+        callers copy into the input and read the output.
+        """
+        key = int(batch)
+        if key not in self._plans:
+            if pyfftw is None:
+                raise RuntimeError("pyFFTW is not installed: pip install pyfftw")
+            if self.use_wisdom:
+                load_wisdom()
+            real = pyfftw.empty_aligned((key,) + self.shape, dtype=self.dtype)
+            cplx = pyfftw.empty_aligned((key,) + self.fshape, dtype=self.cdtype)
+            fwd = pyfftw.FFTW(real, cplx, axes=(-2, -1), direction="FFTW_FORWARD",
+                              flags=self.flags, threads=self.threads)
+            real2 = pyfftw.empty_aligned((key,) + self.shape, dtype=self.dtype)
+            cplx2 = pyfftw.empty_aligned((key,) + self.fshape, dtype=self.cdtype)
+            inv = pyfftw.FFTW(cplx2, real2, axes=(-2, -1), direction="FFTW_BACKWARD",
+                              flags=self.flags, threads=self.threads)
+            self._plans[key] = (fwd, inv)
+            if self.use_wisdom and self.flags[0] != "FFTW_ESTIMATE":
+                save_wisdom()
+        return self._plans[key]
+
+    def rfft2(self, f: np.ndarray, out: np.ndarray | None = None) -> np.ndarray:
+        """Forward transform of ``(batch, ny, nx)`` (or ``(ny, nx)``) real fields."""
+        if f.ndim == 2:
+            return self.rfft2(f[None])[0]
+        fwd, _ = self.plans(f.shape[0])
+        np.copyto(fwd.input_array, f)
+        fwd.execute()
+        if out is None:
+            return fwd.output_array.copy()
+        np.copyto(out, fwd.output_array)
+        return out
+
+    def irfft2(self, fh: np.ndarray, out: np.ndarray | None = None) -> np.ndarray:
+        """Inverse transform; the input is left untouched (FFTW's c2r destroys its own
+        input buffer, which is a private copy here)."""
+        if fh.ndim == 2:
+            return self.irfft2(fh[None])[0]
+        _, inv = self.plans(fh.shape[0])
+        np.copyto(inv.input_array, fh)
+        inv.execute()
+        res = inv.output_array
+        res *= 1.0 / (self.nx * self.ny)
+        if out is None:
+            return res.copy()
+        np.copyto(out, res)
+        return out
+
+    # -- spectral operators (Fourier in, Fourier out) --------------------------------
+    def drop_nyquist(self, fh):
+        """Zero the Nyquist row/column of half spectra in place (even grids).
+
+        The solver keeps them at zero: their odd derivatives and fractional shifts are
+        undefined for real fields, and treating x (stored once by rfft) and y (stored
+        as a pair) alike keeps a square grid's rotation symmetry exact."""
+        if self.ny % 2 == 0:
+            fh[..., self.ny // 2, :] = 0.0
+        if self.nx % 2 == 0:
+            fh[..., -1] = 0.0
+        return fh
+
+    def grad_hat(self, fh):
+        return self.ikx * fh, self.iky * fh
+
+    def lap_hat(self, fh):
+        return -self.k2 * fh
+
+    def div_hat(self, ax_h, ay_h):
+        return self.ikx * ax_h + self.iky * ay_h
+
+    # -- convenience real-space operators (tests, analysis) --------------------------
+    def grad(self, f):
+        fh = self.rfft2(f)
+        return self.irfft2(self.ikx * fh), self.irfft2(self.iky * fh)
+
+    def laplacian(self, f):
+        return self.irfft2(-self.k2 * self.rfft2(f))
+
+    def integrate(self, f, axes=(-2, -1)):
+        return f.sum(axis=axes) * self.dA
+
+    def parseval(self, ah, bh):
+        """``int a b dx`` from the half spectra of two real fields (summed over the
+        last two axes)."""
+        return np.sum(self.parseval_w * (ah.real * bh.real + ah.imag * bh.imag), axis=(-2, -1))
+
+    def shift_factors(self, dx, dy):
+        """Fourier multipliers ``exp(-i k . d)`` that translate field ``i`` by
+        ``(dx[i], dy[i])``; built from the two separable factors, shape ``(n, ny, nkx)``."""
+        ex = np.exp(-1j * np.outer(dx, self.kx[0])).astype(self.cdtype)
+        ey = np.exp(-1j * np.outer(dy, self.ky[:, 0])).astype(self.cdtype)
+        return ey[:, :, None] * ex[:, None, :]
+
+    def meshgrid(self):
+        return np.meshgrid(self.x, self.y)  # X, Y of shape (ny, nx)

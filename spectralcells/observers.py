@@ -1,0 +1,171 @@
+"""Observers: everything that watches a run. The stepping loop knows none of them.
+
+- :class:`NetCDFWriter` appends frames to one netCDF4 file as the run goes and syncs
+  after each, so a stopped run keeps every complete frame.
+- :class:`ProgressBar` shows a tqdm bar on long runs.
+- :class:`DivergenceGuard` stops a run that produced NaN/Inf or left ``[-0.5, 1.5]``
+  with a message instead of writing garbage.
+"""
+from __future__ import annotations
+
+import math
+import sys
+from pathlib import Path
+
+import numpy as np
+
+from . import __version__
+from .scene import flat_items, to_toml
+from .simulation import Frame, Observer
+
+SERIES_ATTRS = {
+    "com_x": ("centre of mass x (periodic circular mean of phi)", "length"),
+    "com_y": ("centre of mass y (periodic circular mean of phi)", "length"),
+    "vel_x": ("centre-of-mass velocity x", "length/time"),
+    "vel_y": ("centre-of-mass velocity y", "length/time"),
+    "theta": ("polarity angle, in (-pi, pi]", "rad"),
+    "area": ("cell area int phi^2", "length^2"),
+    "D_xx": ("deformation tensor xx component, -1/2 int (phi_x^2 - phi_y^2)", "1"),
+    "D_xy": ("deformation tensor xy component, -int phi_x phi_y", "1"),
+}
+
+
+class SimulationDiverged(RuntimeError):
+    """A guard found the state unusable; the message says which check, where, and why."""
+
+
+class NetCDFWriter(Observer):
+    """One netCDF4 file per run.
+
+    Dimensions ``time`` (unlimited), ``cell``, ``y``, ``x``; ``phi(time, cell, y, x)``
+    (``output.dtype``, zlib-compressed, written every ``output.field_every``-th frame:
+    the other frames read as NaN); per-cell series ``(time, cell)``; ``free_energy(time)``.
+    Global attributes hold every parameter (``model.alpha`` ...) and ``scene_toml``.
+    """
+
+    def __init__(self, path, scene, every: int, mode: str = "w"):
+        self.path = Path(path)
+        self.scene = scene
+        self.every = every
+        self.mode = mode
+        self.ds = None
+        self.frames = 0
+
+    def start(self, sim, state, total_steps):
+        import netCDF4
+
+        self.path.parent.mkdir(parents=True, exist_ok=True)
+        if self.mode == "a" and self.path.exists():
+            self.ds = netCDF4.Dataset(self.path, "a")
+            self.frames = len(self.ds.dimensions["time"])
+            return
+        g, o, n = sim.grid, self.scene.output, sim.n
+        ds = netCDF4.Dataset(self.path, "w", format="NETCDF4")
+        self.ds = ds
+        ds.createDimension("time", None)
+        ds.createDimension("cell", n)
+        ds.createDimension("y", g.ny)
+        ds.createDimension("x", g.nx)
+        t = ds.createVariable("time", "f8", ("time",))
+        t.units, t.long_name, t.axis = "simulation time", "time", "T"
+        for name, vals, axis in (("x", g.x, "X"), ("y", g.y, "Y")):
+            v = ds.createVariable(name, "f8", (name,))
+            v[:] = vals
+            v.units, v.long_name, v.axis = "simulation length", f"position {name}", axis
+        c = ds.createVariable("cell", "i4", ("cell",))
+        c[:] = np.arange(n)
+        c.long_name = "cell index"
+        if o.fields:
+            dtype = "f4" if o.dtype == "float32" else "f8"
+            phi = ds.createVariable("phi", dtype, ("time", "cell", "y", "x"), zlib=o.compress,
+                                    complevel=4, shuffle=True,
+                                    chunksizes=(1, min(n, 16), g.ny, g.nx),
+                                    fill_value=np.nan)
+            phi.long_name, phi.units = "phase field of each cell", "1"
+            phi.field_every = o.field_every
+        for name, (long, units) in SERIES_ATTRS.items():
+            v = ds.createVariable(name, "f8", ("time", "cell"), zlib=o.compress)
+            v.long_name, v.units = long, units
+        fe = ds.createVariable("free_energy", "f8", ("time",))
+        fe.long_name, fe.units = "total free energy F", "energy"
+        ds.title = f"spectralcells run of scene {self.scene.name!r}"
+        ds.Conventions = "CF-1.8"
+        ds.source = f"spectralcells {__version__}"
+        ds.scene_toml = to_toml(self.scene)
+        for key, val in flat_items(self.scene):
+            ds.setncattr(key, _attr(val))
+        ds.sync()
+
+    def __call__(self, frame: Frame):
+        ds = self.ds
+        k = len(ds.dimensions["time"])
+        ds["time"][k] = frame.time
+        for name, vals in frame.series().items():
+            ds[name][k, :] = vals
+        ds["free_energy"][k] = frame.free_energy()
+        if "phi" in ds.variables and (frame.step // max(1, self.every)) % \
+                max(1, self.scene.output.field_every) == 0:
+            ds["phi"][k] = frame.phi
+        ds.sync()
+        self.frames = k + 1
+
+    def finish(self, sim, state):
+        if self.ds is not None and self.ds.isopen():
+            self.ds.close()
+
+
+def _attr(val):
+    if isinstance(val, bool):
+        return int(val)
+    if isinstance(val, (int, float, str)):
+        return val
+    if isinstance(val, tuple) and all(isinstance(v, (int, float)) for v in val) and val:
+        return np.asarray(val, dtype=float)
+    return repr(val)
+
+
+class ProgressBar(Observer):
+    """A tqdm bar over the steps of a run; silent when stderr is not a terminal
+    unless ``force=True``."""
+
+    def __init__(self, every: int = 10, desc: str = "run", force: bool = False):
+        self.every = every
+        self.desc = desc
+        self.force = force
+        self.bar = None
+
+    def start(self, sim, state, total_steps):
+        from tqdm.auto import tqdm
+
+        self.first = state.step
+        self.last = state.step
+        disable = not (self.force or sys.stderr.isatty())
+        self.bar = tqdm(total=total_steps, desc=self.desc, unit="step", disable=disable,
+                        dynamic_ncols=True)
+
+    def __call__(self, frame):
+        self.bar.update(frame.step - self.last)
+        self.last = frame.step
+        self.bar.set_postfix(t=f"{frame.time:.1f}", refresh=False)
+
+    def finish(self, sim, state):
+        if self.bar is not None:
+            self.bar.update(state.step - self.last)
+            self.bar.close()
+
+
+class DivergenceGuard(Observer):
+    """Stops the run when ``phi`` is not finite or leaves ``[-0.5, 1.5]``."""
+
+    def __init__(self, every: int = 10):
+        self.every = every
+
+    def __call__(self, frame):
+        phi = frame.phi
+        lo, hi = float(phi.min()), float(phi.max())
+        if not (math.isfinite(lo) and math.isfinite(hi)) or lo < -0.5 or hi > 1.5:
+            cell = int(np.argmax(np.max(np.abs(phi - 0.5), axis=(1, 2))))
+            raise SimulationDiverged(
+                f"phi out of range [{lo:.3g}, {hi:.3g}] (allowed [-0.5, 1.5]) in cell {cell} "
+                f"at t = {frame.time:g}: the time step is probably too large, try a smaller "
+                f"time.dt than {frame.sim.scene.time.dt:g}")

@@ -1,0 +1,160 @@
+"""The model's free energy, its derivatives and the force densities, as pure functions.
+
+Shapes: ``phi`` is ``(cell, ny, nx)``, ``phih`` its half spectrum ``(cell, ny, nkx)``,
+per-cell quantities are ``(cell,)``. Lengths and times are in simulation units.
+
+Free energy (Zhang et al. 2020, eqs. 3-6), in the convention of the finite-difference
+code the paper's simulations were run with::
+
+    F = sum_i (gamma/lam) int [4 phi_i^2 (1-phi_i)^2 + lam^2 |grad phi_i|^2]      (CH, eq. 3)
+      + sum_i mu (1 - A_i/(pi R^2))^2,   A_i = int phi_i^2                      (area, eq. 4)
+      + sum_{i<j} (kappa/lam) int phi_i^2 phi_j^2                               (repulsion, eq. 5)
+      + sum_{i<j} 2 omega lam int grad phi_i . grad phi_j                       (adhesion, eq. 6)
+
+so that
+
+    dF/dphi_i = gamma (8 phi_i (1-phi_i)(1-2 phi_i)/lam - 2 lam lap phi_i)
+              - (4 mu/(pi R^2)) (1 - A_i/(pi R^2)) phi_i
+              + (2 kappa/lam) phi_i sum_{j!=i} phi_j^2
+              - 2 omega lam sum_{j!=i} lap phi_j .
+
+Repulsion counts each pair once (half the paper's double sum); adhesion keeps the
+paper's double sum (``2 omega lam`` per pair). Both are what the published code does.
+"""
+from __future__ import annotations
+
+import numpy as np
+
+
+# ----------------------------------------------------------------------------------------
+# local (pointwise) parts of dF/dphi_i
+
+def bulk_ch(phi, gamma, lam):
+    """Double-well part of dF_CH/dphi: ``8 gamma/lam phi (1-phi)(1-2phi)``."""
+    return (8.0 * gamma / lam) * phi * (1.0 - phi) * (1.0 - 2.0 * phi)
+
+
+def area_term(phi, area, mu, R):
+    """dF_area/dphi_i: ``-(4 mu/(pi R^2)) (1 - A_i/(pi R^2)) phi_i``; ``area`` is ``(cell,)``."""
+    a0 = np.pi * R * R
+    return (-(4.0 * mu / a0) * (1.0 - area / a0))[:, None, None] * phi
+
+
+def repulsion_term(phi, sum_phi2, kappa, lam):
+    """dF_rep/dphi_i: ``(2 kappa/lam) phi_i sum_{j!=i} phi_j^2``; ``sum_phi2`` is ``sum_j phi_j^2``."""
+    return (2.0 * kappa / lam) * phi * (sum_phi2 - phi * phi)
+
+
+def areas(phi, dA):
+    """``A_i = int phi_i^2`` (eq. 4), shape ``(cell,)``."""
+    return np.einsum("ijk,ijk->i", phi, phi) * dA
+
+
+# ----------------------------------------------------------------------------------------
+# free energy and its full functional derivative (tests, diagnostics, local velocity)
+
+def free_energy(phi, grid, lam, gamma, kappa, mu, omega, R):
+    """Total free energy ``F`` (see module docstring) of ``(cell, ny, nx)`` fields, with
+    gradients evaluated spectrally so that :func:`dF_dphi` is its exact discrete
+    derivative."""
+    dA = grid.dA
+    phih = grid.rfft2(phi)
+    # |k|^2 with the Nyquist modes included, as in the Laplacian of dF_dphi.
+    grad2 = np.sum(grid.parseval_w * grid.k2 * (phih.real ** 2 + phih.imag ** 2), axis=(-2, -1))
+    well = 4.0 * np.sum((phi * (1 - phi)) ** 2, axis=(-2, -1)) * dA
+    F = np.sum(gamma / lam * (well + lam * lam * grad2))
+    A = areas(phi, dA)
+    F += np.sum(mu * (1.0 - A / (np.pi * R * R)) ** 2)
+    if phi.shape[0] > 1:
+        s2 = np.sum(phi * phi, axis=0)
+        s4 = np.sum(phi ** 4, axis=0)
+        F += kappa / lam * 0.5 * np.sum(s2 * s2 - s4) * dA
+        Sh = phih.sum(axis=0)
+        # sum_{i<j} grad phi_i . grad phi_j = (|grad S|^2 - sum_i |grad phi_i|^2) / 2
+        gS = np.sum(grid.parseval_w * grid.k2 * (Sh.real ** 2 + Sh.imag ** 2))
+        F += 2.0 * omega * lam * 0.5 * (gS - np.sum(grad2))
+    return float(F)
+
+
+def dF_dphi(phi, grid, lam, gamma, kappa, mu, omega, R, lap_phi=None):
+    """Full ``dF/dphi_i`` of the module docstring, shape ``(cell, ny, nx)``."""
+    if lap_phi is None:
+        lap_phi = grid.irfft2(-grid.k2 * grid.rfft2(phi))
+    out = bulk_ch(phi, gamma, lam) - 2.0 * gamma * lam * lap_phi
+    out += area_term(phi, areas(phi, grid.dA), mu, R)
+    if phi.shape[0] > 1:
+        out += repulsion_term(phi, np.sum(phi * phi, axis=0), kappa, lam)
+        lap_S = lap_phi.sum(axis=0)
+        out -= 2.0 * omega * lam * (lap_S - lap_phi)
+    return out
+
+
+# ----------------------------------------------------------------------------------------
+# shape, stress and forces
+
+def deformation_tensor(phih, grid):
+    """``D_i = -int (grad phi_i grad phi_i^T - tr/2)`` (eq. 7) from the half spectra,
+    by Parseval: ``D_xx = -1/2 int (phi_x^2 - phi_y^2)``, ``D_xy = -int phi_x phi_y``.
+    Returns ``(D_xx, D_xy)``, each ``(cell,)``."""
+    p2 = phih.real ** 2 + phih.imag ** 2
+    w = grid.parseval_w
+    kx, ky = grid.kx, grid.ky
+    Dxx = -0.5 * np.sum(w * (kx * kx - ky * ky) * p2, axis=(-2, -1))
+    Dxy = -np.sum(w * (kx * ky) * p2, axis=(-2, -1))
+    return Dxx, Dxy
+
+
+def active_force_hat(phih, Dxx, Dxy, zeta, grid):
+    """Spectrum of ``f = div sigma_D`` with ``sigma_D = -zeta sum_i phi_i D_i`` (eqs. 8-9).
+
+    ``sigma`` is traceless and symmetric (``s_yy = -s_xx``), so
+    ``f_x = d_x s_xx + d_y s_xy``, ``f_y = d_x s_xy - d_y s_xx``. The sum over cells is
+    done on the spectra: no per-cell transform is needed."""
+    sxx = -zeta * np.einsum("i,ijk->jk", Dxx.astype(phih.real.dtype), phih)
+    sxy = -zeta * np.einsum("i,ijk->jk", Dxy.astype(phih.real.dtype), phih)
+    fx = grid.ikx[0] * sxx + grid.iky * sxy
+    fy = grid.ikx[0] * sxy - grid.iky * sxx
+    return fx, fy
+
+
+def interaction_pressure(phi, lap_phi, sum_phi, sum_phi2, kappa, lam, omega):
+    """``P = sum_j phi_j dF_int/dphi_j``, ``F_int`` = repulsion + adhesion.
+
+    ``sum_j phi_j (2 kappa/lam) phi_j (Q - phi_j^2) = (2 kappa/lam)(Q^2 - sum phi^4)`` and
+    ``-2 omega lam sum_j phi_j (lap S - lap phi_j)``, with ``S = sum phi``, ``Q = sum phi^2``.
+    ``lap_phi`` may be ``None`` when ``omega == 0``."""
+    P = (2.0 * kappa / lam) * (sum_phi2 * sum_phi2 - np.sum(phi ** 4, axis=0))
+    if omega != 0.0:
+        lap_S = lap_phi.sum(axis=0)
+        P -= 2.0 * omega * lam * (sum_phi * lap_S - np.einsum("ijk,ijk->jk", phi, lap_phi))
+    return P
+
+
+def polar_unit(theta):
+    """``p_i = (cos theta_i, sin theta_i)``."""
+    return np.cos(theta), np.sin(theta)
+
+
+# ----------------------------------------------------------------------------------------
+# kinematics
+
+def centre_of_mass(phih, grid):
+    """Periodic-aware centres of mass ``(x, y)`` of ``phi_i``: the circular mean, which is
+    the phase of the first Fourier mode along each axis. Shape ``(cell,)`` each, in
+    ``[0, L)``."""
+    cx = (-np.angle(phih[:, 0, 1]) / (2 * np.pi) * grid.Lx) % grid.Lx
+    cy = (-np.angle(phih[:, 1, 0]) / (2 * np.pi) * grid.Ly) % grid.Ly
+    return cx, cy
+
+
+def centre_of_mass_velocity(phih, rate_h, grid):
+    """Rate of change of :func:`centre_of_mass` given ``d phih/dt``: ``-d arg(c)/dt / k``
+    with ``d arg(c)/dt = Im(c'/c)``."""
+    vx = -np.imag(rate_h[:, 0, 1] / phih[:, 0, 1]) * grid.Lx / (2 * np.pi)
+    vy = -np.imag(rate_h[:, 1, 0] / phih[:, 1, 0]) * grid.Ly / (2 * np.pi)
+    return vx, vy
+
+
+def minimum_image(d, L):
+    """Displacement ``d`` folded into ``[-L/2, L/2)``."""
+    return (d + 0.5 * L) % L - 0.5 * L

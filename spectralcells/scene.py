@@ -1,0 +1,423 @@
+"""Scene files: validated, immutable run parameters.
+
+A scene is a TOML file whose sections map one-to-one onto the frozen dataclasses
+below. Everything a user can get wrong is checked here, before any array is
+allocated, and reported as a :class:`SceneError` whose message names the key and
+says how to fix it. Defaults are the parameters of Zhang et al. (2020), section 2.4.
+"""
+from __future__ import annotations
+
+import dataclasses
+import math
+import tomllib
+from dataclasses import dataclass, field, fields, is_dataclass, replace
+from pathlib import Path
+from typing import Any, get_type_hints
+
+SCHEMES = ("sbdf1", "sbdf2", "cnab2")
+
+
+class SceneError(ValueError):
+    """Invalid user input. The CLI prints the message on one line and exits 2."""
+
+
+@dataclass(frozen=True)
+class Domain:
+    """Periodic box of physical size ``size = (Lx, Ly)`` sampled with spacing ``h``."""
+
+    size: tuple[float, float] = (108.0, 108.0)
+    spacing: float = 1.0
+
+    @property
+    def shape(self) -> tuple[int, int]:
+        """Grid points ``(ny, nx)``, the order of the last two array axes."""
+        return (round(self.size[1] / self.spacing), round(self.size[0] / self.spacing))
+
+
+@dataclass(frozen=True)
+class Time:
+    dt: float = 0.25
+    duration: float = 30000.0
+    scheme: str = "sbdf1"
+    output_interval: float = 50.0
+
+
+@dataclass(frozen=True)
+class Cells:
+    """Initial configuration.
+
+    ``init``: ``"random"`` (discs of radius ``R/2`` at random centres more than
+    ``min_distance`` (default ``R``) apart, the paper's start), ``"positions"``
+    (given ``positions`` and ``radii``) or ``"file"`` (last frame of ``file``).
+    ``relax`` is the duration of passive relaxation before time 0.
+    """
+
+    count: int = 233
+    radius: float = 4.0
+    init: str = "random"
+    relax: float = 2000.0
+    positions: tuple[tuple[float, float], ...] = ()
+    radii: tuple[float, ...] = ()
+    profile: str = "tanh"
+    min_distance: float = 0.0
+    file: str = ""
+
+
+@dataclass(frozen=True)
+class Polarity:
+    mode: str = "shape"
+    J_pol: float = 0.1
+    D_pol: float = 0.005
+
+
+@dataclass(frozen=True)
+class Model:
+    """Coefficients of the free energy and active forces (paper eqs. 1-12)."""
+
+    lam: float = 1.5
+    gamma: float = 0.055
+    kappa: float = 0.4
+    mu: float = 6.0
+    xi: float = 1.0
+    omega: float = 0.005
+    zeta: float = 0.02
+    alpha: float = 0.05
+    velocity: str = "cell"
+    polarity: Polarity = field(default_factory=Polarity)
+
+
+@dataclass(frozen=True)
+class Numerics:
+    """How the equations are solved; none of these change the model.
+
+    ``adhesion``: ``"implicit"`` (default, unconditionally stable rank-one solve) or
+    ``"explicit"`` (kept to demonstrate why). ``advection``: ``"translate"`` moves each
+    cell rigidly by an exact Fourier shift (cell formulation only), ``"explicit"``
+    evaluates ``v . grad phi`` with the other explicit terms, ``"auto"`` picks the
+    first where it applies.
+    """
+
+    threads: int = 1
+    adhesion: str = "implicit"
+    advection: str = "auto"
+    planner: str = "measure"
+    wisdom: bool = True
+    dtype: str = "float64"
+
+
+@dataclass(frozen=True)
+class Output:
+    """What goes to the netCDF file. ``field_every = k`` writes ``phi`` on every k-th
+    output time only (the per-cell series are written on all of them)."""
+
+    path: str = ""
+    fields: bool = True
+    field_every: int = 1
+    dtype: str = "float32"
+    compress: bool = True
+
+
+@dataclass(frozen=True)
+class Scene:
+    domain: Domain = field(default_factory=Domain)
+    time: Time = field(default_factory=Time)
+    cells: Cells = field(default_factory=Cells)
+    model: Model = field(default_factory=Model)
+    numerics: Numerics = field(default_factory=Numerics)
+    output: Output = field(default_factory=Output)
+    seed: int = 0
+    name: str = "scene"
+
+    # -- derived quantities used everywhere -------------------------------------------
+    @property
+    def steps(self) -> int:
+        return round(self.time.duration / self.time.dt)
+
+    @property
+    def relax_steps(self) -> int:
+        return round(self.cells.relax / self.time.dt)
+
+    @property
+    def output_every(self) -> int:
+        return round(self.time.output_interval / self.time.dt)
+
+    @property
+    def advection(self) -> str:
+        a = self.numerics.advection
+        if a == "auto":
+            return "translate" if self.model.velocity == "cell" else "explicit"
+        return a
+
+    def with_overrides(self, overrides: dict[str, Any]) -> "Scene":
+        """A new validated scene with dotted keys replaced (``{"model.alpha": 0.1}``)."""
+        data = to_dict(self)
+        for key, value in overrides.items():
+            _set_dotted(data, key, value)
+        return from_dict(data, name=self.name)
+
+
+# ---------------------------------------------------------------------------------------
+# loading
+
+def load(path: str | Path, overrides: list[str] | dict[str, Any] | None = None) -> Scene:
+    """Read a TOML scene file, apply ``--set`` style overrides, validate."""
+    path = Path(path)
+    if not path.is_file():
+        raise SceneError(f"scene file {str(path)!r} does not exist")
+    try:
+        text = path.read_text()
+    except OSError as exc:
+        raise SceneError(f"cannot read scene file {str(path)!r}: {exc.strerror}") from None
+    return loads(text, overrides, name=path.stem)
+
+
+def loads(text: str, overrides: list[str] | dict[str, Any] | None = None,
+          name: str = "scene") -> Scene:
+    try:
+        data = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as exc:
+        raise SceneError(f"scene is not valid TOML: {exc}") from None
+    if isinstance(overrides, dict):
+        items = list(overrides.items())
+    else:
+        items = [parse_override(s) for s in (overrides or [])]
+    for key, value in items:
+        _set_dotted(data, key, value)
+    return from_dict(data, name=data.pop("name", name) if isinstance(data.get("name"), str) else name)
+
+
+def parse_override(text: str) -> tuple[str, Any]:
+    """``"model.alpha=0.1"`` -> ``("model.alpha", 0.1)``; the value is read as TOML,
+    and as a bare string when it is not valid TOML (``mode=velocity``)."""
+    if "=" not in text:
+        raise SceneError(f"--set {text!r}: expected section.key=value")
+    key, raw = (s.strip() for s in text.split("=", 1))
+    if not key:
+        raise SceneError(f"--set {text!r}: empty key")
+    try:
+        value = tomllib.loads(f"v = {raw}")["v"]
+    except tomllib.TOMLDecodeError:
+        value = raw
+    return key, value
+
+
+def _set_dotted(data: dict, key: str, value: Any) -> None:
+    parts = key.split(".")
+    node = data
+    for p in parts[:-1]:
+        nxt = node.setdefault(p, {})
+        if not isinstance(nxt, dict):
+            raise SceneError(f"--set {key}: {p!r} is not a section")
+        node = nxt
+    node[parts[-1]] = value
+
+
+def from_dict(data: dict, name: str = "scene") -> Scene:
+    data = dict(data)
+    data.pop("name", None)
+    scene = _build(Scene, data, prefix="")
+    scene = replace(scene, name=name)
+    validate(scene)
+    return scene
+
+
+def _build(cls, data: Any, prefix: str):
+    if not isinstance(data, dict):
+        raise SceneError(f"{prefix.rstrip('.') or 'scene'} must be a table, got {data!r}")
+    hints = get_type_hints(cls)
+    known = {f.name for f in fields(cls)}
+    for key in data:
+        if key not in known:
+            options = ", ".join(sorted(known))
+            raise SceneError(f"unknown key {prefix}{key} (known keys here: {options})")
+    kwargs = {}
+    for f in fields(cls):
+        if f.name not in data:
+            continue
+        kwargs[f.name] = _coerce(hints[f.name], data[f.name], prefix + f.name)
+    return cls(**kwargs)
+
+
+def _coerce(tp, value, key):
+    if is_dataclass(tp):
+        return _build(tp, value, key + ".")
+    if tp is bool:
+        if not isinstance(value, bool):
+            raise SceneError(f"{key} must be true or false, got {value!r}")
+        return value
+    if tp is int:
+        if isinstance(value, bool) or not isinstance(value, int):
+            if isinstance(value, float) and value.is_integer():
+                return int(value)
+            raise SceneError(f"{key} must be an integer, got {value!r}")
+        return value
+    if tp is float:
+        if isinstance(value, bool) or not isinstance(value, (int, float)):
+            raise SceneError(f"{key} must be a number, got {value!r}")
+        value = float(value)
+        if not math.isfinite(value):
+            raise SceneError(f"{key} must be finite, got {value!r}")
+        return value
+    if tp is str:
+        if not isinstance(value, str):
+            raise SceneError(f"{key} must be a string, got {value!r}")
+        return value
+    origin = getattr(tp, "__origin__", None)
+    if origin is tuple:
+        args = tp.__args__
+        if key.endswith("size") and isinstance(value, (int, float)) and not isinstance(value, bool):
+            value = [value, value]  # a square box may be given as one number
+        if key.endswith("radii") and isinstance(value, (int, float)) and not isinstance(value, bool):
+            value = [value]
+        if not isinstance(value, (list, tuple)):
+            raise SceneError(f"{key} must be a list, got {value!r}")
+        if len(args) == 2 and args[1] is Ellipsis:
+            return tuple(_coerce(args[0], v, f"{key}[{i}]") for i, v in enumerate(value))
+        if len(value) != len(args):
+            raise SceneError(f"{key} must have {len(args)} entries, got {value!r}")
+        return tuple(_coerce(a, v, f"{key}[{i}]") for i, (a, v) in enumerate(zip(args, value)))
+    raise TypeError(f"unsupported field type {tp} for {key}")  # programming error
+
+
+# ---------------------------------------------------------------------------------------
+# validation
+
+def _check(cond: bool, msg: str) -> None:
+    if not cond:
+        raise SceneError(msg)
+
+
+def _multiple(value: float, dt: float) -> bool:
+    n = value / dt
+    return abs(n - round(n)) < 1e-6 * max(1.0, abs(n))
+
+
+def validate(s: Scene) -> None:
+    d, t, c, m, p, nu, o = s.domain, s.time, s.cells, s.model, s.model.polarity, s.numerics, s.output
+    Lx, Ly = d.size
+    _check(Lx > 0 and Ly > 0, f"domain.size must be positive, got {list(d.size)}")
+    _check(d.spacing > 0, f"domain.spacing must be positive, got {d.spacing}")
+    for L, axis in ((Lx, "x"), (Ly, "y")):
+        _check(_multiple(L, d.spacing),
+               f"domain.size {axis} = {L} is not a multiple of domain.spacing = {d.spacing}")
+    ny, nx = d.shape
+    _check(nx >= 8 and ny >= 8, f"domain grid {nx}x{ny} is too small: need at least 8 points per axis")
+
+    _check(t.dt > 0, f"time.dt must be positive, got {t.dt}")
+    _check(t.duration >= 0, f"time.duration must be >= 0, got {t.duration}")
+    _check(t.output_interval > 0, f"time.output_interval must be positive, got {t.output_interval}")
+    for key, value in (("time.duration", t.duration), ("time.output_interval", t.output_interval),
+                       ("cells.relax", c.relax)):
+        _check(_multiple(value, t.dt), f"{key} = {value} is not a multiple of time.dt = {t.dt}")
+    _check(t.scheme.lower() in SCHEMES,
+           f"time.scheme {t.scheme!r} is not one of {', '.join(SCHEMES)}")
+    _check(c.relax >= 0, f"cells.relax must be >= 0, got {c.relax}")
+
+    _check(c.count >= 1, f"cells.count must be at least 1, got {c.count}")
+    _check(c.radius > 0, f"cells.radius must be positive, got {c.radius}")
+    _check(2 * c.radius < min(Lx, Ly),
+           f"cells.radius={c.radius:g} does not fit a {Lx:g}x{Ly:g} domain "
+           f"(need 2*radius < {min(Lx, Ly):g})")
+    _check(c.init in ("random", "positions", "file"),
+           f"cells.init {c.init!r} is not one of random, positions, file")
+    _check(c.profile in ("tanh", "sharp"), f"cells.profile {c.profile!r} is not one of tanh, sharp")
+    _check(c.min_distance >= 0, f"cells.min_distance must be >= 0, got {c.min_distance}")
+    if c.init == "positions":
+        _check(len(c.positions) == c.count,
+               f"cells.positions has {len(c.positions)} entries but cells.count = {c.count}")
+        _check(len(c.radii) in (0, 1, c.count),
+               f"cells.radii must have 1 or cells.count = {c.count} entries, got {len(c.radii)}")
+        _check(all(r > 0 for r in c.radii), "cells.radii must be positive")
+    if c.init == "file":
+        _check(bool(c.file), "cells.init = 'file' needs cells.file = 'PATH.nc'")
+
+    for key in ("lam", "gamma", "xi"):
+        _check(getattr(m, key) > 0, f"model.{key} must be positive, got {getattr(m, key)}")
+    for key in ("kappa", "mu", "omega", "alpha"):
+        _check(getattr(m, key) >= 0, f"model.{key} must be >= 0, got {getattr(m, key)}")
+    _check(m.omega < m.gamma,
+           f"model.omega = {m.omega} must be smaller than model.gamma = {m.gamma}: otherwise the "
+           "interface energy of two touching cells is negative and the model is ill-posed")
+    _check(m.velocity in ("cell", "local"), f"model.velocity {m.velocity!r} is not one of cell, local")
+    _check(p.mode in ("velocity", "shape", "brownian"),
+           f"model.polarity.mode {p.mode!r} is not one of velocity, shape, brownian")
+    _check(p.J_pol >= 0, f"model.polarity.J_pol must be >= 0, got {p.J_pol}")
+    _check(p.D_pol >= 0, f"model.polarity.D_pol must be >= 0, got {p.D_pol}")
+
+    _check(nu.threads >= 1, f"numerics.threads must be >= 1, got {nu.threads}")
+    _check(nu.adhesion in ("implicit", "explicit"),
+           f"numerics.adhesion {nu.adhesion!r} is not one of implicit, explicit")
+    _check(nu.advection in ("auto", "translate", "explicit"),
+           f"numerics.advection {nu.advection!r} is not one of auto, translate, explicit")
+    _check(not (nu.advection == "translate" and m.velocity == "local"),
+           "numerics.advection = 'translate' needs model.velocity = 'cell' (local velocities "
+           "are not rigid translations)")
+    _check(nu.planner in ("estimate", "measure", "patient"),
+           f"numerics.planner {nu.planner!r} is not one of estimate, measure, patient")
+    _check(nu.dtype in ("float64", "float32"), f"numerics.dtype {nu.dtype!r} is not float64 or float32")
+
+    _check(o.field_every >= 1, f"output.field_every must be >= 1, got {o.field_every}")
+    _check(o.dtype in ("float32", "float64"), f"output.dtype {o.dtype!r} is not float32 or float64")
+
+
+# ---------------------------------------------------------------------------------------
+# writing back
+
+def to_dict(obj) -> dict:
+    out = {}
+    for f in fields(obj):
+        v = getattr(obj, f.name)
+        if is_dataclass(v):
+            out[f.name] = to_dict(v)
+        elif isinstance(v, tuple):
+            out[f.name] = [list(x) if isinstance(x, tuple) else x for x in v]
+        else:
+            out[f.name] = v
+    return out
+
+
+def flat_items(obj, prefix: str = ""):
+    """``("model.polarity.mode", "shape")`` pairs for every parameter."""
+    for f in fields(obj):
+        v = getattr(obj, f.name)
+        if is_dataclass(v):
+            yield from flat_items(v, prefix + f.name + ".")
+        else:
+            yield prefix + f.name, v
+
+
+def _toml_value(v) -> str:
+    if isinstance(v, bool):
+        return "true" if v else "false"
+    if isinstance(v, str):
+        return '"' + v.replace("\\", "\\\\").replace('"', '\\"') + '"'
+    if isinstance(v, float):
+        return repr(v)
+    if isinstance(v, (list, tuple)):
+        return "[" + ", ".join(_toml_value(x) for x in v) + "]"
+    return str(v)
+
+
+def to_toml(scene: Scene) -> str:
+    """The resolved scene as TOML; ``loads(to_toml(s))`` gives back ``s``."""
+    data = to_dict(scene)
+    lines = [f"name = {_toml_value(data.pop('name'))}", f"seed = {data.pop('seed')}"]
+
+    def table(name, d):
+        lines.append(f"\n[{name}]")
+        subs = []
+        for k, v in d.items():
+            if isinstance(v, dict):
+                subs.append((k, v))
+            else:
+                lines.append(f"{k} = {_toml_value(v)}")
+        for k, v in subs:
+            table(f"{name}.{k}", v)
+
+    for k, v in data.items():
+        table(k, v)
+    return "\n".join(lines) + "\n"
+
+
+def default() -> Scene:
+    return Scene()

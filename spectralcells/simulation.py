@@ -1,0 +1,184 @@
+"""The stepping loop: state in, state out, observers called at their intervals.
+
+No I/O happens here; everything that watches a run (file output, progress bars,
+checkpoints, guards) is an observer (:mod:`spectralcells.observers`).
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field, replace
+
+import numpy as np
+
+from . import initial, physics, polarity
+from .grid import Grid
+from .model import CellLayer, Rates
+from .timestepping import History, Integrator, get_scheme
+
+
+@dataclass
+class State:
+    """Everything needed to continue a run exactly.
+
+    ``phih``: spectra ``(cell, ny, nkx)``; ``theta``: polarity angles ``(cell,)``;
+    ``history``: the multistep scheme's past levels; ``rng``: the noise generator."""
+
+    step: int
+    time: float
+    phih: np.ndarray
+    theta: np.ndarray
+    rng: np.random.Generator
+    history: History = field(default_factory=History)
+
+
+@dataclass
+class Frame:
+    """What an observer sees at one time: the state and the rates evaluated from it."""
+
+    state: State
+    rates: Rates
+    sim: "Simulation"
+
+    @property
+    def time(self) -> float:
+        return self.state.time
+
+    @property
+    def step(self) -> int:
+        return self.state.step
+
+    @property
+    def phi(self) -> np.ndarray:
+        return self.rates.phi
+
+    def series(self) -> dict[str, np.ndarray]:
+        """The per-cell time series written to the output, each ``(cell,)``."""
+        cx, cy = physics.centre_of_mass(self.state.phih, self.sim.grid)
+        r = self.rates
+        return {"com_x": cx, "com_y": cy, "vel_x": r.vcx, "vel_y": r.vcy,
+                "theta": self.state.theta, "area": r.area, "D_xx": r.Dxx, "D_xy": r.Dxy}
+
+    def free_energy(self) -> float:
+        m = self.sim.scene.model
+        return physics.free_energy(self.rates.phi, self.sim.grid, m.lam, m.gamma, m.kappa,
+                                   m.mu, m.omega, self.sim.scene.cells.radius)
+
+
+class Observer:
+    """Base class: ``every`` is in steps; ``start``/``finish`` bracket a run."""
+
+    every: int = 1
+
+    def start(self, sim: "Simulation", state: State, total_steps: int) -> None:
+        pass
+
+    def __call__(self, frame: Frame) -> None:
+        pass
+
+    def finish(self, sim: "Simulation", state: State) -> None:
+        pass
+
+
+class Simulation:
+    """One scene: grid, right-hand side, integrator and polarity rule.
+
+    ``passive=True`` builds the relaxation dynamics (``alpha = zeta = 0``, no polarity)."""
+
+    def __init__(self, scene, grid: Grid | None = None, passive: bool = False):
+        self.scene = scene
+        nu = scene.numerics
+        self.grid = grid or Grid(scene.domain.size, scene.domain.spacing, threads=nu.threads,
+                                 planner=nu.planner, wisdom=nu.wisdom, dtype=nu.dtype)
+        model = scene.model
+        if passive:
+            model = replace(model, alpha=0.0, zeta=0.0)
+        self.passive = passive
+        self.model = model
+        self.n = scene.cells.count
+        advect = scene.advection
+        self.layer = CellLayer(model, self.grid, self.n, scene.cells.radius,
+                               adhesion=nu.adhesion,
+                               advect="none" if advect == "translate" else advect)
+        self.integrator = Integrator(get_scheme(scene.time.scheme), self.layer, scene.time.dt,
+                                     translate=advect == "translate")
+
+    # ---- state -----------------------------------------------------------------------
+    def state_from_fields(self, phi, theta, rng, time=0.0, step=0) -> State:
+        phih = self.grid.drop_nyquist(self.grid.rfft2(np.asarray(phi, dtype=self.grid.dtype)))
+        return State(step=step, time=time, phih=phih, theta=np.asarray(theta, float), rng=rng)
+
+    def evaluate(self, state: State) -> Rates:
+        return self.layer.explicit(state.phih, state.theta)
+
+    def advance(self, state: State, rates: Rates) -> State:
+        """One time step from ``state`` whose explicit ``rates`` are already evaluated."""
+        p = self.model.polarity
+        dt = self.scene.time.dt
+        phih = self.integrator.step(state.history, state.phih, rates)
+        theta = state.theta
+        if not self.passive and self.model.alpha != 0.0:
+            theta = polarity.step(theta, dt, p.mode, p.J_pol, p.D_pol, state.rng,
+                                  rates.vcx, rates.vcy, rates.Dxx, rates.Dxy)
+        state.phih, state.theta = phih, theta
+        state.step += 1
+        state.time = state.step * dt
+        return state
+
+    def run(self, state: State, steps: int, observers=()) -> State:
+        """Advance ``steps`` steps, calling each observer on the frames at multiples of
+        its ``every`` (counted from step 0, the first and last frames included when due)."""
+        observers = list(observers)
+        stop = state.step + steps
+        for obs in observers:
+            obs.start(self, state, steps)
+        try:
+            while True:
+                due = [o for o in observers if state.step % max(1, o.every) == 0]
+                if state.step >= stop and not due:
+                    break
+                rates = self.evaluate(state)
+                if due:
+                    frame = Frame(state, rates, self)
+                    for o in due:
+                        o(frame)
+                if state.step >= stop:
+                    break
+                state = self.advance(state, rates)
+        finally:
+            for obs in observers:
+                obs.finish(self, state)
+        return state
+
+
+def relax(scene, phi, grid, steps: int, observers=()) -> np.ndarray:
+    """Passive relaxation of ``phi`` for ``steps`` steps: the paper's route to confluence."""
+    if steps <= 0:
+        return phi
+    sim = Simulation(scene, grid=grid, passive=True)
+    state = sim.state_from_fields(phi, np.zeros(scene.cells.count), np.random.default_rng(0))
+    state = sim.run(state, steps, observers)
+    return grid.irfft2(state.phih)
+
+
+def initial_state(scene, sim: Simulation | None = None, relax_observers=()) -> tuple[Simulation, State]:
+    """The state at time 0: initial fields, passive relaxation, random polarities.
+
+    Random numbers come from one generator seeded with ``scene.seed``, drawn in the
+    order placement, polarity angles, then the noise of the run."""
+    sim = sim or Simulation(scene)
+    g, c = sim.grid, scene.cells
+    rng = np.random.default_rng(scene.seed)
+    theta = None
+    if c.init == "random":
+        d = c.min_distance or c.radius
+        centres = initial.random_centres(c.count, scene.domain.size, d, rng)
+        phi = initial.disc_fields(g, centres, 0.5 * c.radius, scene.model.lam, c.profile, g.dtype)
+    elif c.init == "positions":
+        radii = c.radii if c.radii else (0.5 * c.radius,)
+        radii = radii * c.count if len(radii) == 1 else radii
+        phi = initial.disc_fields(g, c.positions, radii, scene.model.lam, c.profile, g.dtype)
+    else:
+        phi, theta, _ = initial.from_file(c.file, g, c.count)
+    phi = relax(scene, phi, g, scene.relax_steps, relax_observers)
+    if theta is None:
+        theta = polarity.wrap(rng.uniform(-np.pi, np.pi, c.count))
+    return sim, sim.state_from_fields(phi, theta, rng)

@@ -1,0 +1,131 @@
+"""IMEX multistep schemes as coefficient tables, and one generic step.
+
+A scheme advances ``du/dt = L u + N(u)`` by
+
+    sum_{j=0}^{s} a_j u^{n+1-j} = dt [ sum_{j=0}^{s} c_j L u^{n+1-j} + sum_{j=1}^{s} b_j N^{n+1-j} ]
+
+so the only solve is ``(a_0 - c_0 dt L) u^{n+1} = rhs``, diagonal per wavenumber (plus
+the rank-one adhesion coupling, see :mod:`spectralcells.model`). Adding a scheme is
+adding a table. Multistep schemes start with the first-order member of their family.
+
+Cells can be advected by exact translation instead of an explicit ``V . grad phi``
+term (the integrating-factor form of the scheme): each stored level is carried to the
+frame of the new level by multiplying its spectrum by ``exp(-i k . d_i)`` before the
+rhs is formed, with the step's displacement ``d_i`` extrapolated from the recent cell
+velocities at the scheme's order.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+
+@dataclass(frozen=True)
+class IMEXScheme:
+    name: str
+    a: tuple[float, ...]
+    b: tuple[float, ...]
+    c: tuple[float, ...]
+    startup: str | None = None
+    description: str = ""
+
+    @property
+    def levels(self) -> int:
+        """How many past levels (``u^n, u^{n-1}, ...``) a step uses."""
+        return len(self.a) - 1
+
+    @property
+    def order(self) -> int:
+        return len(self.b)
+
+
+SCHEMES = {
+    "sbdf1": IMEXScheme("sbdf1", a=(1.0, -1.0), b=(1.0,), c=(1.0, 0.0),
+                        description="backward/forward Euler, first order"),
+    "cnab1": IMEXScheme("cnab1", a=(1.0, -1.0), b=(1.0,), c=(0.5, 0.5),
+                        description="Crank-Nicolson / forward Euler (start of cnab2)"),
+    "sbdf2": IMEXScheme("sbdf2", a=(1.5, -2.0, 0.5), b=(2.0, -1.0), c=(1.0, 0.0, 0.0),
+                        startup="sbdf1", description="second-order semi-implicit BDF"),
+    "cnab2": IMEXScheme("cnab2", a=(1.0, -1.0), b=(1.5, -0.5), c=(0.5, 0.5),
+                        startup="cnab1", description="Crank-Nicolson / Adams-Bashforth 2"),
+}
+
+
+def get_scheme(name: str) -> IMEXScheme:
+    try:
+        return SCHEMES[name.lower()]
+    except KeyError:
+        raise ValueError(f"unknown scheme {name!r}; known: {', '.join(SCHEMES)}") from None
+
+
+@dataclass
+class Level:
+    """One stored time level: spectrum, explicit rhs, and the cell velocities."""
+
+    uh: np.ndarray
+    Nh: np.ndarray
+    vx: np.ndarray | None = None
+    vy: np.ndarray | None = None
+
+
+@dataclass
+class History:
+    """Past levels, newest first (``levels[0]`` is ``u^n``). Part of the state: a
+    checkpoint must keep it for a multistep scheme to resume bit for bit."""
+
+    levels: list[Level] = field(default_factory=list)
+
+
+class Integrator:
+    """Applies a scheme to a :class:`spectralcells.model.CellLayer`."""
+
+    def __init__(self, scheme: IMEXScheme, layer, dt: float, translate: bool = False):
+        self.scheme = scheme
+        self.layer = layer
+        self.dt = float(dt)
+        self.translate = translate
+        # levels kept between steps: the new one plus these make a full step
+        self.stored_levels = max(scheme.levels, scheme.order) - 1
+        self.chain = [scheme]
+        while self.chain[-1].startup:
+            self.chain.append(get_scheme(self.chain[-1].startup))
+
+    def scheme_for(self, available: int) -> IMEXScheme:
+        """The highest-order member of the chain the stored levels allow."""
+        for s in self.chain:
+            if max(s.levels, s.order) <= available:
+                return s
+        return self.chain[-1]
+
+    def step(self, history: History, uh, rates) -> np.ndarray:
+        """Advance ``uh`` (level n, explicit rates already evaluated) to level n+1.
+
+        ``history`` is updated in place: level n is pushed, old levels dropped."""
+        levels = [Level(uh, rates.Nh, rates.vx, rates.vy)] + history.levels
+        s = self.scheme_for(len(levels))
+        dt = self.dt
+        if self.translate:
+            dx, dy = self._displacement(levels, s.order)
+            E = self.layer.grid.shift_factors(dx, dy)
+            for lev in levels[: max(s.levels, s.order)]:
+                lev.uh = lev.uh * E
+                lev.Nh = lev.Nh * E
+        rhs = dt * s.b[0] * levels[0].Nh
+        for j in range(1, len(s.b)):
+            rhs += dt * s.b[j] * levels[j].Nh
+        for j in range(1, len(s.a)):
+            u = levels[j - 1].uh
+            rhs -= s.a[j] * u
+            if s.c[j]:
+                rhs += dt * s.c[j] * self.layer.apply_L(u)
+        new = self.layer.grid.drop_nyquist(self.layer.solve(s.a[0], s.c[0] * dt, rhs))
+        history.levels = levels[: self.stored_levels]
+        return new
+
+    def _displacement(self, levels, order):
+        lv = levels[0]
+        if order >= 2 and len(levels) > 1 and levels[1].vx is not None:
+            p = levels[1]
+            return (self.dt * (1.5 * lv.vx - 0.5 * p.vx), self.dt * (1.5 * lv.vy - 0.5 * p.vy))
+        return self.dt * lv.vx, self.dt * lv.vy
