@@ -26,3 +26,17 @@ test: $(STAMP)
 
 clean:
 	rm -rf $(VENV) out build *.egg-info
+
+# Validation (issue 3), stability study (issue 6) and benchmark (issue 5).
+.PHONY: validate-quick validate stability bench
+validate-quick: $(STAMP)
+	$(PY) validation/speed_vs_error.py --quick
+
+validate: $(STAMP)
+	$(PY) validation/speed_vs_error.py
+
+stability: $(STAMP)
+	$(PY) validation/stability.py
+
+bench: $(STAMP)
+	$(PY) -m spectralcells bench --csv validation/results/bench.csv

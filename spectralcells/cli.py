@@ -16,11 +16,10 @@ from .scene import SceneError
 COMMANDS = {
     "run": "spectralcells.runner",
     "plot": "spectralcells.plotting",
+    "analyze": "spectralcells.analysis",
+    "sweep": "spectralcells.sweep",
+    "bench": "spectralcells.bench",
 }
-
-
-class UsageError(SystemExit):
-    pass
 
 
 class _Parser(argparse.ArgumentParser):
@@ -36,7 +35,13 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--version", action="version", version=f"spectralcells {__version__}")
     sub = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
     for name, module in COMMANDS.items():
-        importlib.import_module(module).add_parser(sub)
+        try:
+            mod = importlib.import_module(module)
+        except ModuleNotFoundError as exc:
+            if exc.name != module:   # a missing dependency of a present module is a bug
+                raise
+            continue
+        mod.add_parser(sub)
     return parser
 
 
