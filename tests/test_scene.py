@@ -1,0 +1,71 @@
+"""Scenes: TOML loading, overrides, validation messages that name the key."""
+import numpy as np
+import pytest
+
+from spectralcells import scene as S
+from spectralcells.scene import SceneError
+
+
+def test_defaults_are_the_papers_parameters():
+    s = S.loads("")
+    m = s.model
+    assert (s.cells.count, s.cells.radius, s.domain.size) == (233, 4.0, (108.0, 108.0))
+    assert (m.lam, m.gamma, m.kappa, m.mu, m.xi) == (1.5, 0.055, 0.4, 6.0, 1.0)
+    assert (m.polarity.D_pol, m.omega, m.polarity.J_pol) == (0.005, 0.005, 0.1)
+    # the paper's packing fraction: N pi R^2 = L^2
+    assert s.cells.count * np.pi * 16 / (108 * 108) == pytest.approx(1.0, abs=0.01)
+
+
+def test_overrides_parse_values_as_toml_and_bare_strings():
+    s = S.loads("[model]\nalpha = 0.01\n", ["model.alpha=0.2", "model.polarity.mode=velocity",
+                                           "time.scheme=SBDF2", "seed=5", "domain.size=[64, 32]"])
+    assert s.model.alpha == 0.2
+    assert s.model.polarity.mode == "velocity"
+    assert s.seed == 5 and s.domain.size == (64.0, 32.0) and s.domain.shape == (32, 64)
+    assert s.time.scheme == "SBDF2"   # schemes are case-insensitive
+    from spectralcells.timestepping import get_scheme
+    assert get_scheme(s.time.scheme).name == "sbdf2"
+
+
+def test_resolved_scene_round_trips_through_toml():
+    s = S.loads("", {"model.zeta": 0.03, "cells.init": "positions", "cells.count": 2,
+                     "cells.positions": [[1.0, 2.0], [5.0, 6.0]], "cells.radii": [2.0, 3.0],
+                     "output.fields": False})
+    again = S.loads(S.to_toml(s))
+    assert again == s
+
+
+@pytest.mark.parametrize("text,key", [
+    ("[model]\nalpah = 0.1\n", "model.alpah"),
+    ("[model]\nalpha = 'big'\n", "model.alpha"),
+    ("[time]\ndt = -0.1\n", "time.dt"),
+    ("[time]\ndt = 0\n", "time.dt"),
+    ("[time]\ndt = 0.3\noutput_interval = 1\n", "time.output_interval"),
+    ("[time]\nscheme = 'rk4'\n", "time.scheme"),
+    ("[cells]\nradius = 60\n", "cells.radius"),
+    ("[cells]\ncount = 2.5\n", "cells.count"),
+    ("[model]\nvelocity = 'fast'\n", "model.velocity"),
+    ("[model.polarity]\nmode = 'random'\n", "model.polarity.mode"),
+    ("[model]\nomega = 0.1\n", "model.omega"),
+    ("[domain]\nsize = [10, 10]\nspacing = 0.3\n", "domain.size"),
+    ("wat = 1\n", "wat"),
+    ("[numerics]\nadvection = 'translate'\n[model]\nvelocity = 'local'\n", "numerics.advection"),
+    ("[cells]\ninit = 'positions'\ncount = 2\npositions = [[1, 2]]\n", "cells.positions"),
+])
+def test_invalid_scenes_are_rejected_naming_the_key(text, key):
+    with pytest.raises(SceneError) as exc:
+        S.loads(text)
+    assert key in str(exc.value)
+    assert "\n" not in str(exc.value)
+
+
+def test_too_many_cells_give_a_clear_error():
+    from spectralcells.simulation import initial_state
+    s = S.loads("[domain]\nsize = [20, 20]\n[cells]\ncount = 40\nrelax = 0\n")
+    with pytest.raises(SceneError, match="cannot place 40 cells"):
+        initial_state(s)
+
+
+def test_missing_scene_file(tmp_path):
+    with pytest.raises(SceneError, match="does not exist"):
+        S.load(tmp_path / "nope.toml")
