@@ -1,0 +1,461 @@
+"""The paper's observables on datasets written by ``spectralcells run``.
+
+Every function takes an ``xarray.Dataset`` (or a path) with the variables of
+:class:`spectralcells.observers.NetCDFWriter` and a ``t_min`` that drops the transient
+(the paper samples after t = 10000). The same functions are on the ``ds.cells``
+accessor: ``ds.cells.vicsek(t_min=100)``.
+
+Observables (Zhang et al. 2020, section 3):
+
+- neighbours and the **rearrangement rate** (Fig. 4c,d), from the overlaps
+  ``int phi_i^2 phi_j^2`` of the stored ``phi`` frames;
+- **deformation** ``D = <sqrt(D_xx^2 + D_xy^2)>_{i,t}`` (section 3.3);
+- **speed** ``V = <|v_i|>_{i,t}`` and the **Vicsek order parameter**
+  ``V_a = <|sum_i v_i/|v_i|| / N>_t`` (section 3.4);
+- the coarse-grained **velocity field** ``v(x) = sum_i phi_i v_i / sum_i phi_i``, its
+  **vorticity**, and their radially averaged **correlation functions** (Fig. 3);
+- **trajectories** unwrapped across the periodic boundary (Fig. 4a,b);
+- a **state label**: jammed, liquid or flocking (Fig. 2c,d).
+"""
+from __future__ import annotations
+
+import json
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+STATES = ("jammed", "liquid", "flocking")
+
+#: the paper's system: 233 cells. The paper's rearrangement rate counts cells of the
+#: whole layer per unit time, so it grows with the number of cells; ``state`` compares
+#: ``rate * PAPER_CELLS / N`` with its threshold so that a smaller box is judged like
+#: the paper's (see :func:`state_label`).
+PAPER_CELLS = 233
+
+
+def _open(ds_or_path):
+    import xarray as xr
+
+    if isinstance(ds_or_path, (str, Path)):
+        return xr.open_dataset(ds_or_path)
+    return ds_or_path
+
+
+def _after(da, t_min):
+    if t_min is None or t_min <= float(da.time[0]):
+        return da
+    return da.sel(time=slice(float(t_min), None))
+
+
+def box_size(ds) -> tuple[float, float]:
+    """``(Lx, Ly)`` of the periodic box, from the attributes or the coordinates."""
+    if "domain.size" in ds.attrs:
+        Lx, Ly = np.broadcast_to(np.asarray(ds.attrs["domain.size"], float), (2,))
+        return float(Lx), float(Ly)
+    h = float(ds.x[1] - ds.x[0])
+    return ds.x.size * h, ds.y.size * h
+
+
+def field_times(ds, t_min=None) -> np.ndarray:
+    """Indices of the times at and after ``t_min`` that carry a complete ``phi`` frame
+    (``output.field_every`` thins them; the other frames are NaN)."""
+    if "phi" not in ds:
+        raise ValueError("dataset has no phi: run with output.fields = true to compute "
+                         "neighbours, rearrangements and velocity fields")
+    ok = np.isfinite(ds.phi.isel(cell=0, y=0, x=0).values)
+    t = ds.time.values
+    if t_min is not None:
+        ok &= t >= t_min
+    return np.nonzero(ok)[0]
+
+
+# ----------------------------------------------------------------------------------------
+# per-cell series: deformation, speed, Vicsek
+
+def deformation(ds, t_min=None) -> float:
+    """``D = <sqrt(D_xx^2 + D_xy^2)>`` over cells and times ``>= t_min`` (section 3.3)."""
+    d = np.hypot(_after(ds.D_xx, t_min), _after(ds.D_xy, t_min))
+    return float(d.mean())
+
+
+def speed(ds, t_min=None) -> float:
+    """``V = <|v_i|>`` over cells and times, centre-of-mass velocities (section 3.4)."""
+    return float(np.hypot(_after(ds.vel_x, t_min), _after(ds.vel_y, t_min)).mean())
+
+
+def vicsek_series(ds, t_min=None):
+    """``|sum_i v_i/|v_i|| / N`` at each time, a DataArray over ``time``; cells at rest
+    (``|v_i| = 0``) do not count in the sum or in ``N``."""
+    vx, vy = _after(ds.vel_x, t_min), _after(ds.vel_y, t_min)
+    s = np.hypot(vx, vy)
+    moving = s > 0
+    ux = (vx / s.where(moving)).sum("cell")
+    uy = (vy / s.where(moving)).sum("cell")
+    n = moving.sum("cell")
+    out = np.hypot(ux, uy) / n.where(n > 0)
+    out.name = "vicsek"
+    out.attrs = {"long_name": "Vicsek order parameter |sum v_i/|v_i|| / N", "units": "1"}
+    return out
+
+
+def vicsek(ds, t_min=None) -> float:
+    """``V_a = <|sum_i v_i/|v_i|| / N>_t`` (section 3.4): 1 when all cells move the same
+    way, about ``1/sqrt(N)`` for random directions."""
+    return float(vicsek_series(ds, t_min).mean())
+
+
+def trajectories(ds, t_min=None):
+    """Centre-of-mass trajectories unwrapped across the periodic boundary (Fig. 4a,b).
+
+    The stored ``com_x, com_y`` lie in ``[0, L)``; a step between frames is taken as the
+    minimum image, so the frames must be closer in time than it takes a cell to cross
+    half the box. Returns a Dataset with ``x, y (time, cell)`` starting at the stored
+    positions of the first frame."""
+    import xarray as xr
+
+    Lx, Ly = box_size(ds)
+    out = {}
+    for name, L in (("com_x", Lx), ("com_y", Ly)):
+        c = _after(ds[name], t_min)
+        v = c.values
+        d = np.diff(v, axis=0)
+        d = (d + 0.5 * L) % L - 0.5 * L
+        u = np.concatenate([v[:1], v[:1] + np.cumsum(d, axis=0)], axis=0)
+        out[name[-1]] = (("time", "cell"), u, {"long_name": f"unwrapped centre of mass {name[-1]}",
+                                               "units": "length"})
+    c = _after(ds.com_x, t_min)
+    return xr.Dataset(out, coords={"time": c.time, "cell": c.cell})
+
+
+def mean_square_displacement(ds, t_min=None):
+    """``<|r_i(t) - r_i(t_0)|^2>_i`` from the unwrapped trajectories, over ``time``."""
+    tr = trajectories(ds, t_min)
+    dx, dy = tr.x - tr.x.isel(time=0), tr.y - tr.y.isel(time=0)
+    msd = (dx * dx + dy * dy).mean("cell")
+    msd.name = "msd"
+    return msd
+
+
+# ----------------------------------------------------------------------------------------
+# neighbours and rearrangements
+
+def contact_lengths(phi, dA=1.0, lam=1.5):
+    """Contact lengths ``l_ij = (12/lam) int phi_i^2 phi_j^2`` of one frame, ``(cell, cell)``
+    with a zero diagonal.
+
+    Across a straight equilibrium interface ``phi_i = 1 - phi_j = (1 + tanh(n/lam))/2``,
+    ``int phi_i^2 phi_j^2 dn = lam/12``, so ``l_ij`` would be the length of the shared
+    boundary if the two interfaces overlapped fully. The repulsion ``kappa`` keeps them
+    partly apart: in a relaxed 58-cell monolayer (R = 4, hexagon sides near 4.4) the
+    values of touching pairs are 0.3 - 2, those of non-touching pairs below 0.01, with
+    few in between."""
+    p2 = np.asarray(phi, dtype=np.float64)
+    p2 = (p2 * p2).reshape(p2.shape[0], -1)
+    c = (p2 @ p2.T) * (dA * 12.0 / lam)
+    np.fill_diagonal(c, 0.0)
+    return c
+
+
+@dataclass(frozen=True)
+class Neighbours:
+    """Neighbour matrices at the field frames: ``adjacency[k, i, j]`` is True when cells
+    ``i`` and ``j`` touch at time ``time[k]``."""
+
+    time: np.ndarray
+    adjacency: np.ndarray
+
+    def changed(self) -> np.ndarray:
+        """``(frame - 1, cell)``: True where a cell's neighbour set differs from the
+        previous frame's."""
+        return np.any(self.adjacency[1:] != self.adjacency[:-1], axis=-1)
+
+    def counts(self) -> np.ndarray:
+        """Number of neighbours of each cell, ``(frame, cell)``."""
+        return self.adjacency.sum(axis=-1)
+
+
+def neighbours(ds, t_min=None, on=0.3, off=0.15) -> Neighbours:
+    """Neighbour sets at every stored ``phi`` frame at and after ``t_min``.
+
+    Two cells become neighbours when their contact length :func:`contact_lengths`
+    exceeds ``on`` (default 0.3, the lower edge of the touching pairs of a relaxed
+    monolayer) and stop being neighbours when it drops below ``off`` (default 0.15); in between they keep their previous state.
+    The band keeps a contact that fluctuates around one threshold from counting as
+    repeated rearrangements; ``off = on`` is a single threshold."""
+    if off > on:
+        raise ValueError(f"neighbour threshold off = {off} must not exceed on = {on}")
+    idx = field_times(ds, t_min)
+    lam = float(ds.attrs.get("model.lam", 1.5))
+    h = float(ds.x[1] - ds.x[0]) if ds.x.size > 1 else 1.0
+    n = ds.sizes["cell"]
+    adj = np.zeros((idx.size, n, n), dtype=bool)
+    prev = None
+    for k, it in enumerate(idx):   # one frame at a time: frames do not fit in memory together
+        c = contact_lengths(ds.phi.isel(time=int(it)).values, h * h, lam)
+        a = c > on if prev is None else np.where(prev, c >= off, c > on)
+        adj[k] = prev = a
+    return Neighbours(time=ds.time.values[idx], adjacency=adj)
+
+
+def rearrangement_rate(ds, t_min=None, on=0.3, off=0.15, neighbours_=None) -> float:
+    """Mean number of cells that change neighbours per unit time (the paper's Fig. 4c,d).
+
+    Between consecutive ``phi`` frames ``t_k, t_{k+1}`` a cell counts once when its
+    neighbour set changed; the counts are summed and divided by ``t_last - t_first``.
+    The sampling interval enters in two ways: a cell that changes and changes back
+    within one interval is not counted, and several changes of one cell within an
+    interval count once. So the rate is a lower bound that converges as the interval
+    shrinks below the lifetime of a contact; compare rates measured with the same
+    interval. The rate is extensive (it counts cells of the whole layer); divide by
+    the number of cells for a rate per cell."""
+    nb = neighbours(ds, t_min, on, off) if neighbours_ is None else neighbours_
+    if nb.time.size < 2:
+        raise ValueError("need at least two phi frames after t_min for a rearrangement rate")
+    return float(nb.changed().sum() / (nb.time[-1] - nb.time[0]))
+
+
+# ----------------------------------------------------------------------------------------
+# coarse-grained fields and correlations
+
+def velocity_field(ds, t_min=None, time_index=None):
+    """Coarse-grained velocity ``v(x) = sum_i phi_i v_i / sum_i phi_i`` (Fig. 3a) at the
+    field frames, a Dataset with ``vx, vy (time, y, x)``. ``time_index`` picks one
+    frame (an index into ``ds.time``)."""
+    import xarray as xr
+
+    idx = field_times(ds, t_min) if time_index is None else np.atleast_1d(time_index)
+    vx = np.empty((len(idx), ds.sizes["y"], ds.sizes["x"]))
+    vy = np.empty_like(vx)
+    for k, it in enumerate(idx):
+        phi = np.clip(ds.phi.isel(time=int(it)).values.astype(np.float64), 0.0, None)
+        s = phi.sum(axis=0)
+        s = np.where(s > 1e-12, s, np.inf)
+        vx[k] = np.einsum("i,ijk->jk", ds.vel_x.isel(time=int(it)).values, phi) / s
+        vy[k] = np.einsum("i,ijk->jk", ds.vel_y.isel(time=int(it)).values, phi) / s
+    coords = {"time": ds.time.values[idx], "y": ds.y, "x": ds.x}
+    attrs = {"units": "length/time"}
+    return xr.Dataset({"vx": (("time", "y", "x"), vx, dict(attrs, long_name="velocity x")),
+                       "vy": (("time", "y", "x"), vy, dict(attrs, long_name="velocity y"))},
+                      coords=coords)
+
+
+def _spectral_derivative(f, L, axis):
+    n = f.shape[axis]
+    k = 2 * np.pi * np.fft.fftfreq(n, d=L / n)
+    if n % 2 == 0:
+        k[n // 2] = 0.0   # the Nyquist mode's derivative is undefined for a real field
+    shape = [1] * f.ndim
+    shape[axis] = n
+    return np.real(np.fft.ifft(1j * k.reshape(shape) * np.fft.fft(f, axis=axis), axis=axis))
+
+
+def vorticity(vfield, L=None):
+    """Vorticity ``w = d_x v_y - d_y v_x`` (Fig. 3b) of a :func:`velocity_field`,
+    spectral derivatives on the periodic box. A DataArray ``(time, y, x)``."""
+    import xarray as xr
+
+    if L is None:
+        hx = float(vfield.x[1] - vfield.x[0])
+        hy = float(vfield.y[1] - vfield.y[0])
+        L = (vfield.sizes["x"] * hx, vfield.sizes["y"] * hy)
+    w = (_spectral_derivative(vfield.vy.values, L[0], -1)
+         - _spectral_derivative(vfield.vx.values, L[1], -2))
+    return xr.DataArray(w, dims=vfield.vx.dims, coords=vfield.vx.coords, name="vorticity",
+                        attrs={"long_name": "vorticity d_x v_y - d_y v_x", "units": "1/time"})
+
+
+def radial_correlation(fields, L, subtract_mean=False, nbins=None):
+    """Radially averaged, normalised autocorrelation ``C(r) = <f(x) . f(x + r)> / <|f|^2>``
+    of periodic fields, computed with FFTs (Wiener-Khinchin) and averaged over frames.
+
+    ``fields``: ``(frame, component, ny, nx)`` (a scalar field has one component).
+    ``L = (Lx, Ly)``. Bins of width one grid spacing up to half the smaller box side.
+    Returns ``(r, C)``."""
+    f = np.asarray(fields, dtype=np.float64)
+    if f.ndim == 3:
+        f = f[:, None]
+    if subtract_mean:
+        f = f - f.mean(axis=(-2, -1), keepdims=True)
+    ny, nx = f.shape[-2:]
+    fh = np.fft.rfft2(f)
+    corr = np.fft.irfft2((fh * fh.conj()).real, s=(ny, nx)).sum(axis=1).mean(axis=0)
+    corr /= nx * ny
+    hx, hy = L[0] / nx, L[1] / ny
+    dx = np.minimum(np.arange(nx), nx - np.arange(nx)) * hx
+    dy = np.minimum(np.arange(ny), ny - np.arange(ny)) * hy
+    r = np.hypot(dx[None, :], dy[:, None])
+    h = min(hx, hy)
+    nbins = nbins or int(0.5 * min(L) / h) + 1
+    b = np.rint(r / h).astype(int)
+    keep = b < nbins
+    num = np.bincount(b[keep], corr[keep], minlength=nbins)
+    cnt = np.bincount(b[keep], minlength=nbins)
+    c = num / np.where(cnt > 0, cnt, 1)
+    c0 = corr[0, 0]
+    return np.arange(nbins) * h, (c / c0 if c0 > 0 else np.full(nbins, np.nan))
+
+
+def correlations(ds, t_min=None, subtract_mean=False):
+    """Velocity-velocity and vorticity-vorticity correlation functions (Fig. 3c-f),
+    radially averaged and averaged over the field frames after ``t_min``. A Dataset over
+    ``r`` with ``C_vv`` and ``C_ww``; ``subtract_mean`` removes each frame's mean (the
+    flock's drift) first."""
+    import xarray as xr
+
+    v = velocity_field(ds, t_min)
+    L = box_size(ds)
+    r, cvv = radial_correlation(np.stack([v.vx.values, v.vy.values], axis=1), L, subtract_mean)
+    _, cww = radial_correlation(vorticity(v, L).values, L, subtract_mean)
+    return xr.Dataset({"C_vv": ("r", cvv, {"long_name": "velocity-velocity correlation"}),
+                       "C_ww": ("r", cww, {"long_name": "vorticity-vorticity correlation"})},
+                      coords={"r": ("r", r, {"units": "length"})})
+
+
+def correlation_length(r, c, level=0.0):
+    """First ``r`` where ``c`` falls to ``level`` (linear interpolation); NaN if never."""
+    r, c = np.asarray(r), np.asarray(c)
+    below = np.nonzero(c <= level)[0]
+    if below.size == 0 or below[0] == 0:
+        return float("nan")
+    k = below[0]
+    return float(r[k - 1] + (c[k - 1] - level) * (r[k] - r[k - 1]) / (c[k - 1] - c[k]))
+
+
+# ----------------------------------------------------------------------------------------
+# the state and a summary
+
+def state_label(rearrangement_rate, vicsek_, n_cells=PAPER_CELLS, jammed_below=0.15,
+                flocking_above=0.15, reference_cells=PAPER_CELLS) -> str:
+    """``"flocking"`` when ``V_a > flocking_above``, else ``"jammed"`` when the
+    rearrangement rate is below ``jammed_below``, else ``"liquid"`` (Fig. 2c,d; the paper
+    uses 0.15 for both). The rate is first scaled to ``reference_cells`` cells,
+    ``rate * reference_cells / n_cells`` (the paper's threshold is for its 233 cells);
+    ``reference_cells=None`` compares the raw rate."""
+    if np.isfinite(vicsek_) and vicsek_ > flocking_above:
+        return "flocking"
+    if not np.isfinite(rearrangement_rate):
+        return "unknown"
+    r = rearrangement_rate if reference_cells is None else \
+        rearrangement_rate * reference_cells / n_cells
+    return "jammed" if r < jammed_below else "liquid"
+
+
+def summary(ds_or_path, t_min=None, on=0.3, off=0.15, jammed_below=0.15, flocking_above=0.15,
+            reference_cells=PAPER_CELLS) -> dict:
+    """All scalar observables of one run as a dict: ``rearrangement_rate``,
+    ``rearrangement_rate_per_cell``, ``deformation``, ``speed``, ``vicsek``, ``state`` and
+    the bookkeeping that says what they were computed from. The rearrangement rate is
+    NaN when the run stored fewer than two ``phi`` frames after ``t_min``."""
+    ds = _open(ds_or_path)
+    try:
+        n = ds.sizes["cell"]
+        try:
+            nb = neighbours(ds, t_min, on, off)
+            rate = rearrangement_rate(ds, neighbours_=nb) if nb.time.size >= 2 else float("nan")
+            interval = float(np.median(np.diff(nb.time))) if nb.time.size >= 2 else float("nan")
+            frames = int(nb.time.size)
+        except ValueError:
+            rate, interval, frames = float("nan"), float("nan"), 0
+        va = vicsek(ds, t_min)
+        t = ds.time.values
+        t0 = t[0] if t_min is None else max(t[0], t_min)
+        out = {
+            "rearrangement_rate": rate,
+            "rearrangement_rate_per_cell": rate / n,
+            "deformation": deformation(ds, t_min),
+            "speed": speed(ds, t_min),
+            "vicsek": va,
+            "state": state_label(rate, va, n, jammed_below, flocking_above, reference_cells),
+            "cells": int(n),
+            "t_min": float(t0),
+            "t_max": float(t[-1]),
+            "field_frames": frames,
+            "sampling_interval": interval,
+        }
+    finally:
+        if isinstance(ds_or_path, (str, Path)):
+            ds.close()
+    return out
+
+
+# ----------------------------------------------------------------------------------------
+# xarray accessor: ds.cells.<observable>(...)
+
+def _register_accessor():
+    import xarray as xr
+
+    @xr.register_dataset_accessor("cells")
+    class CellsAccessor:
+        """The observables of :mod:`spectralcells.analysis` on a run's dataset."""
+
+        def __init__(self, ds):
+            self._ds = ds
+
+        def __getattr__(self, name):
+            fn = _ACCESSOR_FUNCS.get(name)
+            if fn is None:
+                raise AttributeError(f"ds.cells has no {name!r}; available: "
+                                     f"{', '.join(sorted(_ACCESSOR_FUNCS))}")
+            return lambda *a, **k: fn(self._ds, *a, **k)
+
+        def __dir__(self):
+            return sorted(_ACCESSOR_FUNCS)
+
+
+_ACCESSOR_FUNCS = {f.__name__: f for f in (
+    deformation, speed, vicsek, vicsek_series, trajectories, mean_square_displacement,
+    neighbours, rearrangement_rate, velocity_field, correlations, summary, field_times)}
+
+try:
+    _register_accessor()
+except ImportError:   # xarray is a base dependency; this only guards odd installs
+    pass
+
+
+# ----------------------------------------------------------------------------------------
+# command line: spectralcells analyze OUT.nc
+
+def _cmd(args):
+    res = summary(args.dataset, t_min=args.t_min, on=args.on, off=args.off,
+                  jammed_below=args.jammed_below, flocking_above=args.flocking_above)
+    if args.json:
+        print(json.dumps(res, indent=2))
+        return 0
+    labels = {
+        "rearrangement_rate": "rearrangement rate (cells/time)",
+        "rearrangement_rate_per_cell": "  per cell",
+        "deformation": "deformation D",
+        "speed": "speed V",
+        "vicsek": "Vicsek order V_a",
+        "state": "state",
+        "cells": "cells",
+        "t_min": "sampled from t",
+        "t_max": "to t",
+        "field_frames": "phi frames used",
+        "sampling_interval": "phi frame interval",
+    }
+    w = max(len(v) for v in labels.values())
+    for key, label in labels.items():
+        val = res[key]
+        txt = f"{val:.4g}" if isinstance(val, float) else str(val)
+        print(f"{label:<{w}}  {txt}")
+    return 0
+
+
+def add_parser(sub):
+    p = sub.add_parser("analyze", help="observables of a run (rearrangements, D, V, Vicsek)",
+                       description="Print the paper's observables of a run.")
+    p.add_argument("dataset", help="netCDF file written by spectralcells run")
+    p.add_argument("--t-min", type=float, default=None,
+                   help="drop frames before this time (the transient)")
+    p.add_argument("--json", action="store_true", help="print JSON instead of a table")
+    p.add_argument("--on", type=float, default=0.3,
+                   help="contact measure above which two cells become neighbours (default 0.3)")
+    p.add_argument("--off", type=float, default=0.15,
+                   help="contact measure below which neighbours separate (default 0.15)")
+    p.add_argument("--jammed-below", type=float, default=0.15,
+                   help="rearrangement rate (scaled to 233 cells) below which a run is jammed")
+    p.add_argument("--flocking-above", type=float, default=0.15,
+                   help="Vicsek order parameter above which a run is flocking")
+    p.set_defaults(func=_cmd)
