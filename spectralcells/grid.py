@@ -118,22 +118,31 @@ class Grid:
         """
         key = int(batch)
         if key not in self._plans:
-            if pyfftw is None:
-                raise RuntimeError("pyFFTW is not installed: pip install pyfftw")
-            if self.use_wisdom:
-                load_wisdom()
-            real = pyfftw.empty_aligned((key,) + self.shape, dtype=self.dtype)
-            cplx = pyfftw.empty_aligned((key,) + self.fshape, dtype=self.cdtype)
-            fwd = pyfftw.FFTW(real, cplx, axes=(-2, -1), direction="FFTW_FORWARD",
-                              flags=self.flags, threads=self.threads)
-            real2 = pyfftw.empty_aligned((key,) + self.shape, dtype=self.dtype)
-            cplx2 = pyfftw.empty_aligned((key,) + self.fshape, dtype=self.cdtype)
-            inv = pyfftw.FFTW(cplx2, real2, axes=(-2, -1), direction="FFTW_BACKWARD",
-                              flags=self.flags, threads=self.threads)
-            self._plans[key] = (fwd, inv)
-            if self.use_wisdom and self.flags[0] != "FFTW_ESTIMATE":
-                save_wisdom()
+            self._plans[key] = (self.new_plan(key, inverse=False), self.new_plan(key, inverse=True))
         return self._plans[key]
+
+    def new_plan(self, batch: int, inverse: bool):
+        """A private FFTW object for ``batch`` fields that owns its (aligned) arrays.
+
+        The solver's hot loop writes straight into ``input_array`` and reads
+        ``output_array`` (no copies, no normalisation pass: an inverse is
+        unnormalised), which must not be the shared arrays behind :meth:`rfft2`.
+        Planned with the grid's flags and threads; wisdom makes repeated plans cheap."""
+        if pyfftw is None:
+            raise RuntimeError("pyFFTW is not installed: pip install pyfftw")
+        if self.use_wisdom:
+            load_wisdom()
+        real = pyfftw.empty_aligned((int(batch),) + self.shape, dtype=self.dtype)
+        cplx = pyfftw.empty_aligned((int(batch),) + self.fshape, dtype=self.cdtype)
+        if inverse:
+            plan = pyfftw.FFTW(cplx, real, axes=(-2, -1), direction="FFTW_BACKWARD",
+                               flags=self.flags, threads=self.threads)
+        else:
+            plan = pyfftw.FFTW(real, cplx, axes=(-2, -1), direction="FFTW_FORWARD",
+                               flags=self.flags, threads=self.threads)
+        if self.use_wisdom and self.flags[0] != "FFTW_ESTIMATE":
+            save_wisdom()
+        return plan
 
     def rfft2(self, f: np.ndarray, out: np.ndarray | None = None) -> np.ndarray:
         """Forward transform of ``(batch, ny, nx)`` (or ``(ny, nx)``) real fields."""
@@ -203,9 +212,16 @@ class Grid:
     def shift_factors(self, dx, dy):
         """Fourier multipliers ``exp(-i k . d)`` that translate field ``i`` by
         ``(dx[i], dy[i])``; built from the two separable factors, shape ``(n, ny, nkx)``."""
+        ex, ey = self.shift_axes(dx, dy)
+        return ey[:, :, None] * ex[:, None, :]
+
+    def shift_axes(self, dx, dy):
+        """The separable factors of :meth:`shift_factors`: ``exp(-i kx dx_i)``
+        ``(n, nkx)`` and ``exp(-i ky dy_i)`` ``(n, ny)`` (fused kernels multiply them on
+        the fly instead of storing the ``(n, ny, nkx)`` product)."""
         ex = np.exp(-1j * np.outer(dx, self.kx[0])).astype(self.cdtype)
         ey = np.exp(-1j * np.outer(dy, self.ky[:, 0])).astype(self.cdtype)
-        return ey[:, :, None] * ex[:, None, :]
+        return ex, ey
 
     def meshgrid(self):
         return np.meshgrid(self.x, self.y)  # X, Y of shape (ny, nx)

@@ -12,14 +12,25 @@ repulsion terms, and advection (unless the integrator translates cells exactly).
 
 Terms whose coefficients are zero are skipped, and a one-cell scene computes no
 interactions.
+
+Two implementations of :meth:`CellLayer.explicit` give the same numbers to round-off
+(``tests/test_kernels.py``): the NumPy expressions of :mod:`spectralcells.physics`
+(the reference, and the only one for ``velocity = "local"``), and, for the cell
+formulation when numba is installed, the fused kernels of :mod:`spectralcells.kernels`
+with buffers and FFTW plans allocated once, which cost little more than the step's
+three batched transforms. ``SPECTRALCELLS_KERNELS=numpy`` (or ``kernels="numpy"``)
+forces the reference.
 """
 from __future__ import annotations
 
+import os
+import time
 from dataclasses import dataclass
 
 import numpy as np
+import pyfftw
 
-from . import physics
+from . import kernels as _kernels, physics
 
 
 @dataclass
@@ -52,7 +63,7 @@ class CellLayer:
     """
 
     def __init__(self, model, grid, n_cells: int, R: float, adhesion: str = "implicit",
-                 advect: str = "explicit"):
+                 advect: str = "explicit", kernels: str | None = None):
         self.m = model
         self.grid = grid
         self.n = int(n_cells)
@@ -69,6 +80,22 @@ class CellLayer:
         two_lam_k2 = 2.0 * model.lam * grid.k2
         self.lin_diag = two_lam_k2 * (model.gamma - w_imp)   # (ny, nkx)
         self.lin_rank1 = two_lam_k2 * w_imp if w_imp else None
+        backend = kernels or os.environ.get("SPECTRALCELLS_KERNELS", "auto")
+        if backend not in ("auto", "numba", "numpy"):
+            raise ValueError(f"kernels={backend!r}: use auto, numba or numpy")
+        if backend == "numba" and not _kernels.AVAILABLE:
+            raise ValueError("kernels='numba' needs numba: pip install spectralcells[fast]")
+        self.fused = backend != "numpy" and _kernels.AVAILABLE and self.velocity == "cell"
+        self._buf = None
+        # seconds per phase of the fused path, accumulated when set to a dict
+        # (``spectralcells bench``): spectra, transforms, pressure, scalar, local, fourier
+        self.timings: dict | None = None
+
+    def _tick(self, key, t0):
+        t = time.perf_counter()
+        if self.timings is not None:
+            self.timings[key] = self.timings.get(key, 0.0) + (t - t0)
+        return t
 
     # ---- implicit part ------------------------------------------------------------------
     def apply_L(self, uh):
@@ -86,8 +113,138 @@ class CellLayer:
         total = rhs.sum(axis=0) / (d + self.n * e)
         return (rhs - e * total) / d
 
+    def solve_into(self, a0: float, c0dt: float, rhs, total=None):
+        """:meth:`solve` in place on ``rhs``, Nyquist modes zeroed (the integrator's
+        fast path). ``total``: ``sum_i rhs_i`` when the caller already has it."""
+        g = self.grid
+        d = a0 + c0dt * self.lin_diag
+        rank1 = self.lin_rank1 is not None
+        if rank1:
+            e = c0dt * self.lin_rank1
+            if total is None:
+                total = rhs.sum(axis=0)
+        else:
+            e, total = d, rhs[0]   # placeholders, unused
+        _kernels.solve_rank1(rhs, d, e, total, rank1,
+                             g.ny // 2 if g.ny % 2 == 0 else -1,
+                             g.nx // 2 if g.nx % 2 == 0 else -1)
+        return rhs
+
     # ---- explicit part ------------------------------------------------------------------
     def explicit(self, phih, theta) -> Rates:
+        """The explicit rates at one time level (see :class:`Rates`)."""
+        if self.fused:
+            return self._explicit_fused(phih, theta)
+        return self._explicit_numpy(phih, theta)
+
+    def _buffers(self):
+        """Transform plans and work arrays of the fused path, built on first use."""
+        if self._buf is None:
+            g, n = self.grid, self.n
+            b = {"inv_phi": g.new_plan(n, inverse=True), "fwd": g.new_plan(n, inverse=False)}
+            if self.has_adhesion:
+                b["inv_lap"] = g.new_plan(n, inverse=True)
+            w = g.parseval_w
+            scale = 1.0 / (g.nx * g.ny)
+            b["w"] = _kernels.interleave(np.broadcast_to(w, g.fshape))
+            b["wxx"] = _kernels.interleave(w * (g.kx * g.kx - g.ky * g.ky))
+            b["wxy"] = _kernels.interleave(w * (g.kx * g.ky))
+            b["k2s"] = _kernels.interleave(-scale * g.k2)
+            b["scale"] = g.dtype.type(scale)
+            b["zeros"] = np.zeros(g.shape, g.dtype)
+            b["ikx"] = np.ascontiguousarray(g.ikx[0])
+            b["iky"] = np.ascontiguousarray(g.iky[:, 0])
+            b["sxx"] = np.zeros(g.fshape, g.cdtype)
+            b["sxy"] = np.zeros(g.fshape, g.cdtype)
+            b["P"] = np.zeros(g.shape, g.dtype)
+            b["dummy3"] = np.zeros((1, 1, 1), g.cdtype)
+            b["dummy2"] = np.zeros((1, 1), g.dtype)
+            self._buf = b
+        return self._buf
+
+    def _explicit_fused(self, phih, theta) -> Rates:
+        """:meth:`_explicit_numpy` for the cell formulation, fused (see module doc).
+
+        Passes over the cell fields: one over the spectra (inverse-transform inputs,
+        areas, deformation tensors, active stress), the inverse transforms of ``phi``
+        (and ``lap phi`` with adhesion), one over ``phi`` (and ``lap phi``) for the
+        pressure, one over ``phi`` for the local rate and the cell forces, the forward
+        transform. Scalar fields (``P``, ``grad P``, ``div sigma_D``) cost 1/N of that."""
+        m, g, n = self.m, self.grid, self.n
+        b = self._buffers()
+        inv_phi, fwd = b["inv_phi"], b["fwd"]
+        inv_lap = b.get("inv_lap")
+        area = np.empty(n)
+        Dxx = np.empty(n)
+        Dxy = np.empty(n)
+        t = time.perf_counter()
+        rv = g.dtype   # complex arrays enter the kernels as interleaved real views
+        _kernels.prepare_spectra(
+            phih.view(rv), b["scale"], b["k2s"], b["wxx"], b["wxy"], b["w"],
+            inv_phi.input_array.view(rv),
+            (inv_lap.input_array if inv_lap is not None else b["dummy3"]).view(rv),
+            inv_lap is not None, Dxx, Dxy, area, b["sxx"].view(rv), b["sxy"].view(rv),
+            float(m.zeta), self.has_active_stress)
+        t = self._tick("spectra", t)
+        inv_phi.execute()
+        phi = inv_phi.output_array
+        lap = None
+        if inv_lap is not None:
+            inv_lap.execute()
+            lap = inv_lap.output_array
+        t = self._tick("transforms", t)
+
+        Q = None
+        Gh = None
+        if self.has_repulsion or self.has_adhesion:
+            Q = _kernels.interaction_pressure(phi, lap if lap is not None else phi,
+                                              float(m.kappa if self.has_repulsion else 0.0),
+                                              float(m.lam),
+                                              float(m.omega if self.has_adhesion else 0.0), b["P"])
+            t = self._tick("pressure", t)
+            Ph = g.rfft2(b["P"])
+            Gh = np.stack([-g.ikx[0] * Ph, -g.iky[:, 0, None] * Ph])
+        if self.has_active_stress:
+            sxx, sxy = b["sxx"], b["sxy"]
+            fh = np.stack([g.ikx[0] * sxx + g.iky * sxy, g.ikx[0] * sxy - g.iky * sxx])
+            Gh = fh if Gh is None else Gh + fh
+        coupled = Gh is not None
+        G = g.irfft2(Gh) if coupled else (b["zeros"], b["zeros"])
+        t = self._tick("scalar", t)
+        fx = np.zeros(n)
+        fy = np.zeros(n)
+        # without repulsion Q is zeros and its coefficient zero
+        _kernels.local_rate(phi, area, Q if self.has_repulsion else b["zeros"], G[0], G[1],
+                            coupled, float(m.gamma), float(m.lam), float(m.mu),
+                            float(m.kappa) if self.has_repulsion else 0.0, self.R, g.dA,
+                            fwd.input_array, fx, fy)
+        t = self._tick("local", t)
+        Nh = pyfftw.empty_aligned(fwd.output_array.shape, fwd.output_array.dtype)
+        fwd.update_arrays(fwd.input_array, Nh)
+        fwd.execute()
+        t = self._tick("forward", t)
+
+        vx = vy = None
+        if self.velocity == "cell":
+            if self.has_polar:
+                px, py = physics.polar_unit(theta)
+                fx += m.alpha * px
+                fy += m.alpha * py
+            vx, vy = fx / m.xi, fy / m.xi
+        self._fourier_terms(Nh, phih, vx, vy, b)
+        self._tick("fourier", t)
+        return Rates(Nh=Nh, phi=phi, area=area, Dxx=Dxx, Dxy=Dxy, vcx=vx, vcy=vy, vx=vx, vy=vy)
+
+    def _fourier_terms(self, Nh, phih, vx, vy, b):
+        """Explicit terms added to ``Nh`` in Fourier space (fused path)."""
+        m, g = self.m, self.grid
+        if self.has_adhesion and not self.implicit_adhesion:
+            Sh = phih.sum(axis=0)
+            Nh -= 2.0 * m.omega * m.lam * g.k2 * (Sh - phih)
+        if self.advect == "explicit":
+            _kernels.advect_explicit(Nh, phih, b["ikx"], b["iky"], vx, vy)
+
+    def _explicit_numpy(self, phih, theta) -> Rates:
         m, g = self.m, self.grid
         phi = g.irfft2(phih)
         area = physics.areas(phi, g.dA)

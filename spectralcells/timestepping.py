@@ -20,6 +20,10 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from . import kernels as _kernels
+
+_ONE2 = np.ones((1, 1), complex)   # placeholder shift factors for unshifted levels
+
 
 @dataclass(frozen=True)
 class IMEXScheme:
@@ -67,6 +71,7 @@ class Level:
     Nh: np.ndarray
     vx: np.ndarray | None = None
     vy: np.ndarray | None = None
+    shifted: bool = False   # already carried to the new level's frame (within a step)
 
 
 @dataclass
@@ -104,6 +109,8 @@ class Integrator:
         ``history`` is updated in place: level n is pushed, old levels dropped."""
         levels = [Level(uh, rates.Nh, rates.vx, rates.vy)] + history.levels
         s = self.scheme_for(len(levels))
+        if self._fused(s):
+            return self._step_fused(history, levels, s)
         dt = self.dt
         if self.translate:
             dx, dy = self._displacement(levels, s.order)
@@ -120,6 +127,46 @@ class Integrator:
             if s.c[j]:
                 rhs += dt * s.c[j] * self.layer.apply_L(u)
         new = self.layer.grid.drop_nyquist(self.layer.solve(s.a[0], s.c[0] * dt, rhs))
+        history.levels = levels[: self.stored_levels]
+        return new
+
+    def _fused(self, s: IMEXScheme) -> bool:
+        """The fused path needs numba, a layer with the in-place solve, and no implicit
+        operator on past levels (SBDF; CNAB takes the generic path)."""
+        return (_kernels.AVAILABLE and getattr(self.layer, "fused", False)
+                and not any(s.c[1:]))
+
+    def _step_fused(self, history: History, levels, s: IMEXScheme) -> np.ndarray:
+        """:meth:`step` in two passes over the spectra: ``rhs = sum_j E (-a_{j+1} u_j +
+        dt b_j N_j)`` with the translation ``E`` built on the fly, then the in-place
+        solve. Only levels kept in the history are shifted into new arrays."""
+        dt = self.dt
+        grid = self.layer.grid
+        used = max(s.levels, s.order)
+        ex = ey = None
+        if self.translate:
+            ex, ey = grid.shift_axes(*self._displacement(levels, s.order))
+            for lev in levels[: min(used, self.stored_levels)]:
+                u, N = np.empty_like(lev.uh), np.empty_like(lev.Nh)
+                _kernels.shift_into(u, lev.uh, ex, ey)
+                _kernels.shift_into(N, lev.Nh, ex, ey)
+                lev.uh, lev.Nh = u, N
+                lev.shifted = True
+        rhs = np.empty_like(levels[0].uh)
+        rank1 = getattr(self.layer, "lin_rank1", None) is not None
+        total = np.empty(rhs.shape[1:], rhs.dtype)
+        nterms = max(len(s.a) - 1, len(s.b))
+        for j in range(nterms):
+            lev = levels[j]
+            cu = -s.a[j + 1] if j + 1 < len(s.a) else 0.0
+            cN = dt * s.b[j] if j < len(s.b) else 0.0
+            shift = self.translate and not getattr(lev, "shifted", False)
+            _kernels.shift_axpy(rhs, j == 0, lev.uh, cu, lev.Nh, cN,
+                                ex if shift else _ONE2, ey if shift else _ONE2, shift,
+                                total, rank1 and j == nterms - 1)
+        for lev in levels:
+            lev.shifted = False
+        new = self.layer.solve_into(s.a[0], s.c[0] * dt, rhs, total if rank1 else None)
         history.levels = levels[: self.stored_levels]
         return new
 

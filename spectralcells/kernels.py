@@ -1,0 +1,253 @@
+"""Fused real- and Fourier-space kernels behind the cell formulation's time step.
+
+Each kernel does in one pass over memory what :mod:`spectralcells.physics` writes as
+several NumPy expressions (which allocate a temporary per operator). ``physics.py``
+stays the readable reference; ``tests/test_kernels.py`` checks every kernel against it
+to round-off. The loops run cell by cell: one cell's field (``ny x nx`` values, about
+90 kB on the paper's grid) stays in cache while it is read several times.
+
+The kernels are compiled by numba (``cache=True``, so a process pays the compile cost
+only the first time a signature is seen on a machine). Without numba, ``AVAILABLE`` is
+false and :class:`spectralcells.model.CellLayer` uses the NumPy expressions instead.
+
+Shapes: ``phih`` ``(cell, ny, nkx)`` complex, ``phi`` ``(cell, ny, nx)`` real, per-cell
+``(cell,)``, scalar fields ``(ny, nx)`` or ``(ny, nkx)``.
+"""
+from __future__ import annotations
+
+import numpy as np
+
+try:
+    import numba
+
+    AVAILABLE = True
+except ImportError:  # numba is the optional ``fast`` extra
+    numba = None
+    AVAILABLE = False
+
+
+def _jit(fn):
+    if numba is None:
+        return fn
+    # Only reassociation (vectorised sums) and fused multiply-adds: results stay
+    # deterministic for a given machine and agree with NumPy to round-off; no
+    # finite-math assumptions, so a diverging run still shows its NaNs.
+    return numba.njit(cache=True, nogil=True, boundscheck=False,
+                      fastmath={"reassoc", "contract"})(fn)
+
+
+# ----------------------------------------------------------------------------------------
+# Fourier space, before the inverse transforms
+
+@_jit
+def prepare_spectra(a, scale, k2, wxx, wxy, w, phi_in, lap_in, want_lap,
+                    Dxx, Dxy, area, sxx, sxy, zeta, want_stress):
+    """One pass over the spectra that fills the inverse transforms' inputs and the
+    per-cell integrals that Parseval gives for free.
+
+    Complex arrays come as real views (``(..., 2 nkx)``: re, im interleaved) and the
+    per-wavenumber tables are repeated for both halves (:func:`interleave`), so every
+    loop is a plain vectorisable real loop. ``phi_in = scale phih`` and
+    (``want_lap``) ``lap_in = -scale k^2 phih`` (here ``k2`` is already
+    ``-scale k^2``): the ``1/(nx ny)`` of the inverse transform is applied here, not as
+    a pass over the real output. By Parseval (``w`` the half-spectrum weights times
+    ``dA/(nx ny)``): ``area_i = int phi_i^2``, ``Dxx_i = -1/2 int (phi_x^2 - phi_y^2)``,
+    ``Dxy_i = -int phi_x phi_y`` (eq. 7; ``wxx = w (kx^2 - ky^2)``, ``wxy = w kx ky``).
+    With ``want_stress``: ``sxx = -zeta sum_i Dxx_i phih_i``, likewise ``sxy``, the
+    spectra of the active stress ``sigma_D = -zeta sum_i phi_i D_i`` (eq. 8), summed
+    while cell ``i``'s spectrum is still in cache.
+    """
+    n, ny, nk = a.shape
+    if want_stress:
+        sxx[:, :] = 0.0
+        sxy[:, :] = 0.0
+    for i in range(n):
+        axx = 0.0
+        axy = 0.0
+        a2 = 0.0
+        for j in range(ny):
+            if want_lap:
+                for k in range(nk):
+                    p = a[i, j, k]
+                    phi_in[i, j, k] = p * scale
+                    lap_in[i, j, k] = p * k2[j, k]
+            else:
+                for k in range(nk):
+                    phi_in[i, j, k] = a[i, j, k] * scale
+            for k in range(nk):
+                p = a[i, j, k]
+                p2 = p * p
+                a2 += w[j, k] * p2
+                axx += wxx[j, k] * p2
+                axy += wxy[j, k] * p2
+        area[i] = a2
+        Dxx[i] = -0.5 * axx
+        Dxy[i] = -axy
+        if want_stress:
+            cxx = -zeta * Dxx[i]
+            cxy = -zeta * Dxy[i]
+            for j in range(ny):
+                for k in range(nk):
+                    p = a[i, j, k]
+                    sxx[j, k] += cxx * p
+                    sxy[j, k] += cxy * p
+
+
+def interleave(table):
+    """A real per-wavenumber table ``(ny, nkx)`` repeated for the real and imaginary
+    parts of a complex array viewed as real, ``(ny, 2 nkx)``."""
+    return np.ascontiguousarray(np.repeat(table, 2, axis=-1))
+
+
+# ----------------------------------------------------------------------------------------
+# real space
+
+@_jit
+def interaction_pressure(phi, lap, kappa, lam, omega, P):
+    """``P = sum_j phi_j dF_int/dphi_j`` (see :func:`physics.interaction_pressure`) and
+    ``Q = sum_j phi_j^2``, in one pass over ``phi`` (and ``lap``, when ``omega != 0``).
+
+    Returns ``Q``; ``P`` is written in place. Scratch sums ``S = sum phi``,
+    ``lap S``, ``sum phi lap phi`` and ``sum phi^4`` live only inside the kernel."""
+    n, ny, nx = phi.shape
+    Q = np.zeros((ny, nx), dtype=phi.dtype)
+    Q4 = np.zeros((ny, nx), dtype=phi.dtype)
+    adh = omega != 0.0
+    if adh:
+        S = np.zeros((ny, nx), dtype=phi.dtype)
+        LS = np.zeros((ny, nx), dtype=phi.dtype)
+        T = np.zeros((ny, nx), dtype=phi.dtype)
+    else:
+        S = LS = T = Q
+    for i in range(n):
+        for j in range(ny):
+            for k in range(nx):
+                f = phi[i, j, k]
+                f2 = f * f
+                Q[j, k] += f2
+                Q4[j, k] += f2 * f2
+                if adh:
+                    lp = lap[i, j, k]
+                    S[j, k] += f
+                    LS[j, k] += lp
+                    T[j, k] += f * lp
+    c_rep = 2.0 * kappa / lam
+    c_adh = 2.0 * omega * lam
+    for j in range(ny):
+        for k in range(nx):
+            q = Q[j, k]
+            p = c_rep * (q * q - Q4[j, k])
+            if adh:
+                p -= c_adh * (S[j, k] * LS[j, k] - T[j, k])
+            P[j, k] = p
+    return Q
+
+
+@_jit
+def local_rate(phi, area, Q, Gx, Gy, coupled, gamma, lam, mu, kappa, R, dA,
+               rate, fx, fy):
+    """Minus the explicit pointwise part of dF/dphi_i, and the cell forces.
+
+    ``rate_i = -[8 gamma/lam phi_i (1-phi_i)(1-2phi_i)                 (bulk_ch)
+                 - 4 mu/(pi R^2) (1 - A_i/(pi R^2)) phi_i            (area_term)
+                 + 2 kappa/lam phi_i (Q - phi_i^2)]                  (repulsion_term)``
+
+    and, with ``coupled``, in the same pass ``fx_i = int phi_i Gx``,
+    ``fy_i = int phi_i Gy``: the force field ``G = div sigma_D - grad P`` projected on
+    the cell. ``coupled`` false (one cell, no active stress) skips repulsion and
+    forces and leaves ``fx, fy`` untouched; otherwise ``Q`` may be zeros
+    (``kappa = 0``) and ``G`` zeros."""
+    n, ny, nx = phi.shape
+    a0 = np.pi * R * R
+    c_bulk = 8.0 * gamma / lam
+    c_rep = 2.0 * kappa / lam
+    for i in range(n):
+        c_area = -(4.0 * mu / a0) * (1.0 - area[i] / a0)
+        if coupled:
+            sx = 0.0
+            sy = 0.0
+            for j in range(ny):
+                for k in range(nx):
+                    f = phi[i, j, k]
+                    rate[i, j, k] = -(c_bulk * f * (1.0 - f) * (1.0 - 2.0 * f) + c_area * f
+                                      + c_rep * f * (Q[j, k] - f * f))
+                    sx += f * Gx[j, k]
+                    sy += f * Gy[j, k]
+            fx[i] = sx * dA
+            fy[i] = sy * dA
+        else:
+            for j in range(ny):
+                for k in range(nx):
+                    f = phi[i, j, k]
+                    rate[i, j, k] = -(c_bulk * f * (1.0 - f) * (1.0 - 2.0 * f) + c_area * f)
+
+
+# ----------------------------------------------------------------------------------------
+# Fourier space, after the forward transform and in the time step
+
+@_jit
+def advect_explicit(Nh, phih, ikx, iky, vx, vy):
+    """``Nh_i -= (i kx vx_i + i ky vy_i) phih_i`` in place (explicit ``V_i . grad phi_i``)."""
+    n, ny, nk = phih.shape
+    for i in range(n):
+        for j in range(ny):
+            for k in range(nk):
+                Nh[i, j, k] -= (ikx[k] * vx[i] + iky[j] * vy[i]) * phih[i, j, k]
+
+
+@_jit
+def shift_axpy(out, first, u, cu, N, cN, ex, ey, shift, total, want_total):
+    """``out (=|+=) E (cu u + cN N)``, ``E_i = ey_i[:, None] ex_i[None, :]`` the exact
+    translation ``exp(-i k . d_i)`` of :meth:`Grid.shift_factors`, built on the fly
+    (``shift`` false: ``E = 1``). With ``want_total``, ``total = sum_i out_i`` (the
+    rank-one solve's sum) on return."""
+    n, ny, nk = u.shape
+    if want_total:
+        total[:, :] = 0.0
+    for i in range(n):
+        for j in range(ny):
+            if shift:
+                eyj = ey[i, j]
+                for k in range(nk):
+                    v = (cu * u[i, j, k] + cN * N[i, j, k]) * (eyj * ex[i, k])
+                    out[i, j, k] = v if first else out[i, j, k] + v
+            else:
+                for k in range(nk):
+                    v = cu * u[i, j, k] + cN * N[i, j, k]
+                    out[i, j, k] = v if first else out[i, j, k] + v
+            if want_total:
+                for k in range(nk):
+                    total[j, k] += out[i, j, k]
+
+
+@_jit
+def shift_into(out, u, ex, ey):
+    """``out = E u`` (see :func:`shift_axpy`)."""
+    n, ny, nk = u.shape
+    for i in range(n):
+        for j in range(ny):
+            for k in range(nk):
+                out[i, j, k] = u[i, j, k] * (ey[i, j] * ex[i, k])
+
+
+@_jit
+def solve_rank1(x, d, e, total, rank1, nyq_row, nyq_col):
+    """In place ``x <- (x - e total/(d + n e))/d``: ``(d + e 1 1^T) x = rhs`` per
+    wavenumber by Sherman-Morrison (``rank1`` false: ``x/d``), then the Nyquist row
+    ``nyq_row`` and column ``nyq_col`` zeroed (``-1``: none)."""
+    n, ny, nk = x.shape
+    inv_d = np.empty((ny, nk), dtype=d.dtype)
+    t = np.zeros((ny, nk), dtype=x.dtype)
+    for j in range(ny):
+        for k in range(nk):
+            inv_d[j, k] = 1.0 / d[j, k]
+            if rank1:
+                t[j, k] = e[j, k] * (total[j, k] / (d[j, k] + n * e[j, k]))
+    if nyq_row >= 0:
+        inv_d[nyq_row, :] = 0.0
+    if nyq_col >= 0:
+        inv_d[:, nyq_col] = 0.0
+    for i in range(n):
+        for j in range(ny):
+            for k in range(nk):
+                x[i, j, k] = (x[i, j, k] - t[j, k]) * inv_d[j, k]
