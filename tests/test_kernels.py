@@ -1,0 +1,193 @@
+"""The fused kernels give the numbers of the plain NumPy expressions of physics.py
+(to round-off), kernel by kernel and assembled into the layer and the integrator."""
+import numpy as np
+import pytest
+
+pytest.importorskip("numba")
+
+from spectralcells import kernels, physics  # noqa: E402
+from spectralcells.grid import Grid  # noqa: E402
+from spectralcells.initial import disc_fields  # noqa: E402
+from spectralcells.model import CellLayer  # noqa: E402
+from spectralcells.scene import Model  # noqa: E402
+from spectralcells.timestepping import History, Integrator, get_scheme  # noqa: E402
+
+CENTRES = [(10.0, 12.0), (15.5, 11.0), (12.5, 16.0), (25.0, 6.0), (3.0, 20.0)]
+RADII = [4.0, 3.5, 4.5, 3.0, 4.0]
+
+
+def close(a, b, rtol=1e-12):
+    """Agreement to round-off relative to the size of the reference."""
+    a, b = np.asarray(a), np.asarray(b)
+    scale = max(np.abs(b).max(), 1e-300)
+    assert np.abs(a - b).max() <= rtol * scale, (np.abs(a - b).max(), scale)
+
+
+@pytest.fixture
+def fields(grid, rng):
+    # overlapping discs plus small noise, so that no product vanishes by symmetry
+    phi = disc_fields(grid, CENTRES, RADII, 1.5) + 0.01 * rng.standard_normal((5,) + grid.shape)
+    phih = grid.drop_nyquist(grid.rfft2(phi))   # as the solver keeps them
+    return grid.irfft2(phih), phih
+
+
+def test_prepare_spectra_matches_parseval_and_stress_sums(grid, fields):
+    phi, phih = fields
+    n = phi.shape[0]
+    scale = 1.0 / (grid.nx * grid.ny)
+    w = grid.parseval_w
+    phi_in = np.empty_like(phih)
+    lap_in = np.empty_like(phih)
+    sxx = np.empty(grid.fshape, complex)
+    sxy = np.empty(grid.fshape, complex)
+    Dxx, Dxy, area = np.empty(n), np.empty(n), np.empty(n)
+    zeta = 0.03
+    kernels.prepare_spectra(phih.view(float), scale, kernels.interleave(-scale * grid.k2),
+                            kernels.interleave(w * (grid.kx ** 2 - grid.ky ** 2)),
+                            kernels.interleave(w * grid.kx * grid.ky),
+                            kernels.interleave(np.broadcast_to(w, grid.fshape)),
+                            phi_in.view(float), lap_in.view(float), True, Dxx, Dxy, area,
+                            sxx.view(float), sxy.view(float), zeta, True)
+    close(phi_in * grid.nx * grid.ny, phih)
+    close(lap_in * grid.nx * grid.ny, -grid.k2 * phih)
+    close(area, physics.areas(phi, grid.dA))
+    ref_xx, ref_xy = physics.deformation_tensor(phih, grid)
+    close(Dxx, ref_xx)
+    close(Dxy, ref_xy)
+    close(sxx, -zeta * np.einsum("i,ijk->jk", ref_xx, phih))
+    close(sxy, -zeta * np.einsum("i,ijk->jk", ref_xy, phih))
+
+
+@pytest.mark.parametrize("omega", [0.005, 0.0])
+def test_interaction_pressure_matches_physics(grid, fields, omega):
+    phi, _ = fields
+    lap = grid.laplacian(phi)
+    P = np.empty(grid.shape)
+    Q = kernels.interaction_pressure(phi, lap, 0.4, 1.5, omega, P)
+    close(Q, np.sum(phi * phi, axis=0))
+    close(P, physics.interaction_pressure(phi, lap, phi.sum(axis=0), np.sum(phi * phi, axis=0),
+                                          0.4, 1.5, omega))
+
+
+@pytest.mark.parametrize("coupled", [True, False])
+def test_local_rate_matches_physics(grid, fields, rng, coupled):
+    phi, _ = fields
+    g, lam, mu, kappa, R = 0.055, 1.5, 6.0, 0.4 if coupled else 0.0, 4.0
+    area = physics.areas(phi, grid.dA)
+    Q = np.sum(phi * phi, axis=0) if coupled else np.zeros(grid.shape)
+    Gx, Gy = rng.standard_normal((2,) + grid.shape)
+    rate = np.empty_like(phi)
+    fx, fy = np.zeros(5), np.zeros(5)
+    kernels.local_rate(phi, area, Q, Gx, Gy, coupled, g, lam, mu, kappa, R, grid.dA, rate, fx, fy)
+    expected = physics.bulk_ch(phi, g, lam) + physics.area_term(phi, area, mu, R)
+    if coupled:
+        expected += physics.repulsion_term(phi, Q, kappa, lam)
+        close(fx, np.einsum("ijk,jk->i", phi, Gx) * grid.dA)
+        close(fy, np.einsum("ijk,jk->i", phi, Gy) * grid.dA)
+    else:
+        assert not fx.any() and not fy.any()
+    close(rate, -expected)
+
+
+def test_shift_axpy_is_the_exact_translation(grid, fields, rng):
+    _, phih = fields
+    N = phih * (0.3 + 0.1j) + 0.01
+    dx, dy = rng.uniform(-2, 2, 5), rng.uniform(-2, 2, 5)
+    ex, ey = grid.shift_axes(dx, dy)
+    E = grid.shift_factors(dx, dy)
+    out = np.empty_like(phih)
+    total = np.empty(grid.fshape, complex)
+    kernels.shift_axpy(out, True, phih, 1.5, N, 0.25, ex, ey, True, total, False)
+    kernels.shift_axpy(out, False, phih, -0.5, N, 0.0, ex, ey, False, total, True)
+    expected = E * (1.5 * phih + 0.25 * N) - 0.5 * phih
+    close(out, expected)
+    close(total, expected.sum(axis=0))
+    moved = np.empty_like(phih)
+    kernels.shift_into(moved, phih, ex, ey)
+    close(moved, E * phih)
+
+
+@pytest.mark.parametrize("omega", [0.005, 0.0])
+def test_solve_rank1_matches_layer_solve(grid, fields, omega):
+    _, phih = fields
+    layer = CellLayer(Model(omega=omega), grid, 5, 4.0)
+    a0, c0dt = 1.5, 0.7
+    expected = grid.drop_nyquist(layer.solve(a0, c0dt, phih))
+    got = layer.solve_into(a0, c0dt, phih.copy())
+    close(got, expected)
+
+
+def test_advect_explicit_matches_gradient(grid, fields, rng):
+    _, phih = fields
+    vx, vy = rng.standard_normal(5), rng.standard_normal(5)
+    Nh = np.ones_like(phih)
+    kernels.advect_explicit(Nh, phih, grid.ikx[0].copy(), grid.iky[:, 0].copy(), vx, vy)
+    close(Nh, 1 - (grid.ikx * vx[:, None, None] + grid.iky * vy[:, None, None]) * phih)
+
+
+LAYERS = {  # the cell formulation in every combination the fused path handles
+    "paper": ({}, {}),
+    "explicit-adhesion": ({}, {"adhesion": "explicit"}),
+    "translate": ({}, {"advect": "none"}),
+    "no-adhesion": ({"omega": 0.0}, {}),
+    "no-repulsion": ({"kappa": 0.0}, {}),
+    "passive": ({"zeta": 0.0, "alpha": 0.0}, {}),
+    "one-cell": ({}, {"n": 1}),
+}
+
+
+@pytest.mark.parametrize("case", list(LAYERS))
+def test_fused_layer_equals_numpy_layer(grid, fields, rng, case):
+    mkw, lkw = LAYERS[case]
+    phi, phih = fields
+    n = lkw.pop("n", 5)
+    phih = np.ascontiguousarray(phih[:n])
+    model = Model(**dict({"zeta": 0.03}, **mkw))
+    theta = rng.uniform(-np.pi, np.pi, n)
+    kw = dict(adhesion="implicit", advect="explicit")
+    kw.update(lkw)
+    ref = CellLayer(model, grid, n, 4.0, kernels="numpy", **kw).explicit(phih, theta)
+    fused_layer = CellLayer(model, grid, n, 4.0, kernels="numba", **kw)
+    assert fused_layer.fused
+    got = fused_layer.explicit(phih, theta)
+    for key in ("Nh", "phi", "area", "vx", "vy", "vcx", "vcy"):
+        close(getattr(got, key), getattr(ref, key), rtol=1e-11)
+    # D is a sum of signed terms: compare on the scale of |D|
+    Dref = np.hypot(ref.Dxx, ref.Dxy).max()
+    assert np.abs(got.Dxx - ref.Dxx).max() < 1e-12 * Dref
+    assert np.abs(got.Dxy - ref.Dxy).max() < 1e-12 * Dref
+
+
+@pytest.mark.parametrize("scheme,translate", [("sbdf1", True), ("sbdf2", True),
+                                              ("sbdf1", False), ("sbdf2", False)])
+def test_fused_integrator_equals_generic_step(grid, fields, rng, scheme, translate):
+    """Several steps, so the multistep history (shifted into each new frame) is used."""
+    _, phih = fields
+    model = Model(zeta=0.03)
+    theta = rng.uniform(-np.pi, np.pi, 5)
+    advect = "none" if translate else "explicit"
+    runs = []
+    for backend in ("numba", "numpy"):
+        layer = CellLayer(model, grid, 5, 4.0, advect=advect, kernels=backend)
+        integ = Integrator(get_scheme(scheme), layer, 0.5, translate=translate)
+        assert integ._fused(get_scheme(scheme)) == (backend == "numba")
+        u, hist = phih.copy(), History()
+        for _ in range(4):
+            u = integ.step(hist, u, layer.explicit(u, theta))
+        runs.append(u)
+    close(runs[0], runs[1], rtol=1e-11)
+
+
+def test_float32_fused_layer_agrees_with_float64_reference(fields, rng):
+    g32 = Grid((32.0, 24.0), 1.0, planner="estimate", wisdom=False, dtype=np.float32)
+    g64 = Grid((32.0, 24.0), 1.0, planner="estimate", wisdom=False)
+    phi, _ = fields
+    theta = rng.uniform(-np.pi, np.pi, 5)
+    model = Model(zeta=0.03)
+    ref = CellLayer(model, g64, 5, 4.0, kernels="numpy").explicit(g64.rfft2(phi), theta)
+    layer = CellLayer(model, g32, 5, 4.0, kernels="numba")
+    got = layer.explicit(g32.rfft2(phi.astype(np.float32)), theta)
+    assert got.Nh.dtype == np.complex64 and got.phi.dtype == np.float32
+    close(got.Nh, ref.Nh, rtol=1e-5)
+    close(got.vx, ref.vx, rtol=1e-4)
+    close(got.area, ref.area, rtol=1e-6)
