@@ -3,18 +3,19 @@
 - :class:`NetCDFWriter` appends frames to one netCDF4 file as the run goes and syncs
   after each, so a stopped run keeps every complete frame.
 - :class:`ProgressBar` shows a tqdm bar on long runs.
-- :class:`DivergenceGuard` stops a run that produced NaN/Inf or left ``[-0.5, 1.5]``
-  with a message instead of writing garbage.
+- :class:`DivergenceGuard` (defined in :mod:`spectralcells.guards`, re-exported here)
+  stops a run that went wrong with a message instead of writing garbage.
+- Checkpoints and clean stops on signals live in :mod:`spectralcells.checkpoint`.
 """
 from __future__ import annotations
 
-import math
 import sys
 from pathlib import Path
 
 import numpy as np
 
 from . import __version__
+from .guards import DivergenceGuard, SimulationDiverged  # noqa: F401  (re-exported)
 from .scene import flat_items, to_toml
 from .simulation import Frame, Observer
 
@@ -30,10 +31,6 @@ SERIES_ATTRS = {
 }
 
 
-class SimulationDiverged(RuntimeError):
-    """A guard found the state unusable; the message says which check, where, and why."""
-
-
 class NetCDFWriter(Observer):
     """One netCDF4 file per run.
 
@@ -41,15 +38,25 @@ class NetCDFWriter(Observer):
     (``output.dtype``, zlib-compressed, written every ``output.field_every``-th frame:
     the other frames read as NaN); per-cell series ``(time, cell)``; ``free_energy(time)``.
     Global attributes hold every parameter (``model.alpha`` ...) and ``scene_toml``.
+
+    Frame ``k`` is the state at step ``start_step + k * every`` (``start_step``, a global
+    attribute, is the step the file began at), so a resumed run (``mode="a"``) writes
+    each frame at its own index: frames written after the checkpoint it resumes from
+    are overwritten with the same values, not appended twice. Within a frame ``time``
+    is written last, so a frame whose ``time`` is missing (the fill value) was cut
+    short. ``guard`` (a :class:`DivergenceGuard`) checks a frame before it is written,
+    so that only good frames reach the file.
     """
 
-    def __init__(self, path, scene, every: int, mode: str = "w"):
+    def __init__(self, path, scene, every: int, mode: str = "w", guard=None):
         self.path = Path(path)
         self.scene = scene
         self.every = every
         self.mode = mode
+        self.guard = guard
         self.ds = None
         self.frames = 0
+        self.start_step = 0
 
     def start(self, sim, state, total_steps):
         import netCDF4
@@ -58,7 +65,14 @@ class NetCDFWriter(Observer):
         if self.mode == "a" and self.path.exists():
             self.ds = netCDF4.Dataset(self.path, "a")
             self.frames = len(self.ds.dimensions["time"])
+            self.start_step = int(getattr(self.ds, "start_step", 0))
+            # a longer time.duration on resume: keep the file's parameters truthful
+            self.ds.scene_toml = to_toml(self.scene)
+            for key, val in flat_items(self.scene):
+                self.ds.setncattr(key, _attr(val))
+            self.ds.sync()
             return
+        self.start_step = state.step
         g, o, n = sim.grid, self.scene.output, sim.n
         ds = netCDF4.Dataset(self.path, "w", format="NETCDF4")
         self.ds = ds
@@ -92,22 +106,28 @@ class NetCDFWriter(Observer):
         ds.Conventions = "CF-1.8"
         ds.source = f"spectralcells {__version__}"
         ds.scene_toml = to_toml(self.scene)
+        ds.start_step = np.int64(self.start_step)
         for key, val in flat_items(self.scene):
             ds.setncattr(key, _attr(val))
         ds.sync()
 
+    def frame_index(self, step: int) -> int:
+        return (step - self.start_step) // max(1, self.every)
+
     def __call__(self, frame: Frame):
+        if self.guard is not None:
+            self.guard.check(frame)
         ds = self.ds
-        k = len(ds.dimensions["time"])
-        ds["time"][k] = frame.time
+        k = self.frame_index(frame.step)
         for name, vals in frame.series().items():
             ds[name][k, :] = vals
         ds["free_energy"][k] = frame.free_energy()
         if "phi" in ds.variables and (frame.step // max(1, self.every)) % \
                 max(1, self.scene.output.field_every) == 0:
             ds["phi"][k] = frame.phi
+        ds["time"][k] = frame.time
         ds.sync()
-        self.frames = k + 1
+        self.frames = max(self.frames, k + 1)
 
     def finish(self, sim, state):
         if self.ds is not None and self.ds.isopen():
@@ -152,20 +172,3 @@ class ProgressBar(Observer):
         if self.bar is not None:
             self.bar.update(state.step - self.last)
             self.bar.close()
-
-
-class DivergenceGuard(Observer):
-    """Stops the run when ``phi`` is not finite or leaves ``[-0.5, 1.5]``."""
-
-    def __init__(self, every: int = 10):
-        self.every = every
-
-    def __call__(self, frame):
-        phi = frame.phi
-        lo, hi = float(phi.min()), float(phi.max())
-        if not (math.isfinite(lo) and math.isfinite(hi)) or lo < -0.5 or hi > 1.5:
-            cell = int(np.argmax(np.max(np.abs(phi - 0.5), axis=(1, 2))))
-            raise SimulationDiverged(
-                f"phi out of range [{lo:.3g}, {hi:.3g}] (allowed [-0.5, 1.5]) in cell {cell} "
-                f"at t = {frame.time:g}: the time step is probably too large, try a smaller "
-                f"time.dt than {frame.sim.scene.time.dt:g}")

@@ -1,6 +1,19 @@
-"""``spectralcells run``: a scene file in, a netCDF dataset (and a PNG snapshot) out."""
+"""``spectralcells run``: a scene file in, a netCDF dataset (and a PNG snapshot) out.
+
+Exit status: 0 done; 1 a guard stopped the run (:class:`SimulationDiverged`: the
+output keeps every good frame, the checkpoint the last good state); 2 invalid input
+(nothing was written or touched); 130 / 143 stopped by SIGINT / SIGTERM after writing
+a checkpoint (continue with ``--resume``).
+
+Checkpoints (``out/NAME.ckpt.npz``, :mod:`spectralcells.checkpoint`) are written right
+after relaxation, every ``output.checkpoint_interval``, on SIGINT/SIGTERM and at the
+end. ``--resume`` continues from the last one, also after SIGKILL, writing each frame
+at its own index of the same file: the result is bit-identical to an uninterrupted
+run. A finished run can be extended with ``--resume --set time.duration=LONGER``.
+"""
 from __future__ import annotations
 
+import os
 import sys
 import time as _time
 from pathlib import Path
@@ -17,30 +30,130 @@ def output_path(scene, out: str | None) -> Path:
     return Path("out") / f"{scene.name}.nc"
 
 
+# Rough count of (cell, ny, nx) float64-sized arrays alive during a step (fields,
+# spectra, rates, scheme history, FFTW buffers, temporaries): only used to refuse a
+# scene that cannot fit in memory before anything is written.
+_ARRAYS_PER_STEP = 20
+
+
+def preflight(scene, out: Path, force: bool, resume: bool) -> None:
+    """Everything about the command line and the machine that can be checked before a
+    file is touched; raises :class:`SceneError`."""
+    from .checkpoint import checkpoint_path
+
+    ckpt = checkpoint_path(out)
+    if resume and force:
+        raise SceneError("--resume and --force exclude each other: --resume continues "
+                         f"{str(out)!r}, --force starts it again")
+    if out.is_dir():
+        raise SceneError(f"output {str(out)!r} is a directory: give a file name, e.g. "
+                         f"--out {out / (scene.name + '.nc')}")
+    if resume:
+        if not out.exists():
+            raise SceneError(f"cannot resume: output {str(out)!r} does not exist "
+                             "(run without --resume)")
+    elif out.exists() and not force:
+        hint = " or --resume to continue it from its checkpoint" if ckpt.exists() else ""
+        raise SceneError(f"output {str(out)!r} exists: pass --force to overwrite it{hint}")
+    folder = out.parent if str(out.parent) else Path(".")
+    probe = folder
+    while not probe.exists() and probe != probe.parent:
+        probe = probe.parent
+    if not probe.is_dir() or not os.access(probe, os.W_OK | os.X_OK):
+        raise SceneError(f"cannot write output {str(out)!r}: {str(probe)!r} is not a writable "
+                         "directory")
+    try:
+        phys = os.sysconf("SC_PAGE_SIZE") * os.sysconf("SC_PHYS_PAGES")
+    except (ValueError, OSError, AttributeError):
+        phys = 0
+    ny, nx = scene.domain.shape
+    need = _ARRAYS_PER_STEP * 8 * scene.cells.count * ny * nx
+    if phys and need > phys:
+        raise SceneError(f"{scene.cells.count} cells on a {nx}x{ny} grid need about "
+                         f"{need / 2**30:.0f} GiB, more than this machine's "
+                         f"{phys / 2**30:.0f} GiB: reduce cells.count or the grid")
+
+
+def _output_frames(out: Path, scene) -> tuple[int, int]:
+    """``(frames, start_step)`` of an existing output; an unreadable one is an error."""
+    import netCDF4
+
+    try:
+        with netCDF4.Dataset(out, "r") as ds:
+            return len(ds.dimensions["time"]), int(getattr(ds, "start_step", 0))
+    except (OSError, KeyError, RuntimeError) as exc:
+        raise SceneError(f"cannot resume: output {str(out)!r} is unreadable ({exc})") from None
+
+
 def run_scene(scene, out, force: bool = False, progress: bool = True, png: bool = True,
-              quiet: bool = False):
+              quiet: bool = False, resume: bool = False, checkpoint: bool = True):
     """Run ``scene`` and write ``out``; returns the final :class:`State`.
 
-    Refuses to overwrite an existing ``out`` unless ``force``."""
-    from .observers import DivergenceGuard, NetCDFWriter, ProgressBar
-    from .simulation import Simulation, initial_state
+    Refuses to overwrite an existing ``out`` unless ``force``; ``resume`` continues it
+    from its checkpoint. ``checkpoint=False`` writes no checkpoint file (and cannot be
+    resumed). Raises :class:`SceneError` (bad input, nothing touched),
+    :class:`SimulationDiverged` (a guard fired) or
+    :class:`spectralcells.checkpoint.RunInterrupted` (SIGINT/SIGTERM)."""
+    from . import checkpoint as ck
+    from .guards import DivergenceGuard, SimulationDiverged
+    from .observers import NetCDFWriter, ProgressBar
+    from .simulation import Frame, Simulation, initial_state
 
     out = Path(out)
-    if out.exists() and not force:
-        raise SceneError(f"output {str(out)!r} exists: pass --force to overwrite it")
+    ckpt_path = ck.checkpoint_path(out)
+    preflight(scene, out, force, resume)
     t0 = _time.perf_counter()
-    sim = Simulation(scene)
-    relax_obs = [ProgressBar(desc="relax", every=10)] if progress else []
-    relax_obs.append(DivergenceGuard(every=20))
-    sim, state = initial_state(scene, sim, relax_observers=relax_obs)
-    observers = [NetCDFWriter(out, scene, every=scene.output_every),
-                 DivergenceGuard(every=min(20, scene.output_every))]
-    if progress:
-        observers.append(ProgressBar(desc="run", every=10))
-    state = sim.run(state, scene.steps, observers)
+    guards_on = scene.guards.every > 0
+
+    with ck.StopOnSignal() as stop:
+        if resume:
+            saved = ck.load(ckpt_path)
+            ck.check_compatible(saved, scene, ckpt_path)
+            frames, start_step = _output_frames(out, scene)
+            need = (saved.state.step - start_step) // max(1, scene.output_every) + 1
+            if frames < need:
+                raise SceneError(f"cannot resume: output {str(out)!r} holds {frames} frames but "
+                                 f"the checkpoint at t = {saved.state.time:g} follows frame "
+                                 f"{need - 1}; start again with --force")
+            ck.import_wisdom(saved.wisdom)
+            sim = Simulation(scene)
+            state = saved.state
+        else:
+            sim = Simulation(scene)
+            relax_obs = [stop]
+            if guards_on:
+                relax_obs.insert(0, DivergenceGuard.from_scene(scene, phase="relaxation"))
+            if progress:
+                relax_obs.append(ProgressBar(desc="relax", every=10))
+            sim, state = initial_state(scene, sim, relax_observers=relax_obs)
+
+        guard = DivergenceGuard.from_scene(scene) if guards_on else None
+        ckpt = None
+        if checkpoint:
+            ckpt = ck.Checkpointer(ckpt_path, scene, scene.checkpoint_every, guard=guard,
+                                   skip_step=state.step if resume else None)
+        stop.checkpointer = ckpt
+        writer = NetCDFWriter(out, scene, every=scene.output_every,
+                              mode="a" if resume else "w", guard=guard)
+        observers = ([guard] if guard else []) + [writer] + ([ckpt] if ckpt else []) + [stop]
+        if progress:
+            observers.append(ProgressBar(desc="resume" if resume else "run", every=10))
+        if not resume and ckpt_path.exists():
+            ckpt_path.unlink()        # it belongs to the output being replaced
+        try:
+            state = sim.run(state, scene.steps - state.step, observers)
+            if ckpt is not None:       # the end state, to extend the run later
+                ckpt.save(Frame(state, sim.evaluate(state), sim))
+        except SimulationDiverged as exc:
+            kept = (f"; {str(out)!r} keeps {writer.frames} good frames"
+                    + (f", {str(ckpt_path)!r} the state at step {ckpt.last_step}"
+                       if ckpt is not None and ckpt.last_step is not None else ""))
+            exc.args = (str(exc) + kept,) + exc.args[1:]
+            raise
     wall = _time.perf_counter() - t0
     if not quiet:
-        print(f"wrote {out} ({scene.steps} steps of dt = {scene.time.dt:g}, "
+        what = "resumed" if resume else "wrote"
+        print(f"{what} {out} ({scene.steps} steps of dt = {scene.time.dt:g}, "
               f"{scene.cells.count} cells on {sim.grid.nx}x{sim.grid.ny}, {wall:.1f} s)")
     if png and scene.output.fields:
         try:
@@ -55,16 +168,25 @@ def run_scene(scene, out, force: bool = False, progress: bool = True, png: bool 
 
 
 def _cmd(args) -> int:
-    from .observers import SimulationDiverged
+    from .checkpoint import RunInterrupted
+    from .guards import SimulationDiverged
 
     scene = scene_mod.load(args.scene, args.set)
     out = output_path(scene, args.out)
     try:
         run_scene(scene, out, force=args.force, progress=not args.no_progress,
-                  png=not args.no_png)
+                  png=not args.no_png, resume=args.resume)
     except SimulationDiverged as exc:
         sys.stderr.write(f"spectralcells: run stopped: {exc}\n")
         return 1
+    except RunInterrupted as exc:
+        if exc.checkpoint is not None:
+            sys.stderr.write(f"spectralcells: {exc}; checkpoint {str(exc.checkpoint)!r} written, "
+                             f"continue with: spectralcells run {args.scene} --resume"
+                             + (f" --out {args.out}" if args.out else "") + "\n")
+        else:
+            sys.stderr.write(f"spectralcells: {exc} during relaxation; nothing to resume\n")
+        return exc.exit_status
     return 0
 
 
@@ -75,6 +197,8 @@ def add_parser(sub):
     p.add_argument("--set", action="append", default=[], metavar="SECTION.KEY=VALUE",
                    help="override a scene parameter, e.g. --set model.alpha=0.1")
     p.add_argument("--force", action="store_true", help="overwrite an existing output")
+    p.add_argument("--resume", action="store_true",
+                   help="continue a stopped run from its checkpoint OUT.ckpt.npz")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.add_argument("--no-png", action="store_true", help="no PNG snapshot")
     p.set_defaults(func=_cmd)

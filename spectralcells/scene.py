@@ -115,6 +115,25 @@ class Output:
     field_every: int = 1
     dtype: str = "float32"
     compress: bool = True
+    checkpoint_interval: float = 500.0
+
+
+@dataclass(frozen=True)
+class Guards:
+    """Consistency checks run during a run (:mod:`spectralcells.guards`); they never
+    change the trajectory. ``every``: steps between checks (0 switches them off);
+    ``phi_min``/``phi_max``: allowed range of every field; ``area_min``/``area_max``:
+    allowed ``A_i / (pi R^2)``; ``leak``: largest fraction of a cell's ``int phi^2``
+    where ``phi < 1/2``; ``grid_scale``: largest ratio of the power per mode near the
+    Nyquist wavenumber to that of the shell below it."""
+
+    every: int = 10
+    phi_min: float = -0.5
+    phi_max: float = 1.5
+    area_min: float = 0.2
+    area_max: float = 1.2
+    leak: float = 0.5
+    grid_scale: float = 1.5
 
 
 @dataclass(frozen=True)
@@ -125,6 +144,7 @@ class Scene:
     model: Model = field(default_factory=Model)
     numerics: Numerics = field(default_factory=Numerics)
     output: Output = field(default_factory=Output)
+    guards: Guards = field(default_factory=Guards)
     seed: int = 0
     name: str = "scene"
 
@@ -140,6 +160,13 @@ class Scene:
     @property
     def output_every(self) -> int:
         return round(self.time.output_interval / self.time.dt)
+
+    @property
+    def checkpoint_every(self) -> int:
+        """Steps between checkpoints (0: none but the final and interrupt ones). The
+        interval is rounded to whole steps: it does not change the trajectory."""
+        ci = self.output.checkpoint_interval
+        return max(1, round(ci / self.time.dt)) if ci > 0 else 0
 
     @property
     def advection(self) -> str:
@@ -183,7 +210,11 @@ def loads(text: str, overrides: list[str] | dict[str, Any] | None = None,
         items = [parse_override(s) for s in (overrides or [])]
     for key, value in items:
         _set_dotted(data, key, value)
-    return from_dict(data, name=data.pop("name", name) if isinstance(data.get("name"), str) else name)
+    if "name" in data:
+        if not isinstance(data["name"], str):
+            raise SceneError(f"name must be a string, got {data['name']!r}")
+        name = data.pop("name")
+    return from_dict(data, name=name)
 
 
 def parse_override(text: str) -> tuple[str, Any]:
@@ -289,21 +320,44 @@ def _check(cond: bool, msg: str) -> None:
 
 def _multiple(value: float, dt: float) -> bool:
     n = value / dt
+    if not math.isfinite(n):
+        return False
     return abs(n - round(n)) < 1e-6 * max(1.0, abs(n))
+
+
+# Sanity bounds: far beyond any real run, they turn absurd input (a 1e300 box, 1e-300
+# time step) into a message instead of an allocation failure or an endless loop.
+MAX_STEPS = 10 ** 12
+MAX_GRID_POINTS = 2 ** 16        # per axis
+MAX_FIELD_POINTS = 2 ** 31       # cells x ny x nx
+MAX_THREADS = 1024
 
 
 def validate(s: Scene) -> None:
     d, t, c, m, p, nu, o = s.domain, s.time, s.cells, s.model, s.model.polarity, s.numerics, s.output
+    _check(bool(s.name) and s.name not in (".", "..") and not any(ch in s.name for ch in "/\\\0"),
+           f"name {s.name!r} must be a plain file name (it names the output out/NAME.nc): "
+           "no path separators")
+    _check(s.seed >= 0, f"seed must be >= 0, got {s.seed}")
     Lx, Ly = d.size
     _check(Lx > 0 and Ly > 0, f"domain.size must be positive, got {list(d.size)}")
     _check(d.spacing > 0, f"domain.spacing must be positive, got {d.spacing}")
     for L, axis in ((Lx, "x"), (Ly, "y")):
+        _check(L / d.spacing <= MAX_GRID_POINTS,
+               f"domain.size {axis} = {L:g} over domain.spacing = {d.spacing:g} gives more than "
+               f"{MAX_GRID_POINTS} grid points: enlarge domain.spacing or shrink domain.size")
         _check(_multiple(L, d.spacing),
                f"domain.size {axis} = {L} is not a multiple of domain.spacing = {d.spacing}")
     ny, nx = d.shape
     _check(nx >= 8 and ny >= 8, f"domain grid {nx}x{ny} is too small: need at least 8 points per axis")
+    _check(c.count * nx * ny <= MAX_FIELD_POINTS,
+           f"cells.count = {c.count} fields of {nx}x{ny} points are more than "
+           f"{MAX_FIELD_POINTS} values: reduce cells.count or the grid")
 
     _check(t.dt > 0, f"time.dt must be positive, got {t.dt}")
+    for key, value in (("time.duration", t.duration), ("cells.relax", c.relax)):
+        _check(value / t.dt <= MAX_STEPS,
+               f"{key} = {value:g} is more than {MAX_STEPS:.0e} steps of time.dt = {t.dt:g}")
     _check(t.duration >= 0, f"time.duration must be >= 0, got {t.duration}")
     _check(t.output_interval > 0, f"time.output_interval must be positive, got {t.output_interval}")
     for key, value in (("time.duration", t.duration), ("time.output_interval", t.output_interval),
@@ -344,7 +398,8 @@ def validate(s: Scene) -> None:
     _check(p.J_pol >= 0, f"model.polarity.J_pol must be >= 0, got {p.J_pol}")
     _check(p.D_pol >= 0, f"model.polarity.D_pol must be >= 0, got {p.D_pol}")
 
-    _check(nu.threads >= 1, f"numerics.threads must be >= 1, got {nu.threads}")
+    _check(1 <= nu.threads <= MAX_THREADS,
+           f"numerics.threads must be between 1 and {MAX_THREADS}, got {nu.threads}")
     _check(nu.adhesion in ("implicit", "explicit"),
            f"numerics.adhesion {nu.adhesion!r} is not one of implicit, explicit")
     _check(nu.advection in ("auto", "translate", "explicit"),
@@ -358,6 +413,19 @@ def validate(s: Scene) -> None:
 
     _check(o.field_every >= 1, f"output.field_every must be >= 1, got {o.field_every}")
     _check(o.dtype in ("float32", "float64"), f"output.dtype {o.dtype!r} is not float32 or float64")
+    _check(o.checkpoint_interval >= 0,
+           f"output.checkpoint_interval must be >= 0 (0: no periodic checkpoints), got "
+           f"{o.checkpoint_interval}")
+
+    gd = s.guards
+    _check(gd.every >= 0, f"guards.every must be >= 0 (0 switches the guards off), got {gd.every}")
+    _check(gd.phi_min < gd.phi_max,
+           f"guards.phi_min = {gd.phi_min} must be smaller than guards.phi_max = {gd.phi_max}")
+    _check(0 <= gd.area_min < 1 < gd.area_max,
+           f"guards.area_min = {gd.area_min} and guards.area_max = {gd.area_max} must satisfy "
+           "0 <= area_min < 1 < area_max (fractions of pi R^2)")
+    _check(0 < gd.leak <= 1, f"guards.leak must be in (0, 1], got {gd.leak}")
+    _check(gd.grid_scale > 0, f"guards.grid_scale must be positive, got {gd.grid_scale}")
 
 
 # ---------------------------------------------------------------------------------------

@@ -1,0 +1,277 @@
+"""Checkpoints: everything needed to continue a run bit for bit, written atomically.
+
+A checkpoint is one ``.npz`` file next to the output (``out/NAME.nc`` ->
+``out/NAME.ckpt.npz``) holding the :class:`spectralcells.simulation.State`: step,
+time, spectra ``phih``, polarity angles ``theta``, the random generator's
+``bit_generator.state`` and the multistep scheme's past levels (``History``: SBDF2 and
+CNAB2 need them to resume exactly), plus the resolved scene and the FFTW wisdom of the
+process that wrote it (so the resumed process plans the same transforms and rounds
+the same way).
+
+It is written to a temporary file in the same folder, flushed to disk and moved over
+the old one with ``os.replace``: a run killed at any moment (SIGKILL included) leaves
+either the previous checkpoint or the new one, never half of one.
+
+Observers: :class:`Checkpointer` writes one every ``output.checkpoint_interval`` time
+units; :class:`StopOnSignal` turns SIGINT/SIGTERM into a checkpoint at the next step
+boundary followed by :class:`RunInterrupted`.
+"""
+from __future__ import annotations
+
+import json
+import os
+import signal
+import threading
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from .scene import SceneError, flat_items, loads, to_toml
+from .simulation import Observer, State
+from .timestepping import History, Level
+
+FORMAT = 1
+
+# Keys that may differ between a checkpoint's scene and the scene that resumes it:
+# they change how long or how fast the run goes, not the trajectory. Changing
+# ``numerics.threads`` or ``planner`` may change FFT rounding (the wisdom stored in the
+# checkpoint covers the original plans only), so a resumed run is then no longer
+# bit-identical, only equivalent.
+RESUMABLE_CHANGES = ("time.duration", "output.checkpoint_interval", "numerics.threads",
+                     "numerics.planner", "numerics.wisdom", "output.path")
+
+
+def checkpoint_path(out) -> Path:
+    """``out/NAME.nc`` -> ``out/NAME.ckpt.npz``."""
+    out = Path(out)
+    return out.with_name(out.stem + ".ckpt.npz")
+
+
+@dataclass
+class Checkpoint:
+    scene_toml: str
+    state: State
+    wisdom: tuple | None = None
+
+
+def save(path, scene, state: State) -> Path:
+    """Write ``state`` of a run of ``scene`` to ``path`` atomically; returns ``path``."""
+    path = Path(path)
+    arrays = {
+        "format": np.int64(FORMAT),
+        "step": np.int64(state.step),
+        "time": np.float64(state.time),
+        "phih": state.phih,
+        "theta": np.asarray(state.theta, dtype=float),
+        "rng": np.array(json.dumps(state.rng.bit_generator.state)),
+        "scene_toml": np.array(to_toml(scene)),
+        "levels": np.int64(len(state.history.levels)),
+    }
+    for j, lev in enumerate(state.history.levels):
+        arrays[f"level{j}_uh"] = lev.uh
+        arrays[f"level{j}_Nh"] = lev.Nh
+        if lev.vx is not None:
+            arrays[f"level{j}_vx"] = lev.vx
+            arrays[f"level{j}_vy"] = lev.vy
+    try:
+        import pyfftw
+        for j, w in enumerate(pyfftw.export_wisdom()):
+            arrays[f"wisdom{j}"] = np.frombuffer(w, dtype=np.uint8)
+    except ImportError:  # pragma: no cover - pyFFTW is a hard dependency
+        pass
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_name(f".{path.name}.tmp{os.getpid()}")
+    try:
+        with open(tmp, "wb") as fh:
+            np.savez(fh, **arrays)
+            fh.flush()
+            os.fsync(fh.fileno())
+        os.replace(tmp, path)
+    finally:
+        if tmp.exists():
+            tmp.unlink()
+    _fsync_dir(path.parent)
+    return path
+
+
+def _fsync_dir(folder: Path) -> None:
+    try:  # make the rename itself durable (POSIX); harmless where unsupported
+        fd = os.open(folder, os.O_RDONLY)
+    except OSError:
+        return
+    try:
+        os.fsync(fd)
+    except OSError:
+        pass
+    finally:
+        os.close(fd)
+
+
+def load(path) -> Checkpoint:
+    """Read a checkpoint; a missing or damaged file is a :class:`SceneError`."""
+    path = Path(path)
+    if not path.is_file():
+        raise SceneError(f"no checkpoint {str(path)!r} to resume from: run without --resume "
+                         "(and with --force to start again)")
+    try:
+        with np.load(path, allow_pickle=False) as z:
+            if int(z["format"]) != FORMAT:
+                raise SceneError(f"checkpoint {str(path)!r} has format {int(z['format'])}, "
+                                 f"this version reads format {FORMAT}")
+            rng_state = json.loads(str(z["rng"]))
+            bitgen = getattr(np.random, rng_state["bit_generator"])()
+            bitgen.state = rng_state
+            levels = []
+            for j in range(int(z["levels"])):
+                vx = z[f"level{j}_vx"] if f"level{j}_vx" in z.files else None
+                vy = z[f"level{j}_vy"] if f"level{j}_vy" in z.files else None
+                levels.append(Level(z[f"level{j}_uh"], z[f"level{j}_Nh"], vx, vy))
+            wisdom = tuple(z[k].tobytes() for k in sorted(
+                (k for k in z.files if k.startswith("wisdom")), key=lambda k: int(k[6:])))
+            state = State(step=int(z["step"]), time=float(z["time"]), phih=z["phih"],
+                          theta=z["theta"], rng=np.random.Generator(bitgen),
+                          history=History(levels))
+            return Checkpoint(scene_toml=str(z["scene_toml"]), state=state,
+                              wisdom=wisdom or None)
+    except SceneError:
+        raise
+    except Exception as exc:  # zip, key, json, value errors: all mean "damaged"
+        raise SceneError(f"checkpoint {str(path)!r} is unreadable ({type(exc).__name__}: "
+                         f"{exc}); start again with --force") from None
+
+
+def check_compatible(ckpt: Checkpoint, scene, path) -> None:
+    """A resumed run must continue the same trajectory: every parameter except those in
+    :data:`RESUMABLE_CHANGES` must equal the checkpoint's."""
+    old = dict(flat_items(loads(ckpt.scene_toml)))
+    new = dict(flat_items(scene))
+    diff = [k for k in new if k not in RESUMABLE_CHANGES and not k.startswith("guards.")
+            and k != "name" and new[k] != old.get(k)]
+    if diff:
+        k = diff[0]
+        raise SceneError(f"cannot resume from {str(path)!r}: {k} = {new[k]!r} differs from the "
+                         f"checkpoint's {old.get(k)!r} (only {', '.join(RESUMABLE_CHANGES)}, "
+                         "guards.* and name may change on --resume)")
+    st = ckpt.state
+    if st.step > scene.steps:
+        raise SceneError(f"cannot resume from {str(path)!r}: its time {st.time:g} is beyond "
+                         f"time.duration = {scene.time.duration:g}")
+
+
+def import_wisdom(wisdom) -> None:
+    """Load the writer's FFTW wisdom before any plan is built, so plans match."""
+    if not wisdom:
+        return
+    import pyfftw
+    from . import grid
+
+    grid.load_wisdom()            # the user's cache first; the checkpoint's wins
+    pyfftw.import_wisdom(wisdom)
+
+
+# ---------------------------------------------------------------------------------------
+# observers
+
+class Checkpointer(Observer):
+    """Writes a checkpoint every ``every`` steps (``every = 0``: never periodically).
+
+    ``guard`` (a :class:`spectralcells.guards.DivergenceGuard`) is run on the frame
+    first, so that a checkpoint never holds a state that a guard would reject.
+    ``skip_step`` is a step already checkpointed (the one a resumed run starts from)."""
+
+    def __init__(self, path, scene, every: int, guard=None, skip_step: int | None = None):
+        self.path = Path(path)
+        self.scene = scene
+        self.every = every if every > 0 else 1 << 62
+        self.guard = guard
+        self.last_step = skip_step
+
+    def __call__(self, frame):
+        self.save(frame)
+
+    def save(self, frame) -> None:
+        if frame.step == self.last_step:
+            return
+        if self.guard is not None:
+            self.guard.check(frame)
+        save(self.path, self.scene, frame.state)
+        self.last_step = frame.step
+
+
+class RunInterrupted(Exception):
+    """SIGINT or SIGTERM arrived; a checkpoint of the current step was written."""
+
+    def __init__(self, signum: int, time: float, checkpoint: Path | None):
+        name = signal.Signals(signum).name
+        super().__init__(f"interrupted by {name} at t = {time:g}")
+        self.signum, self.time, self.checkpoint = signum, time, checkpoint
+
+    @property
+    def exit_status(self) -> int:
+        return 128 + self.signum     # the shell's convention: 130 for SIGINT, 143 for SIGTERM
+
+
+class StopOnSignal(Observer):
+    """Turns SIGINT/SIGTERM into a clean stop at the next step boundary.
+
+    The signal handler only records the signal: the state is consistent between steps
+    only, so the observer (called every step, at the cost of one comparison) writes the
+    checkpoint through ``checkpointer`` and raises :class:`RunInterrupted`. A second
+    signal before that stops at once (``KeyboardInterrupt``). Handlers are installed
+    by :meth:`start` and restored by :meth:`finish`, and only in the main thread
+    (signals cannot be caught elsewhere; a run in a worker thread keeps the defaults).
+    """
+
+    every = 1
+    SIGNALS = (signal.SIGINT, signal.SIGTERM)
+
+    def __init__(self, checkpointer: Checkpointer | None = None):
+        self.checkpointer = checkpointer
+        self.received = None
+        self._old = {}
+        self._owned = False
+
+    # Usable as a context manager around a whole run (relaxation, set-up and stepping),
+    # or installed by start/finish around one ``Simulation.run``.
+    def __enter__(self):
+        self.install()
+        return self
+
+    def __exit__(self, *exc):
+        self.restore()
+
+    def _handler(self, signum, frame):
+        if self.received is not None:
+            raise KeyboardInterrupt
+        self.received = signum
+
+    def install(self) -> None:
+        if self._old or threading.current_thread() is not threading.main_thread():
+            return
+        for s in self.SIGNALS:
+            self._old[s] = signal.signal(s, self._handler)
+
+    def restore(self) -> None:
+        for s, h in self._old.items():
+            signal.signal(s, h)
+        self._old = {}
+
+    def start(self, sim, state, total_steps):
+        self._owned = not self._old
+        if self._owned:
+            self.install()
+
+    def __call__(self, frame):
+        if self.received is None:
+            return
+        path = None
+        if self.checkpointer is not None:
+            self.checkpointer.save(frame)
+            path = self.checkpointer.path
+        raise RunInterrupted(self.received, frame.time, path)
+
+    def finish(self, sim, state):
+        if self._owned:
+            self.restore()
+            self._owned = False

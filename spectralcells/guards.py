@@ -1,0 +1,215 @@
+"""Guards: cheap consistency checks that stop a run which has gone wrong.
+
+A run that diverges must say so at once instead of writing NaN (or, worse, plausible
+looking garbage) for hours. Each check is a pure function of the arrays a frame
+already holds; :class:`DivergenceGuard` runs them every few steps and raises
+:class:`SimulationDiverged` with a message naming the check, the cell, the time and a
+likely remedy. The checks, in the order they run:
+
+``finite``       NaN or Inf anywhere in ``phi``.
+``range``        ``phi`` outside ``[-0.5, 1.5]`` (the double well keeps a healthy field
+                 within a few per cent of ``[0, 1]``).
+``leak``         more than half of a cell's area ``int phi^2`` lies where ``phi < 1/2``:
+                 the cell has dissolved into the background.
+``area``         a cell's area ``A_i`` grew more than 20 % above ``pi R^2``, or collapsed
+                 below 20 % of it. The band is one-sided on purpose: in a confluent
+                 layer every other force compresses cells, and healthy runs at the
+                 paper's parameters sit 6-34 % *below* ``pi R^2`` (67 % below at
+                 ``zeta = 0.1, alpha = 0.2``; ``int phi^2`` counts the interfaces at less
+                 than their width and the area term is soft), so a symmetric 20 % band
+                 would stop healthy runs. Growth beyond the target has no physical
+                 cause: it is an overshooting area constraint or two cells merging.
+                 A cell is only watched once its area has been inside the band.
+``grid-scale``   the power spectrum of a cell rises towards the grid scale. This is
+                 the signature of a numerical instability that the range check cannot
+                 see: explicit adhesion at too large a ``dt`` grows a checkerboard by
+                 about -2.8x per step until the double well saturates it, so ``phi``
+                 stays in range while the solution is garbage. A healthy field's
+                 spectrum decays with ``|k|`` (a tanh interface of width ``lam`` decays
+                 like ``exp(-pi lam |k| / 2)``), whatever ``lam`` and ``h``; so the check
+                 compares the mean power per mode in the top shell
+                 ``0.8 < max(|kx|, |ky|)/k_N <= 1`` with the shell below it
+                 (``0.6 .. 0.8``) and fires when the top one is 1.5 times larger. Healthy
+                 runs measure 0.03 (``h = 0.5``) to 0.9 (``lam = 1, h = 1``: the aliasing
+                 floor); broken explicit-adhesion runs 2.4 to 30 within the first ten
+                 steps. An absolute measure (the fraction of power beyond ``0.8 k_N``)
+                 overlaps between healthy thin interfaces and broken runs.
+"""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from .simulation import Observer
+
+PHI_RANGE = (-0.5, 1.5)
+AREA_RANGE = (-0.8, 0.2)    # allowed A_i / (pi R^2) - 1
+LEAK_FRACTION = 0.5
+GRID_SCALE_RATIO = 1.5
+
+
+class SimulationDiverged(RuntimeError):
+    """A guard found the state unusable; the message says which check, where, and why.
+
+    ``check`` is the name of the failed check, ``cell`` the cell (or ``None``), ``time``
+    the simulation time of the bad frame."""
+
+    def __init__(self, message, check: str = "", cell: int | None = None,
+                 time: float = math.nan):
+        super().__init__(message)
+        self.check, self.cell, self.time = check, cell, time
+
+
+# ---------------------------------------------------------------------------------------
+# the checks as pure functions of arrays; each returns one number per cell
+
+def phi_extremes(phi):
+    """Per-cell ``(min, max)`` of ``(cell, ny, nx)`` fields; NaN propagates into both."""
+    return phi.min(axis=(1, 2)), phi.max(axis=(1, 2))
+
+
+def leak_fraction(phi):
+    """Fraction of each cell's ``int phi^2`` that lies where ``phi < 1/2``, ``(cell,)``."""
+    p2 = phi * phi
+    total = p2.sum(axis=(1, 2))
+    outside = np.where(phi < 0.5, p2, 0.0).sum(axis=(1, 2))
+    return outside / np.maximum(total, np.finfo(float).tiny)
+
+
+def area_drift(area, R):
+    """Relative departure ``A_i / (pi R^2) - 1`` of each cell's area from its target."""
+    return np.asarray(area) / (math.pi * R * R) - 1.0
+
+
+def spectral_shells(grid, inner=0.6, middle=0.8):
+    """Weights ``(mid, top)``, each ``(ny, nkx)``, that average the power per mode of a
+    half spectrum over the square shells ``inner < max(|kx|,|ky|)/k_N <= middle`` and
+    ``middle < ... <= 1`` (``k_N = pi/h``, the Nyquist wavenumber). Half-spectrum
+    columns that stand for two modes count twice."""
+    kn = math.pi / grid.h
+    kx = np.abs(grid.kx_full)[None, :]
+    ky = np.abs(grid.ky_full)[:, None]
+    kmax = np.maximum(kx, ky) / kn
+    w = np.broadcast_to(grid.parseval_w, kmax.shape)
+    out = []
+    for lo, hi in ((inner, middle), (middle, 1.0 + 1e-12)):
+        sel = (kmax > lo) & (kmax <= hi)
+        ww = np.where(sel, w, 0.0)
+        out.append(ww / ww.sum())
+    return tuple(out)
+
+
+def grid_scale_ratio(phih, shells):
+    """Mean power per mode in the top shell over that in the shell below, ``(cell,)``.
+
+    Healthy fields: below 1 (measured 0.03 .. 0.9, see ``validation/STABILITY.md``);
+    a grid-scale instability: 2 .. 30."""
+    mid, top = shells
+    p2 = phih.real * phih.real + phih.imag * phih.imag
+    pm = np.einsum("ijk,jk->i", p2, mid)
+    pt = np.einsum("ijk,jk->i", p2, top)
+    return pt / np.maximum(pm, np.finfo(float).tiny)
+
+
+# ---------------------------------------------------------------------------------------
+
+class DivergenceGuard(Observer):
+    """Runs the checks of this module every ``every`` steps (and whenever an observer
+    that writes, the netCDF writer or the checkpointer, asks through :meth:`check`).
+
+    ``phase`` names the part of the run in messages (``"relaxation"`` or ``"run"``).
+    Any check can be switched off by passing ``None`` for its threshold."""
+
+    def __init__(self, every: int = 10, phi_range=PHI_RANGE, area_range=AREA_RANGE,
+                 leak=LEAK_FRACTION, grid_scale=GRID_SCALE_RATIO, phase: str = "run"):
+        self.every = every
+        self.phi_range = phi_range
+        self.area_range = area_range
+        self.leak = leak
+        self.grid_scale = grid_scale
+        self.phase = phase
+        self.last_step = None
+        self.watched = None
+        self.shells = None
+
+    @classmethod
+    def from_scene(cls, scene, phase: str = "run", every: int | None = None):
+        """The guard configured by the scene's ``[guards]`` section."""
+        g = scene.guards
+        return cls(every=g.every if every is None else every, phi_range=(g.phi_min, g.phi_max),
+                   area_range=(g.area_min - 1.0, g.area_max - 1.0), leak=g.leak,
+                   grid_scale=g.grid_scale, phase=phase)
+
+    def start(self, sim, state, total_steps):
+        self.last_step = None
+        self.watched = np.zeros(sim.n, dtype=bool)
+        self.shells = spectral_shells(sim.grid)
+
+    def __call__(self, frame):
+        self.check(frame)
+
+    def check(self, frame) -> None:
+        """Raise :class:`SimulationDiverged` if ``frame`` fails a check (once per step)."""
+        if frame.step == self.last_step:
+            return
+        if self.shells is None:
+            self.start(frame.sim, frame.state, 0)
+        phi, t = frame.phi, frame.time
+        scene = frame.sim.scene
+        dt = scene.time.dt
+        where = f"at t = {t:g} ({self.phase}, step {frame.step})"
+        smaller = f"try a smaller time.dt than {dt:g} (e.g. {dt / 2:g})"
+
+        lo, hi = phi_extremes(phi)
+        bad = ~(np.isfinite(lo) & np.isfinite(hi))
+        if bad.any():
+            i = int(np.argmax(bad))
+            self._fail("finite", i, t, f"check 'finite' failed: phi of cell {i} is NaN or Inf "
+                       f"{where}: the time step is too large for this scene; {smaller}")
+        if self.phi_range is not None:
+            a, b = self.phi_range
+            out = np.maximum(a - lo, hi - b)
+            if out.max() > 0:
+                i = int(np.argmax(out))
+                self._fail("range", i, t,
+                           f"check 'range' failed: phi of cell {i} spans [{lo[i]:.3g}, "
+                           f"{hi[i]:.3g}], outside [{a:g}, {b:g}], {where}: {smaller}")
+        if self.leak is not None:
+            f = leak_fraction(phi)
+            if f.max() > self.leak:
+                i = int(np.argmax(f))
+                self._fail("leak", i, t,
+                           f"check 'leak' failed: cell {i} leaks, {100 * f[i]:.0f} % of its "
+                           f"area int phi^2 lies where phi < 1/2 (allowed "
+                           f"{100 * self.leak:.0f} %) {where}: {smaller}, or weaker activity "
+                           "(model.zeta, model.alpha) or a finer domain.spacing")
+        if self.area_range is not None:
+            a, b = self.area_range
+            d = area_drift(frame.rates.area, scene.cells.radius)
+            inside = (d >= a) & (d <= b)
+            self.watched |= inside
+            off = np.where(self.watched & ~inside, np.maximum(a - d, d - b), 0.0)
+            if off.max() > 0:
+                i = int(np.argmax(off))
+                R = scene.cells.radius
+                self._fail("area", i, t,
+                           f"check 'area' failed: the area of cell {i} is {100 * d[i]:+.0f} % "
+                           f"off pi R^2 = {math.pi * R * R:.4g} (allowed {100 * a:+.0f} % to "
+                           f"{100 * b:+.0f} %) {where}: {smaller}, or a stiffer area "
+                           "constraint (model.mu)")
+        if self.grid_scale is not None:
+            r = grid_scale_ratio(frame.state.phih, self.shells)
+            if r.max() > self.grid_scale:
+                i = int(np.argmax(r))
+                hint = ("numerics.adhesion = 'implicit' or " if
+                        scene.numerics.adhesion == "explicit" else "")
+                self._fail("grid-scale", i, t,
+                           f"check 'grid-scale' failed: the spectrum of cell {i} rises towards "
+                           f"the grid scale (power per mode near Nyquist {r[i]:.3g}x that of "
+                           f"the shell below) {where}: a numerical instability; use {hint}"
+                           f"a smaller time.dt than {dt:g} (e.g. {dt / 2:g})")
+        self.last_step = frame.step
+
+    def _fail(self, check, cell, time, message):
+        raise SimulationDiverged(message, check=check, cell=cell, time=time)
