@@ -27,10 +27,8 @@ import numpy as np
 
 STATES = ("jammed", "liquid", "flocking")
 
-#: the paper's system: 233 cells. The paper's rearrangement rate counts cells of the
-#: whole layer per unit time, so it grows with the number of cells; ``state`` compares
-#: ``rate * PAPER_CELLS / N`` with its threshold so that a smaller box is judged like
-#: the paper's (see :func:`state_label`).
+#: the paper's system: 233 cells. Its thresholds for the state label are for that many
+#: cells; :func:`state_label` carries them over to other sizes.
 PAPER_CELLS = 233
 
 
@@ -327,18 +325,27 @@ def correlation_length(r, c, level=0.0):
 
 def state_label(rearrangement_rate, vicsek_, n_cells=PAPER_CELLS, jammed_below=0.15,
                 flocking_above=0.15, reference_cells=PAPER_CELLS) -> str:
-    """``"flocking"`` when ``V_a > flocking_above``, else ``"jammed"`` when the
-    rearrangement rate is below ``jammed_below``, else ``"liquid"`` (Fig. 2c,d; the paper
-    uses 0.15 for both). The rate is first scaled to ``reference_cells`` cells,
-    ``rate * reference_cells / n_cells`` (the paper's threshold is for its 233 cells);
-    ``reference_cells=None`` compares the raw rate."""
-    if np.isfinite(vicsek_) and vicsek_ > flocking_above:
+    """``"flocking"`` when ``V_a`` exceeds the flocking threshold, else ``"jammed"`` when
+    the rearrangement rate is below the jamming threshold, else ``"liquid"`` (Fig. 2c,d;
+    the paper uses 0.15 for both, for its 233 cells).
+
+    Both observables depend on the number of cells, so a smaller box is compared with
+    thresholds carried over from ``reference_cells`` (default the paper's 233):
+
+    - the rate counts cells of the whole layer, so ``rate * reference_cells / n_cells``
+      is compared with ``jammed_below``;
+    - ``V_a`` of ``N`` random directions is ``sqrt(pi / 4N)`` on average (0.058 for 233
+      cells, 0.116 for 58), so ``V_a`` is compared with
+      ``flocking_above * sqrt(reference_cells / n_cells)``, the same multiple of that
+      random baseline as in the paper.
+
+    ``reference_cells=None`` compares the raw values with the raw thresholds."""
+    scale = 1.0 if reference_cells is None else reference_cells / n_cells
+    if np.isfinite(vicsek_) and vicsek_ > flocking_above * np.sqrt(scale):
         return "flocking"
     if not np.isfinite(rearrangement_rate):
         return "unknown"
-    r = rearrangement_rate if reference_cells is None else \
-        rearrangement_rate * reference_cells / n_cells
-    return "jammed" if r < jammed_below else "liquid"
+    return "jammed" if rearrangement_rate * scale < jammed_below else "liquid"
 
 
 def summary(ds_or_path, t_min=None, on=0.3, off=0.15, jammed_below=0.15, flocking_above=0.15,

@@ -83,6 +83,125 @@ def snapshot(ds_or_path, path, time_index=None, dpi=120):
     return Path(path)
 
 
+def _agg():
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    return plt
+
+
+def _save(fig, path, dpi=120):
+    fig.tight_layout()
+    fig.savefig(path, dpi=dpi)
+    import matplotlib.pyplot as plt
+
+    plt.close(fig)
+    return Path(path)
+
+
+# ----------------------------------------------------------------------------------------
+# sweeps: phase diagrams and curves
+
+STATE_STYLE = {   # code: (label, marker, colour), as in the paper's Fig. 2c,d
+    0: ("jammed", "s", "tab:blue"),
+    1: ("liquid", "o", "tab:orange"),
+    2: ("flocking", "^", "tab:red"),
+    -1: ("unknown", "x", "0.5"),
+    -2: ("diverged", "X", "k"),
+}
+
+
+def _tick(v):
+    return f"{v:g}" if isinstance(v, (float, int, np.number)) else str(v)
+
+
+def _collapse(da, keep):
+    """Mean over every dimension not in ``keep`` (seeds, usually)."""
+    drop = [d for d in da.dims if d not in keep]
+    return da.mean(drop) if drop else da
+
+
+def phase_diagram(ds, path, x="alpha", y="zeta", panel=None, title=None):
+    """State labels of a sweep over ``x`` and ``y`` (Fig. 2c,d), one panel per value of
+    ``panel`` (e.g. the polarity mode). Other dimensions (seeds) are averaged: the label
+    is recomputed from the seed-averaged rearrangement rate and Vicsek order. The colour
+    behind each marker is the rearrangement rate."""
+    from .analysis import state_label
+    from .sweep import STATE_CODES
+
+    plt = _agg()
+    panels = list(ds[panel].values) if panel else [None]
+    fig, axes = plt.subplots(1, len(panels), figsize=(4.2 * len(panels), 3.8), squeeze=False)
+    n_cells = int(ds.attrs.get("n_cells", 233))
+    for ax, pv in zip(axes[0], panels):
+        sub = ds.sel({panel: pv}) if panel else ds
+        keep = (x, y)
+        rate = _collapse(sub.rearrangement_rate, keep).transpose(y, x)
+        va = _collapse(sub.vicsek, keep).transpose(y, x)
+        raw = sub.state.transpose(y, x, ...) if set(sub.state.dims) == {x, y} else None
+        xs, ys = sub[x].values, sub[y].values
+        im = ax.pcolormesh(np.arange(xs.size + 1) - 0.5, np.arange(ys.size + 1) - 0.5,
+                           rate.values * 233.0 / n_cells, cmap="Greys", shading="flat",
+                           vmin=0, alpha=0.5)
+        for j in range(ys.size):
+            for i in range(xs.size):
+                if raw is not None and int(raw.values[j, i]) == STATE_CODES["diverged"]:
+                    code = STATE_CODES["diverged"]
+                else:
+                    code = STATE_CODES[state_label(float(rate.values[j, i]),
+                                                   float(va.values[j, i]), n_cells)]
+                label, marker, colour = STATE_STYLE[code]
+                ax.scatter(i, j, marker=marker, color=colour, s=60, label=label,
+                           edgecolors="k", linewidths=0.5)
+        ax.set_xticks(range(xs.size), [_tick(v) for v in xs])
+        ax.set_yticks(range(ys.size), [_tick(v) for v in ys])
+        ax.set_xlabel(x)
+        ax.set_ylabel(y)
+        ax.set_title(f"{panel} = {pv}" if panel else (title or ""))
+        handles, labels = ax.get_legend_handles_labels()
+        uniq = dict(zip(labels, handles))
+        ax.legend(uniq.values(), uniq.keys(), fontsize=7, loc="upper right", framealpha=0.8)
+        fig.colorbar(im, ax=ax, label="rearrangement rate x 233/N", shrink=0.8)
+    if title and panel:
+        fig.suptitle(title)
+    return _save(fig, path)
+
+
+def sweep_curves(ds, path, x="zeta", ys=("rearrangement_rate", "deformation", "speed",
+                                          "vicsek"), hue=None, title=None):
+    """Observables of a sweep against ``x`` (Figs. 4c,d, 5, 6), one line per value of
+    ``hue``; error bars are the spread (standard deviation) over the other dimensions
+    (seeds), when there is more than one value."""
+    plt = _agg()
+    fig, axes = plt.subplots(1, len(ys), figsize=(3.6 * len(ys), 3.3), squeeze=False)
+    hues = list(ds[hue].values) if hue else [None]
+    for ax, name in zip(axes[0], ys):
+        for hv in hues:
+            da = ds[name].sel({hue: hv}) if hue else ds[name]
+            keep = (x,)
+            m = _collapse(da, keep)
+            drop = [d for d in da.dims if d not in keep]
+            err = da.std(drop) if drop and any(da.sizes[d] > 1 for d in drop) else None
+            ax.errorbar(ds[x].values, m.values, yerr=None if err is None else err.values,
+                        marker="o", ms=4, capsize=2, label=str(hv) if hue else None)
+        ax.set_xlabel(x)
+        ax.set_ylabel(name.replace("_", " ") + (f" [{ds[name].attrs['units']}]"
+                                                 if ds[name].attrs.get("units") else ""))
+        if name == "rearrangement_rate":
+            n_cells = int(ds.attrs.get("n_cells", 233))
+            ax.axhline(0.15 * n_cells / 233.0, color="0.5", ls=":", lw=1)
+        if name == "vicsek":   # the flocking threshold, carried over to N cells
+            n_cells = int(ds.attrs.get("n_cells", 233))
+            ax.axhline(0.15 * np.sqrt(233.0 / n_cells), color="0.5", ls=":", lw=1)
+        if hue:
+            ax.legend(fontsize=7, title=hue, title_fontsize=7)
+    if title:
+        fig.suptitle(title)
+    return _save(fig, path)
+
+
 def _cmd(args):
     out = args.out or str(Path(args.dataset).with_suffix(".png"))
     snapshot(args.dataset, out, time_index=args.time_index)

@@ -1,0 +1,369 @@
+"""Parameter sweeps on Dask distributed: ``spectralcells sweep SWEEP.toml``.
+
+A sweep file names a base scene, a grid of dotted scene keys, and how to analyse and
+plot the runs::
+
+    name = "fig2c_shape"
+    scene = "../quickstart.toml"    # optional base scene file, relative to this file
+    out = "out/sweeps/fig2c_shape"  # run directory (default out/sweeps/NAME)
+    t_min = 10000                   # analysis drops t < t_min (the transient)
+
+    [set]                           # overrides of the base scene for every run
+    "cells.count" = 233
+    "model.omega" = 0.005
+
+    [grid]                          # one run per combination; any scene keys
+    "model.alpha" = [0.0, 0.05, 0.1]
+    "model.zeta" = [0.0, 0.02, 0.04]
+    seed = [1, 2]
+
+    [reduced]                       # --reduced: a cheaper version (same layout)
+    t_min = 100
+    set = {"time.duration" = 400}
+    grid = {"model.alpha" = [0.0, 0.1]}
+
+    [[plot]]                        # figures drawn from the combined dataset
+    kind = "phase"                  # state label over x, y (Fig. 2c,d)
+    x = "model.alpha"
+    y = "model.zeta"
+
+    [[plot]]
+    kind = "curve"                  # observables against x, one line per hue
+    x = "model.zeta"
+    y = ["rearrangement_rate", "deformation"]
+    hue = "model.polarity.mode"
+
+Each run writes ``OUT/<key=value_...>.nc``; it is written under a ``.part.nc`` name and
+renamed when complete, so a sweep that is stopped and started again reruns only the
+runs that had not finished (a run that diverged leaves a ``.failed`` note and is not
+retried unless ``--retry-failed``). The observables of all runs are combined into
+``OUT/observables.nc``, one dimension per grid key (named by the key's last part:
+``alpha``, ``zeta``, ``mode``, ``seed``), and the figures into ``OUT/*.png``.
+
+Runs execute on a Dask ``LocalCluster`` (``--workers`` processes of one thread each)
+or on a running cluster (``--scheduler tcp://HOST:PORT``); each run is one task that
+runs the scene and analyses its output where it ran.
+"""
+from __future__ import annotations
+
+import itertools
+import json
+import time as _time
+import tomllib
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from .scene import SceneError
+
+PLOT_KINDS = ("phase", "curve")
+STATE_CODES = {"jammed": 0, "liquid": 1, "flocking": 2, "unknown": -1, "diverged": -2}
+OBSERVABLES = ("rearrangement_rate", "rearrangement_rate_per_cell", "deformation", "speed",
+               "vicsek")
+
+
+@dataclass(frozen=True)
+class Sweep:
+    """A parsed sweep file: the base scene (TOML text), overrides, grid and plots."""
+
+    name: str
+    base_toml: str
+    set: dict[str, Any]
+    grid: dict[str, list]
+    out: Path
+    t_min: float | None = None
+    analysis: dict[str, Any] = field(default_factory=dict)
+    plots: tuple[dict, ...] = ()
+
+    @property
+    def dims(self) -> dict[str, str]:
+        """Grid key -> dimension name (the key's last part, the full key with ``_`` on a
+        clash)."""
+        last = [k.split(".")[-1] for k in self.grid]
+        return {k: (s if last.count(s) == 1 else k.replace(".", "_"))
+                for k, s in zip(self.grid, last)}
+
+    def points(self) -> list[dict[str, Any]]:
+        keys = list(self.grid)
+        return [dict(zip(keys, vals)) for vals in itertools.product(*self.grid.values())]
+
+    def scene(self, point: dict[str, Any]):
+        from . import scene as scene_mod
+
+        return scene_mod.loads(self.base_toml, {**self.set, **point}, name=self.name)
+
+    def run_path(self, point: dict[str, Any]) -> Path:
+        dims = self.dims
+        parts = [f"{dims[k]}={_fmt(v)}" for k, v in point.items()]
+        return self.out / ("_".join(parts) + ".nc")
+
+
+def _fmt(v) -> str:
+    if isinstance(v, float):
+        return f"{v:g}"
+    return str(v).replace("/", "-").replace(" ", "")
+
+
+def load(path, reduced: bool = False, out: str | None = None) -> Sweep:
+    """Read a sweep file; ``reduced`` applies its ``[reduced]`` table. Every scene of the
+    grid is built and validated here, so a bad key stops the sweep before any run."""
+    path = Path(path)
+    if not path.is_file():
+        raise SceneError(f"sweep file {str(path)!r} does not exist")
+    try:
+        data = tomllib.loads(path.read_text())
+    except tomllib.TOMLDecodeError as exc:
+        raise SceneError(f"sweep file {str(path)!r} is not valid TOML: {exc}") from None
+    known = {"name", "scene", "out", "t_min", "set", "grid", "reduced", "plot", "analysis"}
+    for key in data:
+        if key not in known:
+            raise SceneError(f"sweep file {path}: unknown key {key!r} "
+                             f"(known: {', '.join(sorted(known))})")
+    name = data.get("name", path.stem)
+    base = ""
+    if "scene" in data:
+        sp = (path.parent / data["scene"]).resolve()
+        if not sp.is_file():
+            raise SceneError(f"sweep file {path}: scene {data['scene']!r} not found "
+                             f"(looked for {sp}; the path is relative to the sweep file)")
+        base = sp.read_text()
+    sets = dict(data.get("set", {}))
+    grid = dict(data.get("grid", {}))
+    t_min = data.get("t_min")
+    analysis = dict(data.get("analysis", {}))
+    if reduced:
+        red = data.get("reduced")
+        if red is None:
+            raise SceneError(f"sweep file {path} has no [reduced] table: run without --reduced")
+        sets.update(red.get("set", {}))
+        grid.update(red.get("grid", {}))
+        t_min = red.get("t_min", t_min)
+        analysis.update(red.get("analysis", {}))
+        name = red.get("name", f"{name}_reduced")
+    if not grid:
+        raise SceneError(f"sweep file {path}: [grid] is empty: give at least one key with "
+                         "a list of values, e.g. \"model.alpha\" = [0.0, 0.1]")
+    for k, v in grid.items():
+        if not isinstance(v, list) or not v:
+            raise SceneError(f"sweep file {path}: grid key {k!r} must be a non-empty list, "
+                             f"got {v!r}")
+    plots = tuple(data.get("plot", ()))
+    for p in plots:
+        if p.get("kind") not in PLOT_KINDS:
+            raise SceneError(f"sweep file {path}: plot kind {p.get('kind')!r} is not one of "
+                             f"{', '.join(PLOT_KINDS)}")
+        for axis in ("x", "y", "hue") if p["kind"] == "phase" else ("x", "hue"):
+            if axis in p and p[axis] not in grid:
+                raise SceneError(f"sweep file {path}: plot {axis} = {p[axis]!r} is not a "
+                                 f"grid key ({', '.join(grid)})")
+    outdir = Path(out or data.get("out") or Path("out") / "sweeps" / name)
+    sw = Sweep(name=name, base_toml=base, set=sets, grid=grid, out=outdir, t_min=t_min,
+               analysis=analysis, plots=plots)
+    for point in sw.points():   # fail early, with the scene's own message
+        try:
+            sw.scene(point)
+        except SceneError as exc:
+            raise SceneError(f"sweep {name}, run {point}: {exc}") from None
+    return sw
+
+
+# ----------------------------------------------------------------------------------------
+# one run (a Dask task)
+
+def run_point(scene_toml: str, overrides: dict, path: str, t_min, analysis: dict,
+              retry_failed: bool = False) -> dict:
+    """Run one scene unless its output is complete, then analyse it. Runs on a worker.
+
+    Returns the observables of :func:`spectralcells.analysis.summary` plus ``status``
+    (``ran``, ``done`` (found complete), ``failed``) and ``wall`` seconds."""
+    from . import analysis as an
+    from . import scene as scene_mod
+    from .observers import SimulationDiverged
+    from .runner import run_scene
+
+    path = Path(path)
+    failed = path.with_suffix(".failed")
+    t0 = _time.perf_counter()
+    status = "done"
+    if failed.exists() and not retry_failed:
+        return {"status": "failed", "message": failed.read_text().strip(), "wall": 0.0}
+    if not path.exists():
+        scene = scene_mod.loads(scene_toml, overrides)
+        part = path.with_name(path.stem + ".part.nc")
+        part.parent.mkdir(parents=True, exist_ok=True)
+        try:
+            run_scene(scene, part, force=True, progress=False, png=False, quiet=True)
+        except SimulationDiverged as exc:
+            failed.write_text(f"{exc}\n")
+            part.unlink(missing_ok=True)
+            return {"status": "failed", "message": str(exc),
+                    "wall": _time.perf_counter() - t0}
+        part.rename(path)
+        failed.unlink(missing_ok=True)
+        status = "ran"
+    res = an.summary(path, t_min=t_min, **analysis)
+    res.update(status=status, wall=_time.perf_counter() - t0)
+    return res
+
+
+# ----------------------------------------------------------------------------------------
+# the sweep
+
+def _client(scheduler: str | None, workers: int):
+    from dask.distributed import Client, LocalCluster
+
+    if scheduler:
+        return Client(scheduler), None
+    cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
+                           dashboard_address=None)
+    return Client(cluster), cluster
+
+
+def run(sweep: Sweep, scheduler: str | None = None, workers: int = 1,
+        retry_failed: bool = False, log=print, plots: bool = True):
+    """Run every point of ``sweep`` on Dask, combine and plot. Returns the combined
+    :func:`combine` dataset (also written to ``OUT/observables.nc``)."""
+    from dask.distributed import as_completed
+
+    sweep.out.mkdir(parents=True, exist_ok=True)
+    points = sweep.points()
+    client, cluster = _client(scheduler, workers)
+    results = {}
+    try:
+        futures = {}
+        for i, point in enumerate(points):
+            fut = client.submit(run_point, sweep.base_toml, {**sweep.set, **point},
+                                str(sweep.run_path(point)), sweep.t_min, sweep.analysis,
+                                retry_failed, key=f"{sweep.name}-{i}-{sweep.run_path(point).stem}",
+                                pure=False)
+            futures[fut] = i
+        for n, fut in enumerate(as_completed(futures), 1):
+            i = futures[fut]
+            res = fut.result()
+            results[i] = res
+            log(f"[{n}/{len(points)}] {sweep.run_path(points[i]).name}: {res['status']}"
+                + (f" {res.get('state', '')} ({res['wall']:.1f} s)"
+                   if res["status"] != "failed" else f": {res.get('message', '')}"))
+    finally:
+        client.close()
+        if cluster is not None:
+            cluster.close()
+    ds = combine(sweep, [results[i] for i in range(len(points))])
+    path = sweep.out / "observables.nc"
+    tmp = path.with_name("observables.part.nc")
+    ds.to_netcdf(tmp)
+    tmp.replace(path)
+    log(f"wrote {path}")
+    if plots and sweep.plots:
+        for fig in draw(sweep, ds):
+            log(f"wrote {fig}")
+    return ds
+
+
+def combine(sweep: Sweep, results: list[dict]):
+    """The observables of all runs as one Dataset with the grid keys as dimensions.
+
+    ``state`` is an integer code (``flag_values``/``flag_meanings``: -2 diverged,
+    -1 unknown, 0 jammed, 1 liquid, 2 flocking); ``wall`` is the seconds a run took
+    (0 for one found complete)."""
+    import xarray as xr
+
+    dims = sweep.dims
+    shape = tuple(len(v) for v in sweep.grid.values())
+    coords = {}
+    for k, vals in sweep.grid.items():
+        arr = np.asarray(vals)
+        coords[dims[k]] = (dims[k], arr.astype(str) if arr.dtype.kind in "OU" else arr,
+                           {"scene_key": k})
+    data = {name: np.full(shape, np.nan) for name in OBSERVABLES + ("wall",)}
+    state = np.full(shape, STATE_CODES["unknown"], dtype=np.int8)
+    for flat, res in enumerate(results):
+        idx = np.unravel_index(flat, shape)
+        if res.get("status") == "failed":
+            state[idx] = STATE_CODES["diverged"]
+            continue
+        for name in data:
+            data[name][idx] = res.get(name, np.nan)
+        state[idx] = STATE_CODES.get(res.get("state", "unknown"), -1)
+    order = list(dims.values())
+    variables = {name: (order, arr) for name, arr in data.items()}
+    variables["state"] = (order, state, {
+        "flag_values": np.array(sorted(STATE_CODES.values()), dtype=np.int8),
+        "flag_meanings": " ".join(k for k, _ in sorted(STATE_CODES.items(), key=lambda kv: kv[1]))})
+    ds = xr.Dataset(variables, coords=coords)
+    units = {"rearrangement_rate": "cells/time", "rearrangement_rate_per_cell": "1/time",
+             "deformation": "1", "speed": "length/time", "vicsek": "1", "wall": "s"}
+    for name, u in units.items():
+        ds[name].attrs["units"] = u
+    ds.attrs.update(sweep=sweep.name, t_min=-1.0 if sweep.t_min is None else float(sweep.t_min),
+                    base_scene_toml=sweep.base_toml, set=json.dumps(sweep.set),
+                    analysis=json.dumps(sweep.analysis), n_cells=_first(results, "cells"))
+    return ds
+
+
+def _first(results, key):
+    for r in results:
+        if key in r:
+            return r[key]
+    return -1
+
+
+def draw(sweep: Sweep, ds) -> list[Path]:
+    """The figures of the sweep file's ``[[plot]]`` tables, as PNGs in the run directory."""
+    from . import plotting
+
+    dims = sweep.dims
+    out = []
+    for n, p in enumerate(sweep.plots):
+        name = p.get("name", f"{sweep.name}_{p['kind']}{n}")
+        path = sweep.out / f"{name}.png"
+        if p["kind"] == "phase":
+            plotting.phase_diagram(ds, path, x=dims[p.get("x", "model.alpha")],
+                                   y=dims[p.get("y", "model.zeta")],
+                                   panel=dims.get(p["hue"]) if "hue" in p else None,
+                                   title=p.get("title"))
+        else:
+            ys = p.get("y", ["rearrangement_rate", "deformation", "speed", "vicsek"])
+            plotting.sweep_curves(ds, path, x=dims[p["x"]], ys=[ys] if isinstance(ys, str) else ys,
+                                  hue=dims.get(p["hue"]) if "hue" in p else None,
+                                  title=p.get("title"))
+        out.append(path)
+    return out
+
+
+# ----------------------------------------------------------------------------------------
+# command line
+
+def _cmd(args):
+    sweep = load(args.sweep, reduced=args.reduced, out=args.out)
+    n = len(sweep.points())
+    if args.dry_run:
+        for point in sweep.points():
+            done = sweep.run_path(point).exists()
+            print(f"{'done ' if done else 'to do'}  {sweep.run_path(point)}")
+        print(f"{n} runs")
+        return 0
+    print(f"sweep {sweep.name}: {n} runs into {sweep.out}")
+    run(sweep, scheduler=args.scheduler, workers=args.workers, retry_failed=args.retry_failed,
+        plots=not args.no_plot)
+    return 0
+
+
+def add_parser(sub):
+    p = sub.add_parser("sweep", help="run a parameter sweep on Dask",
+                       description="Run a grid of scenes on Dask distributed, combine their "
+                                   "observables, draw the sweep's figures.")
+    p.add_argument("sweep", help="sweep file (TOML)")
+    p.add_argument("--reduced", action="store_true",
+                   help="apply the file's [reduced] table (shorter runs, fewer points)")
+    p.add_argument("--scheduler", metavar="ADDRESS",
+                   help="address of a running Dask scheduler (default: a LocalCluster)")
+    p.add_argument("--workers", type=int, default=1,
+                   help="LocalCluster worker processes, one thread each (default 1)")
+    p.add_argument("--out", help="run directory (default: the file's out, or out/sweeps/NAME)")
+    p.add_argument("--retry-failed", action="store_true", help="rerun runs that diverged")
+    p.add_argument("--dry-run", action="store_true", help="list the runs and stop")
+    p.add_argument("--no-plot", action="store_true", help="no figures")
+    p.set_defaults(func=_cmd)
