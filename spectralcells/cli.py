@@ -28,25 +28,41 @@ class _Parser(argparse.ArgumentParser):
         raise SystemExit(2)
 
 
-def build_parser() -> argparse.ArgumentParser:
+def build_parser(only: str | None = None) -> argparse.ArgumentParser:
+    """The full parser, or (``only``) one with just that sub-command: ``spectralcells
+    run`` then imports nothing of ``bench`` or ``sweep``, so a module being broken or
+    missing a dependency only affects its own command."""
     parser = _Parser(prog="spectralcells",
                      description="Multi-phase-field simulations of cell monolayers.")
     from . import __version__
     parser.add_argument("--version", action="version", version=f"spectralcells {__version__}")
     sub = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
     for name, module in COMMANDS.items():
+        if only is not None and name != only:
+            continue
         try:
             mod = importlib.import_module(module)
         except ModuleNotFoundError as exc:
             if exc.name != module:   # a missing dependency of a present module is a bug
                 raise
             continue
+        if only is None and not hasattr(mod, "add_parser"):
+            continue                 # a module that is not (yet) a command
         mod.add_parser(sub)
     return parser
 
 
+def _command(argv) -> str | None:
+    """The sub-command named on the command line, if it is a known one."""
+    for a in argv:
+        if not a.startswith("-"):
+            return a if a in COMMANDS else None
+    return None
+
+
 def main(argv=None) -> int:
-    parser = build_parser()
+    argv = sys.argv[1:] if argv is None else list(argv)
+    parser = build_parser(_command(argv))
     args = parser.parse_args(argv)
     try:
         return int(args.func(args) or 0)

@@ -1,0 +1,329 @@
+"""Reliability: checkpoints and bit-identical resume (after SIGKILL and SIGTERM), and
+guards that stop a broken run naming the check, the cell, the time and a remedy."""
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import netCDF4
+import numpy as np
+import pytest
+
+from conftest import make_scene
+from spectralcells import checkpoint as ck
+from spectralcells import scene as S
+from spectralcells.cli import main
+from spectralcells.guards import (DivergenceGuard, SimulationDiverged, grid_scale_ratio,
+                                  leak_fraction, spectral_shells)
+from spectralcells.runner import run_scene
+from spectralcells.simulation import Frame, Simulation, initial_state
+
+# 8 active cells, SBDF2 with exact translation: the history (two levels, velocities)
+# and the polarity noise must all be restored for a resume to be bit-identical.
+SCENE = """
+name = "resume"
+seed = 3
+[domain]
+size = [32, 32]
+[time]
+dt = 0.25
+duration = 300
+scheme = "sbdf2"
+output_interval = 1
+[cells]
+count = 8
+relax = 5
+[model]
+alpha = 0.05
+zeta = 0.02
+[model.polarity]
+mode = "velocity"
+D_pol = 0.05
+[numerics]
+planner = "estimate"
+wisdom = false
+[output]
+checkpoint_interval = 10
+"""
+VARIABLES = ("phi", "time", "com_x", "com_y", "vel_x", "vel_y", "theta", "area", "D_xx",
+             "D_xy", "free_energy")
+
+
+def read(path):
+    with netCDF4.Dataset(path) as ds:
+        return {v: np.ma.filled(ds[v][:], np.nan) for v in VARIABLES}
+
+
+def assert_identical(a, b):
+    for v in VARIABLES:
+        assert a[v].shape == b[v].shape, v
+        assert np.array_equal(a[v], b[v], equal_nan=True), f"{v} differs"
+
+
+@pytest.fixture(scope="module")
+def reference(tmp_path_factory):
+    """An uninterrupted run of SCENE."""
+    d = tmp_path_factory.mktemp("ref")
+    scene_file = d / "resume.toml"
+    scene_file.write_text(SCENE)
+    out = d / "ref.nc"
+    run_scene(S.load(scene_file), out, progress=False, png=False, quiet=True)
+    return scene_file, read(out)
+
+
+def _start(scene_file, out):
+    env = dict(os.environ, PYTHONPATH=str(Path(__file__).parents[1]))
+    return subprocess.Popen([sys.executable, "-m", "spectralcells", "run", str(scene_file),
+                             "--out", str(out), "--no-progress", "--no-png"],
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env)
+
+
+def _wait_for_checkpoint(proc, path, min_step, timeout=60.0):
+    """Poll the (atomically replaced) checkpoint until it is at ``min_step`` or later."""
+    t0 = time.monotonic()
+    while time.monotonic() - t0 < timeout:
+        if proc.poll() is not None:
+            pytest.fail(f"run ended before it could be interrupted: {proc.stderr.read()}")
+        if path.exists():
+            try:
+                with np.load(path) as z:
+                    if int(z["step"]) >= min_step:
+                        return int(z["step"])
+            except (OSError, ValueError):
+                pass
+        time.sleep(0.02)
+    proc.kill()
+    pytest.fail("no checkpoint appeared")
+
+
+def test_sigkill_then_resume_is_bit_identical(reference, tmp_path):
+    scene_file, ref = reference
+    out = tmp_path / "run.nc"
+    ckpt = ck.checkpoint_path(out)
+    proc = _start(scene_file, out)
+    step = _wait_for_checkpoint(proc, ckpt, min_step=200)
+    time.sleep(0.3)                       # let it write frames past the checkpoint
+    proc.send_signal(signal.SIGKILL)
+    proc.wait()
+    assert proc.returncode == -signal.SIGKILL
+    # the killed output is readable up to its last complete frame, nothing lost
+    part = read(out)
+    n = part["time"].shape[0]
+    assert n >= step // 4 + 1
+    complete = np.isfinite(part["time"]) & (part["time"] < 1e30)
+    done = int(np.argmin(complete)) if not complete.all() else n
+    assert_identical({v: part[v][:done] for v in VARIABLES},
+                     {v: ref[v][:done] for v in VARIABLES})
+    with np.load(ckpt) as z:
+        killed_at = int(z["step"])
+    assert main(["run", str(scene_file), "--out", str(out), "--resume", "--no-progress",
+                 "--no-png"]) == 0
+    assert_identical(read(out), ref)
+    assert killed_at < 1200   # the run really was resumed part-way
+
+
+def test_sigterm_writes_checkpoint_exits_143_and_resumes(reference, tmp_path):
+    scene_file, ref = reference
+    out = tmp_path / "run.nc"
+    ckpt = ck.checkpoint_path(out)
+    proc = _start(scene_file, out)
+    _wait_for_checkpoint(proc, ckpt, min_step=120)
+    proc.send_signal(signal.SIGTERM)
+    _, err = proc.communicate(timeout=60)
+    assert proc.returncode == 143, err
+    assert "SIGTERM" in err and "--resume" in err and "Traceback" not in err
+    with np.load(ckpt) as z:
+        stopped = int(z["step"])
+    assert 120 <= stopped < 1200
+    with netCDF4.Dataset(out) as ds:      # closed cleanly, frames up to the stop
+        assert len(ds.dimensions["time"]) == stopped // 4 + 1
+    assert main(["run", str(scene_file), "--out", str(out), "--resume", "--no-progress",
+                 "--no-png"]) == 0
+    assert_identical(read(out), ref)
+
+
+def test_finished_run_extends_with_resume_like_a_longer_run(tmp_path):
+    text = SCENE.replace("duration = 300", "duration = 10").replace("scheme = \"sbdf2\"",
+                                                                   "scheme = \"cnab2\"")
+    f = tmp_path / "s.toml"
+    f.write_text(text)
+    short, longer = tmp_path / "a.nc", tmp_path / "b.nc"
+    assert main(["run", str(f), "--out", str(short), "--no-progress", "--no-png"]) == 0
+    assert main(["run", str(f), "--out", str(short), "--no-progress", "--no-png", "--resume",
+                 "--set", "time.duration=20"]) == 0
+    assert main(["run", str(f), "--out", str(longer), "--no-progress", "--no-png",
+                 "--set", "time.duration=20"]) == 0
+    assert_identical(read(short), read(longer))
+    with netCDF4.Dataset(short) as ds:
+        assert getattr(ds, "time.duration") == 20.0
+
+
+def test_resume_refuses_a_different_scene_and_touches_nothing(tmp_path, capsys):
+    text = SCENE.replace("duration = 300", "duration = 5")
+    f = tmp_path / "s.toml"
+    f.write_text(text)
+    out = tmp_path / "a.nc"
+    assert main(["run", str(f), "--out", str(out), "--no-progress", "--no-png"]) == 0
+    before = out.read_bytes(), ck.checkpoint_path(out).read_bytes()
+    capsys.readouterr()
+    assert main(["run", str(f), "--out", str(out), "--resume", "--no-progress", "--no-png",
+                 "--set", "model.alpha=0.1"]) == 2
+    err = capsys.readouterr().err
+    assert "model.alpha" in err and len(err.strip().splitlines()) == 1
+    assert main(["run", str(f), "--out", str(out), "--resume", "--force"]) == 2
+    assert main(["run", str(f), "--out", str(tmp_path / "none.nc"), "--resume"]) == 2
+    assert (out.read_bytes(), ck.checkpoint_path(out).read_bytes()) == before
+
+
+def test_checkpoint_round_trip_and_atomic_write(tmp_path, monkeypatch):
+    s = make_scene(SCENE, **{"time.duration": 2.0})
+    sim, st = initial_state(s)
+    st = sim.run(st, 8)
+    path = tmp_path / "c.ckpt.npz"
+    ck.save(path, s, st)
+    back = ck.load(path).state
+    assert back.step == st.step and back.time == st.time
+    assert np.array_equal(back.phih, st.phih) and np.array_equal(back.theta, st.theta)
+    assert len(back.history.levels) == len(st.history.levels) == 1
+    lev, lev0 = back.history.levels[0], st.history.levels[0]
+    assert np.array_equal(lev.uh, lev0.uh) and np.array_equal(lev.Nh, lev0.Nh)
+    assert np.array_equal(lev.vx, lev0.vx)
+    assert np.array_equal(back.rng.standard_normal(5), st.rng.standard_normal(5))
+    good = path.read_bytes()
+
+    def crash(fh, **arrays):   # the process dies half-way through writing
+        fh.write(b"PK\x03\x04 partial")
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(ck.np, "savez", crash)
+    with pytest.raises(KeyboardInterrupt):
+        ck.save(path, s, st)
+    assert path.read_bytes() == good
+    assert [p.name for p in tmp_path.iterdir()] == [path.name]
+    path.write_bytes(b"garbage")
+    with pytest.raises(S.SceneError, match="unreadable"):
+        ck.load(path)
+
+
+# ---------------------------------------------------------------------------------------
+# guards
+
+MONOLAYER = """
+seed = 2
+[domain]
+size = [54, 54]
+[time]
+dt = 0.5
+duration = 20
+output_interval = 2
+[cells]
+count = 58
+relax = 0
+[model]
+alpha = 0.05
+zeta = 0.02
+[numerics]
+planner = "estimate"
+wisdom = false
+"""
+
+
+def test_explicit_adhesion_checkerboard_is_caught_and_good_frames_kept(tmp_path, capsys):
+    """The lead's finding: explicit adhesion at dt = 0.5 grows a grid-scale
+    checkerboard that the double well saturates, so phi stays in range. The
+    grid-scale check stops it within the first checks; the file keeps only frames that
+    passed, the checkpoint the last good state, and the CLI exits 1."""
+    f = tmp_path / "m.toml"
+    f.write_text(MONOLAYER + 'adhesion = "explicit"\n')
+    out = tmp_path / "m.nc"
+    assert main(["run", str(f), "--out", str(out), "--no-progress", "--no-png"]) == 1
+    err = capsys.readouterr().err
+    assert len(err.strip().splitlines()) == 1
+    assert "'grid-scale'" in err and "cell " in err and "t = " in err
+    assert "numerics.adhesion = 'implicit'" in err and "time.dt" in err
+    ds = read(out)
+    assert 1 <= ds["time"].shape[0] < 11
+    phi = ds["phi"][-1].astype(float)
+    assert np.all(np.isfinite(phi)) and phi.min() > -0.5 and phi.max() < 1.5
+    s = make_scene(f.read_text())
+    shells = spectral_shells(Simulation(s).grid)
+    assert grid_scale_ratio(np.fft.rfft2(phi), shells).max() < 1.5
+    with np.load(ck.checkpoint_path(out)) as z:
+        assert int(z["step"]) == 0
+
+
+@pytest.mark.parametrize("lam", [1.5, 1.0])
+def test_healthy_monolayer_passes_every_guard(lam, tmp_path):
+    """Implicit adhesion, the paper's parameters, and thin interfaces (lam = h) whose
+    spectrum is closest to the grid-scale threshold: no guard may fire."""
+    s = make_scene(MONOLAYER, **{"model.lam": lam, "guards.every": 2})
+    state = run_scene(s, tmp_path / "ok.nc", progress=False, png=False, quiet=True)
+    assert state.step == s.steps
+
+
+@pytest.fixture(scope="module")
+def healthy():
+    s = make_scene(MONOLAYER, **{"cells.relax": 10})
+    sim, st = initial_state(s)
+    return sim, st, sim.grid.irfft2(st.phih)
+
+
+def _frame(healthy, edit=None):
+    """A frame of ``edit(phi)`` at t = 12.5 (rates evaluated now: the solver reuses the
+    buffer of ``phi`` at its next evaluation)."""
+    sim, st, phi = healthy
+    if edit is None:
+        return Frame(st, sim.evaluate(st), sim)
+    phi = phi.copy()
+    edit(phi)
+    st2 = sim.state_from_fields(phi, st.theta, st.rng, time=12.5, step=25)
+    return Frame(st2, sim.evaluate(st2), sim)
+
+
+def _edit_finite(phi):
+    phi[5, 3, 4] = np.nan
+
+
+def _edit_range(phi):
+    phi[7] *= 1.4
+
+
+def _edit_leak(phi):
+    phi[11] = 0.3
+
+
+def _edit_area(phi):      # cell 2 swells to a disc of radius 1.4 R: ~40 % too large
+    from spectralcells.grid import Grid
+    from spectralcells.initial import disc_fields
+    g = Grid((54.0, 54.0), 1.0, planner="estimate", wisdom=False)
+    phi[2] = disc_fields(g, [(20.0, 30.0)], 1.4 * 4.0, 1.5)[0]
+
+
+@pytest.mark.parametrize("edit,check,cell", [(_edit_finite, "finite", 5), (_edit_range, "range", 7),
+                                             (_edit_leak, "leak", 11), (_edit_area, "area", 2)])
+def test_each_guard_names_check_cell_time_and_remedy(healthy, edit, check, cell):
+    guard = DivergenceGuard.from_scene(healthy[0].scene)
+    guard.check(_frame(healthy))           # the healthy frame passes (and arms the area check)
+    bad = _frame(healthy, edit)
+    with pytest.raises(SimulationDiverged) as exc:
+        guard.check(bad)
+    e = exc.value
+    assert (e.check, e.cell, e.time) == (check, cell, 12.5)
+    msg = str(e)
+    assert f"'{check}'" in msg and f"cell {cell}" in msg and "t = 12.5" in msg
+    assert "time.dt" in msg and "\n" not in msg
+
+
+def test_guard_measures_on_healthy_fields(healthy):
+    sim, st, phi = healthy
+    assert leak_fraction(phi).max() < 0.2
+    shells = spectral_shells(sim.grid)
+    assert grid_scale_ratio(st.phih, shells).max() < 1.0
+    # a small checkerboard added to one cell is a spectrum rising to the grid scale
+    X, Y = sim.grid.meshgrid()
+    k = 2 * np.pi * 26 / 54
+    bad = _frame(healthy, lambda p: p.__setitem__(4, p[4] + 0.05 * np.cos(k * X) * np.cos(k * Y)))
+    r = grid_scale_ratio(bad.state.phih, shells)
+    assert int(np.argmax(r)) == 4 and r[4] > 10
