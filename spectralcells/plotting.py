@@ -1,4 +1,12 @@
-"""Pictures of runs: snapshots of the cells with their velocities.
+"""Pictures of runs and sweeps.
+
+- :func:`snapshot`: cells coloured, ``phi = 1/2`` outlines, red centre-of-mass velocity
+  arrows (as in the paper's supplementary movies); :func:`movie`: the same as an MP4 or
+  GIF of the run.
+- :func:`fields_figure`: coarse-grained velocity and vorticity (Fig. 3a,b);
+  :func:`correlations_figure`: their correlation functions (Fig. 3c-f);
+  :func:`trajectories_figure`: unwrapped centre-of-mass paths (Fig. 4a,b).
+- :func:`phase_diagram` and :func:`sweep_curves`: sweeps (Figs. 2c,d, 4c,d, 5, 6).
 
 matplotlib is an optional dependency (``pip install spectralcells[plot]``); it is
 imported only when a picture is drawn.
@@ -99,6 +107,119 @@ def _save(fig, path, dpi=120):
 
     plt.close(fig)
     return Path(path)
+
+
+# ----------------------------------------------------------------------------------------
+# fields, correlations, trajectories
+
+def draw_velocity(ax, v, every=3):
+    """Speed ``|v(x)|`` as colour with arrows of one frame of
+    :func:`spectralcells.analysis.velocity_field` (Fig. 3a)."""
+    vx, vy = v.vx.values, v.vy.values
+    x, y = v.x.values, v.y.values
+    im = ax.pcolormesh(x, y, np.hypot(vx, vy), cmap="viridis", shading="nearest")
+    sl = (slice(None, None, every), slice(None, None, every))
+    ax.quiver(x[::every], y[::every], vx[sl], vy[sl], color="w", angles="xy", width=0.003)
+    ax.set_aspect("equal")
+    ax.set_title("velocity")
+    return im
+
+
+def draw_vorticity(ax, w):
+    """One frame of :func:`spectralcells.analysis.vorticity` (Fig. 3b), symmetric colours."""
+    lim = float(np.nanmax(np.abs(w.values))) or 1.0
+    im = ax.pcolormesh(w.x.values, w.y.values, w.values, cmap="RdBu_r", vmin=-lim, vmax=lim,
+                       shading="nearest")
+    ax.set_aspect("equal")
+    ax.set_title("vorticity")
+    return im
+
+
+def fields_figure(ds_or_path, path, time_index=None):
+    """Velocity and vorticity fields of one frame (the last with ``phi`` by default)."""
+    from .analysis import velocity_field, vorticity
+
+    plt = _agg()
+    ds = _open(ds_or_path)
+    k = last_field_index(ds) if time_index is None else time_index
+    v = velocity_field(ds, time_index=k)
+    w = vorticity(v).isel(time=0)
+    fig, axes = plt.subplots(1, 2, figsize=(10, 4.4))
+    fig.colorbar(draw_velocity(axes[0], v.isel(time=0)), ax=axes[0], label="|v|")
+    fig.colorbar(draw_vorticity(axes[1], w), ax=axes[1], label="w")
+    fig.suptitle(f"t = {float(ds.time[k]):g}")
+    return _save(fig, path)
+
+
+def correlations_figure(runs, path, t_min=None, cell_diameter=8.0):
+    """Vorticity-vorticity and velocity-velocity correlations (Fig. 3c-f) of several runs,
+    ``runs = {label: dataset or path}``; ``r`` in cell diameters."""
+    from .analysis import correlations
+
+    plt = _agg()
+    fig, axes = plt.subplots(1, 2, figsize=(9, 3.6))
+    for label, d in runs.items():
+        ds = _open(d)
+        c = correlations(ds, t_min)
+        r = c.r.values / cell_diameter
+        axes[0].plot(r, c.C_ww.values, label=label)
+        axes[1].plot(r, c.C_vv.values, label=label)
+    for ax, name in zip(axes, ("C_ww(r)", "C_vv(r)")):
+        ax.axhline(0, color="0.6", lw=0.8)
+        ax.set_xlabel(f"r / {cell_diameter:g} (cell diameters)")
+        ax.set_ylabel(name)
+        ax.legend(fontsize=7)
+    return _save(fig, path)
+
+
+def trajectories_figure(ds_or_path, path, t_min=None, t_max=None):
+    """Unwrapped centre-of-mass trajectories (Fig. 4a,b), starting points as dots."""
+    from .analysis import trajectories
+
+    plt = _agg()
+    ds = _open(ds_or_path)
+    tr = trajectories(ds, t_min)
+    if t_max is not None:
+        tr = tr.sel(time=slice(None, t_max))
+    fig, ax = plt.subplots(figsize=(5, 5))
+    cmap = plt.get_cmap("tab20")
+    for i in range(tr.sizes["cell"]):   # plotting, not a time step
+        ax.plot(tr.x.values[:, i], tr.y.values[:, i], lw=0.8, color=cmap(i % 20))
+        ax.plot(tr.x.values[0, i], tr.y.values[0, i], ".", color=cmap(i % 20), ms=3)
+    ax.set_aspect("equal")
+    ax.set_xlabel("x")
+    ax.set_ylabel("y")
+    ax.set_title(f"trajectories, t = {float(tr.time[0]):g} to {float(tr.time[-1]):g}")
+    return _save(fig, path)
+
+
+def movie(ds_or_path, path, fps=10, every=1, dpi=90):
+    """An MP4 (ffmpeg) or GIF (Pillow) of the frames that carry ``phi``, drawn like
+    :func:`snapshot`. An ``.mp4`` path falls back to ``.gif`` when ffmpeg is missing;
+    returns the path written."""
+    plt = _agg()
+    from matplotlib import animation
+
+    ds = _open(ds_or_path)
+    from .analysis import field_times
+
+    frames = field_times(ds)[::every]
+    path = Path(path)
+    if path.suffix.lower() == ".mp4" and not animation.FFMpegWriter.isAvailable():
+        path = path.with_suffix(".gif")
+    writer = (animation.FFMpegWriter(fps=fps) if path.suffix.lower() == ".mp4"
+              else animation.PillowWriter(fps=fps))
+    fig, ax = plt.subplots(figsize=(5, 5 * float(ds.y.size) / float(ds.x.size) + 0.3))
+    # one arrow scale for the whole movie, so speeds compare between frames
+    s = np.hypot(ds.vel_x.values, ds.vel_y.values)
+    scale = float(np.median(s)) / 3.0 or 1.0
+    with writer.saving(fig, str(path), dpi):
+        for k in frames:
+            ax.clear()
+            draw_cells(ax, ds, int(k), arrow_scale=scale)
+            writer.grab_frame()
+    plt.close(fig)
+    return path
 
 
 # ----------------------------------------------------------------------------------------
@@ -203,15 +324,39 @@ def sweep_curves(ds, path, x="zeta", ys=("rearrangement_rate", "deformation", "s
 
 
 def _cmd(args):
-    out = args.out or str(Path(args.dataset).with_suffix(".png"))
-    snapshot(args.dataset, out, time_index=args.time_index)
-    print(f"wrote {out}")
+    stem = Path(args.dataset)
+    if args.movie is not None:
+        out = movie(args.dataset, args.movie or stem.with_suffix(".mp4"), fps=args.fps,
+                    every=args.every)
+        print(f"wrote {out}")
+    if args.fields:
+        out = fields_figure(args.dataset, stem.with_name(stem.stem + "_fields.png"),
+                            time_index=args.time_index)
+        print(f"wrote {out}")
+    if args.trajectories:
+        out = trajectories_figure(args.dataset, stem.with_name(stem.stem + "_trajectories.png"),
+                                  t_min=args.t_min)
+        print(f"wrote {out}")
+    if args.movie is None or args.out:
+        out = args.out or str(stem.with_suffix(".png"))
+        snapshot(args.dataset, out, time_index=args.time_index)
+        print(f"wrote {out}")
     return 0
 
 
 def add_parser(sub):
-    p = sub.add_parser("plot", help="draw a snapshot of a run")
+    p = sub.add_parser("plot", help="draw a snapshot (or a movie) of a run")
     p.add_argument("dataset", help="netCDF file written by spectralcells run")
     p.add_argument("--out", help="PNG path (default: next to the dataset)")
     p.add_argument("--time-index", type=int, default=None, help="frame index (default: last)")
+    p.add_argument("--movie", nargs="?", const="", default=None, metavar="PATH",
+                   help="write a movie of the run (MP4, or GIF when ffmpeg is missing; "
+                        "default NAME.mp4)")
+    p.add_argument("--fps", type=int, default=10, help="movie frames per second")
+    p.add_argument("--every", type=int, default=1, help="movie: use every k-th phi frame")
+    p.add_argument("--fields", action="store_true",
+                   help="also write NAME_fields.png (velocity and vorticity)")
+    p.add_argument("--trajectories", action="store_true",
+                   help="also write NAME_trajectories.png (unwrapped paths)")
+    p.add_argument("--t-min", type=float, default=None, help="trajectories start here")
     p.set_defaults(func=_cmd)

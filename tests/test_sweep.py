@@ -1,0 +1,104 @@
+"""A two-point sweep on a local Dask cluster: runs, restart, combined dataset, figures."""
+import numpy as np
+import pytest
+import xarray as xr
+
+pytest.importorskip("dask.distributed")
+
+from spectralcells import sweep as sweep_mod  # noqa: E402
+from spectralcells.scene import SceneError  # noqa: E402
+
+SWEEP = """
+name = "two"
+t_min = 4
+[set]
+"domain.size" = [24, 24]
+"cells.count" = 8
+"cells.relax" = 4
+"time.dt" = 0.5
+"time.duration" = 12
+"time.output_interval" = 2
+"numerics.planner" = "estimate"
+"numerics.wisdom" = false
+"model.polarity.mode" = "velocity"
+[grid]
+"model.alpha" = [0.0, 0.08]
+"model.zeta" = [0.0]
+[reduced]
+set = {"time.duration" = 8}
+[[plot]]
+kind = "phase"
+x = "model.alpha"
+y = "model.zeta"
+name = "phase"
+[[plot]]
+kind = "curve"
+x = "model.alpha"
+y = ["speed", "vicsek"]
+name = "curves"
+"""
+
+
+@pytest.fixture
+def sweep_file(tmp_path):
+    p = tmp_path / "two.toml"
+    p.write_text(SWEEP)
+    return p
+
+
+def test_two_point_sweep_on_a_local_cluster_and_restart(sweep_file, tmp_path):
+    from dask.distributed import LocalCluster
+
+    out = tmp_path / "runs"
+    sw = sweep_mod.load(sweep_file, out=str(out))
+    assert [p["model.alpha"] for p in sw.points()] == [0.0, 0.08]
+    logs = []
+    # first pass on a running scheduler (in-process workers), as --scheduler ADDRESS does
+    with LocalCluster(n_workers=1, threads_per_worker=1, processes=False,
+                      dashboard_address=":0") as cluster:
+        ds = sweep_mod.run(sw, scheduler=cluster.scheduler_address, log=logs.append)
+    assert sum("ran" in m for m in logs) == 2
+    assert set(ds.dims) == {"alpha", "zeta"} and ds.alpha.attrs["scene_key"] == "model.alpha"
+    assert (out / "alpha=0_zeta=0.nc").exists() and (out / "alpha=0.08_zeta=0.nc").exists()
+    assert (out / "phase.png").stat().st_size > 0 and (out / "curves.png").stat().st_size > 0
+    v = ds.speed.sel(zeta=0.0).values
+    assert v[1] > v[0] and v[1] == pytest.approx(0.08, rel=0.3)   # free cells move at alpha/xi
+    on_disk = xr.open_dataset(out / "observables.nc")
+    np.testing.assert_allclose(on_disk.speed.values, ds.speed.values)
+    assert set(np.unique(on_disk.state.values)) <= {0, 1, 2}
+    on_disk.close()
+
+    # an interrupted run leaves only a .part file: the restart reruns just that one,
+    # on the default LocalCluster (worker processes)
+    (out / "alpha=0.08_zeta=0.nc").rename(out / "alpha=0.08_zeta=0.part.nc")
+    logs.clear()
+    ds2 = sweep_mod.run(sw, workers=1, log=logs.append, plots=False)
+    statuses = sorted(m.split(": ")[1].split()[0] for m in logs if m.startswith("["))
+    assert statuses == ["done", "ran"]
+    assert not (out / "alpha=0.08_zeta=0.part.nc").exists()
+    np.testing.assert_allclose(ds2.speed.values, ds.speed.values, rtol=1e-10)
+
+
+def test_sweep_file_errors_name_the_problem(tmp_path):
+    p = tmp_path / "bad.toml"
+    p.write_text(SWEEP.replace('"model.zeta" = [0.0]', '"model.zeta" = 0.0'))
+    with pytest.raises(SceneError, match="model.zeta.*non-empty list"):
+        sweep_mod.load(p)
+    p.write_text(SWEEP.replace('"model.alpha" = [0.0, 0.08]', '"model.alfa" = [0.0, 0.08]')
+                 .replace('x = "model.alpha"', 'x = "model.alfa"'))
+    with pytest.raises(SceneError, match="alfa"):
+        sweep_mod.load(p)
+    p.write_text(SWEEP)
+    red = sweep_mod.load(p, reduced=True)
+    assert red.set["time.duration"] == 8 and red.name == "two_reduced"
+
+
+def test_shipped_sweep_files_are_valid():
+    from pathlib import Path
+
+    files = sorted((Path(__file__).parents[1] / "runs" / "sweeps").glob("*.toml"))
+    assert files
+    for f in files:
+        for reduced in (False, True):
+            sw = sweep_mod.load(f, reduced=reduced)
+            assert len(sw.points()) >= 2 and sw.plots
