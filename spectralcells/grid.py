@@ -121,18 +121,21 @@ class Grid:
             self._plans[key] = (self.new_plan(key, inverse=False), self.new_plan(key, inverse=True))
         return self._plans[key]
 
-    def new_plan(self, batch: int, inverse: bool):
+    def new_plan(self, batch: int, inverse: bool, real=None):
         """A private FFTW object for ``batch`` fields that owns its (aligned) arrays.
 
         The solver's hot loop writes straight into ``input_array`` and reads
         ``output_array`` (no copies, no normalisation pass: an inverse is
         unnormalised), which must not be the shared arrays behind :meth:`rfft2`.
-        Planned with the grid's flags and threads; wisdom makes repeated plans cheap."""
+        ``real``: an aligned ``(batch, ny, nx)`` array to use as the real end (two
+        plans may share a buffer whose contents are dead in between). Planned with
+        the grid's flags and threads; wisdom makes repeated plans cheap."""
         if pyfftw is None:
             raise RuntimeError("pyFFTW is not installed: pip install pyfftw")
         if self.use_wisdom:
             load_wisdom()
-        real = pyfftw.empty_aligned((int(batch),) + self.shape, dtype=self.dtype)
+        if real is None:
+            real = pyfftw.empty_aligned((int(batch),) + self.shape, dtype=self.dtype)
         cplx = pyfftw.empty_aligned((int(batch),) + self.fshape, dtype=self.cdtype)
         if inverse:
             plan = pyfftw.FFTW(cplx, real, axes=(-2, -1), direction="FFTW_BACKWARD",

@@ -141,9 +141,13 @@ class CellLayer:
         """Transform plans and work arrays of the fused path, built on first use."""
         if self._buf is None:
             g, n = self.grid, self.n
-            b = {"inv_phi": g.new_plan(n, inverse=True), "fwd": g.new_plan(n, inverse=False)}
+            b = {"inv_phi": g.new_plan(n, inverse=True)}
             if self.has_adhesion:
+                # lap phi is dead once the pressure is summed: the local rate reuses it
                 b["inv_lap"] = g.new_plan(n, inverse=True)
+                b["fwd"] = g.new_plan(n, inverse=False, real=b["inv_lap"].output_array)
+            else:
+                b["fwd"] = g.new_plan(n, inverse=False)
             w = g.parseval_w
             scale = 1.0 / (g.nx * g.ny)
             b["w"] = _kernels.interleave(np.broadcast_to(w, g.fshape))

@@ -1,0 +1,342 @@
+"""``spectralcells bench``: speed of the time step, and what it is made of.
+
+On the paper's monolayer (233 cells, 108 x 108, paper parameters, relaxed from the
+paper's ``R/2`` discs) and on scenes that scale it (cells at fixed packing, grids at
+fixed cells with refined ``h``), for 1 and 2 FFTW threads, it reports
+
+- milliseconds per step (median over repetitions after warm-up) and simulated time
+  units per wall second at the scene's ``dt``;
+- the **FFT ratio**: the step's time over that of one batched forward plus one
+  batched inverse transform of all cell fields with the same plans, timed in the
+  same process, interleaved with the steps (so machine load hits both alike);
+- the peak resident memory of a process that ran only that case;
+- a breakdown by phase: spectra (Parseval integrals, transform inputs), transforms,
+  real-space terms (pressure, local rate and forces, scalar fields), the integrator
+  step, polarity, observers (a netCDF frame amortised over its output interval).
+
+Each case runs in a fresh subprocess (clean peak memory, its own plans). Relaxed
+states are cached under ``~/.cache/spectralcells`` (``$SPECTRALCELLS_CACHE``) and
+rebuilt when missing; scaled grids interpolate the relaxed paper state spectrally.
+"""
+from __future__ import annotations
+
+import argparse
+import csv
+import json
+import os
+import resource
+import subprocess
+import sys
+import time
+from dataclasses import replace
+from pathlib import Path
+
+import numpy as np
+
+PAPER_RELAX = 2000.0      # the paper's passive relaxation (time units)
+SCALING_RELAX = 100.0     # cell-count scaling scenes: the step cost does not depend on it
+COLUMNS = ["scene", "cells", "grid", "threads", "dtype", "scheme", "dt", "ms_per_step",
+           "time_units_per_s", "fft_ratio", "ms_fft_pair", "peak_mb", "ms_spectra",
+           "ms_transforms", "ms_real", "ms_step", "ms_polarity", "ms_observers", "reps"]
+
+
+def cache_dir() -> Path:
+    from .grid import wisdom_path
+    return wisdom_path().parent
+
+
+def bench_scene(cells=233, size=108.0, spacing=1.0, threads=1, dtype="float64",
+                overrides=None):
+    """The paper's scene with ``cells`` cells on a ``size``-square box."""
+    from . import scene as scene_mod
+    base = {"cells.count": cells, "domain.size": [size, size], "domain.spacing": spacing,
+            "numerics.threads": threads, "numerics.dtype": dtype, "cells.relax": 0.0,
+            "time.dt": 0.5, "output.fields": True}
+    base.update(overrides or {})
+    return scene_mod.loads("", base, name=f"bench-{cells}")
+
+
+def relaxed_fields(cells, size, relax, seed=0, quiet=False):
+    """``(phi, theta)`` of ``cells`` cells on a ``size``-square box (h = 1) after
+    ``relax`` time units of passive relaxation at ``dt = 0.5`` from the paper's
+    ``R/2`` discs; cached on disk."""
+    path = cache_dir() / f"bench-{cells}cells-{size:g}L-relax{relax:g}-seed{seed}.npz"
+    if path.is_file():
+        with np.load(path) as f:
+            return f["phi"], f["theta"]
+    from .simulation import initial_state
+    if not quiet:
+        print(f"relaxing {cells} cells on {size:g}x{size:g} for {relax:g} time units "
+              f"(once; cached in {path})", file=sys.stderr, flush=True)
+    scene = bench_scene(cells, size, overrides={"cells.relax": relax, "seed": seed})
+    sim, state = initial_state(scene)
+    phi = sim.grid.irfft2(state.phih)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_suffix(f".tmp{os.getpid()}.npz")
+    np.savez(tmp, phi=phi, theta=state.theta)
+    os.replace(tmp, path)
+    return phi, state.theta
+
+
+def resample(phi, shape):
+    """Spectral interpolation (zero padding or truncation) of ``(cell, ny, nx)`` fields
+    onto ``shape``; the fields are the same functions of the physical coordinates."""
+    ny, nx = phi.shape[-2:]
+    my, mx = shape
+    fh = np.fft.fft2(phi)
+    out = np.zeros(phi.shape[:-2] + (my, mx), complex)
+    ky, kx = min(ny, my) // 2, min(nx, mx) // 2   # keep |k| below both Nyquists
+    out[..., :ky, :kx] = fh[..., :ky, :kx]
+    out[..., :ky, -kx + 1:] = fh[..., :ky, -kx + 1:]
+    out[..., -ky + 1:, :kx] = fh[..., -ky + 1:, :kx]
+    out[..., -ky + 1:, -kx + 1:] = fh[..., -ky + 1:, -kx + 1:]
+    return np.fft.ifft2(out).real * (my * mx) / (ny * nx)
+
+
+# ---------------------------------------------------------------------------------------
+# one case, in this process
+
+def _source_fields(case):
+    """Initial fields of a case: a relaxed state on its own box (h = 1), resampled onto
+    the case's grid when ``h != 1``."""
+    phi, theta = relaxed_fields(case["cells"], case["size"], case["relax"])
+    shape = (round(case["size"] / case["spacing"]),) * 2
+    if phi.shape[-2:] != shape:
+        phi = resample(phi, shape)
+    return phi, theta
+
+
+class _Timed:
+    """Wraps a callable and accumulates its wall time."""
+
+    def __init__(self, fn):
+        self.fn, self.seconds = fn, 0.0
+
+    def __call__(self, *args, **kwargs):
+        t0 = time.perf_counter()
+        try:
+            return self.fn(*args, **kwargs)
+        finally:
+            self.seconds += time.perf_counter() - t0
+
+
+def measure_case(case) -> dict:
+    """Time one case (a dict: scene, cells, size, spacing, threads, dtype, scheme, dt,
+    relax, reps, overrides) in this process; returns a CSV row."""
+    import tempfile
+
+    from .observers import NetCDFWriter
+    from .simulation import Frame, Simulation
+
+    overrides = dict(case.get("overrides", {}))
+    overrides.update({"time.scheme": case["scheme"], "time.dt": case["dt"]})
+    scene = bench_scene(case["cells"], case["size"], case["spacing"], case["threads"],
+                        case["dtype"], overrides)
+    phi, theta = _source_fields(case)
+    sim = Simulation(scene)
+    state = sim.state_from_fields(phi, theta, np.random.default_rng(1))
+    del phi
+    layer, grid = sim.layer, sim.grid
+    if layer.fused:
+        buf = layer._buffers()
+        fwd, inv = buf["fwd"], buf["inv_phi"]
+    else:
+        fwd, inv = grid.plans(sim.n)
+    step_timer = _Timed(sim.integrator.step)
+    sim.integrator.step = step_timer
+    scratch = np.empty_like(fwd.output_array)
+
+    def one_step(state):
+        rates = sim.evaluate(state)
+        return sim.advance(state, rates), rates
+
+    for _ in range(3):   # warm-up: plans, caches, multistep start-up
+        state, rates = one_step(state)
+    pair, steps, phases = [], [], []
+    reps = int(case["reps"])
+    for _ in range(reps):
+        layer.timings = {}
+        step_timer.seconds = 0.0
+        # The fused forward plan writes into the last Nh (kept by multistep schemes):
+        # point it at scratch before timing it alone.
+        fwd.update_arrays(fwd.input_array, scratch)
+        t0 = time.perf_counter()
+        fwd.execute()
+        inv.execute()
+        t1 = time.perf_counter()
+        state, rates = one_step(state)
+        steps.append(time.perf_counter() - t1)
+        pair.append(t1 - t0)
+        phases.append(dict(layer.timings, integrator=step_timer.seconds, total=steps[-1]))
+    if not np.all(np.isfinite(state.phih)):
+        raise RuntimeError(f"case {case['scene']} diverged while being timed")
+    ms = 1e3 * float(np.median(steps))
+    ms_pair = 1e3 * float(np.median(pair))
+
+    # Observers: one netCDF frame (fields, series, free energy) per output interval.
+    with tempfile.TemporaryDirectory() as tmp:
+        writer = NetCDFWriter(Path(tmp) / "bench.nc", scene, every=scene.output_every)
+        writer.start(sim, state, 10 * scene.output_every)
+        rates = sim.evaluate(state)
+        writes = []
+        s0 = state.step
+        for k in range(3):
+            state.step = s0 + k * scene.output_every
+            t0 = time.perf_counter()
+            writer(Frame(state, rates, sim))
+            writes.append(time.perf_counter() - t0)
+        writer.finish(sim, state)
+    ms_obs = 1e3 * float(np.median(writes)) / scene.output_every
+
+    # medians per phase (means would be dominated by the odd slow repetition)
+    t = {k: 1e3 * float(np.median([p.get(k, 0.0) for p in phases])) for k in phases[0]}
+    ms_step = t.pop("integrator")
+    t.pop("total")
+    fused = bool(t)
+    ms_real = t.get("pressure", 0.0) + t.get("local", 0.0) + t.get("scalar", 0.0) \
+        + t.get("fourier", 0.0)
+    # what is left of each repetition: polarity and the loop's bookkeeping
+    polarity = float(np.median([p["total"] - p["integrator"] - sum(
+        v for k, v in p.items() if k not in ("total", "integrator")) for p in phases])) * 1e3
+    row = {
+        "scene": case["scene"], "cells": case["cells"],
+        "grid": f"{grid.nx}x{grid.ny}", "threads": case["threads"], "dtype": case["dtype"],
+        "scheme": case["scheme"], "dt": case["dt"], "ms_per_step": ms,
+        "time_units_per_s": case["dt"] / (ms * 1e-3), "fft_ratio": ms / ms_pair,
+        "ms_fft_pair": ms_pair,
+        "peak_mb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0,
+        "ms_spectra": t.get("spectra", float("nan")),
+        "ms_transforms": t.get("transforms", 0.0) + t.get("forward", 0.0) if fused else float("nan"),
+        "ms_real": ms_real if fused else float("nan"), "ms_step": ms_step,
+        "ms_polarity": max(polarity, 0.0) if fused else float("nan"), "ms_observers": ms_obs,
+        "reps": reps,
+    }
+    return row
+
+
+# ---------------------------------------------------------------------------------------
+# the suite
+
+def paper_case(**kw):
+    case = dict(scene="paper", cells=233, size=108.0, spacing=1.0, threads=1,
+                dtype="float64", scheme="sbdf1", dt=0.5, relax=PAPER_RELAX, reps=20)
+    case.update(kw)
+    return case
+
+
+def suite(quick: bool, threads=(1, 2), relax_paper=PAPER_RELAX):
+    cases = []
+    for th in threads:
+        cases.append(paper_case(threads=th, relax=relax_paper))
+    cases.append(paper_case(dtype="float32", relax=relax_paper))
+    cases.append(paper_case(scene="paper-sbdf2", scheme="sbdf2", relax=relax_paper))
+    # terms with zero coefficients must cost nothing: passive layer, one cell
+    cases.append(paper_case(scene="paper-passive", relax=relax_paper,
+                            overrides={"model.zeta": 0.0, "model.alpha": 0.0}))
+    cases.append(paper_case(scene="one-cell", cells=1, size=108.0, relax=0.0, reps=50,
+                            overrides={"model.zeta": 0.0, "model.alpha": 0.0}))
+    cases.append(paper_case(scene="one-cell-active", cells=1, size=108.0, relax=0.0, reps=50))
+    if quick:
+        return cases
+    for th in threads:
+        # cells at the paper's packing (233 cells per 108^2)
+        for cells, size, reps in ((58, 54.0, 30), (932, 216.0, 8)):
+            cases.append(paper_case(scene="cells", cells=cells, size=size, threads=th,
+                                    relax=SCALING_RELAX, reps=reps))
+        # grids at fixed cells, refined h (the paper's relaxed state, resampled)
+        for h, reps in ((2.0, 30), (0.5, 8), (0.25, 4)):
+            cases.append(paper_case(scene="grid", spacing=h, threads=th, reps=reps,
+                                    relax=relax_paper))
+    return cases
+
+
+def run_case_subprocess(case) -> dict:
+    cmd = [sys.executable, "-m", "spectralcells", "bench", "--case", json.dumps(case)]
+    res = subprocess.run(cmd, capture_output=True, text=True)
+    if res.returncode != 0:
+        raise RuntimeError(f"bench case {case['scene']} failed:\n{res.stderr.strip()}")
+    return json.loads(res.stdout.strip().splitlines()[-1])
+
+
+def format_table(rows) -> str:
+    cols = [("scene", "{}"), ("cells", "{}"), ("grid", "{}"), ("threads", "{}"),
+            ("dtype", "{}"), ("scheme", "{}"), ("dt", "{:g}"), ("ms_per_step", "{:.1f}"),
+            ("time_units_per_s", "{:.1f}"), ("fft_ratio", "{:.2f}"), ("peak_mb", "{:.0f}"),
+            ("ms_spectra", "{:.1f}"), ("ms_transforms", "{:.1f}"), ("ms_real", "{:.1f}"),
+            ("ms_step", "{:.1f}"), ("ms_polarity", "{:.2f}"), ("ms_observers", "{:.2f}")]
+    head = [c for c, _ in cols]
+    body = [[f.format(r[c]) for c, f in cols] for r in rows]
+    widths = [max(len(h), *(len(b[i]) for b in body)) for i, h in enumerate(head)]
+    lines = ["  ".join(h.rjust(w) for h, w in zip(head, widths))]
+    lines += ["  ".join(v.rjust(w) for v, w in zip(b, widths)) for b in body]
+    return "\n".join(lines)
+
+
+def write_csv(rows, path):
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    with open(path, "w", newline="") as fh:
+        w = csv.DictWriter(fh, fieldnames=COLUMNS, extrasaction="ignore")
+        w.writeheader()
+        for r in rows:
+            w.writerow({k: (f"{v:.4g}" if isinstance(v, float) else v) for k, v in r.items()})
+
+
+def machine() -> str:
+    try:
+        with open("/proc/cpuinfo") as fh:
+            model = next((ln.split(":", 1)[1].strip() for ln in fh if ln.startswith("model name")),
+                         "unknown CPU")
+    except OSError:
+        model = "unknown CPU"
+    import pyfftw
+    try:
+        import numba
+        nb = numba.__version__
+    except ImportError:
+        nb = "absent"
+    return (f"{model}, {os.cpu_count()} CPUs; numpy {np.__version__}, "
+            f"pyFFTW {pyfftw.__version__}, numba {nb}")
+
+
+def _cmd(args) -> int:
+    if args.case:
+        print(json.dumps(measure_case(json.loads(args.case))))
+        return 0
+    relax_paper = PAPER_RELAX
+    if args.quick and not (cache_dir() / f"bench-233cells-108L-relax{PAPER_RELAX:g}-seed0.npz").is_file():
+        # A minute is not enough to relax 233 cells for 2000 time units; the step's cost
+        # does not depend on how confluent the layer is.
+        relax_paper = SCALING_RELAX
+    cases = suite(args.quick, threads=tuple(args.threads), relax_paper=relax_paper)
+    # build missing caches in this process before the timed subprocesses start
+    for case in cases:
+        if case["relax"] > 0:
+            relaxed_fields(case["cells"], case["size"], case["relax"])
+    print(f"# {machine()}", flush=True)
+    rows = []
+    t0 = time.perf_counter()
+    for case in cases:
+        rows.append(run_case_subprocess(case))
+        r = rows[-1]
+        print(f"  {r['scene']:>15} {r['cells']:>4} cells {r['grid']:>8} {r['threads']} thr "
+              f"{r['dtype']}: {r['ms_per_step']:.1f} ms/step, ratio {r['fft_ratio']:.2f}",
+              file=sys.stderr, flush=True)
+    print(format_table(rows))
+    print(f"# {len(rows)} cases in {time.perf_counter() - t0:.0f} s")
+    if args.csv:
+        write_csv(rows, args.csv)
+        print(f"wrote {args.csv}")
+    return 0
+
+
+def add_parser(sub):
+    p = sub.add_parser("bench", help="benchmark the time step",
+                       description="Time the step on the paper's monolayer and scaled scenes.")
+    p.add_argument("--quick", action="store_true",
+                   help="the paper's monolayer only (about a minute)")
+    p.add_argument("--csv", metavar="PATH", help="write the results as CSV")
+    p.add_argument("--threads", type=int, nargs="+", default=[1, 2],
+                   help="FFTW thread counts (default: 1 2)")
+    p.add_argument("--case", help=argparse.SUPPRESS)   # internal: one case, JSON in and out
+    p.set_defaults(func=_cmd)
