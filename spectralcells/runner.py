@@ -179,6 +179,10 @@ def _cmd(args) -> int:
     except SimulationDiverged as exc:
         sys.stderr.write(f"spectralcells: run stopped: {exc}\n")
         return 1
+    except OSError as exc:   # the file system refused (disk full, permissions): no traceback
+        name = f" {exc.filename!r}" if exc.filename else ""
+        sys.stderr.write(f"spectralcells: error: cannot write{name}: {exc.strerror or exc}\n")
+        return 2
     except RunInterrupted as exc:
         if exc.checkpoint is not None:
             sys.stderr.write(f"spectralcells: {exc}; checkpoint {str(exc.checkpoint)!r} written, "

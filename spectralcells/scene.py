@@ -360,6 +360,8 @@ def validate(s: Scene) -> None:
                f"{key} = {value:g} is more than {MAX_STEPS:.0e} steps of time.dt = {t.dt:g}")
     _check(t.duration >= 0, f"time.duration must be >= 0, got {t.duration}")
     _check(t.output_interval > 0, f"time.output_interval must be positive, got {t.output_interval}")
+    _check(t.output_interval >= t.dt * (1 - 1e-6),
+           f"time.output_interval = {t.output_interval:g} is shorter than time.dt = {t.dt:g}")
     for key, value in (("time.duration", t.duration), ("time.output_interval", t.output_interval),
                        ("cells.relax", c.relax)):
         _check(_multiple(value, t.dt), f"{key} = {value} is not a multiple of time.dt = {t.dt}")
