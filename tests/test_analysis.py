@@ -278,3 +278,20 @@ def test_summary_accessor_and_cli(tmp_path, capsys):
     assert out["rearrangement_rate"] == pytest.approx(1.0)
     assert main(["analyze", str(path), "--t-min", "2"]) == 0
     assert "Vicsek" in capsys.readouterr().out
+
+
+def test_pictures_of_a_run(tmp_path):
+    from spectralcells import plotting
+
+    a, L = 8.0, (48.0, 16.0)
+    frames = np.stack([partition(row(range(6), a, L) + [0.5 * k, 0.0], L, (16, 48))
+                       for k in range(3)])
+    com = row(range(6), a, L)[:, 0][None] + 0.5 * np.arange(3)[:, None]
+    ds = dataset([0.0, 1.0, 2.0], 6, L=L, phi=frames, com_x=com, com_y=np.full((3, 6), 8.0),
+                 vel_x=np.full((3, 6), 0.5))
+    for fn, name in ((plotting.snapshot, "snap.png"), (plotting.fields_figure, "fields.png"),
+                     (plotting.trajectories_figure, "traj.png")):
+        assert fn(ds, tmp_path / name).stat().st_size > 1000
+    out = plotting.movie(ds, tmp_path / "run.gif", fps=2)
+    assert out.suffix == ".gif" and out.stat().st_size > 1000
+    assert plotting.correlations_figure({"a": ds}, tmp_path / "c.png").exists()
