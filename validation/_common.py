@@ -188,30 +188,47 @@ def run_spectral(scene, phi0, theta0, frames: int = 2) -> Run:
     sim = Simulation(scene)
     warm = sim.state_from_fields(phi0, theta0, np.random.default_rng(scene.seed))
     sim.run(warm, 1)
-    st = sim.state_from_fields(phi0, theta0, np.random.default_rng(scene.seed))
     every = _frame_every(scene, frames)
-    t0 = _time.perf_counter()
-    try:
-        sim.run(st, scene.steps, [Record(every), DivergenceGuard(every=5)])
-    except SimulationDiverged as exc:
-        run.stable, run.note, run.phi, run.com = False, str(exc), [], []
-    run.wall = _time.perf_counter() - t0
+    walls = []
+    while True:
+        run.times, run.phi, run.com = [], [], []
+        st = sim.state_from_fields(phi0, theta0, np.random.default_rng(scene.seed))
+        t0 = _time.perf_counter()
+        try:
+            sim.run(st, scene.steps, [Record(every), DivergenceGuard(every=5)])
+        except SimulationDiverged as exc:
+            run.stable, run.note, run.phi, run.com = False, str(exc), [], []
+        walls.append(_time.perf_counter() - t0)
+        if not _again(walls, run.stable):
+            break
+    run.wall = float(np.median(walls))
     return run
+
+
+def _again(walls, stable, min_total=1.0, max_repeats=5):
+    """Short runs are repeated (median wall time) until they add up to ``min_total``
+    seconds: one timing of a 10 ms run on a shared machine is noise."""
+    return stable and sum(walls) < min_total and len(walls) < max_repeats
 
 
 def run_fd(scene, phi0, theta0, frames: int = 2) -> Run:
     import fd_reference as fd
 
     run = Run("fd", "heun", scene.domain.spacing, scene.time.dt, duration=scene.time.duration)
-    t0 = _time.perf_counter()
-    try:
-        res = fd.run(scene, phi0, theta0, every=_frame_every(scene, frames), check_every=5)
-        run.times = res.time
-        run.phi = res.phi
-        run.com = list(zip(res.com_x, res.com_y))
-    except fd.FDDiverged as exc:
-        run.stable, run.note = False, str(exc)
-    run.wall = _time.perf_counter() - t0
+    walls = []
+    while True:
+        t0 = _time.perf_counter()
+        try:
+            res = fd.run(scene, phi0, theta0, every=_frame_every(scene, frames), check_every=5)
+            run.times = res.time
+            run.phi = res.phi
+            run.com = list(zip(res.com_x, res.com_y))
+        except fd.FDDiverged as exc:
+            run.stable, run.note = False, str(exc)
+        walls.append(_time.perf_counter() - t0)
+        if not _again(walls, run.stable):
+            break
+    run.wall = float(np.median(walls))
     return run
 
 

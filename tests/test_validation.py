@@ -1,0 +1,108 @@
+"""Validation (issue 3): the spectral solver against the independent finite-difference
+reference on the two smallest scenes, spectral convergence in space, scheme orders in
+time. Coarse grids and short times keep the file well under a minute."""
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT / "validation"))
+
+import fd_reference as fd  # noqa: E402
+from _common import (com_error, fourier_resample, initial_fields, load_scene,  # noqa: E402
+                     order, phi_error, run_fd, run_spectral)
+
+QUICK = {"numerics.planner": "estimate", "numerics.wisdom": False}
+
+
+def _scene(name, **kw):
+    over = dict(QUICK)
+    over.update({k.replace("__", "."): v for k, v in kw.items()})
+    return load_scene(name, over)
+
+
+def _spectral(name, h, dt, scheme="sbdf2", **kw):
+    s = _scene(name, domain__spacing=h, time__dt=dt, time__scheme=scheme, **kw)
+    return run_spectral(s, *initial_fields(s))
+
+
+def _fd(name, h, dt, **kw):
+    s = _scene(name, domain__spacing=h, time__dt=dt, **kw)
+    return run_fd(s, *initial_fields(s))
+
+
+def test_fd_reference_shares_no_physics_with_the_solver():
+    code = ("import sys; sys.path.insert(0, 'validation'); import fd_reference; "
+            "print(' '.join(sorted(m for m in sys.modules if m.startswith('spectralcells'))))")
+    out = subprocess.run([sys.executable, "-c", code], cwd=ROOT, capture_output=True,
+                         text=True, check=True).stdout.split()
+    assert set(out) <= {"spectralcells", "spectralcells.scene"}, out
+
+
+def test_fourier_resample_is_exact_for_band_limited_fields():
+    x = np.arange(16) / 16 * 2 * np.pi
+    f = (np.cos(3 * x)[None, :] * np.sin(2 * x)[:, None] + 0.3 * np.cos(8 * x)[None, :])[None]
+    up = fourier_resample(f, (32, 32))
+    x2 = np.arange(32) / 32 * 2 * np.pi
+    exact = np.cos(3 * x2)[None, :] * np.sin(2 * x2)[:, None] + 0.3 * np.cos(8 * x2)[None, :]
+    assert np.allclose(up[0], exact, atol=1e-12)          # the Nyquist cosine included
+    assert np.allclose(fourier_resample(up, (16, 16)), f - 0.3 * np.cos(8 * x)[None, None, :],
+                       atol=1e-12)                         # truncation drops the Nyquist mode
+
+
+def test_fd_operators_are_second_order():
+    for n in (32, 64):
+        h = 2 * np.pi / n
+        x = np.arange(n) * h
+        f = np.sin(x)[None, None, :] * np.cos(2 * x)[None, :, None]
+        lap_err = np.abs(fd.laplacian(f, h) + 5 * f).max()
+        gx, gy = fd.gradient(f, h)
+        g_err = np.abs(gx - np.cos(x)[None, None, :] * np.cos(2 * x)[None, :, None]).max()
+        if n == 64:
+            assert lap_prev / lap_err == pytest.approx(4.0, rel=0.05)
+            assert g_prev / g_err == pytest.approx(4.0, rel=0.05)
+        lap_prev, g_prev = lap_err, g_err
+
+
+@pytest.mark.parametrize("scene,velocity", [("one_cell", "local"), ("two_cells", "cell"),
+                                            ("two_cells", "local")])
+def test_spectral_and_fd_agree_within_the_fd_error(scene, velocity):
+    """FD at h = 1 and 1/2 against a spectral run at h = 1/2 (converged to ~1e-6, far
+    below the FD errors): the FD error is what Richardson extrapolation of the two FD
+    runs predicts, and it falls at second order. A sign error in either implementation
+    would leave an O(1) disagreement that does not shrink with h."""
+    kw = {"model__velocity": velocity, "time__duration": 20.0, "time__output_interval": 10.0}
+    ref = _spectral(scene, 0.5, 0.05, **kw)
+    coarse = _fd(scene, 1.0, 0.05, **kw)
+    fine = _fd(scene, 0.5, 0.025, **kw)
+    e1, e2 = phi_error(coarse, ref), phi_error(fine, ref)
+    richardson = phi_error(coarse, fine) * 4.0 / 3.0        # estimate of the h = 1 FD error
+    assert e1 == pytest.approx(richardson, rel=0.25)
+    assert order(e1, e2) == pytest.approx(2.0, abs=0.3)
+    assert e2 < 0.01
+    size = _scene(scene).domain.size
+    assert com_error(fine, ref, size) <= max(0.3 * com_error(coarse, ref, size), 1e-12)
+
+
+def test_spectral_error_drops_tenfold_per_halving_of_h():
+    """One cell, SBDF2, the same dt everywhere (its time error is common to all runs):
+    against h = 1/8 the error of h = 1, 1/2, 1/4 falls by far more than 10x per halving."""
+    kw = {"model__velocity": "local", "time__duration": 10.0, "time__output_interval": 5.0}
+    runs = [_spectral("one_cell", h, 0.1, **kw) for h in (1.0, 0.5, 0.25, 0.125)]
+    errs = [phi_error(r, runs[-1]) for r in runs[:-1]]
+    assert errs[0] < 3e-3                                   # already good at the paper's h
+    for a, b in zip(errs, errs[1:]):
+        assert a / b > 10.0, errs
+
+
+@pytest.mark.parametrize("scheme,expected", [("sbdf1", 1.0), ("sbdf2", 2.0)])
+def test_time_order_of_the_schemes(scheme, expected):
+    """Two cells pushed together (advection by exact translation, adhesion implicit):
+    errors at dt = 0.2, 0.1 against dt = 0.0125 on the same grid."""
+    kw = {"time__duration": 20.0, "time__output_interval": 10.0}
+    ref = _spectral("two_cells", 1.0, 0.0125, "sbdf2", **kw)
+    errs = [phi_error(_spectral("two_cells", 1.0, dt, scheme, **kw), ref) for dt in (0.2, 0.1)]
+    assert order(*errs) == pytest.approx(expected, abs=0.3), errs
