@@ -32,6 +32,7 @@ from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
+import pyfftw
 
 PAPER_RELAX = 2000.0      # the paper's passive relaxation (time units)
 SCALING_RELAX = 100.0     # cell-count scaling scenes: the step cost does not depend on it
@@ -120,6 +121,48 @@ class _Timed:
             self.seconds += time.perf_counter() - t0
 
 
+def timed_steps(sim, state, reps: int, warmup: int = 3):
+    """Advance ``warmup + reps`` steps, timing each of the last ``reps`` and, just
+    before each, one batched forward plus one batched inverse transform of all cells
+    with the solver's own plans. Returns ``(state, steps, pairs, phases)`` (seconds;
+    ``phases``: per step, the layer's phase timings plus ``integrator`` and ``total``).
+    The state evolves exactly as in :meth:`Simulation.run` (tested)."""
+    layer = sim.layer
+    if layer.fused:
+        buf = layer._buffers()
+        fwd, inv = buf["fwd"], buf["inv_phi"]
+    else:
+        fwd, inv = sim.grid.plans(sim.n)
+    step_timer = _Timed(sim.integrator.step)
+    sim.integrator.step = step_timer
+    scratch = pyfftw.empty_aligned(fwd.output_array.shape, fwd.output_array.dtype)
+    pair, steps, phases = [], [], []
+    try:
+        for r in range(warmup + reps):
+            layer.timings = {}
+            step_timer.seconds = 0.0
+            # The fused forward plan writes into the last Nh (kept by multistep
+            # schemes): point it at scratch before running it alone. The inverse
+            # overwrites the last phi, which the step no longer needs.
+            fwd.update_arrays(fwd.input_array, scratch)
+            t0 = time.perf_counter()
+            fwd.execute()
+            inv.execute()
+            t1 = time.perf_counter()
+            rates = sim.evaluate(state)
+            state = sim.advance(state, rates)
+            t2 = time.perf_counter()
+            if r >= warmup:
+                steps.append(t2 - t1)
+                pair.append(t1 - t0)
+                phases.append(dict(layer.timings, integrator=step_timer.seconds,
+                                   total=t2 - t1))
+    finally:
+        del sim.integrator.step
+        layer.timings = None
+    return state, steps, pair, phases
+
+
 def measure_case(case) -> dict:
     """Time one case (a dict: scene, cells, size, spacing, threads, dtype, scheme, dt,
     relax, reps, overrides) in this process; returns a CSV row."""
@@ -137,37 +180,8 @@ def measure_case(case) -> dict:
     state = sim.state_from_fields(phi, theta, np.random.default_rng(1))
     del phi
     layer, grid = sim.layer, sim.grid
-    if layer.fused:
-        buf = layer._buffers()
-        fwd, inv = buf["fwd"], buf["inv_phi"]
-    else:
-        fwd, inv = grid.plans(sim.n)
-    step_timer = _Timed(sim.integrator.step)
-    sim.integrator.step = step_timer
-    scratch = np.empty_like(fwd.output_array)
-
-    def one_step(state):
-        rates = sim.evaluate(state)
-        return sim.advance(state, rates), rates
-
-    for _ in range(3):   # warm-up: plans, caches, multistep start-up
-        state, rates = one_step(state)
-    pair, steps, phases = [], [], []
     reps = int(case["reps"])
-    for _ in range(reps):
-        layer.timings = {}
-        step_timer.seconds = 0.0
-        # The fused forward plan writes into the last Nh (kept by multistep schemes):
-        # point it at scratch before timing it alone.
-        fwd.update_arrays(fwd.input_array, scratch)
-        t0 = time.perf_counter()
-        fwd.execute()
-        inv.execute()
-        t1 = time.perf_counter()
-        state, rates = one_step(state)
-        steps.append(time.perf_counter() - t1)
-        pair.append(t1 - t0)
-        phases.append(dict(layer.timings, integrator=step_timer.seconds, total=steps[-1]))
+    state, steps, pair, phases = timed_steps(sim, state, reps)
     if not np.all(np.isfinite(state.phih)):
         raise RuntimeError(f"case {case['scene']} diverged while being timed")
     ms = 1e3 * float(np.median(steps))
@@ -212,6 +226,70 @@ def measure_case(case) -> dict:
         "reps": reps,
     }
     return row
+
+
+# ---------------------------------------------------------------------------------------
+# what limits the step: stability and error of the active phase
+
+def _active_sim(dt, scheme="sbdf1", advection="translate", overrides=None):
+    from .simulation import Simulation
+    o = {"model.zeta": 0.03, "model.alpha": 0.05, "numerics.advection": advection,
+         "time.scheme": scheme, "time.dt": dt}
+    o.update(overrides or {})
+    scene = bench_scene(overrides=o)
+    return Simulation(scene)
+
+
+def holds(dt, advection, duration=100.0, scheme="sbdf1"):
+    """Run the active phase (``zeta = 0.03``, ``alpha = 0.05``) of the relaxed paper
+    monolayer for ``duration``; returns the time it diverged at (``phi`` not finite or
+    outside ``[-0.5, 1.5]``, checked every step) or ``None`` if it held."""
+    phi, theta = relaxed_fields(233, 108.0, PAPER_RELAX)
+    sim = _active_sim(dt, scheme, advection)
+    state = sim.state_from_fields(phi, theta, np.random.default_rng(0))
+    for _ in range(round(duration / dt)):
+        rates = sim.evaluate(state)
+        f = rates.phi
+        if not (np.isfinite(f).all() and f.min() > -0.5 and f.max() < 1.5):
+            return state.time
+        state = sim.advance(state, rates)
+    return None
+
+
+def step_error(dt, scheme, window=20.0, ref_dt=None, ref_scheme="sbdf2", advection="translate"):
+    """Max ``|phi - phi_ref|`` and max centre-of-mass distance after ``window`` time
+    units of the active phase (noise off, so the runs are comparable), against
+    ``ref_scheme`` at ``ref_dt`` (default ``dt/8``)."""
+    from .physics import centre_of_mass, minimum_image
+    phi0, theta = relaxed_fields(233, 108.0, PAPER_RELAX)
+    out = []
+    for d, sch in ((dt, scheme), (ref_dt or dt / 8, ref_scheme)):
+        sim = _active_sim(d, sch, advection, {"model.polarity.D_pol": 0.0})
+        st = sim.state_from_fields(phi0, theta, np.random.default_rng(0))
+        st = sim.run(st, round(window / d))
+        out.append((sim.grid.irfft2(st.phih), centre_of_mass(st.phih, sim.grid)))
+    (phi, (cx, cy)), (ref, (rx, ry)) = out
+    dist = np.hypot(minimum_image(cx - rx, 108.0), minimum_image(cy - ry, 108.0))
+    return float(np.abs(phi - ref).max()), float(dist.max())
+
+
+def _dt_limits(args) -> int:
+    print("# active phase of the relaxed paper monolayer, SBDF1, cell formulation, "
+          "100 time units", flush=True)
+    for advection, dts in (("explicit", (0.25, 0.5)), ("translate", (0.5, 1.0, 2.0))):
+        for dt in dts:
+            t0 = time.perf_counter()
+            t = holds(dt, advection)
+            res = "held" if t is None else f"diverged at t = {t:g}"
+            print(f"advection = {advection:9s} dt = {dt:<5g} {res} "
+                  f"({time.perf_counter() - t0:.0f} s)", flush=True)
+    print("# error after 20 time units against SBDF2 at dt/8 (noise off): "
+          "max |phi - phi_ref|, max centre-of-mass distance", flush=True)
+    for scheme, dt in (("sbdf1", 0.25), ("sbdf1", 0.5), ("sbdf1", 1.0), ("sbdf2", 0.5),
+                       ("sbdf2", 1.0)):
+        e_phi, e_com = step_error(dt, scheme)
+        print(f"{scheme} dt = {dt:<5g} phi {e_phi:.3g}  com {e_com:.3g}", flush=True)
+    return 0
 
 
 # ---------------------------------------------------------------------------------------
@@ -303,6 +381,8 @@ def _cmd(args) -> int:
     if args.case:
         print(json.dumps(measure_case(json.loads(args.case))))
         return 0
+    if args.dt_limits:
+        return _dt_limits(args)
     relax_paper = PAPER_RELAX
     if args.quick and not (cache_dir() / f"bench-233cells-108L-relax{PAPER_RELAX:g}-seed0.npz").is_file():
         # A minute is not enough to relax 233 cells for 2000 time units; the step's cost
@@ -338,5 +418,8 @@ def add_parser(sub):
     p.add_argument("--csv", metavar="PATH", help="write the results as CSV")
     p.add_argument("--threads", type=int, nargs="+", default=[1, 2],
                    help="FFTW thread counts (default: 1 2)")
+    p.add_argument("--dt-limits", action="store_true",
+                   help="largest stable dt of the active phase (explicit vs translate "
+                        "advection) and the error of larger steps (several minutes)")
     p.add_argument("--case", help=argparse.SUPPRESS)   # internal: one case, JSON in and out
     p.set_defaults(func=_cmd)

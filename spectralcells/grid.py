@@ -116,9 +116,15 @@ class Grid:
         the other ends complex ``(batch, ny, nkx)``. Each object owns its arrays, so
         callers copy into the input and read the output.
         """
-        key = int(batch)
+        return self.plan(batch, inverse=False), self.plan(batch, inverse=True)
+
+    def plan(self, batch: int, inverse: bool):
+        """One of :meth:`plans`, built on first use only (a direction never used, such
+        as the inverse of all cells when the solver runs its own plans, costs no
+        memory)."""
+        key = (int(batch), bool(inverse))
         if key not in self._plans:
-            self._plans[key] = (self.new_plan(key, inverse=False), self.new_plan(key, inverse=True))
+            self._plans[key] = self.new_plan(batch, inverse=inverse)
         return self._plans[key]
 
     def new_plan(self, batch: int, inverse: bool, real=None):
@@ -151,7 +157,7 @@ class Grid:
         """Forward transform of ``(batch, ny, nx)`` (or ``(ny, nx)``) real fields."""
         if f.ndim == 2:
             return self.rfft2(f[None])[0]
-        fwd, _ = self.plans(f.shape[0])
+        fwd = self.plan(f.shape[0], inverse=False)
         np.copyto(fwd.input_array, f)
         fwd.execute()
         if out is None:
@@ -164,7 +170,7 @@ class Grid:
         input buffer, which is a private copy here)."""
         if fh.ndim == 2:
             return self.irfft2(fh[None])[0]
-        _, inv = self.plans(fh.shape[0])
+        inv = self.plan(fh.shape[0], inverse=True)
         np.copyto(inv.input_array, fh)
         inv.execute()
         res = inv.output_array
