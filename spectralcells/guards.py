@@ -34,6 +34,13 @@ likely remedy. The checks, in the order they run:
                  floor); broken explicit-adhesion runs 2.4 to 30 within the first ten
                  steps. An absolute measure (the fraction of power beyond ``0.8 k_N``)
                  overlaps between healthy thin interfaces and broken runs.
+``ringing``      the cell velocities jitter from one step to the next: the median over
+                 cells of ``|V^n - V^{n-1}| / (|V^n| + |V^{n-1}|)`` exceeds 0.25. The
+                 explicit velocity coupling of overlapping cells is then unstable: it
+                 grows for tens of time units at a plausible ``phi`` (and a too high
+                 mean speed) before the range check sees it. Healthy runs measure
+                 0.00-0.04 (0.09 in the first steps from heavily overlapping discs),
+                 unstable ones 0.3-1.
 """
 from __future__ import annotations
 
@@ -47,6 +54,7 @@ PHI_RANGE = (-0.5, 1.5)
 AREA_RANGE = (-0.8, 0.2)    # allowed A_i / (pi R^2) - 1
 LEAK_FRACTION = 0.5
 GRID_SCALE_RATIO = 1.5
+RINGING = 0.25
 
 
 class SimulationDiverged(RuntimeError):
@@ -69,17 +77,26 @@ def phi_extremes(phi):
     return phi.min(axis=(1, 2)), phi.max(axis=(1, 2))
 
 
-def leak_fraction(phi):
-    """Fraction of each cell's ``int phi^2`` that lies where ``phi < 1/2``, ``(cell,)``."""
-    p2 = phi * phi
-    total = p2.sum(axis=(1, 2))
-    outside = np.where(phi < 0.5, p2, 0.0).sum(axis=(1, 2))
+def leak_fraction(phi, total=None):
+    """Fraction of each cell's ``int phi^2`` that lies where ``phi < 1/2``, ``(cell,)``.
+    ``total``: ``sum phi^2`` per cell when already known (the area over ``dA``)."""
+    if total is None:
+        total = np.einsum("ijk,ijk->i", phi, phi)
+    outside = np.einsum("ijk,ijk->i", phi, np.where(phi < 0.5, phi, 0.0))
     return outside / np.maximum(total, np.finfo(float).tiny)
 
 
 def area_drift(area, R):
     """Relative departure ``A_i / (pi R^2) - 1`` of each cell's area from its target."""
     return np.asarray(area) / (math.pi * R * R) - 1.0
+
+
+def velocity_jitter(vx, vy, vx_prev, vy_prev):
+    """``|V^n - V^{n-1}| / (|V^n| + |V^{n-1}|)`` per cell: 0 for a steady velocity,
+    1 for one that reverses every step, ``(cell,)``."""
+    num = np.hypot(vx - vx_prev, vy - vy_prev)
+    den = np.hypot(vx, vy) + np.hypot(vx_prev, vy_prev)
+    return num / np.maximum(den, np.finfo(float).tiny)
 
 
 def spectral_shells(grid, inner=0.6, middle=0.8):
@@ -119,11 +136,17 @@ class DivergenceGuard(Observer):
     that writes, the netCDF writer or the checkpointer, asks through :meth:`check`).
 
     ``phase`` names the part of the run in messages (``"relaxation"`` or ``"run"``).
-    Any check can be switched off by passing ``None`` for its threshold."""
+    Any check can be switched off by passing ``None`` for its threshold. The observer
+    is called every step, but only keeps the ``2 x cell`` velocities there (the
+    ringing check compares two consecutive steps); the checks run every ``every``."""
 
-    def __init__(self, every: int = 10, phi_range=PHI_RANGE, area_range=AREA_RANGE,
-                 leak=LEAK_FRACTION, grid_scale=GRID_SCALE_RATIO, phase: str = "run"):
-        self.every = every
+    def __init__(self, every: int = 20, phi_range=PHI_RANGE, area_range=AREA_RANGE,
+                 leak=LEAK_FRACTION, grid_scale=GRID_SCALE_RATIO, ringing=RINGING,
+                 phase: str = "run"):
+        self.period = max(1, int(every))
+        self.every = 1
+        self.ringing = ringing
+        self.prev = None
         self.phi_range = phi_range
         self.area_range = area_range
         self.leak = leak
@@ -139,15 +162,20 @@ class DivergenceGuard(Observer):
         g = scene.guards
         return cls(every=g.every if every is None else every, phi_range=(g.phi_min, g.phi_max),
                    area_range=(g.area_min - 1.0, g.area_max - 1.0), leak=g.leak,
-                   grid_scale=g.grid_scale, phase=phase)
+                   grid_scale=g.grid_scale, ringing=g.ringing, phase=phase)
 
     def start(self, sim, state, total_steps):
+        self.prev = None
         self.last_step = None
         self.watched = np.zeros(sim.n, dtype=bool)
         self.shells = spectral_shells(sim.grid)
 
     def __call__(self, frame):
-        self.check(frame)
+        if frame.step % self.period == 0:
+            self.check(frame)
+        r = frame.rates
+        if self.ringing is not None and r.vcx is not None:
+            self.prev = (frame.step, np.array(r.vcx, copy=True), np.array(r.vcy, copy=True))
 
     def check(self, frame) -> None:
         """Raise :class:`SimulationDiverged` if ``frame`` fails a check (once per step)."""
@@ -176,7 +204,7 @@ class DivergenceGuard(Observer):
                            f"check 'range' failed: phi of cell {i} spans [{lo[i]:.3g}, "
                            f"{hi[i]:.3g}], outside [{a:g}, {b:g}], {where}: {smaller}")
         if self.leak is not None:
-            f = leak_fraction(phi)
+            f = leak_fraction(phi, frame.rates.area / frame.sim.grid.dA)
             if f.max() > self.leak:
                 i = int(np.argmax(f))
                 self._fail("leak", i, t,
@@ -209,6 +237,18 @@ class DivergenceGuard(Observer):
                            f"the grid scale (power per mode near Nyquist {r[i]:.3g}x that of "
                            f"the shell below) {where}: a numerical instability; use {hint}"
                            f"a smaller time.dt than {dt:g} (e.g. {dt / 2:g})")
+        r = frame.rates
+        if self.ringing is not None and self.prev is not None and \
+                self.prev[0] == frame.step - 1 and r.vcx is not None:
+            q = velocity_jitter(r.vcx, r.vcy, self.prev[1], self.prev[2])
+            med = float(np.median(q))
+            if med > self.ringing:
+                i = int(np.argmax(q))
+                self._fail("ringing", i, t,
+                           f"check 'ringing' failed: cell velocities jitter between steps "
+                           f"(median |dV|/(|V|+|V'|) = {med:.2f}, allowed {self.ringing:g}; "
+                           f"worst cell {i}: {q[i]:.2f}) {where}: the explicit velocity "
+                           f"coupling is unstable; {smaller}")
         self.last_step = frame.step
 
     def _fail(self, check, cell, time, message):

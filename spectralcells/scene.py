@@ -125,15 +125,17 @@ class Guards:
     ``phi_min``/``phi_max``: allowed range of every field; ``area_min``/``area_max``:
     allowed ``A_i / (pi R^2)``; ``leak``: largest fraction of a cell's ``int phi^2``
     where ``phi < 1/2``; ``grid_scale``: largest ratio of the power per mode near the
-    Nyquist wavenumber to that of the shell below it."""
+    Nyquist wavenumber to that of the shell below it; ``ringing``: largest median
+    step-to-step jitter of the cell velocities."""
 
-    every: int = 10
+    every: int = 20
     phi_min: float = -0.5
     phi_max: float = 1.5
     area_min: float = 0.2
     area_max: float = 1.2
     leak: float = 0.5
     grid_scale: float = 1.5
+    ringing: float = 0.25
 
 
 @dataclass(frozen=True)
@@ -428,6 +430,7 @@ def validate(s: Scene) -> None:
            "0 <= area_min < 1 < area_max (fractions of pi R^2)")
     _check(0 < gd.leak <= 1, f"guards.leak must be in (0, 1], got {gd.leak}")
     _check(gd.grid_scale > 0, f"guards.grid_scale must be positive, got {gd.grid_scale}")
+    _check(gd.ringing > 0, f"guards.ringing must be positive, got {gd.ringing}")
 
 
 # ---------------------------------------------------------------------------------------

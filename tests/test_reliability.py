@@ -16,7 +16,7 @@ from spectralcells import checkpoint as ck
 from spectralcells import scene as S
 from spectralcells.cli import main
 from spectralcells.guards import (DivergenceGuard, SimulationDiverged, grid_scale_ratio,
-                                  leak_fraction, spectral_shells)
+                                  leak_fraction, spectral_shells, velocity_jitter)
 from spectralcells.runner import run_scene
 from spectralcells.simulation import Frame, Simulation, initial_state
 
@@ -252,6 +252,20 @@ def test_explicit_adhesion_checkerboard_is_caught_and_good_frames_kept(tmp_path,
     assert grid_scale_ratio(np.fft.rfft2(phi), shells).max() < 1.5
     with np.load(ck.checkpoint_path(out)) as z:
         assert int(z["step"]) == 0
+
+
+def test_velocity_ringing_is_caught_before_phi_leaves_its_range(tmp_path):
+    """SBDF1 at dt = 1 on the paper's monolayer: the explicit coupling of the cell
+    velocities rings (each cell's velocity reverses from step to step) while phi is
+    still in range; the ringing check stops it at its first look."""
+    s = make_scene(MONOLAYER, **{"time.dt": 1.0, "time.duration": 40})
+    with pytest.raises(SimulationDiverged) as exc:
+        run_scene(s, tmp_path / "r.nc", progress=False, png=False, quiet=True)
+    assert exc.value.check == "ringing" and exc.value.time == 20.0
+    assert "time.dt" in str(exc.value)
+    q = velocity_jitter(np.array([1.0, 1.0, 0.0]), np.zeros(3), np.array([1.0, -1.0, 0.0]),
+                        np.array([0.0, 0.0, 2.0]))
+    assert np.allclose(q, [0.0, 1.0, 1.0])
 
 
 @pytest.mark.parametrize("lam", [1.5, 1.0])

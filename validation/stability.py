@@ -1,0 +1,292 @@
+"""Hard cases: the largest stable time step of each IMEX scheme, and a long run.
+
+For every case and scheme, runs of a fixed duration are tried on a ladder of ``dt``
+values, smallest first, until a guard (:mod:`spectralcells.guards`: NaN/Inf, range,
+leak, area, grid-scale) fires; the largest ``dt`` that ran through is the stable one.
+Every run of a case starts from the same fields. Cases:
+
+``paper``     the paper's monolayer at packing fraction 1, passively relaxed first
+``discs-R``   the same cells started from discs of radius ``R`` (heavy overlap), no
+              relaxation (the C++ finite-difference code gives NaN here at dt = 0.1)
+``active``    strong activity, ``zeta = 0.1``, ``alpha = 0.2``
+``thin``      thin interfaces, ``lam = 1``
+``movie``     800 cells on 200 x 200, the supplementary movies' size (not in --quick)
+``long``      one long run at the shipped ``dt``, tracking area and free energy
+
+``--quick`` uses a quarter of the paper's box (58 cells on 54 x 54, same packing),
+short durations and a short long run; the full study uses the paper's box for the
+first four cases. Results: ``validation/results/stability[_quick].csv`` (one row per
+run), ``stability_long[_quick].csv`` and ``.png``; the tables are printed as markdown
+for ``validation/STABILITY.md``.
+
+    python validation/stability.py --quick          # about two minutes on two cores
+    python validation/stability.py                  # the full study (long)
+    python validation/stability.py --cases paper,thin --schemes sbdf2
+"""
+from __future__ import annotations
+
+import argparse
+import csv
+import math
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+HERE = Path(__file__).resolve().parent
+sys.path.insert(0, str(HERE.parent))
+
+from spectralcells import initial, physics  # noqa: E402
+from spectralcells import scene as scene_mod  # noqa: E402
+from spectralcells.guards import DivergenceGuard, SimulationDiverged  # noqa: E402
+from spectralcells.simulation import Observer, Simulation, relax  # noqa: E402
+
+RESULTS = HERE / "results"
+CACHE = HERE.parent / "out" / "stability-cache"
+SCHEMES = ("sbdf1", "sbdf2", "cnab2")
+LADDER = (0.1, 0.25, 0.5, 1.0, 2.0, 4.0)
+
+
+def base_scene(cells: int, box: float, **over):
+    """The paper's parameters (alpha = 0.05, zeta = 0.02, shape polarity) for ``cells``
+    cells in a ``box`` x ``box`` periodic domain."""
+    o = {"seed": 1, "domain.size": [box, box], "cells.count": cells, "cells.relax": 0,
+         "time.dt": 0.5, "time.duration": 100.0, "time.output_interval": 0.5,
+         "numerics.planner": "estimate", "numerics.wisdom": False, "guards.every": 5}
+    o.update(over)
+    return scene_mod.loads("", o, name="stability")
+
+
+SIZES = {"quick": (58, 54.0), "full": (233, 108.0), "movie": (800, 200.0)}
+
+
+class Track(Observer):
+    """Per-frame summaries: mean and extreme area ``A/(pi R^2)``, mean speed, ``F``."""
+
+    def __init__(self, every):
+        self.every = every
+        self.rows = []
+
+    def __call__(self, frame):
+        R = frame.sim.scene.cells.radius
+        a = frame.rates.area / (math.pi * R * R)
+        speed = np.hypot(frame.rates.vcx, frame.rates.vcy)
+        s = frame.sim.scene
+        self.rows.append((frame.time, float(a.mean()), float(a.min()), float(a.max()),
+                          float(speed.mean()), frame.free_energy(),
+                          float(speed.max()) * s.time.dt / s.model.lam))
+
+
+def start_fields(scene, kind: str, relax_time: float, log):
+    """``(phi, theta)`` at time 0 of a case, cached: relaxed from the paper's R/2 discs
+    with SBDF1 at dt = 0.5 (``kind = "relaxed"``), or discs of radius R (``"discs"``)."""
+    n, (Lx, Ly), R = scene.cells.count, scene.domain.size, scene.cells.radius
+    key = f"{kind}-{n}-{Lx:g}-lam{scene.model.lam:g}-relax{relax_time:g}.npz"
+    path = CACHE / key
+    if path.exists():
+        with np.load(path) as z:
+            return z["phi"], z["theta"]
+    rng = np.random.default_rng(scene.seed)
+    centres = initial.random_centres(n, (Lx, Ly), R, rng)
+    theta = rng.uniform(-np.pi, np.pi, n)
+    sim = Simulation(scene)
+    g = sim.grid
+    if kind == "discs":
+        phi = initial.disc_fields(g, centres, R, scene.model.lam)
+    else:
+        phi = initial.disc_fields(g, centres, 0.5 * R, scene.model.lam)
+        t0 = time.perf_counter()
+        rs = scene.with_overrides({"time.dt": 0.5, "time.scheme": "sbdf1"})
+        phi = relax(rs, phi, g, round(relax_time / 0.5),
+                    [DivergenceGuard.from_scene(rs, phase="relaxation")])
+        log(f"  relaxed {n} cells for {relax_time:g} ({time.perf_counter() - t0:.0f} s)")
+    CACHE.mkdir(parents=True, exist_ok=True)
+    np.savez(path, phi=phi, theta=theta)
+    return phi, theta
+
+
+def trial(scene, phi, theta, scheme, dt, duration):
+    """One run; returns a result row (status ``ok`` or the failed check)."""
+    s = scene.with_overrides({"time.scheme": scheme, "time.dt": dt, "time.duration": duration,
+                              "time.output_interval": dt})
+    sim = Simulation(s)
+    state = sim.state_from_fields(phi, theta, np.random.default_rng(s.seed + 1))
+    steps = round(duration / dt)
+    track = Track(every=max(1, round(duration / dt / 50)))
+    guard = DivergenceGuard.from_scene(s)
+    t0 = time.perf_counter()
+    status, t_fail, message = "ok", "", ""
+    try:
+        state = sim.run(state, steps, [guard, track])
+    except SimulationDiverged as exc:
+        status, t_fail, message = exc.check, exc.time, str(exc)
+    wall = time.perf_counter() - t0
+    rows = np.array(track.rows) if track.rows else np.full((1, 7), np.nan)
+    last = rows[-1]
+    return {"scheme": scheme, "dt": dt, "duration": duration, "status": status,
+            "t_fail": t_fail, "area_mean": last[1], "area_min": rows[:, 2].min(),
+            "area_max": rows[:, 3].max(), "speed_mean": float(np.mean(rows[1:, 4]))
+            if len(rows) > 1 else np.nan, "F_end": last[5], "F_start": rows[0, 5],
+            "step_over_lam": rows[:, 6].max(),
+            "ms_per_step": 1e3 * wall / max(1, state.step), "message": message}
+
+
+def ladder(scene, phi, theta, scheme, duration, dts, log):
+    """Runs up the ``dt`` ladder until the first failure (smaller dts after a failing
+    first rung)."""
+    rows = []
+    for dt in dts:
+        if not scene_mod._multiple(duration, dt):
+            continue
+        r = trial(scene, phi, theta, scheme, dt, duration)
+        rows.append(r)
+        log(f"    {scheme:6s} dt = {dt:<5g} {r['status']:10s} t_fail = {r['t_fail']!s:6s} "
+            f"area {r['area_min']:.2f}..{r['area_max']:.2f} speed {r['speed_mean']:.4f} "
+            f"max|V|dt/lam {r['step_over_lam']:.3f} "
+            f"({r['ms_per_step']:.1f} ms/step)")
+        if r["status"] != "ok":
+            break
+    return rows
+
+
+def run_case(name, quick, schemes, log):
+    cells, box = SIZES["quick" if quick or name == "long" else "full"]
+    duration = 50.0 if quick else 100.0
+    relax_time = 100.0 if quick else 300.0
+    over, kind, dts = {}, "relaxed", LADDER[1:]
+    if name == "discs-R":
+        kind, dts = "discs", LADDER
+    elif name == "active":
+        over = {"model.zeta": 0.1, "model.alpha": 0.2}
+    elif name == "thin":
+        over = {"model.lam": 1.0}
+    elif name == "movie":
+        cells, box = SIZES["movie"]
+        duration, relax_time, dts = 50.0, 100.0, (0.5, 1.0, 2.0, 4.0)
+        schemes = schemes[:1]
+    scene = base_scene(cells, box, **over)
+    log(f"case {name}: {cells} cells on {box:g}x{box:g}, {duration:g} time units per run")
+    phi, theta = start_fields(scene, kind, relax_time, log)
+    rows = []
+    for scheme in schemes:
+        for r in ladder(scene, phi, theta, scheme, duration, dts, log):
+            rows.append({"case": name, "cells": cells, "box": box, **r})
+    return rows
+
+
+def long_run(quick, dt, log, scheme="sbdf1"):
+    """A long run at the shipped ``dt``: area and free energy sampled every 10 time
+    units. Returns the samples ``(t, area mean, area min, area max, speed, F)``."""
+    cells, box = SIZES["quick"]
+    duration = 1000.0 if quick else 10000.0
+    scene = base_scene(cells, box)
+    phi, theta = start_fields(scene, "relaxed", 100.0, log)
+    s = scene.with_overrides({"time.scheme": scheme, "time.dt": dt, "time.duration": duration})
+    sim = Simulation(s)
+    state = sim.state_from_fields(phi, theta, np.random.default_rng(s.seed + 1))
+    track = Track(every=round(10.0 / dt))
+    log(f"long run: {cells} cells on {box:g}x{box:g}, {scheme} dt = {dt:g}, {duration:g} time units")
+    t0 = time.perf_counter()
+    status = "ok"
+    try:
+        sim.run(state, round(duration / dt), [DivergenceGuard.from_scene(s), track])
+    except SimulationDiverged as exc:
+        status = str(exc)
+    log(f"  {status} after {time.perf_counter() - t0:.0f} s")
+    return np.array(track.rows), status
+
+
+def table(rows, schemes):
+    """Markdown: per case and scheme the largest dt that ran through, and the first
+    that failed with its check."""
+    cases = list(dict.fromkeys(r["case"] for r in rows))
+    out = ["| case | " + " | ".join(schemes) + " |", "|---|" + "---|" * len(schemes)]
+    for c in cases:
+        cells = []
+        for s in schemes:
+            rs = [r for r in rows if r["case"] == c and r["scheme"] == s]
+            if not rs:
+                cells.append("-")
+                continue
+            ok = [r["dt"] for r in rs if r["status"] == "ok"]
+            bad = [r for r in rs if r["status"] != "ok"]
+            txt = f"{max(ok):g}" if ok else "< " + f"{min(r['dt'] for r in rs):g}"
+            if bad:
+                txt += f" ({bad[0]['dt']:g}: {bad[0]['status']} at t = {bad[0]['t_fail']:g})"
+            else:
+                txt += " (largest tried)"
+            cells.append(txt)
+        out.append(f"| {c} | " + " | ".join(cells) + " |")
+    return "\n".join(out)
+
+
+def main(argv=None):
+    p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    p.add_argument("--quick", action="store_true", help="quarter box, short runs")
+    p.add_argument("--cases", default="paper,discs-R,active,thin,movie,long")
+    p.add_argument("--schemes", default=",".join(SCHEMES))
+    p.add_argument("--long-dt", type=float, default=0.5, help="dt of the long run")
+    args = p.parse_args(argv)
+    cases = args.cases.split(",")
+    schemes = tuple(args.schemes.split(","))
+    if args.quick and "movie" in cases:
+        cases.remove("movie")
+    suffix = "_quick" if args.quick else ""
+    RESULTS.mkdir(parents=True, exist_ok=True)
+
+    def log(msg):
+        print(msg, flush=True)
+
+    rows = []
+    for c in cases:
+        if c != "long":
+            rows += run_case(c, args.quick, schemes, log)
+    if rows:
+        path = RESULTS / f"stability{suffix}.csv"
+        with open(path, "w", newline="") as fh:
+            w = csv.DictWriter(fh, fieldnames=list(rows[0]))
+            w.writeheader()
+            w.writerows(rows)
+        log(f"wrote {path}\n")
+        log(table(rows, schemes))
+    if "long" in cases:
+        samples, status = long_run(args.quick, args.long_dt, log)
+        path = RESULTS / f"stability_long{suffix}.csv"
+        np.savetxt(path, samples, delimiter=",", header="time,area_mean,area_min,area_max,"
+                   "speed_mean,free_energy,max_step_over_lam", comments="")
+        log(f"wrote {path}")
+        _plot_long(samples, RESULTS / f"stability_long{suffix}.png", args.long_dt)
+        a, F = samples[:, 1], samples[:, 5]
+        half = len(a) // 2
+        log(f"long run ({status}): mean area {a[0]:.4f} -> {a[-1]:.4f} (second-half mean "
+            f"{a[half:].mean():.4f}, drift {a[half:].mean() - a[half // 2:half].mean():+.4f}), "
+            f"F {F[0]:.3f} -> {F[-1]:.3f} (second-half mean {F[half:].mean():.3f} +- "
+            f"{F[half:].std():.3f})")
+
+
+def _plot_long(samples, path, dt):
+    try:
+        import matplotlib
+        matplotlib.use("Agg")
+        import matplotlib.pyplot as plt
+    except ImportError:
+        return
+    t = samples[:, 0]
+    fig, ax = plt.subplots(1, 2, figsize=(9, 3.2))
+    ax[0].plot(t, samples[:, 1], label="mean")
+    ax[0].fill_between(t, samples[:, 2], samples[:, 3], alpha=0.3, label="min..max")
+    ax[0].set_xlabel("t")
+    ax[0].set_ylabel(r"$A_i / \pi R^2$")
+    ax[0].legend()
+    ax[1].plot(t, samples[:, 5])
+    ax[1].set_xlabel("t")
+    ax[1].set_ylabel("free energy F")
+    fig.suptitle(f"long run, 58 cells on 54x54, sbdf1, dt = {dt:g}")
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
+if __name__ == "__main__":
+    main()
