@@ -112,6 +112,11 @@ class Integrator:
         if self._fused(s):
             return self._step_fused(history, levels, s)
         dt = self.dt
+        # Implicit terms of past levels, in the frame each level is stored in: L couples
+        # cells (rank-one adhesion), so it must act before the per-cell shift,
+        # E_i (L u)_i, not (L (E u))_i (the latter made CNAB2 first order).
+        Lu = {j: self.layer.apply_L(levels[j - 1].uh) for j in range(1, len(s.a)) if s.c[j]}
+        E = None
         if self.translate:
             dx, dy = self._displacement(levels, s.order)
             E = self.layer.grid.shift_factors(dx, dy)
@@ -122,10 +127,9 @@ class Integrator:
         for j in range(1, len(s.b)):
             rhs += dt * s.b[j] * levels[j].Nh
         for j in range(1, len(s.a)):
-            u = levels[j - 1].uh
-            rhs -= s.a[j] * u
+            rhs -= s.a[j] * levels[j - 1].uh
             if s.c[j]:
-                rhs += dt * s.c[j] * self.layer.apply_L(u)
+                rhs += dt * s.c[j] * (Lu[j] * E if E is not None else Lu[j])
         new = self.layer.grid.drop_nyquist(self.layer.solve(s.a[0], s.c[0] * dt, rhs))
         history.levels = levels[: self.stored_levels]
         return new
