@@ -98,11 +98,16 @@ def test_spectral_error_drops_tenfold_per_halving_of_h():
         assert a / b > 10.0, errs
 
 
-@pytest.mark.parametrize("scheme,expected", [("sbdf1", 1.0), ("sbdf2", 2.0)])
-def test_time_order_of_the_schemes(scheme, expected):
-    """Two cells pushed together (advection by exact translation, adhesion implicit):
-    errors at dt = 0.2, 0.1 against dt = 0.0125 on the same grid."""
+@pytest.mark.parametrize("scheme,advection,expected", [
+    ("sbdf1", "translate", 1.0), ("sbdf2", "translate", 2.0), ("sbdf2", "explicit", 2.0),
+    ("cnab2", "explicit", 2.0), ("cnab2", "translate", 2.0)])
+def test_time_order_of_the_schemes(scheme, advection, expected):
+    """Two cells pushed together (adhesion implicit, polarity fixed): errors at
+    dt = 0.2, 0.1 against dt = 0.0125 (SBDF2) on the same grid. CNAB2 with translation
+    was first order until 483e886 (the implicit adhesion acted on per-cell shifted
+    levels); this case guards that fix."""
     kw = {"time__duration": 20.0, "time__output_interval": 10.0}
     ref = _spectral("two_cells", 1.0, 0.0125, "sbdf2", **kw)
-    errs = [phi_error(_spectral("two_cells", 1.0, dt, scheme, **kw), ref) for dt in (0.2, 0.1)]
+    errs = [phi_error(_spectral("two_cells", 1.0, dt, scheme, numerics__advection=advection,
+                                **kw), ref) for dt in (0.2, 0.1)]
     assert order(*errs) == pytest.approx(expected, abs=0.3), errs

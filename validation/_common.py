@@ -142,6 +142,10 @@ def fourier_resample(f, shape):
 # ---------------------------------------------------------------------------------------
 # runs
 
+class Diverged(RuntimeError):
+    """A spectral run left ``[-0.5, 1.5]`` or stopped being finite."""
+
+
 @dataclass
 class Run:
     """Frames of one run: ``phi`` list of ``(cell, ny, nx)``, ``com`` list of
@@ -169,12 +173,22 @@ def run_spectral(scene, phi0, theta0, frames: int = 2) -> Run:
 
     The timed part excludes FFTW planning (one warm-up step runs first)."""
     from spectralcells import physics
-    from spectralcells.observers import DivergenceGuard, SimulationDiverged
     from spectralcells.simulation import Observer, Simulation
 
     scheme = scene.time.scheme + ("" if scene.model.velocity == "local" else f"/{scene.advection}")
     run = Run("spectral", scheme, scene.domain.spacing, scene.time.dt,
               duration=scene.time.duration)
+
+    class RangeGuard(Observer):
+        """The validation's own definition of a diverged run (the solver's guards have
+        heuristics of their own): ``phi`` not finite or outside ``[-0.5, 1.5]``."""
+
+        every = 5
+
+        def __call__(self, frame):
+            lo, hi = float(frame.phi.min()), float(frame.phi.max())
+            if not (math.isfinite(lo) and math.isfinite(hi)) or lo < -0.5 or hi > 1.5:
+                raise Diverged(f"phi in [{lo:.3g}, {hi:.3g}] at t = {frame.time:g}")
 
     class Record(Observer):
         def __init__(self, every):
@@ -195,8 +209,8 @@ def run_spectral(scene, phi0, theta0, frames: int = 2) -> Run:
         st = sim.state_from_fields(phi0, theta0, np.random.default_rng(scene.seed))
         t0 = _time.perf_counter()
         try:
-            sim.run(st, scene.steps, [Record(every), DivergenceGuard(every=5)])
-        except SimulationDiverged as exc:
+            sim.run(st, scene.steps, [Record(every), RangeGuard()])
+        except (Diverged, FloatingPointError) as exc:
             run.stable, run.note, run.phi, run.com = False, str(exc), [], []
         walls.append(_time.perf_counter() - t0)
         if not _again(walls, run.stable):

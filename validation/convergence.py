@@ -9,7 +9,8 @@ For one scene and velocity formulation, at fixed physics (box, ``R``, ``lam``):
   Fourier interpolation onto its grid.
 * **time**: at the paper's spacing ``h = 1``, each IMEX scheme (and, in the cell
   formulation, advection by exact translation or explicitly) at a ladder of ``dt``,
-  compared with the same-``h`` spectral run at ``dt_ref`` (pure time error).
+  compared with the same-``h`` SBDF2 run at ``dt_ref_time`` (default ``dt_ref``): the
+  pure time error.
 * **stability**: the largest ``dt`` on a ladder at which each scheme (and the FD
   reference) runs the scene's duration without the divergence guard firing
   (``phi`` finite, in ``[-0.5, 1.5]``) and ends within relative L2 error 0.5.
@@ -49,7 +50,7 @@ CONFIG = {
         "one_cell": dict(_SMALL_FULL, fd_levels=(1.0, 0.5, 0.25, 0.125)),
         "two_cells": dict(_SMALL_FULL),
         "seven_cells": dict(_SMALL_FULL),
-        "monolayer": dict(levels=(1.0, 0.5), fd_levels=(1.0,), dt_ref=0.025,
+        "monolayer": dict(levels=(1.0, 0.5), fd_levels=(1.0,), dt_ref=0.05, dt_ref_time=0.025,
                           dts=(0.4, 0.2, 0.1), schemes=("sbdf1", "sbdf2", "cnab2"),
                           work_h=(), work_dts=(), frames=1, velocities=("cell",),
                           overrides={"time.duration": 10.0}, stability=True),
@@ -110,11 +111,11 @@ class Study:
     def reference(self):
         return self.run("spectral", min(self.cfg["levels"]), self.cfg["dt_ref"])
 
-    def fd_dt(self, h):
+    def fd_dt(self, h, cap=0.05):
         """The largest ladder ``dt`` below 0.8 of the linear stability bound, and at most
-        0.05 (Heun's time error then stays far below the spatial error)."""
+        ``cap`` (0.05: Heun's time error then stays far below the spatial error)."""
         est = 0.8 * fd_reference.stable_dt_estimate(self.scene(h, 0.05))
-        return max(d for d in LADDER if d <= min(est, 0.05))
+        return max(d for d in LADDER if d <= min(est, cap))
 
     def record(self, study, run, ref_same_h=None, **extra):
         ref = self.reference
@@ -122,6 +123,7 @@ class Study:
                    scheme=run.scheme, h=run.h, dt=run.dt, error=phi_error(run, ref),
                    com_error=com_error(run, ref, self.size), wall_s_per_time=run.wall_per_time,
                    stable=run.stable,
+                   fd_dt_bound_h1=fd_reference.stable_dt_estimate(self.scene(1.0, 0.05)),
                    time_error=phi_error(run, ref_same_h) if ref_same_h is not None else math.nan,
                    time_com_error=(com_error(run, ref_same_h, self.size)
                                    if ref_same_h is not None else math.nan))
@@ -139,7 +141,7 @@ class Study:
 
     def time(self, h=1.0):
         c = self.cfg
-        ref_h = self.run("spectral", h, c["dt_ref"])
+        ref_h = self.run("spectral", h, c.get("dt_ref_time", c["dt_ref"]))
         for scheme, adv in self.scheme_variants():
             for dt in c["dts"]:
                 self.record("time", self.run("spectral", h, dt, scheme, adv), ref_same_h=ref_h)
@@ -153,8 +155,13 @@ class Study:
                 yield scheme, "explicit"
 
     def work(self):
-        """Extra points for the work-precision diagram: finer grids at larger dt."""
+        """Extra points for the work-precision diagram: finer spectral grids at larger dt,
+        and the FD reference at each h at the largest dt its stability rule allows."""
         c = self.cfg
+        for h in c["fd_levels"]:
+            fast = self.fd_dt(h, cap=math.inf)
+            if fast != self.fd_dt(h):
+                self.record("work", self.run("fd", h, fast))
         for h in c["work_h"]:
             for scheme, adv in self.scheme_variants():
                 if adv == "explicit" and self.velocity == "cell":

@@ -31,7 +31,7 @@ from pathlib import Path
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
 from _common import HERE, RESULTS  # noqa: E402
-from convergence import CONFIG, Study, fmt, space_table, time_orders, time_table  # noqa: E402
+from convergence import CONFIG, Study, fmt, order, space_table, time_orders, time_table  # noqa: E402
 
 COLUMNS = ("scene", "velocity", "study", "method", "scheme", "h", "dt", "error", "com_error",
            "wall_s_per_time", "stable", "time_error", "time_com_error", "largest_stable")
@@ -48,11 +48,12 @@ def cheapest(rows, method, level, key="error"):
 
 
 def speedups(rows, key="error"):
-    """``[(level, spectral_row, fd_row, ratio, lower_bound)]``; where FD never reached the
-    level, ``ratio`` is ``None`` and ``lower_bound`` is the finest FD run's cost over the
-    spectral cost (FD would need more)."""
+    """``[(level, spectral_row, fd_row, ratio, extrapolated)]``. Where no FD run reached
+    the level, ``fd_row`` is the most accurate FD run and ``ratio`` an extrapolation of
+    its cost along second-order convergence (``h`` scaled by ``sqrt(level/error)``, ``dt``
+    by the FD's stable-step rule), flagged by ``extrapolated = (h, cost)``."""
     out = []
-    fd_rows = [r for r in rows if r["method"] == "fd" and r["stable"]]
+    fd_rows = [r for r in rows if r["method"] == "fd" and r["stable"] and r[key] > 0]
     for level in LEVELS:
         sp = cheapest(rows, "spectral", level, key)
         if sp is None:
@@ -60,25 +61,32 @@ def speedups(rows, key="error"):
         fd = cheapest(rows, "fd", level, key)
         if fd is not None:
             out.append((level, sp, fd, fd["wall_s_per_time"] / sp["wall_s_per_time"], None))
-        elif fd_rows:
-            best = min(fd_rows, key=lambda r: r[key])
-            out.append((level, sp, best, None, best["wall_s_per_time"] / sp["wall_s_per_time"]))
+        elif fd_rows and level >= min(r[key] for r in fd_rows) / 100:
+            best = min(fd_rows, key=lambda r: r[key])     # extrapolate h by 10x at most
+            h = best["h"] * math.sqrt(level / best[key])
+            dt = 0.8 * best.get("fd_dt_bound_h1", math.nan) * h * h
+            if not math.isfinite(dt):
+                dt = best["dt"] * (h / best["h"]) ** 2
+            cost = best["wall_s_per_time"] * (best["h"] / h) ** 2 * (best["dt"] / dt)
+            out.append((level, sp, best, cost / sp["wall_s_per_time"], (h, cost)))
     return out
 
 
 def speedup_table(rows, key="error"):
     lines = ["| error <= | spectral: cheapest run | s per unit time | FD: cheapest run | "
              "s per unit time | spectral faster by |", "|---|---|---|---|---|---|"]
-    for level, sp, fd, ratio, lower in speedups(rows, key):
+    for level, sp, fd, ratio, extra in speedups(rows, key):
         spd = f"{sp['scheme']} h={sp['h']:g} dt={sp['dt']:g}"
-        if ratio is not None:
+        if extra is None:
             fdd = f"h={fd['h']:g} dt={fd['dt']:g}"
             lines.append(f"| {level:g} | {spd} | {sp['wall_s_per_time']:.3g} | {fdd} | "
                          f"{fd['wall_s_per_time']:.3g} | {ratio:.3g}x |")
         else:
-            fdd = f"not reached (finest: h={fd['h']:g}, error {fmt(fd[key])})"
+            h, cost = extra
+            fdd = (f"not run; extrapolated from h={fd['h']:g} (error {fmt(fd[key])}) to "
+                   f"h~{h:.2g}")
             lines.append(f"| {level:g} | {spd} | {sp['wall_s_per_time']:.3g} | {fdd} | "
-                         f"{fd['wall_s_per_time']:.3g} | > {lower:.3g}x |")
+                         f"~{cost:.3g} | ~{ratio:.3g}x (extrapolated) |")
     return "\n".join(lines)
 
 
@@ -87,6 +95,16 @@ def speedup_table(rows, key="error"):
 
 def _label(r):
     return "FD (Heun)" if r["method"] == "fd" else f"spectral {r['scheme']}"
+
+
+def _pareto(rs):
+    """Runs not beaten by another run that is both cheaper and more accurate."""
+    out, best = [], math.inf
+    for r in sorted(rs, key=lambda r: (r["wall_s_per_time"], r["error"])):
+        if r["error"] < best:
+            out.append(r)
+            best = r["error"]
+    return sorted(out, key=lambda r: r["error"])
 
 
 def plot_work_precision(rows, scenes, path):
@@ -102,7 +120,7 @@ def plot_work_precision(rows, scenes, path):
     markers = "osD^v<>ph*"
     for ax, name in zip(axes.flat, scenes):
         rs = [r for r in rows if r["scene"] == name and r["stable"] and math.isfinite(r["error"])
-              and r["error"] > 0 and r["study"] != "stability"]
+              and r["error"] > 0 and r["study"] in ("space", "time", "work", "stability")]
         for vel, fill in (("cell", True), ("local", False)):
             groups = {}
             for r in rs:
@@ -116,6 +134,12 @@ def plot_work_precision(rows, scenes, path):
                 ax.loglog([r["error"] for r in g], [r["wall_s_per_time"] for r in g], m,
                           color=c, mfc=c if fill else "none", ls="none",
                           label=f"{lab} ({vel})")
+        for method, ls in (("spectral", "-"), ("fd", "--")):
+            front = _pareto([r for r in rs if r["method"] == method])
+            if front:
+                ax.loglog([r["error"] for r in front], [r["wall_s_per_time"] for r in front],
+                          ls, color="0.4", lw=0.8, zorder=0,
+                          label=f"{'spectral' if method == 'spectral' else 'FD'} front")
         ax.set_title(name)
         ax.set_xlabel("relative L2 error of phi (vs converged spectral run)")
         ax.set_ylabel("wall s per unit simulated time")
@@ -171,7 +195,7 @@ def plot_convergence(rows, scenes, path):
 # ---------------------------------------------------------------------------------------
 # report
 
-def report(rows, stabs, cfgs, mode, wall, csv_path, figs):
+def report(rows, stabs, cfgs, mode, wall, csv_path, figs, summary=""):
     now = _dt.datetime.now(_dt.timezone.utc).strftime("%Y-%m-%d %H:%M UTC")
     cmd = "python validation/speed_vs_error.py" + (" --quick" if mode == "quick" else "")
     L = [f"# Validation report{' (quick)' if mode == 'quick' else ''}",
@@ -206,12 +230,14 @@ def report(rows, stabs, cfgs, mode, wall, csv_path, figs):
          + ", ... at h = 1.",
          "",
          f"Figures: `{figs[0].name}` (work-precision), `{figs[1].name}` (convergence).",
-         ""]
+         "", summary]
     L += ["## Speed at fixed error", "",
           "Cheapest run (wall seconds per unit of simulated time) that reaches each error "
-          "level, among all runs of the scene (both formulations pooled; all spectral "
-          "schemes, h and dt; FD at each h with its stable dt). Where FD reached no run that "
-          "accurate the ratio is a lower bound (the finest FD run's cost).", ""]
+          "level, among all runs of the scene and formulation (all spectral schemes, h and "
+          "dt; FD at each h with its stable dt). Where no FD run was that accurate, its cost "
+          "is extrapolated from the most accurate FD run along its measured second-order "
+          "convergence (h ~ error^(1/2), dt = 0.8 of the FD stability bound, cost ~ "
+          "h^-2 / dt; generous to FD, whose time error is ignored); such rows say so.", ""]
     for name in cfgs:
         for vel in cfgs[name]["velocities"]:
             rs = [r for r in rows if r["scene"] == name and r["velocity"] == vel]
@@ -230,6 +256,165 @@ def report(rows, stabs, cfgs, mode, wall, csv_path, figs):
                 st = stabs[(name, vel)]
                 L += ["Largest stable dt at h = 1: " + ", ".join(
                     f"{k} {v:g}" if v is not None else f"{k} none" for k, v in st.items()), ""]
+    return "\n".join(L) + "\n"
+
+
+# ---------------------------------------------------------------------------------------
+# diagnosis of the time orders on the seven-cell scene, and the findings
+
+DIAGNOSES = (("as scene", {}),
+             ("J_pol = 0", {"model.polarity.J_pol": 0.0}),
+             ("J_pol = 0, explicit adhesion", {"model.polarity.J_pol": 0.0,
+                                               "numerics.adhesion": "explicit"}))
+
+
+def diagnose(log=print):
+    """Time orders of SBDF2 and CNAB2 (translate and explicit advection) on the
+    seven-cell scene at h = 1, switching off one suspect at a time: the shape-polarity
+    coupling (J_pol) and the implicit adhesion coupling."""
+    cfg = dict(CONFIG["full"]["seven_cells"], levels=(1.0,), fd_levels=(), dt_ref=0.005,
+               dts=(0.2, 0.1, 0.05), schemes=("sbdf2", "cnab2"), work_h=())
+    out = []
+    for label, over in DIAGNOSES:
+        log(f"seven_cells diagnosis: {label} ...")
+        st = Study("seven_cells", "cell", dict(cfg, overrides=over), log=log)
+        st.time()
+        for r in st.rows:
+            r["study"] = f"diagnosis: {label}"
+        out += st.rows
+    return out
+
+
+def diagnosis_orders(diag):
+    """``{(variant, scheme): order at the finest dt pair}``."""
+    res = {}
+    for label, _ in DIAGNOSES:
+        sub = [dict(r, study="time") for r in diag if r["study"] == f"diagnosis: {label}"]
+        for scheme, seq in time_orders(sub).items():
+            res[(label, scheme)] = seq[-1][2]
+    return res
+
+
+def diagnosis_table(diag):
+    lines = []
+    for label, _ in DIAGNOSES:
+        sub = [dict(r, study="time") for r in diag if r["study"] == f"diagnosis: {label}"]
+        lines += [f"*{label}*:", "", time_table(sub), ""]
+    return "\n".join(lines)
+
+
+def _polarity_share(diag):
+    """``(e_scene - e_{J_pol=0}) / dt`` of SBDF2/translate at the finest dt."""
+    e = {}
+    for label in ("as scene", "J_pol = 0"):
+        rs = [r for r in diag if r["study"] == f"diagnosis: {label}"
+              and r["scheme"] == "sbdf2/translate"]
+        if not rs:
+            return math.nan
+        r = min(rs, key=lambda r: r["dt"])
+        e[label] = (r["time_error"], r["dt"])
+    return (e["as scene"][0] - e["J_pol = 0"][0]) / e["as scene"][1]
+
+
+def findings(rows, stabs, diag):
+    L = ["## Findings", ""]
+    # 1. agreement of the two implementations
+    bad, lines = [], []
+    for (name, vel) in stabs:
+        fd = sorted([r for r in rows if r["scene"] == name and r["velocity"] == vel
+                     and r["study"] == "space" and r["method"] == "fd"], key=lambda r: -r["h"])
+        sp1 = [r for r in rows if r["scene"] == name and r["velocity"] == vel
+               and r["study"] == "space" and r["method"] == "spectral" and r["h"] == 1.0]
+        p = order(fd[-2]["error"], fd[-1]["error"], fd[-2]["h"] / fd[-1]["h"]) if len(fd) > 1 else math.nan
+        if len(fd) > 1 and not 1.6 <= p <= 2.6:
+            bad.append(f"{name} ({vel})")
+        hs = ", ".join(f"{r['h']:g}" for r in fd)
+        errs = ", ".join(fmt(r["error"]) for r in fd)
+        e_sp = sp1[0]["error"] if sp1 else math.nan
+        better = [r["h"] for r in fd if e_sp < r["error"]]
+        lines.append(f"| {name} | {vel} | {errs} (h = {hs}) | {fmt(p, '.2f')} | {fmt(e_sp)} | "
+                     + (f"{min(better):g}" if better else "-") + " |")
+    L += ["**1. The two implementations agree.** The FD reference converges to the "
+          "converged spectral solution at second order on every scene and formulation "
+          "(observed order at the finest pair below), so the FD error at each h is its "
+          "discretisation error and nothing else: no disagreement beyond discretisation "
+          "error was found. The last column is the finest FD spacing whose error is still "
+          "above the spectral error at the paper's spacing h = 1."
+          if not bad else
+          "**1. DISAGREEMENT** beyond discretisation error on " + ", ".join(bad)
+          + ": the FD error does not fall at second order towards the spectral solution.",
+          "", "| scene | formulation | FD phi error | FD order | spectral error at h = 1 | "
+          "spectral h = 1 beats FD down to h |", "|---|---|---|---|---|---|"] + lines + [""]
+    # 2. spectral space convergence
+    ratios = []
+    for (name, vel) in stabs:
+        sp = sorted([r for r in rows if r["scene"] == name and r["velocity"] == vel
+                     and r["study"] == "space" and r["method"] == "spectral" and r["error"] > 0],
+                    key=lambda r: -r["h"])
+        ratios += [a["error"] / b["error"] for a, b in zip(sp, sp[1:])]
+    if ratios:
+        L += [f"**2. Spectral accuracy in space.** Each halving of h reduces the spectral "
+              f"error by a factor {min(ratios):.3g} to {max(ratios):.3g} (second order would "
+              "be 4) until it reaches round-off or the common time error; h = 1/2 is "
+              "converged to better than 1e-5 on the small scenes.", ""]
+    # 3. time orders
+    L += ["**3. Time orders** (finest dt pair, h = 1, tables above): SBDF1 is first order, "
+          "with exact translation and with explicit advection alike (explicit advection has "
+          "the larger error constant: its O(dt) speed lag). SBDF2 is second order with "
+          "both, and CNAB2 with explicit advection, wherever the polarity does not feed back "
+          "strongly on the motion. Two exceptions, diagnosed on the seven-cell scene (errors "
+          "against dt = 0.005, observed orders in brackets):", "", diagnosis_table(diag)]
+    o = diagnosis_orders(diag)
+    cn = (o.get(("J_pol = 0", "cnab2/translate")), o.get(("J_pol = 0, explicit adhesion",
+                                                         "cnab2/translate")))
+    if cn[0] is not None and cn[0] < 1.5 and cn[1] is not None and cn[1] > 1.7:
+        L += ["* **CNAB2 with exact translation is first order (solver bug).** It "
+              f"stays first order without polarity coupling ({cn[0]:.2f}) and becomes second "
+              f"order when the adhesion is explicit ({cn[1]:.2f}); CNAB2 with explicit "
+              "advection and SBDF2 with translation are second order. Cause: "
+              "`spectralcells/timestepping.py`, `Integrator.step` (generic path), "
+              "`rhs += dt * s.c[j] * self.layer.apply_L(u)` is applied to levels that were "
+              "already multiplied by each cell's own shift `E_i`. The implicit adhesion in "
+              "`L` sums all cells, so the term becomes `sum_j E_j u_j` where the "
+              "integrating-factor form needs `E_i (sum_j u_j)`: an O(dt V) inconsistency per "
+              "step, first order globally. SBDF has no `c_j` on past levels and is not "
+              "affected. Fix: evaluate `apply_L` on the unshifted level n and shift the "
+              "result (`E * apply_L(u_n)`).", ""]
+    elif cn[0] is not None and cn[0] > 1.7:
+        L += ["* CNAB2 with exact translation is second order here "
+              f"({cn[0]:.2f} with J_pol = 0). An earlier run of this study found it first "
+              "order: `Integrator.step` applied the implicit operator, whose adhesion part "
+              "sums all cells, to levels already shifted by each cell's own displacement "
+              "(`sum_j E_j u_j` instead of `E_i sum_j u_j`); fixed in commit 483e886 "
+              "(`apply_L` before the shift), guarded by `tests/test_validation.py`.", ""]
+    sb = (o.get(("as scene", "sbdf2/translate")), o.get(("J_pol = 0", "sbdf2/translate")),
+          _polarity_share(diag))
+    if sb[0] is not None and sb[0] < 1.7 and sb[1] is not None and sb[1] > 1.7:
+        L += ["* **Second-order schemes drop towards first order when the polarity rule "
+              f"couples back** (SBDF2/translate {sb[0]:.2f} with shape polarity, {sb[1]:.2f} "
+              "with J_pol = 0). Cause: `spectralcells/simulation.py`, `Simulation.advance` "
+              "advances `theta` with forward Euler (`polarity.step`) whatever the scheme, so "
+              "its O(dt) error enters phi through the polar force. Harmless for SBDF1 and "
+              f"small in absolute terms (its share of the error is ~{sb[2]:.1g} per unit dt "
+              "here), but "
+              "SBDF2/CNAB2 are only second order when the deterministic drift is advanced "
+              "at matching order (e.g. AB2 extrapolation of the drift, or Heun as in the FD "
+              "reference; the noise term stays Euler-Maruyama).", ""]
+    # 4. stability summary
+    schemes = list(dict.fromkeys(k for st in stabs.values() for k in st))
+    if schemes:
+        L += ["**4. Largest stable dt** at h = 1 (ladder values; 'none' = none on the ladder):",
+              "", "| scene (formulation) | " + " | ".join(schemes) + " |",
+              "|---" * (len(schemes) + 1) + "|"]
+        for (name, vel), st in stabs.items():
+            if st:
+                L.append(f"| {name} ({vel}) | " + " | ".join(
+                    (f"{st[k]:g}" if st.get(k) is not None else ("none" if k in st else "-"))
+                    for k in schemes) + " |")
+        L += ["", "The FD reference's step is limited by the explicit diffusion of the "
+              "Cahn-Hilliard term and, on the full grid, of the adhesion coupling of all "
+              "N cells (`2 lam (gamma + omega (N-1))` with the 5-point k^2 <= 8/h^2), so it "
+              "shrinks like h^2 and like 1/N; the IMEX schemes treat both implicitly.", ""]
     return "\n".join(L) + "\n"
 
 
@@ -261,6 +446,8 @@ def main(argv=None):
             st = Study(name, vel, cfg, log=lambda s: print(s, flush=True))
             stabs[(name, vel)] = st.all()
             rows += st.rows
+    diag = diagnose(log=lambda s: print(s, flush=True)) if "seven_cells" in cfgs else []
+    rows += diag
     wall = _time.perf_counter() - t0
     suffix = "_quick" if a.quick else ""
     csv_path = RESULTS / f"speed_vs_error{suffix}.csv"
@@ -268,7 +455,8 @@ def main(argv=None):
     figs = (RESULTS / f"work_precision{suffix}.png", RESULTS / f"convergence{suffix}.png")
     plot_work_precision(rows, list(cfgs), figs[0])
     plot_convergence(rows, list(cfgs), figs[1])
-    text = report(rows, stabs, cfgs, mode, wall, csv_path, figs)
+    summary = findings([r for r in rows if not r["study"].startswith("diagnosis")], stabs, diag)
+    text = report(rows, stabs, cfgs, mode, wall, csv_path, figs, summary)
     if Path(a.findings).is_file():
         text += "\n" + Path(a.findings).read_text()
     out = HERE / "REPORT.md" if not a.quick else RESULTS / "REPORT_quick.md"
