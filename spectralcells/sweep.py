@@ -50,6 +50,7 @@ import itertools
 import json
 import time as _time
 import tomllib
+import uuid
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -233,10 +234,11 @@ def run(sweep: Sweep, scheduler: str | None = None, workers: int = 1,
     results = {}
     try:
         futures = {}
+        token = uuid.uuid4().hex[:8]   # a rerun on a long-lived scheduler gets fresh keys
         for i, point in enumerate(points):
             fut = client.submit(run_point, sweep.base_toml, {**sweep.set, **point},
                                 str(sweep.run_path(point)), sweep.t_min, sweep.analysis,
-                                retry_failed, key=f"{sweep.name}-{i}-{sweep.run_path(point).stem}",
+                                retry_failed, key=f"{sweep.name}-{token}-{i}",
                                 pure=False)
             futures[fut] = i
         for n, fut in enumerate(as_completed(futures), 1):
