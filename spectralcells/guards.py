@@ -35,12 +35,13 @@ likely remedy. The checks, in the order they run:
                  steps. An absolute measure (the fraction of power beyond ``0.8 k_N``)
                  overlaps between healthy thin interfaces and broken runs.
 ``ringing``      the cell velocities jitter from one step to the next: the median over
-                 cells of ``|V^n - V^{n-1}| / (|V^n| + |V^{n-1}|)`` exceeds 0.25. The
-                 explicit velocity coupling of overlapping cells is then unstable: it
-                 grows for tens of time units at a plausible ``phi`` (and a too high
-                 mean speed) before the range check sees it. Healthy runs measure
-                 0.00-0.04 (0.09 in the first steps from heavily overlapping discs),
-                 unstable ones 0.3-1.
+                 cells of ``|V^n - V^{n-1}| / (|V^n| + |V^{n-1}|)`` exceeds 0.25 at two
+                 consecutive checks. The explicit velocity coupling of overlapping
+                 cells is then unstable: it grows for tens of time units at a plausible
+                 ``phi`` before the range check sees it. Healthy runs measure 0.00-0.04;
+                 unstable ones 0.3-1 for good. Heavily overlapping discs jitter as they
+                 push apart (up to 0.9 in the first steps at dt = 0.5) but settle within
+                 about ten steps, hence the second look.
 """
 from __future__ import annotations
 
@@ -147,6 +148,7 @@ class DivergenceGuard(Observer):
         self.every = 1
         self.ringing = ringing
         self.prev = None
+        self.rang = 0          # consecutive checks that found ringing
         self.phi_range = phi_range
         self.area_range = area_range
         self.leak = leak
@@ -166,6 +168,7 @@ class DivergenceGuard(Observer):
 
     def start(self, sim, state, total_steps):
         self.prev = None
+        self.rang = 0
         self.last_step = None
         self.watched = np.zeros(sim.n, dtype=bool)
         self.shells = spectral_shells(sim.grid)
@@ -173,6 +176,7 @@ class DivergenceGuard(Observer):
     def __call__(self, frame):
         if frame.step % self.period == 0:
             self.check(frame)
+            self.check_ringing(frame)
         r = frame.rates
         if self.ringing is not None and r.vcx is not None:
             self.prev = (frame.step, np.array(r.vcx, copy=True), np.array(r.vcy, copy=True))
@@ -237,19 +241,28 @@ class DivergenceGuard(Observer):
                            f"the grid scale (power per mode near Nyquist {r[i]:.3g}x that of "
                            f"the shell below) {where}: a numerical instability; use {hint}"
                            f"a smaller time.dt than {dt:g} (e.g. {dt / 2:g})")
-        r = frame.rates
-        if self.ringing is not None and self.prev is not None and \
-                self.prev[0] == frame.step - 1 and r.vcx is not None:
-            q = velocity_jitter(r.vcx, r.vcy, self.prev[1], self.prev[2])
-            med = float(np.median(q))
-            if med > self.ringing:
-                i = int(np.argmax(q))
-                self._fail("ringing", i, t,
-                           f"check 'ringing' failed: cell velocities jitter between steps "
-                           f"(median |dV|/(|V|+|V'|) = {med:.2f}, allowed {self.ringing:g}; "
-                           f"worst cell {i}: {q[i]:.2f}) {where}: the explicit velocity "
-                           f"coupling is unstable; {smaller}")
         self.last_step = frame.step
+
+    def check_ringing(self, frame) -> None:
+        """The ringing check, on the guard's own schedule only (it needs the velocities
+        of the step before, and counts consecutive looks)."""
+        r = frame.rates
+        if self.ringing is None or self.prev is None or self.prev[0] != frame.step - 1 \
+                or r.vcx is None:
+            return
+        q = velocity_jitter(r.vcx, r.vcy, self.prev[1], self.prev[2])
+        med = float(np.median(q))
+        self.rang = self.rang + 1 if med > self.ringing else 0
+        if self.rang >= 2:
+            i = int(np.argmax(q))
+            dt = frame.sim.scene.time.dt
+            self._fail("ringing", i, frame.time,
+                       f"check 'ringing' failed: cell velocities jitter between steps "
+                       f"(median |dV|/(|V|+|V'|) = {med:.2f} at two looks in a row, allowed "
+                       f"{self.ringing:g}; worst cell {i}: {q[i]:.2f}) at t = "
+                       f"{frame.time:g} ({self.phase}, step {frame.step}): the explicit "
+                       f"velocity coupling is unstable; try a smaller time.dt than {dt:g} "
+                       f"(e.g. {dt / 2:g})")
 
     def _fail(self, check, cell, time, message):
         raise SimulationDiverged(message, check=check, cell=cell, time=time)

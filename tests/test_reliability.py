@@ -257,11 +257,12 @@ def test_explicit_adhesion_checkerboard_is_caught_and_good_frames_kept(tmp_path,
 def test_velocity_ringing_is_caught_before_phi_leaves_its_range(tmp_path):
     """SBDF1 at dt = 1 on the paper's monolayer: the explicit coupling of the cell
     velocities rings (each cell's velocity reverses from step to step) while phi is
-    still in range; the ringing check stops it at its first look."""
-    s = make_scene(MONOLAYER, **{"time.dt": 1.0, "time.duration": 40})
+    still in range; the ringing check stops it at its second look (the first already
+    sees it)."""
+    s = make_scene(MONOLAYER, **{"time.dt": 1.0, "time.duration": 60})
     with pytest.raises(SimulationDiverged) as exc:
         run_scene(s, tmp_path / "r.nc", progress=False, png=False, quiet=True)
-    assert exc.value.check == "ringing" and exc.value.time == 20.0
+    assert exc.value.check == "ringing" and exc.value.time == 40.0
     assert "time.dt" in str(exc.value)
     q = velocity_jitter(np.array([1.0, 1.0, 0.0]), np.zeros(3), np.array([1.0, -1.0, 0.0]),
                         np.array([0.0, 0.0, 2.0]))

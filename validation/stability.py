@@ -45,7 +45,7 @@ from spectralcells.simulation import Observer, Simulation, relax  # noqa: E402
 RESULTS = HERE / "results"
 CACHE = HERE.parent / "out" / "stability-cache"
 SCHEMES = ("sbdf1", "sbdf2", "cnab2")
-LADDER = (0.1, 0.25, 0.5, 1.0, 2.0, 4.0)
+LADDER = (0.05, 0.1, 0.25, 0.4, 0.5, 0.6, 0.75, 1.0, 1.5, 2.0, 3.0, 4.0)
 
 
 def base_scene(cells: int, box: float, **over):
@@ -132,45 +132,53 @@ def trial(scene, phi, theta, scheme, dt, duration):
             "ms_per_step": 1e3 * wall / max(1, state.step), "message": message}
 
 
-def ladder(scene, phi, theta, scheme, duration, dts, log):
-    """Runs up the ``dt`` ladder until the first failure (smaller dts after a failing
-    first rung)."""
+def ladder(scene, phi, theta, scheme, duration, start, log):
+    """Runs up the ``dt`` ladder from ``start`` until the first failure; when ``start``
+    itself fails, down the ladder until one passes."""
     rows = []
-    for dt in dts:
-        if not scene_mod._multiple(duration, dt):
-            continue
+
+    def one(dt):
         r = trial(scene, phi, theta, scheme, dt, duration)
         rows.append(r)
         log(f"    {scheme:6s} dt = {dt:<5g} {r['status']:10s} t_fail = {r['t_fail']!s:6s} "
             f"area {r['area_min']:.2f}..{r['area_max']:.2f} speed {r['speed_mean']:.4f} "
-            f"max|V|dt/lam {r['step_over_lam']:.3f} "
-            f"({r['ms_per_step']:.1f} ms/step)")
-        if r["status"] != "ok":
-            break
+            f"max|V|dt/lam {r['step_over_lam']:.3f} ({r['ms_per_step']:.1f} ms/step)")
+        return r["status"] == "ok"
+
+    dts = [dt for dt in LADDER if scene_mod._multiple(duration, dt)]
+    i0 = dts.index(start)
+    if one(dts[i0]):
+        for dt in dts[i0 + 1:]:
+            if not one(dt):
+                break
+    else:
+        for dt in reversed(dts[:i0]):
+            if one(dt):
+                break
     return rows
 
 
 def run_case(name, quick, schemes, log):
     cells, box = SIZES["quick" if quick or name == "long" else "full"]
-    duration = 50.0 if quick else 100.0
+    duration = 60.0
     relax_time = 100.0 if quick else 300.0
-    over, kind, dts = {}, "relaxed", LADDER[1:]
+    over, kind, start = {}, "relaxed", 0.25 if quick else 0.4
     if name == "discs-R":
-        kind, dts = "discs", LADDER
+        kind = "discs"
     elif name == "active":
         over = {"model.zeta": 0.1, "model.alpha": 0.2}
     elif name == "thin":
         over = {"model.lam": 1.0}
     elif name == "movie":
         cells, box = SIZES["movie"]
-        duration, relax_time, dts = 50.0, 100.0, (0.5, 1.0, 2.0, 4.0)
+        duration, relax_time, start = 30.0, 100.0, 0.5
         schemes = schemes[:1]
     scene = base_scene(cells, box, **over)
     log(f"case {name}: {cells} cells on {box:g}x{box:g}, {duration:g} time units per run")
     phi, theta = start_fields(scene, kind, relax_time, log)
     rows = []
     for scheme in schemes:
-        for r in ladder(scene, phi, theta, scheme, duration, dts, log):
+        for r in ladder(scene, phi, theta, scheme, duration, start, log):
             rows.append({"case": name, "cells": cells, "box": box, **r})
     return rows
 
