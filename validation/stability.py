@@ -12,6 +12,9 @@ Every run of a case starts from the same fields. Cases:
 ``thin``      thin interfaces, ``lam = 1``
 ``movie``     800 cells on 200 x 200, the supplementary movies' size (not in --quick)
 ``long``      one long run at the shipped ``dt``, tracking area and free energy
+``shipped``   the model parameters of every scene in ``runs/`` and of the corners of the
+              sweeps in ``runs/sweeps/`` at their ``dt`` and scheme, then 1.5 and 2 times
+              that ``dt``: is the default safely inside the stable range?
 
 ``--quick`` uses a quarter of the paper's box (58 cells on 54 x 54, same packing),
 short durations and a short long run; the full study uses the paper's box for the
@@ -167,6 +170,7 @@ def run_case(name, quick, schemes, log):
         kind = "discs"
     elif name == "active":
         over = {"model.zeta": 0.1, "model.alpha": 0.2}
+        start = 0.25
     elif name == "thin":
         over = {"model.lam": 1.0}
     elif name == "movie":
@@ -205,6 +209,64 @@ def long_run(quick, dt, log, scheme="sbdf1"):
     return np.array(track.rows), status
 
 
+# (label, model overrides, dt of the sweep) for the most active corners of the sweeps
+SWEEP_CORNERS = [
+    ("fig2d corner (velocity)", {"model.alpha": 0.12, "model.zeta": 0.06,
+                                 "model.polarity.mode": "velocity"}, 0.5),
+    ("fig2d full corner (velocity)", {"model.alpha": 0.14, "model.zeta": 0.06,
+                                      "model.polarity.mode": "velocity"}, 0.25),
+    ("fig2c corner (shape)", {"model.alpha": 0.1, "model.zeta": 0.06}, 0.5),
+    ("omega_line corner", {"model.alpha": 0.01, "model.zeta": 0.06, "model.omega": 0.02}, 0.5),
+    ("alpha_line_zeta0.06 corner", {"model.alpha": 0.1, "model.zeta": 0.06,
+                                    "model.omega": 0.01, "model.polarity.J_pol": 0.12}, 0.5),
+]
+
+
+def shipped_cases():
+    """``(label, overrides, dt, scheme)`` of every ``runs/*.toml`` scene and sweep corner,
+    moved to the quarter box (the same packing fraction)."""
+    out = []
+    for path in sorted((HERE.parent / "runs").glob("*.toml")):
+        sc = scene_mod.load(path)
+        over = {k: v for k, v in scene_mod.flat_items(sc) if k.startswith("model.")}
+        out.append((path.stem, over, sc.time.dt, sc.time.scheme.lower()))
+    for label, over, dt in SWEEP_CORNERS:
+        out.append((label, over, dt, "sbdf1"))
+    return out
+
+
+def run_shipped(log):
+    cells, box = SIZES["quick"]
+    rows = []
+    log(f"case shipped: {cells} cells on {box:g}x{box:g}, 60 time units per run")
+    for label, over, dt, scheme in shipped_cases():
+        scene = base_scene(cells, box, **over)
+        phi, theta = start_fields(scene, "relaxed", 100.0, log)
+        for factor in (1.0, 1.5, 2.0):
+            r = trial(scene, phi, theta, scheme, dt * factor, 60.0)
+            rows.append({"case": "shipped", "scene": label, "factor": factor, **r})
+            log(f"    {label:30s} {scheme} dt = {dt * factor:<5g} ({factor:g} x) {r['status']:8s} "
+                f"t_fail = {r['t_fail']!s:6s} speed {r['speed_mean']:.4f}")
+            if r["status"] != "ok":
+                break
+    return rows
+
+
+def shipped_table(rows):
+    out = ["| scene | scheme | shipped dt | 1.5 x | 2 x |", "|---|---|---|---|---|"]
+    for label in dict.fromkeys(r["scene"] for r in rows):
+        rs = {r["factor"]: r for r in rows if r["scene"] == label}
+        r1 = rs[1.0]
+        cells = []
+        for f in (1.0, 1.5, 2.0):
+            r = rs.get(f)
+            cells.append("-" if r is None else "ok" if r["status"] == "ok"
+                         else f"{r['status']} (t = {r['t_fail']:g})")
+        out.append(f"| {label} | {r1['scheme']} | {r1['dt']:g}: {cells[0]} | {cells[1]} | "
+                   f"{cells[2]} |")
+    return "\n".join(out)
+
+
 def table(rows, schemes):
     """Markdown: per case and scheme the largest dt that ran through, and the first
     that failed with its check."""
@@ -232,7 +294,7 @@ def table(rows, schemes):
 def main(argv=None):
     p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     p.add_argument("--quick", action="store_true", help="quarter box, short runs")
-    p.add_argument("--cases", default="paper,discs-R,active,thin,movie,long")
+    p.add_argument("--cases", default="paper,discs-R,active,thin,movie,shipped,long")
     p.add_argument("--schemes", default=",".join(SCHEMES))
     p.add_argument("--long-dt", type=float, default=0.5, help="dt of the long run")
     args = p.parse_args(argv)
@@ -248,8 +310,17 @@ def main(argv=None):
 
     rows = []
     for c in cases:
-        if c != "long":
+        if c not in ("long", "shipped"):
             rows += run_case(c, args.quick, schemes, log)
+    if "shipped" in cases:
+        ship = run_shipped(log)
+        path = RESULTS / f"stability_shipped{suffix}.csv"
+        with open(path, "w", newline="") as fh:
+            w = csv.DictWriter(fh, fieldnames=list(ship[0]))
+            w.writeheader()
+            w.writerows(ship)
+        log(f"wrote {path}\n")
+        log(shipped_table(ship))
     if rows:
         path = RESULTS / f"stability{suffix}.csv"
         with open(path, "w", newline="") as fh:
