@@ -131,8 +131,12 @@ def timed_steps(sim, state, reps: int, warmup: int = 3):
     if layer.fused:
         buf = layer._buffers()
         fwd, inv = buf["fwd"], buf["inv_phi"]
-    else:
+    else:   # the shared plans run on their callers' arrays: give them their own
         fwd, inv = sim.grid.plans(sim.n)
+        fwd.update_arrays(pyfftw.empty_aligned(fwd.input_array.shape, fwd.input_array.dtype),
+                          fwd.output_array)
+        inv.update_arrays(pyfftw.empty_aligned(inv.input_array.shape, inv.input_array.dtype),
+                          pyfftw.empty_aligned(inv.output_array.shape, inv.output_array.dtype))
     step_timer = _Timed(sim.integrator.step)
     sim.integrator.step = step_timer
     scratch = pyfftw.empty_aligned(fwd.output_array.shape, fwd.output_array.dtype)
@@ -257,9 +261,10 @@ def holds(dt, advection, duration=100.0, scheme="sbdf1"):
 
 
 def step_error(dt, scheme, window=20.0, ref_dt=None, ref_scheme="sbdf2", advection="translate"):
-    """Max ``|phi - phi_ref|`` and max centre-of-mass distance after ``window`` time
-    units of the active phase (noise off, so the runs are comparable), against
-    ``ref_scheme`` at ``ref_dt`` (default ``dt/8``)."""
+    """``(relative L2, max |phi - phi_ref|, max centre-of-mass distance)`` after
+    ``window`` time units of the active phase (noise off, so the runs are comparable),
+    against ``ref_scheme`` at ``ref_dt`` (default ``dt/8``). The relative L2 error over
+    all cells is the validation study's measure."""
     from .physics import centre_of_mass, minimum_image
     phi0, theta = relaxed_fields(233, 108.0, PAPER_RELAX)
     out = []
@@ -270,7 +275,8 @@ def step_error(dt, scheme, window=20.0, ref_dt=None, ref_scheme="sbdf2", advecti
         out.append((sim.grid.irfft2(st.phih), centre_of_mass(st.phih, sim.grid)))
     (phi, (cx, cy)), (ref, (rx, ry)) = out
     dist = np.hypot(minimum_image(cx - rx, 108.0), minimum_image(cy - ry, 108.0))
-    return float(np.abs(phi - ref).max()), float(dist.max())
+    rel = np.sqrt(np.sum((phi - ref) ** 2) / np.sum(ref ** 2))
+    return float(rel), float(np.abs(phi - ref).max()), float(dist.max())
 
 
 def _dt_limits(args) -> int:
@@ -283,12 +289,13 @@ def _dt_limits(args) -> int:
             res = "held" if t is None else f"diverged at t = {t:g}"
             print(f"advection = {advection:9s} dt = {dt:<5g} {res} "
                   f"({time.perf_counter() - t0:.0f} s)", flush=True)
-    print("# error after 20 time units against SBDF2 at dt/8 (noise off): "
-          "max |phi - phi_ref|, max centre-of-mass distance", flush=True)
+    print("# error after 20 time units against SBDF2 at dt/8 (noise off): relative L2 "
+          "of phi, max |phi - phi_ref|, max centre-of-mass distance", flush=True)
     for scheme, dt in (("sbdf1", 0.25), ("sbdf1", 0.5), ("sbdf1", 1.0), ("sbdf2", 0.5),
                        ("sbdf2", 1.0)):
-        e_phi, e_com = step_error(dt, scheme)
-        print(f"{scheme} dt = {dt:<5g} phi {e_phi:.3g}  com {e_com:.3g}", flush=True)
+        rel, e_phi, e_com = step_error(dt, scheme)
+        print(f"{scheme} dt = {dt:<5g} L2 {rel:.3g}  max {e_phi:.3g}  com {e_com:.3g}",
+              flush=True)
     return 0
 
 
@@ -297,7 +304,7 @@ def _dt_limits(args) -> int:
 
 def paper_case(**kw):
     case = dict(scene="paper", cells=233, size=108.0, spacing=1.0, threads=1,
-                dtype="float64", scheme="sbdf1", dt=0.5, relax=PAPER_RELAX, reps=20)
+                dtype="float64", scheme="sbdf1", dt=0.5, relax=PAPER_RELAX, reps=12)
     case.update(kw)
     return case
 
@@ -311,9 +318,9 @@ def suite(quick: bool, threads=(1, 2), relax_paper=PAPER_RELAX):
     # terms with zero coefficients must cost nothing: passive layer, one cell
     cases.append(paper_case(scene="paper-passive", relax=relax_paper,
                             overrides={"model.zeta": 0.0, "model.alpha": 0.0}))
-    cases.append(paper_case(scene="one-cell", cells=1, size=108.0, relax=0.0, reps=50,
+    cases.append(paper_case(scene="one-cell", cells=1, size=108.0, relax=0.0, reps=30,
                             overrides={"model.zeta": 0.0, "model.alpha": 0.0}))
-    cases.append(paper_case(scene="one-cell-active", cells=1, size=108.0, relax=0.0, reps=50))
+    cases.append(paper_case(scene="one-cell-active", cells=1, size=108.0, relax=0.0, reps=30))
     if quick:
         return cases
     for th in threads:

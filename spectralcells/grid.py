@@ -112,9 +112,11 @@ class Grid:
     def plans(self, batch: int):
         """``(forward, inverse)`` FFTW objects for ``batch`` fields, built once.
 
-        ``forward.input_array`` / ``inverse.output_array`` are real ``(batch, ny, nx)``,
-        the other ends complex ``(batch, ny, nkx)``. Each object owns its arrays, so
-        callers copy into the input and read the output.
+        ``forward`` maps real ``(batch, ny, nx)`` to complex ``(batch, ny, nkx)``,
+        ``inverse`` back (unnormalised). :meth:`rfft2` and :meth:`irfft2` run them on
+        fresh arrays (``update_arrays``), so a plan keeps no big buffers alive and its
+        ``input_array``/``output_array`` are those of its last call, possibly an array
+        returned to a caller: point a plan at arrays of your own before executing it.
         """
         return self.plan(batch, inverse=False), self.plan(batch, inverse=True)
 
@@ -153,30 +155,41 @@ class Grid:
             save_wisdom()
         return plan
 
+    def _aligned_out(self, out, shape, dtype):
+        if out is not None and out.dtype == dtype and out.shape == shape \
+                and out.flags.c_contiguous and pyfftw.is_byte_aligned(out):
+            return out, True
+        return pyfftw.empty_aligned(shape, dtype=dtype), False
+
     def rfft2(self, f: np.ndarray, out: np.ndarray | None = None) -> np.ndarray:
         """Forward transform of ``(batch, ny, nx)`` (or ``(ny, nx)``) real fields."""
         if f.ndim == 2:
             return self.rfft2(f[None])[0]
         fwd = self.plan(f.shape[0], inverse=False)
-        np.copyto(fwd.input_array, f)
+        src = pyfftw.empty_aligned(f.shape, dtype=self.dtype)   # FFTW may destroy it
+        np.copyto(src, f)
+        res, direct = self._aligned_out(out, (f.shape[0],) + self.fshape, self.cdtype)
+        fwd.update_arrays(src, res)
         fwd.execute()
-        if out is None:
-            return fwd.output_array.copy()
-        np.copyto(out, fwd.output_array)
+        if out is None or direct:
+            return res
+        np.copyto(out, res)
         return out
 
     def irfft2(self, fh: np.ndarray, out: np.ndarray | None = None) -> np.ndarray:
-        """Inverse transform; the input is left untouched (FFTW's c2r destroys its own
-        input buffer, which is a private copy here)."""
+        """Inverse transform; the input is left untouched (FFTW's c2r destroys its
+        input, which is a private copy here)."""
         if fh.ndim == 2:
             return self.irfft2(fh[None])[0]
         inv = self.plan(fh.shape[0], inverse=True)
-        np.copyto(inv.input_array, fh)
+        src = pyfftw.empty_aligned(fh.shape, dtype=self.cdtype)
+        np.copyto(src, fh)
+        res, direct = self._aligned_out(out, (fh.shape[0],) + self.shape, self.dtype)
+        inv.update_arrays(src, res)
         inv.execute()
-        res = inv.output_array
         res *= 1.0 / (self.nx * self.ny)
-        if out is None:
-            return res.copy()
+        if out is None or direct:
+            return res
         np.copyto(out, res)
         return out
 
