@@ -12,6 +12,9 @@ Every run of a case starts from the same fields. Cases:
 ``thin``      thin interfaces, ``lam = 1``
 ``movie``     800 cells on 200 x 200, the supplementary movies' size (not in --quick)
 ``long``      one long run at the shipped ``dt``, tracking area and free energy
+``stabilisation``  a linear stabilisation constant ``S`` (``S phi`` added to the
+              implicit operator and subtracted explicitly, applied here by wrapping the
+              layer, not an option of the solver: it does not pay, see STABILITY.md)
 ``shipped``   the model parameters of every scene in ``runs/`` and of the corners of the
               sweeps in ``runs/sweeps/`` at their ``dt`` and scheme, then 1.5 and 2 times
               that ``dt``: is the default safely inside the stable range?
@@ -109,11 +112,27 @@ def start_fields(scene, kind: str, relax_time: float, log):
     return phi, theta
 
 
-def trial(scene, phi, theta, scheme, dt, duration):
+def stabilise(sim, S):
+    """Linear stabilisation: ``(L - S) u`` implicit, ``N + S u`` explicit (same equation)."""
+    layer = sim.layer
+    layer.lin_diag = layer.lin_diag + S
+    explicit = layer.explicit
+
+    def stabilised(phih, theta):
+        r = explicit(phih, theta)
+        r.Nh += S * phih
+        return r
+
+    layer.explicit = stabilised
+
+
+def trial(scene, phi, theta, scheme, dt, duration, S=0.0):
     """One run; returns a result row (status ``ok`` or the failed check)."""
     s = scene.with_overrides({"time.scheme": scheme, "time.dt": dt, "time.duration": duration,
                               "time.output_interval": dt})
     sim = Simulation(s)
+    if S:
+        stabilise(sim, S)
     state = sim.state_from_fields(phi, theta, np.random.default_rng(s.seed + 1))
     steps = round(duration / dt)
     track = Track(every=max(1, round(duration / dt / 50)))
@@ -252,6 +271,24 @@ def run_shipped(log):
     return rows
 
 
+def run_stabilisation(log):
+    cells, box = SIZES["quick"]
+    movie3 = scene_mod.load(HERE.parent / "runs" / "movie3.toml")
+    m3 = {k: v for k, v in scene_mod.flat_items(movie3) if k.startswith("model.")}
+    rows = []
+    log(f"case stabilisation: {cells} cells on {box:g}x{box:g}, sbdf1, 60 time units per run")
+    for label, over, dts in (("paper", {}, (0.5, 1.0)), ("movie3", m3, (0.25, 0.5))):
+        scene = base_scene(cells, box, **over)
+        phi, theta = start_fields(scene, "relaxed", 100.0, log)
+        for dt in dts:
+            for S in (0.0, 0.3, 1.0, 3.0):
+                r = trial(scene, phi, theta, "sbdf1", dt, 60.0, S=S)
+                rows.append({"case": "stabilisation", "scene": label, "S": S, **r})
+                log(f"    {label:8s} dt = {dt:<5g} S = {S:<4g} {r['status']:8s} "
+                    f"t_fail = {r['t_fail']!s:6s} speed {r['speed_mean']:.4f}")
+    return rows
+
+
 def shipped_table(rows):
     out = ["| scene | scheme | shipped dt | 1.5 x | 2 x |", "|---|---|---|---|---|"]
     for label in dict.fromkeys(r["scene"] for r in rows):
@@ -294,7 +331,8 @@ def table(rows, schemes):
 def main(argv=None):
     p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     p.add_argument("--quick", action="store_true", help="quarter box, short runs")
-    p.add_argument("--cases", default="paper,discs-R,active,thin,movie,shipped,long")
+    p.add_argument("--cases",
+                   default="paper,discs-R,active,thin,movie,shipped,stabilisation,long")
     p.add_argument("--schemes", default=",".join(SCHEMES))
     p.add_argument("--long-dt", type=float, default=0.5, help="dt of the long run")
     args = p.parse_args(argv)
@@ -310,8 +348,16 @@ def main(argv=None):
 
     rows = []
     for c in cases:
-        if c not in ("long", "shipped"):
+        if c not in ("long", "shipped", "stabilisation"):
             rows += run_case(c, args.quick, schemes, log)
+    if "stabilisation" in cases:
+        stab = run_stabilisation(log)
+        path = RESULTS / f"stability_stabilisation{suffix}.csv"
+        with open(path, "w", newline="") as fh:
+            w = csv.DictWriter(fh, fieldnames=list(stab[0]))
+            w.writeheader()
+            w.writerows(stab)
+        log(f"wrote {path}")
     if "shipped" in cases:
         ship = run_shipped(log)
         path = RESULTS / f"stability_shipped{suffix}.csv"
