@@ -38,5 +38,8 @@ validate: $(STAMP)
 stability: $(STAMP)
 	$(PY) validation/stability.py
 
+stability-quick: $(STAMP)
+	$(PY) validation/stability.py --quick
+
 bench: $(STAMP)
 	$(PY) -m spectralcells bench --csv validation/results/bench.csv
