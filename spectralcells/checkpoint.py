@@ -159,14 +159,15 @@ def check_compatible(ckpt: Checkpoint, scene, path) -> None:
                          f"time.duration = {scene.time.duration:g}")
 
 
-def import_wisdom(wisdom) -> None:
+def import_wisdom(wisdom, use_cache: bool = True) -> None:
     """Load the writer's FFTW wisdom before any plan is built, so plans match."""
     if not wisdom:
         return
     import pyfftw
     from . import grid
 
-    grid.load_wisdom()            # the user's cache first; the checkpoint's wins
+    if use_cache:
+        grid.load_wisdom()        # the user's cache first; the checkpoint's wins
     pyfftw.import_wisdom(wisdom)
 
 

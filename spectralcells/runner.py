@@ -115,7 +115,7 @@ def run_scene(scene, out, force: bool = False, progress: bool = True, png: bool 
                 raise SceneError(f"cannot resume: output {str(out)!r} holds {frames} frames but "
                                  f"the checkpoint at t = {saved.state.time:g} follows frame "
                                  f"{need - 1}; start again with --force")
-            ck.import_wisdom(saved.wisdom)
+            ck.import_wisdom(saved.wisdom, use_cache=scene.numerics.wisdom)
             sim = Simulation(scene)
             state = saved.state
         else:
