@@ -19,9 +19,12 @@ Every run of a case starts from the same fields. Cases:
               sweeps in ``runs/sweeps/`` at their ``dt`` and scheme, then 1.5 and 2 times
               that ``dt``: is the default safely inside the stable range?
 
-``--quick`` uses a quarter of the paper's box (58 cells on 54 x 54, same packing),
-short durations and a short long run; the full study uses the paper's box for the
-first four cases. Results: ``validation/results/stability[_quick].csv`` (one row per
+``--quick`` uses a quarter of the paper's box (58 cells on 54 x 54, same packing)
+and a long run of 1000 time units. The full study uses the paper's box (233 cells on
+108 x 108) for the first four cases, starting each ladder at the quick study's largest
+stable ``dt``; ``movie`` relaxes for 50 time units and runs 20 at ``dt = 0.5`` and the
+next rung (a step takes seconds there); the long run is 1e4 time units on the quarter
+box. Results: ``validation/results/stability[_quick].csv`` (one row per
 run), ``stability_long[_quick].csv`` and ``.png``; the tables are printed as markdown
 for ``validation/STABILITY.md``.
 
@@ -154,9 +157,9 @@ def trial(scene, phi, theta, scheme, dt, duration, S=0.0):
             "ms_per_step": 1e3 * wall / max(1, state.step), "message": message}
 
 
-def ladder(scene, phi, theta, scheme, duration, start, log):
+def ladder(scene, phi, theta, scheme, duration, start, log, max_runs=99):
     """Runs up the ``dt`` ladder from ``start`` until the first failure; when ``start``
-    itself fails, down the ladder until one passes."""
+    itself fails, down the ladder until one passes. At most ``max_runs`` runs."""
     rows = []
 
     def one(dt):
@@ -171,19 +174,32 @@ def ladder(scene, phi, theta, scheme, duration, start, log):
     i0 = dts.index(start)
     if one(dts[i0]):
         for dt in dts[i0 + 1:]:
-            if not one(dt):
+            if len(rows) >= max_runs or not one(dt):
                 break
     else:
         for dt in reversed(dts[:i0]):
-            if one(dt):
+            if len(rows) >= max_runs or one(dt):
                 break
     return rows
+
+
+def quick_start(case, scheme):
+    """The full study starts each ladder at the quick study's largest stable ``dt``
+    (one rung below the first failure), to spend its time near the limit."""
+    path = RESULTS / "stability_quick.csv"
+    if not path.exists():
+        return None
+    with open(path) as fh:
+        ok = [float(r["dt"]) for r in csv.DictReader(fh)
+              if r["case"] == case and r["scheme"] == scheme and r["status"] == "ok"]
+    return max(ok) if ok else None
 
 
 def run_case(name, quick, schemes, log):
     cells, box = SIZES["quick" if quick or name == "long" else "full"]
     duration = 60.0
-    relax_time = 100.0 if quick else 300.0
+    relax_time = 100.0 if quick else 200.0
+    max_runs = 99
     over, kind, start = {}, "relaxed", 0.25 if quick else 0.4
     if name == "discs-R":
         kind = "discs"
@@ -194,14 +210,15 @@ def run_case(name, quick, schemes, log):
         over = {"model.lam": 1.0}
     elif name == "movie":
         cells, box = SIZES["movie"]
-        duration, relax_time, start = 30.0, 100.0, 0.5
+        duration, relax_time, start, max_runs = 20.0, 50.0, 0.5, 2
         schemes = schemes[:1]
     scene = base_scene(cells, box, **over)
     log(f"case {name}: {cells} cells on {box:g}x{box:g}, {duration:g} time units per run")
     phi, theta = start_fields(scene, kind, relax_time, log)
     rows = []
     for scheme in schemes:
-        for r in ladder(scene, phi, theta, scheme, duration, start, log):
+        first = start if quick or name == "movie" else (quick_start(name, scheme) or start)
+        for r in ladder(scene, phi, theta, scheme, duration, first, log, max_runs):
             rows.append({"case": name, "cells": cells, "box": box, **r})
     return rows
 
