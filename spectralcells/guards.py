@@ -92,12 +92,14 @@ def area_drift(area, R):
     return np.asarray(area) / (math.pi * R * R) - 1.0
 
 
-def velocity_jitter(vx, vy, vx_prev, vy_prev):
+def velocity_jitter(vx, vy, vx_prev, vy_prev, floor=0.0):
     """``|V^n - V^{n-1}| / (|V^n| + |V^{n-1}|)`` per cell: 0 for a steady velocity,
-    1 for one that reverses every step, ``(cell,)``."""
+    1 for one that reverses every step, ``(cell,)``. Cells with
+    ``|V^n| + |V^{n-1}| <= floor`` count as steady (0): a resting cell's velocity is
+    round-off, whose direction means nothing."""
     num = np.hypot(vx - vx_prev, vy - vy_prev)
     den = np.hypot(vx, vy) + np.hypot(vx_prev, vy_prev)
-    return num / np.maximum(den, np.finfo(float).tiny)
+    return np.where(den > floor, num / np.maximum(den, np.finfo(float).tiny), 0.0)
 
 
 def spectral_shells(grid, inner=0.6, middle=0.8):
@@ -250,7 +252,10 @@ class DivergenceGuard(Observer):
         if self.ringing is None or self.prev is None or self.prev[0] != frame.step - 1 \
                 or r.vcx is None:
             return
-        q = velocity_jitter(r.vcx, r.vcy, self.prev[1], self.prev[2])
+        s = frame.sim.scene
+        # a cell that moves less than 1e-6 grid spacings per step is at rest
+        floor = 1e-6 * s.domain.spacing / s.time.dt
+        q = velocity_jitter(r.vcx, r.vcy, self.prev[1], self.prev[2], floor)
         med = float(np.median(q))
         self.rang = self.rang + 1 if med > self.ringing else 0
         if self.rang >= 2:

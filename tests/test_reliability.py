@@ -267,6 +267,19 @@ def test_velocity_ringing_is_caught_before_phi_leaves_its_range(tmp_path):
     q = velocity_jitter(np.array([1.0, 1.0, 0.0]), np.zeros(3), np.array([1.0, -1.0, 0.0]),
                         np.array([0.0, 0.0, 2.0]))
     assert np.allclose(q, [0.0, 1.0, 1.0])
+    # resting cells: round-off velocities have no direction and do not ring
+    noise = np.array([1e-17, -2e-17]), np.array([-1e-17, 3e-17])
+    assert np.all(velocity_jitter(*noise, *noise[::-1], floor=1e-9) == 0.0)
+
+
+def test_resting_cells_do_not_ring(tmp_path):
+    """Two passive cells far apart: their velocities are round-off and must not look
+    like ringing, however often the guard looks."""
+    s = make_scene(MONOLAYER, **{"cells.count": 2, "cells.init": "positions",
+                                 "cells.positions": [[10.0, 10.0], [35.0, 35.0]],
+                                 "cells.radii": [4.0], "model.alpha": 0.0, "model.zeta": 0.0,
+                                 "guards.every": 1, "time.duration": 10})
+    assert run_scene(s, tmp_path / "rest.nc", progress=False, png=False, quiet=True).step == 20
 
 
 @pytest.mark.parametrize("lam", [1.5, 1.0])
