@@ -367,6 +367,7 @@ def main(argv=None):
     for c in cases:
         if c not in ("long", "shipped", "stabilisation"):
             rows += run_case(c, args.quick, schemes, log)
+            _write_csv(RESULTS / f"stability{suffix}.csv", rows)   # after each case
     if "stabilisation" in cases:
         stab = run_stabilisation(log)
         path = RESULTS / f"stability_stabilisation{suffix}.csv"
@@ -385,12 +386,7 @@ def main(argv=None):
         log(f"wrote {path}\n")
         log(shipped_table(ship))
     if rows:
-        path = RESULTS / f"stability{suffix}.csv"
-        with open(path, "w", newline="") as fh:
-            w = csv.DictWriter(fh, fieldnames=list(rows[0]))
-            w.writeheader()
-            w.writerows(rows)
-        log(f"wrote {path}\n")
+        log(f"wrote {RESULTS / f'stability{suffix}.csv'}\n")
         log(table(rows, schemes))
     if "long" in cases:
         samples, status = long_run(args.quick, args.long_dt, log)
@@ -405,6 +401,13 @@ def main(argv=None):
             f"{a[half:].mean():.4f}, drift {a[half:].mean() - a[half // 2:half].mean():+.4f}), "
             f"F {F[0]:.3f} -> {F[-1]:.3f} (second-half mean {F[half:].mean():.3f} +- "
             f"{F[half:].std():.3f})")
+
+
+def _write_csv(path, rows):
+    with open(path, "w", newline="") as fh:
+        w = csv.DictWriter(fh, fieldnames=list(rows[0]))
+        w.writeheader()
+        w.writerows(rows)
 
 
 def _plot_long(samples, path, dt):
