@@ -245,17 +245,34 @@ def long_run(quick, dt, log, scheme="sbdf1"):
     return np.array(track.rows), status
 
 
-# (label, model overrides, dt of the sweep) for the most active corners of the sweeps
-SWEEP_CORNERS = [
-    ("fig2d corner (velocity)", {"model.alpha": 0.12, "model.zeta": 0.06,
-                                 "model.polarity.mode": "velocity"}, 0.5),
-    ("fig2d full corner (velocity)", {"model.alpha": 0.14, "model.zeta": 0.06,
-                                      "model.polarity.mode": "velocity"}, 0.25),
-    ("fig2c corner (shape)", {"model.alpha": 0.1, "model.zeta": 0.06}, 0.5),
-    ("omega_line corner", {"model.alpha": 0.01, "model.zeta": 0.06, "model.omega": 0.02}, 0.5),
-    ("alpha_line_zeta0.06 corner", {"model.alpha": 0.1, "model.zeta": 0.06,
-                                    "model.omega": 0.01, "model.polarity.J_pol": 0.12}, 0.5),
-]
+def sweep_corners():
+    """``(label, model overrides, dt, scheme)`` of the most active corner of every sweep
+    in ``runs/sweeps/`` (full and ``[reduced]``): each numeric ``model.*`` grid key at
+    its largest value, ``model.polarity.mode`` at ``velocity`` when it is swept."""
+    import tomllib
+
+    out = []
+    for path in sorted((HERE.parent / "runs" / "sweeps").glob("*.toml")):
+        data = tomllib.loads(path.read_text())
+        for variant in ("full", "reduced"):
+            fixed = dict(data.get("set", {}))
+            grid = dict(data.get("grid", {}))
+            if variant == "reduced":
+                if "reduced" not in data:
+                    continue
+                fixed.update(data["reduced"].get("set", {}))
+                grid.update(data["reduced"].get("grid", {}))
+            over = {k: v for k, v in fixed.items() if k.startswith("model.")}
+            for k, vals in grid.items():
+                if not k.startswith("model.") or not vals:
+                    continue
+                if all(isinstance(v, (int, float)) for v in vals):
+                    over[k] = max(vals)
+                else:
+                    over[k] = "velocity" if "velocity" in vals else vals[0]
+            out.append((f"{path.stem} ({variant})", over, float(fixed.get("time.dt", 0.25)),
+                        str(fixed.get("time.scheme", "sbdf1")).lower()))
+    return out
 
 
 def shipped_cases():
@@ -266,9 +283,7 @@ def shipped_cases():
         sc = scene_mod.load(path)
         over = {k: v for k, v in scene_mod.flat_items(sc) if k.startswith("model.")}
         out.append((path.stem, over, sc.time.dt, sc.time.scheme.lower()))
-    for label, over, dt in SWEEP_CORNERS:
-        out.append((label, over, dt, "sbdf1"))
-    return out
+    return out + sweep_corners()
 
 
 def run_shipped(log):
@@ -281,8 +296,10 @@ def run_shipped(log):
         for factor in (1.0, 1.5, 2.0):
             r = trial(scene, phi, theta, scheme, dt * factor, 60.0)
             rows.append({"case": "shipped", "scene": label, "factor": factor, **r})
-            log(f"    {label:30s} {scheme} dt = {dt * factor:<5g} ({factor:g} x) {r['status']:8s} "
-                f"t_fail = {r['t_fail']!s:6s} speed {r['speed_mean']:.4f}")
+            log(f"    {label:36s} {scheme} dt = {dt * factor:<5g} ({factor:g} x) "
+                f"{r['status']:8s} t_fail = {r['t_fail']!s:6s} speed {r['speed_mean']:.4f}  "
+                + " ".join(f"{k[6:]}={v}" for k, v in over.items()
+                           if k in ("model.alpha", "model.zeta", "model.omega")))
             if r["status"] != "ok":
                 break
     return rows
