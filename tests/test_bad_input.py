@@ -277,6 +277,16 @@ def test_bad_command_lines(tmp_path, args, needle):
     assert _snapshot(tmp_path) == before
 
 
+def test_scene_too_large_for_the_machine_is_refused_before_anything_runs(tmp_path, monkeypatch):
+    from spectralcells import runner
+    scene = tmp_path / "s.toml"
+    scene.write_text(_to_toml(BASE))
+    monkeypatch.setattr(runner, "_ARRAYS_PER_STEP", 10 ** 9)
+    rc, err = _run_cli(["run", str(scene), "--out", str(tmp_path / "o.nc")])
+    assert rc == 2 and "GiB" in err and "reduce cells.count" in err
+    assert not (tmp_path / "o.nc").exists()
+
+
 @pytest.mark.parametrize("mutation", [
     {"cells": {"count": 3, "relax": 0, "radius": 30}},
     {"cells": {"count": 3, "relax": 0, "init": "file", "file": "FOREIGN"}},
