@@ -263,9 +263,14 @@ def phase_diagram(ds, path, x="alpha", y="zeta", panel=None, title=None):
         va = _collapse(sub.vicsek, keep).transpose(y, x)
         raw = sub.state.transpose(y, x, ...) if set(sub.state.dims) == {x, y} else None
         xs, ys = sub[x].values, sub[y].values
+        scaled = rate.values * 233.0 / n_cells
+        # logarithmic: the jammed-liquid boundary (0.15) sits decades below the liquid
+        from matplotlib.colors import LogNorm
+
+        top = max(float(np.nanmax(scaled)) if np.isfinite(scaled).any() else 1.0, 0.2)
         im = ax.pcolormesh(np.arange(xs.size + 1) - 0.5, np.arange(ys.size + 1) - 0.5,
-                           rate.values * 233.0 / n_cells, cmap="Greys", shading="flat",
-                           vmin=0, alpha=0.5)
+                           np.clip(scaled, 0.01, None), cmap="Greys", shading="flat",
+                           norm=LogNorm(vmin=0.01, vmax=top), alpha=0.5)
         for j in range(ys.size):
             for i in range(xs.size):
                 if raw is not None and int(raw.values[j, i]) == STATE_CODES["diverged"]:
