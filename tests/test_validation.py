@@ -111,3 +111,21 @@ def test_time_order_of_the_schemes(scheme, advection, expected):
     errs = [phi_error(_spectral("two_cells", 1.0, dt, scheme, numerics__advection=advection,
                                 **kw), ref) for dt in (0.2, 0.1)]
     assert order(*errs) == pytest.approx(expected, abs=0.3), errs
+
+
+def test_fd_output_is_the_solver_format_and_passive_energy_decreases(tmp_path):
+    import xarray as xr
+    from spectralcells import scene as scene_mod
+
+    s = _scene("two_cells", model__alpha=0.0, time__duration=10.0, time__output_interval=1.0)
+    res = fd.run(s, *initial_fields(s), energy=True)
+    assert np.all(np.diff(res.free_energy) < 0)             # passive: a gradient flow
+    path = tmp_path / "fd.nc"
+    fd.write_netcdf(res, s, path)
+    with xr.open_dataset(path) as ds:
+        assert ds.phi.dims == ("time", "cell", "y", "x")
+        assert ds.phi.shape == (11, 2) + s.domain.shape
+        assert np.allclose(ds.phi.isel(time=-1).values, res.phi[-1], atol=1e-6)
+        assert np.allclose(ds.com_x.values, np.asarray(res.com_x))
+        assert scene_mod.loads(ds.attrs["scene_toml"]) == scene_mod.loads(scene_mod.to_toml(s))
+        assert ds.attrs["model.kappa"] == s.model.kappa

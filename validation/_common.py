@@ -209,7 +209,8 @@ def run_spectral(scene, phi0, theta0, frames: int = 2) -> Run:
         st = sim.state_from_fields(phi0, theta0, np.random.default_rng(scene.seed))
         t0 = _time.perf_counter()
         try:
-            sim.run(st, scene.steps, [Record(every), RangeGuard()])
+            with np.errstate(over="ignore", invalid="ignore"):   # a diverging run
+                sim.run(st, scene.steps, [Record(every), RangeGuard()])
         except (Diverged, FloatingPointError) as exc:
             run.stable, run.note, run.phi, run.com = False, str(exc), [], []
         walls.append(_time.perf_counter() - t0)
@@ -233,7 +234,9 @@ def run_fd(scene, phi0, theta0, frames: int = 2) -> Run:
     while True:
         t0 = _time.perf_counter()
         try:
-            res = fd.run(scene, phi0, theta0, every=_frame_every(scene, frames), check_every=5)
+            with np.errstate(over="ignore", invalid="ignore"):   # a diverging run
+                res = fd.run(scene, phi0, theta0, every=_frame_every(scene, frames),
+                             check_every=5)
             run.times = res.time
             run.phi = res.phi
             run.com = list(zip(res.com_x, res.com_y))

@@ -38,8 +38,8 @@ from _common import (com_error, initial_fields, load_scene, order, phi_error,  #
 LADDER = (4.0, 2.5, 2.0, 1.25, 1.0, 0.8, 0.5, 0.4, 0.25, 0.2, 0.1, 0.05, 0.04, 0.025,
           0.02, 0.0125, 0.01, 0.005, 0.004, 0.0025)
 
-_SMALL_FULL = dict(levels=(1.0, 0.5, 0.25, 0.125), fd_levels=(1.0, 0.5, 0.25), dt_ref=0.005,
-                   dts=(0.4, 0.2, 0.1, 0.05, 0.025), schemes=("sbdf1", "sbdf2", "cnab2"),
+_SMALL_FULL = dict(levels=(1.0, 0.5, 0.25, 0.125), fd_levels=(1.0, 0.5, 0.25), dt_ref=0.01,
+                   dt_ref_time=0.005, dts=(0.4, 0.2, 0.1, 0.05, 0.025), schemes=("sbdf1", "sbdf2", "cnab2"),
                    work_h=(0.5,), work_dts=(0.4, 0.2, 0.1), frames=2, velocities=("cell", "local"),
                    overrides={}, stability=True)
 _SMALL_QUICK = dict(_SMALL_FULL, levels=(1.0, 0.5, 0.25), fd_levels=(1.0, 0.5), dt_ref=0.01,
@@ -50,8 +50,8 @@ CONFIG = {
         "one_cell": dict(_SMALL_FULL, fd_levels=(1.0, 0.5, 0.25, 0.125)),
         "two_cells": dict(_SMALL_FULL),
         "seven_cells": dict(_SMALL_FULL),
-        "monolayer": dict(levels=(1.0, 0.5), fd_levels=(1.0,), dt_ref=0.05, dt_ref_time=0.025,
-                          dts=(0.4, 0.2, 0.1), schemes=("sbdf1", "sbdf2", "cnab2"),
+        "monolayer": dict(levels=(1.0, 0.5), fd_levels=(1.0,), dt_ref=0.05,
+                          dt_ref_time=0.025, dts=(0.4, 0.2, 0.1), schemes=("sbdf1", "sbdf2", "cnab2"),
                           work_h=(), work_dts=(), frames=1, velocities=("cell",),
                           overrides={"time.duration": 10.0}, stability=True),
     },
