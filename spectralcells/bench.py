@@ -37,7 +37,8 @@ import pyfftw
 PAPER_RELAX = 2000.0      # the paper's passive relaxation (time units)
 SCALING_RELAX = 100.0     # cell-count scaling scenes: the step cost does not depend on it
 COLUMNS = ["scene", "cells", "grid", "threads", "dtype", "scheme", "dt", "ms_per_step",
-           "time_units_per_s", "fft_ratio", "ms_fft_pair", "peak_mb", "ms_spectra",
+           "time_units_per_s", "fft_ratio", "ms_fft_pair", "peak_mb", "ns_per_cell_point",
+           "kernels", "ms_spectra",
            "ms_transforms", "ms_real", "ms_step", "ms_polarity", "ms_observers", "reps"]
 
 
@@ -139,7 +140,10 @@ def timed_steps(sim, state, reps: int, warmup: int = 3):
                           pyfftw.empty_aligned(inv.output_array.shape, inv.output_array.dtype))
     step_timer = _Timed(sim.integrator.step)
     sim.integrator.step = step_timer
-    scratch = pyfftw.empty_aligned(fwd.output_array.shape, fwd.output_array.dtype)
+    if layer.fused and "inv_lap" in buf:   # dead between steps: no extra memory
+        scratch = buf["inv_lap"].input_array
+    else:
+        scratch = pyfftw.empty_aligned(fwd.output_array.shape, fwd.output_array.dtype)
     pair, steps, phases = [], [], []
     try:
         for r in range(warmup + reps):
@@ -167,6 +171,19 @@ def timed_steps(sim, state, reps: int, warmup: int = 3):
     return state, steps, pair, phases
 
 
+def peak_mb() -> float:
+    """Peak resident memory of this process in MB: ``VmHWM`` (reset by ``exec``;
+    ``ru_maxrss`` is not on Linux and would report the parent's peak)."""
+    try:
+        with open("/proc/self/status") as fh:
+            for line in fh:
+                if line.startswith("VmHWM:"):
+                    return int(line.split()[1]) / 1024.0
+    except OSError:
+        pass
+    return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
+
+
 def measure_case(case) -> dict:
     """Time one case (a dict: scene, cells, size, spacing, threads, dtype, scheme, dt,
     relax, reps, overrides) in this process; returns a CSV row."""
@@ -180,6 +197,8 @@ def measure_case(case) -> dict:
     scene = bench_scene(case["cells"], case["size"], case["spacing"], case["threads"],
                         case["dtype"], overrides)
     phi, theta = _source_fields(case)
+    if case.get("kernels"):
+        os.environ["SPECTRALCELLS_KERNELS"] = case["kernels"]
     sim = Simulation(scene)
     state = sim.state_from_fields(phi, theta, np.random.default_rng(1))
     del phi
@@ -222,7 +241,10 @@ def measure_case(case) -> dict:
         "scheme": case["scheme"], "dt": case["dt"], "ms_per_step": ms,
         "time_units_per_s": case["dt"] / (ms * 1e-3), "fft_ratio": ms / ms_pair,
         "ms_fft_pair": ms_pair,
-        "peak_mb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0,
+        "peak_mb": peak_mb(),
+        # the full-grid representation: every cell costs the whole grid
+        "ns_per_cell_point": 1e6 * ms / (sim.n * grid.nx * grid.ny),
+        "kernels": "fused" if layer.fused else "numpy",
         "ms_spectra": t.get("spectra", float("nan")),
         "ms_transforms": t.get("transforms", 0.0) + t.get("forward", 0.0) if fused else float("nan"),
         "ms_real": ms_real if fused else float("nan"), "ms_step": ms_step,
@@ -314,6 +336,7 @@ def suite(quick: bool, threads=(1, 2), relax_paper=PAPER_RELAX):
     for th in threads:
         cases.append(paper_case(threads=th, relax=relax_paper))
     cases.append(paper_case(dtype="float32", relax=relax_paper))
+    cases.append(paper_case(scene="paper-numpy", kernels="numpy", reps=5, relax=relax_paper))
     cases.append(paper_case(scene="paper-sbdf2", scheme="sbdf2", relax=relax_paper))
     # terms with zero coefficients must cost nothing: passive layer, one cell
     cases.append(paper_case(scene="paper-passive", relax=relax_paper,
@@ -345,7 +368,8 @@ def run_case_subprocess(case) -> dict:
 
 def format_table(rows) -> str:
     cols = [("scene", "{}"), ("cells", "{}"), ("grid", "{}"), ("threads", "{}"),
-            ("dtype", "{}"), ("scheme", "{}"), ("dt", "{:g}"), ("ms_per_step", "{:.1f}"),
+            ("dtype", "{}"), ("kernels", "{}"), ("scheme", "{}"), ("dt", "{:g}"),
+            ("ms_per_step", "{:.1f}"), ("ns_per_cell_point", "{:.1f}"),
             ("time_units_per_s", "{:.1f}"), ("fft_ratio", "{:.2f}"), ("peak_mb", "{:.0f}"),
             ("ms_spectra", "{:.1f}"), ("ms_transforms", "{:.1f}"), ("ms_real", "{:.1f}"),
             ("ms_step", "{:.1f}"), ("ms_polarity", "{:.2f}"), ("ms_observers", "{:.2f}")]
@@ -380,7 +404,8 @@ def machine() -> str:
         nb = numba.__version__
     except ImportError:
         nb = "absent"
-    return (f"{model}, {os.cpu_count()} CPUs; numpy {np.__version__}, "
+    load = ", load average %.1f at start" % os.getloadavg()[0] if hasattr(os, "getloadavg") else ""
+    return (f"{model}, {os.cpu_count()} CPUs{load}; numpy {np.__version__}, "
             f"pyFFTW {pyfftw.__version__}, numba {nb}")
 
 
