@@ -326,7 +326,7 @@ def _dt_limits(args) -> int:
 
 def paper_case(**kw):
     case = dict(scene="paper", cells=233, size=108.0, spacing=1.0, threads=1,
-                dtype="float64", scheme="sbdf1", dt=0.5, relax=PAPER_RELAX, reps=12)
+                dtype="float64", scheme="sbdf1", dt=0.5, relax=PAPER_RELAX, reps=10)
     case.update(kw)
     return case
 
@@ -336,14 +336,14 @@ def suite(quick: bool, threads=(1, 2), relax_paper=PAPER_RELAX):
     for th in threads:
         cases.append(paper_case(threads=th, relax=relax_paper))
     cases.append(paper_case(dtype="float32", relax=relax_paper))
-    cases.append(paper_case(scene="paper-numpy", kernels="numpy", reps=5, relax=relax_paper))
+    cases.append(paper_case(scene="paper-numpy", kernels="numpy", reps=3, relax=relax_paper))
     cases.append(paper_case(scene="paper-sbdf2", scheme="sbdf2", relax=relax_paper))
     # terms with zero coefficients must cost nothing: passive layer, one cell
     cases.append(paper_case(scene="paper-passive", relax=relax_paper,
                             overrides={"model.zeta": 0.0, "model.alpha": 0.0}))
-    cases.append(paper_case(scene="one-cell", cells=1, size=108.0, relax=0.0, reps=30,
+    cases.append(paper_case(scene="one-cell", cells=1, size=108.0, relax=0.0, reps=20,
                             overrides={"model.zeta": 0.0, "model.alpha": 0.0}))
-    cases.append(paper_case(scene="one-cell-active", cells=1, size=108.0, relax=0.0, reps=30))
+    cases.append(paper_case(scene="one-cell-active", cells=1, size=108.0, relax=0.0, reps=20))
     if quick:
         return cases
     for th in threads:
