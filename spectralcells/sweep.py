@@ -35,7 +35,7 @@ plot the runs::
 
 Each run writes ``OUT/<key=value_...>.nc``; it is written under a ``.part.nc`` name and
 renamed when complete, so a sweep that is stopped and started again reruns only the
-runs that had not finished (a run that diverged leaves a ``.failed`` note and is not
+runs that had not finished, continuing each from its checkpoint (a run that diverged leaves a ``.failed`` note and is not
 retried unless ``--retry-failed``). The observables of all runs are combined into
 ``OUT/observables.nc``, one dimension per grid key (named by the key's last part:
 ``alpha``, ``zeta``, ``mode``, ``seed``), and the figures into ``OUT/*.png``.
@@ -177,8 +177,10 @@ def run_point(scene_toml: str, overrides: dict, path: str, t_min, analysis: dict
               retry_failed: bool = False) -> dict:
     """Run one scene unless its output is complete, then analyse it. Runs on a worker.
 
-    Returns the observables of :func:`spectralcells.analysis.summary` plus ``status``
-    (``ran``, ``done`` (found complete), ``failed``) and ``wall`` seconds."""
+    An interrupted run (a ``.part.nc`` with its checkpoint) is resumed from the
+    checkpoint. Returns the observables of :func:`spectralcells.analysis.summary` plus
+    ``status`` (``ran``, ``resumed``, ``done`` (found complete), ``failed``) and ``wall``
+    seconds."""
     from . import analysis as an
     from . import scene as scene_mod
     from .observers import SimulationDiverged
@@ -191,19 +193,31 @@ def run_point(scene_toml: str, overrides: dict, path: str, t_min, analysis: dict
     if failed.exists() and not retry_failed:
         return {"status": "failed", "message": failed.read_text().strip(), "wall": 0.0}
     if not path.exists():
+        from .checkpoint import checkpoint_path
+
         scene = scene_mod.loads(scene_toml, overrides)
         part = path.with_name(path.stem + ".part.nc")
         part.parent.mkdir(parents=True, exist_ok=True)
+        ckpt = checkpoint_path(part)
+        status = "ran"
         try:
-            run_scene(scene, part, force=True, progress=False, png=False, quiet=True)
+            if part.exists() and ckpt.exists():   # an interrupted run: continue it
+                try:
+                    run_scene(scene, part, resume=True, progress=False, png=False, quiet=True)
+                    status = "resumed"
+                except SceneError:   # checkpoint of another scene or unusable: start over
+                    run_scene(scene, part, force=True, progress=False, png=False, quiet=True)
+            else:
+                run_scene(scene, part, force=True, progress=False, png=False, quiet=True)
         except SimulationDiverged as exc:
             failed.write_text(f"{exc}\n")
             part.unlink(missing_ok=True)
+            ckpt.unlink(missing_ok=True)
             return {"status": "failed", "message": str(exc),
                     "wall": _time.perf_counter() - t0}
         part.rename(path)
+        ckpt.unlink(missing_ok=True)   # the run is complete: nothing left to resume
         failed.unlink(missing_ok=True)
-        status = "ran"
     res = an.summary(path, t_min=t_min, **analysis)
     res.update(status=status, wall=_time.perf_counter() - t0)
     return res
