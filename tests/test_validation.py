@@ -87,6 +87,19 @@ def test_spectral_and_fd_agree_within_the_fd_error(scene, velocity):
     assert com_error(fine, ref, size) <= max(0.3 * com_error(coarse, ref, size), 1e-12)
 
 
+@pytest.mark.parametrize("mode", ["velocity", "shape"])
+def test_polarity_rules_agree_between_fd_and_spectral(mode):
+    """Seven cells with a strong polarity coupling (J_pol = 2: the polarities turn by up
+    to ~3.4 rad in 20 time units): FD converges at second order to the spectral
+    solution, so both implement the same rule with the same signs."""
+    kw = {"model__polarity__mode": mode, "model__polarity__J_pol": 2.0,
+          "time__duration": 10.0, "time__output_interval": 5.0}
+    ref = _spectral("seven_cells", 0.5, 0.05, **kw)
+    e1 = phi_error(_fd("seven_cells", 1.0, 0.05, **kw), ref)
+    e2 = phi_error(_fd("seven_cells", 0.5, 0.05, **kw), ref)
+    assert order(e1, e2) == pytest.approx(2.0, abs=0.35), (e1, e2)
+
+
 def test_spectral_error_drops_tenfold_per_halving_of_h():
     """One cell, SBDF2, the same dt everywhere (its time error is common to all runs):
     against h = 1/8 the error of h = 1, 1/2, 1/4 falls by far more than 10x per halving."""

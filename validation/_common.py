@@ -214,10 +214,17 @@ def run_spectral(scene, phi0, theta0, frames: int = 2) -> Run:
         except (Diverged, FloatingPointError) as exc:
             run.stable, run.note, run.phi, run.com = False, str(exc), [], []
         walls.append(_time.perf_counter() - t0)
+        if run.stable and not _in_range(run.phi[-1]):     # diverged since the last check
+            run.stable, run.note, run.phi, run.com = False, "out of range at the end", [], []
         if not _again(walls, run.stable):
             break
     run.wall = float(np.median(walls))
     return run
+
+
+def _in_range(phi):
+    lo, hi = float(np.min(phi)), float(np.max(phi))
+    return math.isfinite(lo) and math.isfinite(hi) and lo >= -0.5 and hi <= 1.5
 
 
 def _again(walls, stable, min_total=1.0, max_repeats=5):
@@ -240,8 +247,10 @@ def run_fd(scene, phi0, theta0, frames: int = 2) -> Run:
             run.times = res.time
             run.phi = res.phi
             run.com = list(zip(res.com_x, res.com_y))
+            if not _in_range(run.phi[-1]):                  # diverged since the last check
+                raise fd.FDDiverged("out of range at the end")
         except fd.FDDiverged as exc:
-            run.stable, run.note = False, str(exc)
+            run.stable, run.note, run.phi, run.com = False, str(exc), [], []
         walls.append(_time.perf_counter() - t0)
         if not _again(walls, run.stable):
             break

@@ -52,7 +52,8 @@ CONFIG = {
         "seven_cells": dict(_SMALL_FULL),
         "monolayer": dict(levels=(1.0, 0.5), fd_levels=(1.0,), dt_ref=0.05,
                           dt_ref_time=0.025, dts=(0.4, 0.2, 0.1), schemes=("sbdf1", "sbdf2", "cnab2"),
-                          work_h=(), work_dts=(), frames=1, velocities=("cell",),
+                          work_h=(0.5,), work_dts=(0.2,), work_schemes=("sbdf1", "sbdf2"),
+                          frames=1, velocities=("cell",),
                           overrides={"time.duration": 10.0}, stability=True),
     },
     "quick": {
@@ -165,6 +166,8 @@ class Study:
         for h in c["work_h"]:
             for scheme, adv in self.scheme_variants():
                 if adv == "explicit" and self.velocity == "cell":
+                    continue
+                if scheme not in c.get("work_schemes", c["schemes"]):
                     continue
                 for dt in c["work_dts"]:
                     self.record("work", self.run("spectral", h, dt, scheme, adv))

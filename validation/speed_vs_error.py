@@ -43,7 +43,8 @@ LEVELS = (1e-1, 3e-2, 1e-2, 3e-3, 1e-3, 1e-4, 1e-6)
 
 def cheapest(rows, method, level, key="error"):
     """The cheapest stable run of ``method`` whose error is at most ``level``."""
-    ok = [r for r in rows if r["method"] == method and r["stable"] and r[key] <= level]
+    ok = [r for r in rows if r["method"] == method and r["stable"] and 0 < r[key] <= level]
+    # (error 0 is the converged reference itself)
     return min(ok, key=lambda r: r["wall_s_per_time"]) if ok else None
 
 
@@ -61,8 +62,8 @@ def speedups(rows, key="error"):
         fd = cheapest(rows, "fd", level, key)
         if fd is not None:
             out.append((level, sp, fd, fd["wall_s_per_time"] / sp["wall_s_per_time"], None))
-        elif fd_rows and level >= min(r[key] for r in fd_rows) / 100:
-            best = min(fd_rows, key=lambda r: r[key])     # extrapolate h by 10x at most
+        elif fd_rows and level >= min(r[key] for r in fd_rows) / 16:
+            best = min(fd_rows, key=lambda r: r[key])     # at most two more halvings of h
             h = best["h"] * math.sqrt(level / best[key])
             dt = 0.8 * best.get("fd_dt_bound_h1", math.nan) * h * h
             if not math.isfinite(dt):
@@ -95,6 +96,26 @@ def speedup_table(rows, key="error"):
 
 def _label(r):
     return "FD (Heun)" if r["method"] == "fd" else f"spectral {r['scheme']}"
+
+
+def _tidy_log_axes(ax):
+    """No minor tick labels: on a log axis spanning less than a decade they overlap."""
+    from matplotlib.ticker import NullFormatter
+    ax.xaxis.set_minor_formatter(NullFormatter())
+    ax.yaxis.set_minor_formatter(NullFormatter())
+
+
+def read_csv(path):
+    """Rows of a written CSV back as the study's dicts (numbers as floats)."""
+    rows = []
+    with open(path, newline="") as fh:
+        for r in csv.DictReader(fh):
+            for k in ("h", "dt", "error", "com_error", "wall_s_per_time", "time_error",
+                      "time_com_error"):
+                r[k] = float(r[k]) if r[k] not in ("", "nan") else math.nan
+            r["stable"] = r["stable"] == "True"
+            rows.append(r)
+    return rows
 
 
 def _pareto(rs):
@@ -140,6 +161,7 @@ def plot_work_precision(rows, scenes, path):
                 ax.loglog([r["error"] for r in front], [r["wall_s_per_time"] for r in front],
                           ls, color="0.4", lw=0.8, zorder=0,
                           label=f"{'spectral' if method == 'spectral' else 'FD'} front")
+        _tidy_log_axes(ax)
         ax.set_title(name)
         ax.set_xlabel("relative L2 error of phi (vs converged spectral run)")
         ax.set_ylabel("wall s per unit simulated time")
@@ -170,6 +192,7 @@ def plot_convergence(rows, scenes, path):
                 if rs:
                     ax.loglog([r["h"] for r in rs], [r["error"] for r in rs], m + ls,
                               label=f"{method} ({vel})")
+        _tidy_log_axes(ax)
         ax.set_title(f"{name}: space")
         ax.set_xlabel("h")
         ax.set_ylabel("phi error")
@@ -182,6 +205,7 @@ def plot_convergence(rows, scenes, path):
                 pts = [(d, e) for d, e, *_ in seq if e > 0 and math.isfinite(e)]
                 if pts:
                     ax.loglog(*zip(*pts), "o" + ls, ms=3, label=f"{scheme} ({vel})")
+        _tidy_log_axes(ax)
         ax.set_title(f"{name}: time, h = 1")
         ax.set_xlabel("dt")
         ax.set_ylabel("phi error vs dt_ref run")
@@ -358,12 +382,15 @@ def findings(rows, stabs, diag):
               "be 4) until it reaches round-off or the common time error; h = 1/2 is "
               "converged to better than 1e-5 on the small scenes.", ""]
     # 3. time orders
-    L += ["**3. Time orders** (finest dt pair, h = 1, tables above): SBDF1 is first order, "
+    L += ["**3. Time orders** (finest dt pair, h = 1, tables below): SBDF1 is first order, "
           "with exact translation and with explicit advection alike (explicit advection has "
-          "the larger error constant: its O(dt) speed lag). SBDF2 is second order with "
-          "both, and CNAB2 with explicit advection, wherever the polarity does not feed back "
-          "strongly on the motion. Two exceptions, diagnosed on the seven-cell scene (errors "
-          "against dt = 0.005, observed orders in brackets):", "", diagnosis_table(diag)]
+          "the larger error constant, up to 5x: its O(dt) speed lag). SBDF2 and CNAB2 are "
+          "second order with both advection treatments where the polarity is fixed "
+          "(one_cell, two_cells). Where the polarity rule feeds back on the motion "
+          "(seven_cells: shape rule; monolayer: velocity rule) their observed order falls "
+          "below 2; diagnosed on the seven-cell scene by switching off one coupling at a "
+          "time (errors against dt = 0.005, observed orders in brackets):", "",
+          diagnosis_table(diag)]
     o = diagnosis_orders(diag)
     cn = (o.get(("J_pol = 0", "cnab2/translate")), o.get(("J_pol = 0, explicit adhesion",
                                                          "cnab2/translate")))
@@ -435,9 +462,18 @@ def main(argv=None):
     p.add_argument("--scenes", nargs="*", help="subset of scenes")
     p.add_argument("--findings", default=str(RESULTS / "findings.md"),
                    help="hand-written findings appended to the report when present")
+    p.add_argument("--replot", action="store_true",
+                   help="only redraw the figures from the CSV of a previous run")
     a = p.parse_args(argv)
     mode = "quick" if a.quick else "full"
     cfgs = {k: v for k, v in CONFIG[mode].items() if not a.scenes or k in a.scenes}
+    if a.replot:
+        suffix = "_quick" if a.quick else ""
+        rows = read_csv(RESULTS / f"speed_vs_error{suffix}.csv")
+        scenes = [s for s in cfgs if any(r["scene"] == s for r in rows)]
+        plot_work_precision(rows, scenes, RESULTS / f"work_precision{suffix}.png")
+        plot_convergence(rows, scenes, RESULTS / f"convergence{suffix}.png")
+        return
     t0 = _time.perf_counter()
     rows, stabs = [], {}
     for name, cfg in cfgs.items():
