@@ -68,6 +68,8 @@ def save(path, scene, state: State) -> Path:
         "scene_toml": np.array(to_toml(scene)),
         "levels": np.int64(len(state.history.levels)),
     }
+    if state.theta_drift is not None:
+        arrays["theta_drift"] = np.asarray(state.theta_drift, dtype=float)
     for j, lev in enumerate(state.history.levels):
         arrays[f"level{j}_uh"] = lev.uh
         arrays[f"level{j}_Nh"] = lev.Nh
@@ -131,7 +133,8 @@ def load(path) -> Checkpoint:
                 (k for k in z.files if k.startswith("wisdom")), key=lambda k: int(k[6:])))
             state = State(step=int(z["step"]), time=float(z["time"]), phih=z["phih"],
                           theta=z["theta"], rng=np.random.Generator(bitgen),
-                          history=History(levels))
+                          history=History(levels),
+                          theta_drift=z["theta_drift"] if "theta_drift" in z.files else None)
             return Checkpoint(scene_toml=str(z["scene_toml"]), state=state,
                               wisdom=wisdom or None)
     except SceneError:

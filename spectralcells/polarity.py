@@ -46,10 +46,24 @@ def drift(mode, theta, J_pol, vx, vy, Dxx, Dxy):
     raise ValueError(f"unknown polarity mode {mode!r}")
 
 
-def step(theta, dt, mode, J_pol, D_pol, rng, vx, vy, Dxx, Dxy):
-    """One Euler-Maruyama step; draws ``len(theta)`` normals from ``rng`` only when
-    ``D_pol > 0`` so that noise-free runs leave the generator untouched."""
-    new = theta + dt * drift(mode, theta, J_pol, vx, vy, Dxx, Dxy)
+# Adams-Bashforth weights of the drift at levels n, n-1, ...: the polarity is advanced
+# at the order of the IMEX scheme's explicit part, so that a second-order scheme stays
+# second order when the polarity feeds back on the motion.
+AB_WEIGHTS = {1: (1.0,), 2: (1.5, -0.5)}
+
+
+def advance(theta, dt, drifts, D_pol, rng):
+    """``theta + dt sum_j w_j drifts[j] + D_pol dW``: Adams-Bashforth for the drift
+    (``drifts`` newest first; its length sets the order), Euler-Maruyama for the
+    additive noise. Draws ``len(theta)`` normals from ``rng`` only when ``D_pol > 0``,
+    so noise-free runs leave the generator untouched."""
+    weights = AB_WEIGHTS[len(drifts)]
+    new = theta + dt * sum(w * f for w, f in zip(weights, drifts))
     if D_pol > 0.0:
         new = new + D_pol * np.sqrt(dt) * rng.standard_normal(theta.shape[0])
     return wrap(new)
+
+
+def step(theta, dt, mode, J_pol, D_pol, rng, vx, vy, Dxx, Dxy):
+    """One Euler-Maruyama step of the rule ``mode``."""
+    return advance(theta, dt, (drift(mode, theta, J_pol, vx, vy, Dxx, Dxy),), D_pol, rng)

@@ -20,7 +20,8 @@ class State:
     """Everything needed to continue a run exactly.
 
     ``phih``: spectra ``(cell, ny, nkx)``; ``theta``: polarity angles ``(cell,)``;
-    ``history``: the multistep scheme's past levels; ``rng``: the noise generator."""
+    ``history``: the multistep scheme's past levels; ``rng``: the noise generator;
+    ``theta_drift``: the polarity drift at the previous level (second-order schemes)."""
 
     step: int
     time: float
@@ -28,6 +29,7 @@ class State:
     theta: np.ndarray
     rng: np.random.Generator
     history: History = field(default_factory=History)
+    theta_drift: np.ndarray | None = None
 
 
 @dataclass
@@ -116,8 +118,13 @@ class Simulation:
         phih = self.integrator.step(state.history, state.phih, rates)
         theta = state.theta
         if not self.passive and self.model.alpha != 0.0:
-            theta = polarity.step(theta, dt, p.mode, p.J_pol, p.D_pol, state.rng,
-                                  rates.vcx, rates.vcy, rates.Dxx, rates.Dxy)
+            f = polarity.drift(p.mode, theta, p.J_pol, rates.vcx, rates.vcy, rates.Dxx, rates.Dxy)
+            drifts = (f,)
+            if self.integrator.scheme.order >= 2:
+                if state.theta_drift is not None:
+                    drifts = (f, state.theta_drift)
+                state.theta_drift = f
+            theta = polarity.advance(theta, dt, drifts, p.D_pol, state.rng)
         state.phih, state.theta = phih, theta
         state.step += 1
         state.time = state.step * dt
