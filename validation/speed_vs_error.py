@@ -427,6 +427,15 @@ def findings(rows, stabs, diag):
               "SBDF2/CNAB2 are only second order when the deterministic drift is advanced "
               "at matching order (e.g. AB2 extrapolation of the drift, or Heun as in the FD "
               "reference; the noise term stays Euler-Maruyama).", ""]
+    elif sb[0] is not None and sb[0] >= 1.7:
+        L += ["* Second-order schemes stay second order with the polarity coupling "
+              f"(SBDF2/translate {sb[0]:.2f} with shape polarity, {sb[1]:.2f} with "
+              "J_pol = 0). An earlier run of this study found them dropping to ~1.3: "
+              "`Simulation.advance` advanced `theta` with forward Euler whatever the "
+              "scheme; since commit 2f1825b the polarity drift is advanced by "
+              "Adams-Bashforth at the scheme's order (noise stays Euler-Maruyama), "
+              "guarded by `tests/test_dynamics.py::test_second_order_survives_polarity_feedback`.",
+              ""]
     # 4. stability summary
     schemes = list(dict.fromkeys(k for st in stabs.values() for k in st))
     if schemes:
