@@ -257,19 +257,26 @@ adhesion = "explicit"
     assert growth < -2.5
 
 
-@pytest.mark.parametrize("scheme,order", [("sbdf1", 1), ("sbdf2", 2), ("cnab2", 2)])
-def test_schemes_converge_at_their_order(scheme, order):
-    s = make_scene(SMALL, **{"model.polarity.D_pol": 0.0, "time.duration": 4.0})
+def _observed_order(scheme, duration, dts=(0.1, 0.05), dt_ref=0.005, **overrides):
+    """log2 of the error ratio of ``scheme`` at ``dts`` against an SBDF2 run at
+    ``dt_ref`` from the same state (noise off), and the errors."""
+    s = make_scene(SMALL, **{"model.polarity.D_pol": 0.0, "time.duration": duration,
+                             **overrides})
     sim, st = initial_state(s)
     phi0, th0 = sim.grid.irfft2(st.phih), st.theta
-    ref, _ = _run_from(s.with_overrides({"time.dt": 0.005, "time.scheme": "sbdf2"}),
-                       phi0, th0, 800)
+    ref, _ = _run_from(s.with_overrides({"time.dt": dt_ref, "time.scheme": "sbdf2"}),
+                       phi0, th0, round(duration / dt_ref))
     errs = []
-    for dt in (0.1, 0.05):
+    for dt in dts:
         got, _ = _run_from(s.with_overrides({"time.scheme": scheme, "time.dt": dt}),
-                           phi0, th0, round(4.0 / dt))
+                           phi0, th0, round(duration / dt))
         errs.append(np.abs(got - ref).max())
-    observed = np.log2(errs[0] / errs[1])
+    return np.log2(errs[0] / errs[1]), errs
+
+
+@pytest.mark.parametrize("scheme,order", [("sbdf1", 1), ("sbdf2", 2), ("cnab2", 2)])
+def test_schemes_converge_at_their_order(scheme, order):
+    observed, errs = _observed_order(scheme, 4.0)
     assert observed == pytest.approx(order, abs=0.3), errs
 
 
@@ -277,17 +284,7 @@ def test_schemes_converge_at_their_order(scheme, order):
 def test_second_order_survives_polarity_feedback(scheme):
     """Strong velocity alignment (J_pol = 2) couples theta back into the motion; the
     polarity drift is advanced by Adams-Bashforth at the scheme's order, so the scheme
-    stays second order (forward Euler on theta made it ~1.3)."""
-    s = make_scene(SMALL, **{"model.polarity.D_pol": 0.0, "model.polarity.J_pol": 2.0,
-                             "time.duration": 8.0})
-    sim, st = initial_state(s)
-    phi0, th0 = sim.grid.irfft2(st.phih), st.theta
-    ref, _ = _run_from(s.with_overrides({"time.dt": 0.005, "time.scheme": "sbdf2"}),
-                       phi0, th0, 1600)
-    errs = []
-    for dt in (0.1, 0.05):
-        got, _ = _run_from(s.with_overrides({"time.scheme": scheme, "time.dt": dt}),
-                           phi0, th0, round(8.0 / dt))
-        errs.append(np.abs(got - ref).max())
+    stays second order."""
+    observed, errs = _observed_order(scheme, 8.0, **{"model.polarity.J_pol": 2.0})
     # forward Euler on theta gives 1.72 (sbdf2) and 1.64 (cnab2) here
-    assert np.log2(errs[0] / errs[1]) == pytest.approx(2.0, abs=0.15), errs
+    assert observed == pytest.approx(2.0, abs=0.15), errs
