@@ -386,10 +386,14 @@ def findings(rows, stabs, diag):
           "with exact translation and with explicit advection alike (explicit advection has "
           "the larger error constant, up to 5x: its O(dt) speed lag). SBDF2 and CNAB2 are "
           "second order with both advection treatments where the polarity is fixed "
-          "(one_cell, two_cells). Where the polarity rule feeds back on the motion "
-          "(seven_cells: shape rule; monolayer: velocity rule) their observed order falls "
-          "below 2; diagnosed on the seven-cell scene by switching off one coupling at a "
-          "time (errors against dt = 0.005, observed orders in brackets):", "",
+          "(one_cell, two_cells), and, since the polarity drift is advanced at the scheme's "
+          "order, also where the polarity rule feeds back on the motion: the monolayer "
+          "(velocity rule) is second order throughout, and seven_cells (shape rule) down "
+          "to dt = 0.05. Below that the seven-cell errors stall near 4e-6 in the cell "
+          "formulation (the finest-pair order in its table is meaningless) and wander in "
+          "the local one; not explained yet, a likely candidate is the shape rule's drift, "
+          "which jumps where n_i . p_i changes sign. The couplings, switched off one at a time on the seven-cell scene (cell "
+          "formulation; errors against dt = 0.005, observed orders in brackets):", "",
           diagnosis_table(diag)]
     o = diagnosis_orders(diag)
     cn = (o.get(("J_pol = 0", "cnab2/translate")), o.get(("J_pol = 0, explicit adhesion",
