@@ -6,15 +6,19 @@ time, spectra ``phih``, polarity angles ``theta``, the random generator's
 ``bit_generator.state`` and the multistep scheme's past levels (``History``: SBDF2 and
 CNAB2 need them to resume exactly), plus the resolved scene and the FFTW wisdom of the
 process that wrote it (so the resumed process plans the same transforms and rounds
-the same way).
+the same way). A checkpoint written during the passive relaxation (``phase =
+"relax"``) holds the relaxation's state instead, plus the run's generator after
+placement and any polarity angles read from ``cells.file``
+(:class:`spectralcells.simulation.Relaxation`): a resumed run finishes the relaxation
+and then starts the run exactly as an uninterrupted one would.
 
 It is written to a temporary file in the same folder, flushed to disk and moved over
 the old one with ``os.replace``: a run killed at any moment (SIGKILL included) leaves
 either the previous checkpoint or the new one, never half of one.
 
 Observers: :class:`Checkpointer` writes one every ``output.checkpoint_interval`` time
-units; :class:`StopOnSignal` turns SIGINT/SIGTERM into a checkpoint at the next step
-boundary followed by :class:`RunInterrupted`.
+units (of relaxation or of the run); :class:`StopOnSignal` turns SIGINT/SIGTERM into a
+checkpoint at the next step boundary followed by :class:`RunInterrupted`.
 """
 from __future__ import annotations
 
@@ -28,7 +32,7 @@ from pathlib import Path
 import numpy as np
 
 from .scene import SceneError, flat_items, loads, to_toml
-from .simulation import Observer, State
+from .simulation import Observer, Relaxation, State
 from .timestepping import History, Level
 
 FORMAT = 1
@@ -50,13 +54,33 @@ def checkpoint_path(out) -> Path:
 
 @dataclass
 class Checkpoint:
+    """``state``: the run's state, or the relaxation's when ``relaxation`` is set (a
+    checkpoint written during relaxation; ``relaxation.state is state``)."""
+
     scene_toml: str
     state: State
     wisdom: tuple | None = None
+    relaxation: Relaxation | None = None
+
+    @property
+    def phase(self) -> str:
+        return "run" if self.relaxation is None else "relax"
 
 
-def save(path, scene, state: State) -> Path:
-    """Write ``state`` of a run of ``scene`` to ``path`` atomically; returns ``path``."""
+def _rng_json(rng) -> np.ndarray:
+    return np.array(json.dumps(rng.bit_generator.state))
+
+
+def _rng_from_json(text) -> np.random.Generator:
+    rng_state = json.loads(str(text))
+    bitgen = getattr(np.random, rng_state["bit_generator"])()
+    bitgen.state = rng_state
+    return np.random.Generator(bitgen)
+
+
+def save(path, scene, state: State, relaxation: Relaxation | None = None) -> Path:
+    """Write ``state`` of a run of ``scene`` to ``path`` atomically; returns ``path``.
+    ``relaxation``: ``state`` is that of this (unfinished) relaxation."""
     path = Path(path)
     arrays = {
         "format": np.int64(FORMAT),
@@ -64,10 +88,15 @@ def save(path, scene, state: State) -> Path:
         "time": np.float64(state.time),
         "phih": state.phih,
         "theta": np.asarray(state.theta, dtype=float),
-        "rng": np.array(json.dumps(state.rng.bit_generator.state)),
+        "rng": _rng_json(state.rng),
         "scene_toml": np.array(to_toml(scene)),
         "levels": np.int64(len(state.history.levels)),
+        "phase": np.array("run" if relaxation is None else "relax"),
     }
+    if relaxation is not None:
+        arrays["run_rng"] = _rng_json(relaxation.rng)
+        if relaxation.theta is not None:
+            arrays["init_theta"] = np.asarray(relaxation.theta, dtype=float)
     if state.theta_drift is not None:
         arrays["theta_drift"] = np.asarray(state.theta_drift, dtype=float)
     for j, lev in enumerate(state.history.levels):
@@ -121,9 +150,6 @@ def load(path) -> Checkpoint:
             if int(z["format"]) != FORMAT:
                 raise SceneError(f"checkpoint {str(path)!r} has format {int(z['format'])}, "
                                  f"this version reads format {FORMAT}")
-            rng_state = json.loads(str(z["rng"]))
-            bitgen = getattr(np.random, rng_state["bit_generator"])()
-            bitgen.state = rng_state
             levels = []
             for j in range(int(z["levels"])):
                 vx = z[f"level{j}_vx"] if f"level{j}_vx" in z.files else None
@@ -132,11 +158,18 @@ def load(path) -> Checkpoint:
             wisdom = tuple(z[k].tobytes() for k in sorted(
                 (k for k in z.files if k.startswith("wisdom")), key=lambda k: int(k[6:])))
             state = State(step=int(z["step"]), time=float(z["time"]), phih=z["phih"],
-                          theta=z["theta"], rng=np.random.Generator(bitgen),
+                          theta=z["theta"], rng=_rng_from_json(z["rng"]),
                           history=History(levels),
                           theta_drift=z["theta_drift"] if "theta_drift" in z.files else None)
+            relaxation = None
+            phase = str(z["phase"]) if "phase" in z.files else "run"
+            if phase == "relax":
+                relaxation = Relaxation(state, _rng_from_json(z["run_rng"]),
+                                        z["init_theta"] if "init_theta" in z.files else None)
+            elif phase != "run":
+                raise ValueError(f"unknown phase {phase!r}")
             return Checkpoint(scene_toml=str(z["scene_toml"]), state=state,
-                              wisdom=wisdom or None)
+                              wisdom=wisdom or None, relaxation=relaxation)
     except SceneError:
         raise
     except Exception as exc:  # zip, key, json, value errors: all mean "damaged"
@@ -157,7 +190,7 @@ def check_compatible(ckpt: Checkpoint, scene, path) -> None:
                          f"checkpoint's {old.get(k)!r} (only {', '.join(RESUMABLE_CHANGES)}, "
                          "guards.* and name may change on --resume)")
     st = ckpt.state
-    if st.step > scene.steps:
+    if ckpt.relaxation is None and st.step > scene.steps:
         raise SceneError(f"cannot resume from {str(path)!r}: its time {st.time:g} is beyond "
                          f"time.duration = {scene.time.duration:g}")
 
@@ -182,14 +215,17 @@ class Checkpointer(Observer):
 
     ``guard`` (a :class:`spectralcells.guards.DivergenceGuard`) is run on the frame
     first, so that a checkpoint never holds a state that a guard would reject.
-    ``skip_step`` is a step already checkpointed (the one a resumed run starts from)."""
+    ``skip_step`` is a step already checkpointed (the one a resumed run starts from).
+    ``relaxation``: the frames are those of this relaxation (saved with it)."""
 
-    def __init__(self, path, scene, every: int, guard=None, skip_step: int | None = None):
+    def __init__(self, path, scene, every: int, guard=None, skip_step: int | None = None,
+                 relaxation: Relaxation | None = None):
         self.path = Path(path)
         self.scene = scene
         self.every = every if every > 0 else 1 << 62
         self.guard = guard
         self.last_step = skip_step
+        self.relaxation = relaxation
 
     def __call__(self, frame):
         self.save(frame)
@@ -199,7 +235,7 @@ class Checkpointer(Observer):
             return
         if self.guard is not None:
             self.guard.check(frame)
-        save(self.path, self.scene, frame.state)
+        save(self.path, self.scene, frame.state, self.relaxation)
         self.last_step = frame.step
 
 

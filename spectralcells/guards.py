@@ -42,6 +42,32 @@ likely remedy. The checks, in the order they run:
                  unstable ones 0.3-1 for good. Heavily overlapping discs jitter as they
                  push apart (up to 0.9 in the first steps at dt = 0.5) but settle within
                  about ten steps, hence the second look.
+``spike``        one cell's velocity changes within one step by more than 15 times the
+                 median cell speed: ``|V_i^n - V_i^{n-1}| > 15 s`` with ``s`` the larger
+                 of the median of ``|V_j|`` at steps ``n`` and ``n-1`` and the floor
+                 ``0.01 lam/dt``. It sees a single cell oscillating (its velocity
+                 reversing from step to step) while the rest of the layer is fine, which
+                 the median of the ringing check cannot see. At ``dt = 0.5`` single cells
+                 do this for 5-7 time units now and then, their speed rising to 10-30
+                 times the median; the velocity change is the sharper signal (about
+                 twice the speed in a reversal, small in any healthy motion). Largest
+                 ratio measured on every step, SBDF1: healthy runs at ``dt = 0.25`` 0.5
+                 (quickstart, 1000 time units), 0.8 (the paper's parameters on the
+                 quarter box, 1000), 0.6 (the paper's 233 cells, 400), 0.3 and 0.4
+                 (movie3 and movie4 parameters, 500), 4.6 (``zeta = 0.1, alpha = 0.2``,
+                 300); passive relaxation 0.5 at ``dt = 0.25``, 1.5 at 0.5; 60 time
+                 units from the relaxed quarter box 1.2 (dt = 0.5) to 1.9 (0.75); from
+                 heavily overlapping discs of radius ``R`` 4.1 (0.25) to 12.1 (0.75),
+                 a start-up transient that settles within ten steps (the median at the
+                 step before is in ``s`` for this: the layer decelerates from speeds of
+                 about 2). Runs with spikes at ``dt = 0.5``: quickstart 56.8 (first
+                 above 15 at t = 225), the paper's parameters 43.8 on the quarter box
+                 (t = 133) and 28.5 with 233 cells (t = 143). The floor (a velocity
+                 that moves a cell by 1 % of the interface width per step) keeps a layer
+                 at rest, whose median speed is round-off, from firing. The speed itself
+                 is not used: healthy cells reach 5.3 times the median speed. Unlike the
+                 other checks this one runs on every step (a spike lasts a few steps);
+                 it sees only the ``2 x cell`` velocities, tens of microseconds a step.
 """
 from __future__ import annotations
 
@@ -56,6 +82,8 @@ AREA_RANGE = (-0.8, 0.2)    # allowed A_i / (pi R^2) - 1
 LEAK_FRACTION = 0.5
 GRID_SCALE_RATIO = 1.5
 RINGING = 0.25
+SPIKE = 15.0
+SPIKE_FLOOR = 0.01          # of lam / dt: the smallest speed a spike is measured against
 
 
 class SimulationDiverged(RuntimeError):
@@ -102,6 +130,15 @@ def velocity_jitter(vx, vy, vx_prev, vy_prev, floor=0.0):
     return np.where(den > floor, num / np.maximum(den, np.finfo(float).tiny), 0.0)
 
 
+def velocity_spike(vx, vy, vx_prev, vy_prev, floor=0.0):
+    """``|V_i^n - V_i^{n-1}| / s`` per cell, ``(cell,)``: how much each cell's velocity
+    changed in one step, in units of the layer's typical speed ``s``, the larger of the
+    median cell speeds at the two steps and ``floor``."""
+    s = max(float(np.median(np.hypot(vx, vy))), float(np.median(np.hypot(vx_prev, vy_prev))),
+            floor, np.finfo(float).tiny)
+    return np.hypot(vx - vx_prev, vy - vy_prev) / s
+
+
 def spectral_shells(grid, inner=0.6, middle=0.8):
     """Weights ``(mid, top)``, each ``(ny, nkx)``, that average the power per mode of a
     half spectrum over the square shells ``inner < max(|kx|,|ky|)/k_N <= middle`` and
@@ -140,15 +177,17 @@ class DivergenceGuard(Observer):
 
     ``phase`` names the part of the run in messages (``"relaxation"`` or ``"run"``).
     Any check can be switched off by passing ``None`` for its threshold. The observer
-    is called every step, but only keeps the ``2 x cell`` velocities there (the
-    ringing check compares two consecutive steps); the checks run every ``every``."""
+    is called every step, where it keeps the ``2 x cell`` velocities (the ringing and
+    spike checks compare two consecutive steps) and runs the spike check; the other
+    checks run every ``every``."""
 
     def __init__(self, every: int = 20, phi_range=PHI_RANGE, area_range=AREA_RANGE,
                  leak=LEAK_FRACTION, grid_scale=GRID_SCALE_RATIO, ringing=RINGING,
-                 phase: str = "run"):
+                 spike=SPIKE, phase: str = "run"):
         self.period = max(1, int(every))
         self.every = 1
         self.ringing = ringing
+        self.spike = spike
         self.prev = None
         self.rang = 0          # consecutive checks that found ringing
         self.phi_range = phi_range
@@ -166,7 +205,7 @@ class DivergenceGuard(Observer):
         g = scene.guards
         return cls(every=g.every if every is None else every, phi_range=(g.phi_min, g.phi_max),
                    area_range=(g.area_min - 1.0, g.area_max - 1.0), leak=g.leak,
-                   grid_scale=g.grid_scale, ringing=g.ringing, phase=phase)
+                   grid_scale=g.grid_scale, ringing=g.ringing, spike=g.spike, phase=phase)
 
     def start(self, sim, state, total_steps):
         self.prev = None
@@ -179,8 +218,9 @@ class DivergenceGuard(Observer):
         if frame.step % self.period == 0:
             self.check(frame)
             self.check_ringing(frame)
+        self.check_spike(frame)
         r = frame.rates
-        if self.ringing is not None and r.vcx is not None:
+        if (self.ringing is not None or self.spike is not None) and r.vcx is not None:
             self.prev = (frame.step, np.array(r.vcx, copy=True), np.array(r.vcy, copy=True))
 
     def check(self, frame) -> None:
@@ -268,6 +308,27 @@ class DivergenceGuard(Observer):
                        f"{frame.time:g} ({self.phase}, step {frame.step}): the explicit "
                        f"velocity coupling is unstable; try a smaller time.dt than {dt:g} "
                        f"(e.g. {dt / 2:g})")
+
+    def check_spike(self, frame) -> None:
+        """The spike check, on every step (it needs the velocities of the step before)."""
+        r = frame.rates
+        if self.spike is None or self.prev is None or self.prev[0] != frame.step - 1 \
+                or r.vcx is None:
+            return
+        s = frame.sim.scene
+        dt = s.time.dt
+        floor = SPIKE_FLOOR * s.model.lam / dt
+        q = velocity_spike(r.vcx, r.vcy, self.prev[1], self.prev[2], floor)
+        i = int(np.argmax(q))
+        if q[i] > self.spike:
+            dv = float(np.hypot(r.vcx[i] - self.prev[1][i], r.vcy[i] - self.prev[2][i]))
+            self._fail("spike", i, frame.time,
+                       f"check 'spike' failed: the velocity of cell {i} changed by {dv:.3g} "
+                       f"in one step, {q[i]:.1f} times the median cell speed "
+                       f"{dv / q[i]:.3g} (allowed {self.spike:g}) at t = {frame.time:g} "
+                       f"({self.phase}, step {frame.step}): one cell's explicit velocity "
+                       f"coupling is unstable; "
+                       f"try a smaller time.dt than {dt:g} (e.g. {dt / 2:g})")
 
     def _fail(self, check, cell, time, message):
         raise SimulationDiverged(message, check=check, cell=cell, time=time)

@@ -5,11 +5,13 @@ output keeps every good frame, the checkpoint the last good state); 2 invalid in
 (nothing was written or touched); 130 / 143 stopped by SIGINT / SIGTERM after writing
 a checkpoint (continue with ``--resume``).
 
-Checkpoints (``out/NAME.ckpt.npz``, :mod:`spectralcells.checkpoint`) are written right
-after relaxation, every ``output.checkpoint_interval``, on SIGINT/SIGTERM and at the
-end. ``--resume`` continues from the last one, also after SIGKILL, writing each frame
-at its own index of the same file: the result is bit-identical to an uninterrupted
-run. A finished run can be extended with ``--resume --set time.duration=LONGER``.
+Checkpoints (``out/NAME.ckpt.npz``, :mod:`spectralcells.checkpoint`) are written every
+``output.checkpoint_interval`` time units of the relaxation and of the run, right after
+relaxation, on SIGINT/SIGTERM and at the end. ``--resume`` continues from the last one,
+also after SIGKILL, writing each frame at its own index of the same file (a run stopped
+during relaxation finishes it and then writes the file from its first frame): the
+result is bit-identical to an uninterrupted run. A finished run can be extended with
+``--resume --set time.duration=LONGER``.
 """
 from __future__ import annotations
 
@@ -49,7 +51,7 @@ def preflight(scene, out: Path, force: bool, resume: bool) -> None:
         raise SceneError(f"output {str(out)!r} is a directory: give a file name, e.g. "
                          f"--out {out / (scene.name + '.nc')}")
     if resume:
-        if not out.exists():
+        if not out.exists() and not ckpt.exists():
             raise SceneError(f"cannot resume: output {str(out)!r} does not exist "
                              "(run without --resume)")
     elif out.exists() and not force:
@@ -97,7 +99,7 @@ def run_scene(scene, out, force: bool = False, progress: bool = True, png: bool 
     from . import checkpoint as ck
     from .guards import DivergenceGuard, SimulationDiverged
     from .observers import NetCDFWriter, ProgressBar
-    from .simulation import Frame, Simulation, initial_state
+    from .simulation import Frame, Simulation, initial_state, start_relaxation
 
     out = Path(out)
     ckpt_path = ck.checkpoint_path(out)
@@ -106,40 +108,58 @@ def run_scene(scene, out, force: bool = False, progress: bool = True, png: bool 
     guards_on = scene.guards.every > 0
 
     with ck.StopOnSignal() as stop:
+        relaxation = None
         if resume:
             saved = ck.load(ckpt_path)
             ck.check_compatible(saved, scene, ckpt_path)
-            frames, start_step = _output_frames(out, scene)
-            need = (saved.state.step - start_step) // max(1, scene.output_every) + 1
-            if frames < need:
-                raise SceneError(f"cannot resume: output {str(out)!r} holds {frames} frames but "
-                                 f"the checkpoint at t = {saved.state.time:g} follows frame "
-                                 f"{need - 1}; start again with --force")
+            relaxation = saved.relaxation
+            if relaxation is None:
+                if not out.exists():
+                    raise SceneError(f"cannot resume: output {str(out)!r} does not exist "
+                                     "(run without --resume)")
+                frames, start_step = _output_frames(out, scene)
+                need = (saved.state.step - start_step) // max(1, scene.output_every) + 1
+                if frames < need:
+                    raise SceneError(f"cannot resume: output {str(out)!r} holds {frames} "
+                                     f"frames but the checkpoint at t = {saved.state.time:g} "
+                                     f"follows frame {need - 1}; start again with --force")
             ck.import_wisdom(saved.wisdom, use_cache=scene.numerics.wisdom)
             sim = Simulation(scene)
             state = saved.state
         else:
+            if ckpt_path.exists():
+                ckpt_path.unlink()        # it belongs to the output being replaced
             sim = Simulation(scene)
-            relax_obs = [stop]
-            if guards_on:
-                relax_obs.insert(0, DivergenceGuard.from_scene(scene, phase="relaxation"))
+            relaxation = start_relaxation(scene, sim.grid)
+        # a run resumed after its relaxation appends to its output; any other starts it
+        resumed_run = resume and relaxation is None
+        if relaxation is not None:
+            relax_guard = (DivergenceGuard.from_scene(scene, phase="relaxation")
+                           if guards_on else None)
+            relax_ckpt = None
+            if checkpoint and relaxation.state is not None:
+                relax_ckpt = ck.Checkpointer(
+                    ckpt_path, scene, scene.checkpoint_every, guard=relax_guard,
+                    skip_step=relaxation.state.step if resume else None, relaxation=relaxation)
+            stop.checkpointer = relax_ckpt
+            relax_obs = ([relax_guard] if relax_guard else []) + (
+                [relax_ckpt] if relax_ckpt else []) + [stop]
             if progress:
                 relax_obs.append(ProgressBar(desc="relax", every=10))
-            sim, state = initial_state(scene, sim, relax_observers=relax_obs)
+            sim, state = initial_state(scene, sim, relax_observers=relax_obs,
+                                       relaxation=relaxation)
 
         guard = DivergenceGuard.from_scene(scene) if guards_on else None
         ckpt = None
         if checkpoint:
             ckpt = ck.Checkpointer(ckpt_path, scene, scene.checkpoint_every, guard=guard,
-                                   skip_step=state.step if resume else None)
+                                   skip_step=state.step if resumed_run else None)
         stop.checkpointer = ckpt
         writer = NetCDFWriter(out, scene, every=scene.output_every,
-                              mode="a" if resume else "w", guard=guard)
+                              mode="a" if resumed_run else "w", guard=guard)
         observers = ([guard] if guard else []) + [writer] + ([ckpt] if ckpt else []) + [stop]
         if progress:
-            observers.append(ProgressBar(desc="resume" if resume else "run", every=10))
-        if not resume and ckpt_path.exists():
-            ckpt_path.unlink()        # it belongs to the output being replaced
+            observers.append(ProgressBar(desc="resume" if resumed_run else "run", every=10))
         try:
             state = sim.run(state, scene.steps - state.step, observers)
             if ckpt is not None:       # the end state, to extend the run later

@@ -126,7 +126,8 @@ class Guards:
     allowed ``A_i / (pi R^2)``; ``leak``: largest fraction of a cell's ``int phi^2``
     where ``phi < 1/2``; ``grid_scale``: largest ratio of the power per mode near the
     Nyquist wavenumber to that of the shell below it; ``ringing``: largest median
-    step-to-step jitter of the cell velocities."""
+    step-to-step jitter of the cell velocities; ``spike``: largest change of one cell's
+    velocity in one step, in units of the median cell speed (checked every step)."""
 
     every: int = 20
     phi_min: float = -0.5
@@ -136,6 +137,7 @@ class Guards:
     leak: float = 0.5
     grid_scale: float = 1.5
     ringing: float = 0.25
+    spike: float = 15.0
 
 
 @dataclass(frozen=True)
@@ -431,6 +433,7 @@ def validate(s: Scene) -> None:
     _check(0 < gd.leak <= 1, f"guards.leak must be in (0, 1], got {gd.leak}")
     _check(gd.grid_scale > 0, f"guards.grid_scale must be positive, got {gd.grid_scale}")
     _check(gd.ringing > 0, f"guards.ringing must be positive, got {gd.ringing}")
+    _check(gd.spike > 0, f"guards.spike must be positive, got {gd.spike}")
 
 
 # ---------------------------------------------------------------------------------------

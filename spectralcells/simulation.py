@@ -105,8 +105,7 @@ class Simulation:
 
     # ---- state -----------------------------------------------------------------------
     def state_from_fields(self, phi, theta, rng, time=0.0, step=0) -> State:
-        phih = self.grid.drop_nyquist(self.grid.rfft2(np.asarray(phi, dtype=self.grid.dtype)))
-        return State(step=step, time=time, phih=phih, theta=np.asarray(theta, float), rng=rng)
+        return fields_to_state(self.grid, phi, theta, rng, time, step)
 
     def evaluate(self, state: State) -> Rates:
         return self.layer.explicit(state.phih, state.theta)
@@ -156,36 +155,84 @@ class Simulation:
         return state
 
 
-def relax(scene, phi, grid, steps: int, observers=()) -> np.ndarray:
-    """Passive relaxation of ``phi`` for ``steps`` steps: the paper's route to confluence."""
-    if steps <= 0:
-        return phi
-    sim = Simulation(scene, grid=grid, passive=True)
-    state = sim.state_from_fields(phi, np.zeros(scene.cells.count), np.random.default_rng(0))
-    state = sim.run(state, steps, observers)
-    return grid.irfft2(state.phih)
+def fields_to_state(grid: Grid, phi, theta, rng, time=0.0, step=0) -> State:
+    """A :class:`State` at ``step`` from real fields ``phi`` ``(cell, ny, nx)``."""
+    phih = grid.drop_nyquist(grid.rfft2(np.asarray(phi, dtype=grid.dtype)))
+    return State(step=step, time=time, phih=phih, theta=np.asarray(theta, float), rng=rng)
 
 
-def initial_state(scene, sim: Simulation | None = None, relax_observers=()) -> tuple[Simulation, State]:
-    """The state at time 0: initial fields, passive relaxation, random polarities.
+@dataclass
+class Relaxation:
+    """The passive relaxation before time 0, in a form that can be checkpointed and
+    continued bit for bit.
 
-    Random numbers come from one generator seeded with ``scene.seed``, drawn in the
-    order placement, polarity angles, then the noise of the run."""
-    sim = sim or Simulation(scene)
-    g, c = sim.grid, scene.cells
-    rng = np.random.default_rng(scene.seed)
-    theta = None
+    ``state``: the relaxation's own state (its ``step`` counts relaxation steps; its
+    generator is never drawn from), ``None`` when ``cells.relax = 0``, and then ``phi``
+    holds the initial fields; ``rng``: the run's generator after placement (it draws
+    the polarity angles next); ``theta``: the angles read from ``cells.file``, else
+    ``None`` (drawn after relaxation)."""
+
+    state: State | None
+    rng: np.random.Generator
+    theta: np.ndarray | None = None
+    phi: np.ndarray | None = None
+
+
+def initial_fields(scene, grid: Grid, rng) -> tuple[np.ndarray, np.ndarray | None]:
+    """``(phi, theta)`` before relaxation: the configuration of ``[cells]``; ``theta``
+    only for ``init = "file"`` (else ``None``). Draws the placement from ``rng``."""
+    c = scene.cells
     if c.init == "random":
         d = c.min_distance or c.radius
         centres = initial.random_centres(c.count, scene.domain.size, d, rng)
-        phi = initial.disc_fields(g, centres, 0.5 * c.radius, scene.model.lam, c.profile, g.dtype)
-    elif c.init == "positions":
+        return initial.disc_fields(grid, centres, 0.5 * c.radius, scene.model.lam, c.profile,
+                                   grid.dtype), None
+    if c.init == "positions":
         radii = c.radii if c.radii else (0.5 * c.radius,)
         radii = radii * c.count if len(radii) == 1 else radii
-        phi = initial.disc_fields(g, c.positions, radii, scene.model.lam, c.profile, g.dtype)
-    else:
-        phi, theta, _ = initial.from_file(c.file, g, c.count)
-    phi = relax(scene, phi, g, scene.relax_steps, relax_observers)
+        return initial.disc_fields(grid, c.positions, radii, scene.model.lam, c.profile,
+                                   grid.dtype), None
+    phi, theta, _ = initial.from_file(c.file, grid, c.count)
+    return phi, theta
+
+
+def start_relaxation(scene, grid: Grid) -> Relaxation:
+    """Place the cells (generator seeded with ``scene.seed``) and set up the relaxation
+    at its step 0."""
+    rng = np.random.default_rng(scene.seed)
+    phi, theta = initial_fields(scene, grid, rng)
+    if scene.relax_steps <= 0:
+        return Relaxation(None, rng, theta, phi)
+    state = fields_to_state(grid, phi, np.zeros(scene.cells.count), np.random.default_rng(0))
+    return Relaxation(state, rng, theta)
+
+
+def relax(scene, phi, grid, steps: int, observers=(), state: State | None = None) -> np.ndarray:
+    """Passive relaxation of ``phi`` for ``steps`` steps: the paper's route to confluence.
+
+    ``state``: a relaxation state to continue instead (``phi`` is then ignored); it is
+    advanced in place up to relaxation step ``steps``."""
+    if state is None:
+        if steps <= 0:
+            return phi
+        state = fields_to_state(grid, phi, np.zeros(scene.cells.count), np.random.default_rng(0))
+    sim = Simulation(scene, grid=grid, passive=True)
+    state = sim.run(state, steps - state.step, observers)
+    return grid.irfft2(state.phih)
+
+
+def initial_state(scene, sim: Simulation | None = None, relax_observers=(),
+                  relaxation: Relaxation | None = None) -> tuple[Simulation, State]:
+    """The state at time 0: initial fields, passive relaxation, random polarities.
+
+    Random numbers come from one generator seeded with ``scene.seed``, drawn in the
+    order placement, polarity angles, then the noise of the run. ``relaxation``: a
+    relaxation to continue (from a checkpoint, or set up by :func:`start_relaxation`
+    so that observers can see it); the result is the same bit for bit."""
+    sim = sim or Simulation(scene)
+    rel = relaxation if relaxation is not None else start_relaxation(scene, sim.grid)
+    phi = relax(scene, rel.phi, sim.grid, scene.relax_steps, relax_observers, state=rel.state)
+    theta = rel.theta
     if theta is None:
-        theta = polarity.wrap(rng.uniform(-np.pi, np.pi, c.count))
-    return sim, sim.state_from_fields(phi, theta, rng)
+        theta = polarity.wrap(rel.rng.uniform(-np.pi, np.pi, scene.cells.count))
+    return sim, sim.state_from_fields(phi, theta, rel.rng)

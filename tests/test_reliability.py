@@ -16,7 +16,8 @@ from spectralcells import checkpoint as ck
 from spectralcells import scene as S
 from spectralcells.cli import main
 from spectralcells.guards import (DivergenceGuard, SimulationDiverged, grid_scale_ratio,
-                                  leak_fraction, spectral_shells, velocity_jitter)
+                                  leak_fraction, spectral_shells, velocity_jitter,
+                                  velocity_spike)
 from spectralcells.runner import run_scene
 from spectralcells.simulation import Frame, Simulation, initial_state
 
@@ -144,6 +145,99 @@ def test_sigterm_writes_checkpoint_exits_143_and_resumes(reference, tmp_path):
     assert_identical(read(out), ref)
 
 
+# The same cells with a long passive relaxation (1200 steps of SBDF2, whose history
+# must be restored) and a short run: a kill during relaxation must lose nothing.
+RELAX_SCENE = SCENE.replace("duration = 300", "duration = 10").replace(
+    "relax = 5", "relax = 300").replace('name = "resume"', 'name = "relaxresume"')
+
+
+@pytest.fixture(scope="module")
+def relax_reference(tmp_path_factory):
+    d = tmp_path_factory.mktemp("relaxref")
+    scene_file = d / "relaxresume.toml"
+    scene_file.write_text(RELAX_SCENE)
+    out = d / "ref.nc"
+    run_scene(S.load(scene_file), out, progress=False, png=False, quiet=True)
+    return scene_file, read(out)
+
+
+def _phase_step(path):
+    with np.load(path) as z:
+        return str(z["phase"]), int(z["step"])
+
+
+def test_sigkill_during_relaxation_then_resume_is_bit_identical(relax_reference, tmp_path):
+    """The paper relaxes for 2000 time units before its run: a SIGKILL there must leave
+    a checkpoint of the relaxation, and --resume must finish the relaxation and then
+    write the run exactly as an uninterrupted one (frames and per-cell series)."""
+    scene_file, ref = relax_reference
+    out = tmp_path / "run.nc"
+    ckpt = ck.checkpoint_path(out)
+    proc = _start(scene_file, out)
+    _wait_for_checkpoint(proc, ckpt, min_step=200)
+    proc.send_signal(signal.SIGKILL)
+    proc.wait()
+    assert proc.returncode == -signal.SIGKILL
+    phase, step = _phase_step(ckpt)
+    assert phase == "relax" and 200 <= step < 1200      # killed part-way through relaxation
+    assert not out.exists()                              # the run had not started
+    assert main(["run", str(scene_file), "--out", str(out), "--resume", "--no-progress",
+                 "--no-png"]) == 0
+    assert_identical(read(out), ref)
+    assert _phase_step(ckpt) == ("run", 40)              # the end of the run
+
+
+def test_sigterm_during_relaxation_checkpoints_and_resumes(relax_reference, tmp_path):
+    scene_file, ref = relax_reference
+    out = tmp_path / "run.nc"
+    ckpt = ck.checkpoint_path(out)
+    proc = _start(scene_file, out)
+    _wait_for_checkpoint(proc, ckpt, min_step=120)
+    proc.send_signal(signal.SIGTERM)
+    _, err = proc.communicate(timeout=60)
+    assert proc.returncode == 143, err
+    assert "SIGTERM" in err and "--resume" in err and "Traceback" not in err
+    phase, step = _phase_step(ckpt)
+    assert phase == "relax" and 120 <= step < 1200
+    assert main(["run", str(scene_file), "--out", str(out), "--resume", "--no-progress",
+                 "--no-png"]) == 0
+    assert_identical(read(out), ref)
+
+
+def test_relaxation_checkpoint_round_trip_continues_exactly():
+    """In-process: relaxation interrupted at any step and continued from its saved
+    state (with the run's generator after placement) gives the same time-0 state."""
+    s = make_scene(RELAX_SCENE, **{"cells.relax": 10.0})
+    from spectralcells.simulation import start_relaxation
+    _, whole = initial_state(s)
+    sim = Simulation(s)
+    rel = start_relaxation(s, sim.grid)
+
+    class Stop(Exception):
+        pass
+
+    class StopAt:
+        every = 1
+
+        def start(self, *a):
+            pass
+
+        def finish(self, *a):
+            pass
+
+        def __call__(self, frame):
+            if frame.step == 17:
+                raise Stop
+
+    with pytest.raises(Stop):
+        initial_state(s, sim, [StopAt()], relaxation=rel)
+    assert rel.state.step == 17
+    _, resumed = initial_state(s, sim, relaxation=rel)
+    assert np.array_equal(resumed.phih, whole.phih)
+    assert np.array_equal(resumed.theta, whole.theta)
+    assert np.array_equal(resumed.rng.standard_normal(4), whole.rng.standard_normal(4))
+
+
 def test_finished_run_extends_with_resume_like_a_longer_run(tmp_path):
     text = SCENE.replace("duration = 300", "duration = 10").replace("scheme = \"sbdf2\"",
                                                                    "scheme = \"cnab2\"")
@@ -258,12 +352,17 @@ def test_velocity_ringing_is_caught_before_phi_leaves_its_range(tmp_path):
     """SBDF1 at dt = 1 on the paper's monolayer: the explicit coupling of the cell
     velocities rings (each cell's velocity reverses from step to step) while phi is
     still in range; the ringing check stops it at its second look (the first already
-    sees it)."""
-    s = make_scene(MONOLAYER, **{"time.dt": 1.0, "time.duration": 60})
+    sees it). With every check on, the spike check sees the first cell that starts to
+    oscillate, earlier."""
+    s = make_scene(MONOLAYER, **{"time.dt": 1.0, "time.duration": 60, "guards.spike": 1e9})
     with pytest.raises(SimulationDiverged) as exc:
         run_scene(s, tmp_path / "r.nc", progress=False, png=False, quiet=True)
     assert exc.value.check == "ringing" and exc.value.time == 40.0
     assert "time.dt" in str(exc.value)
+    with pytest.raises(SimulationDiverged) as exc:
+        run_scene(make_scene(MONOLAYER, **{"time.dt": 1.0, "time.duration": 60}),
+                  tmp_path / "s.nc", progress=False, png=False, quiet=True)
+    assert exc.value.check == "spike" and exc.value.time < 40.0
     q = velocity_jitter(np.array([1.0, 1.0, 0.0]), np.zeros(3), np.array([1.0, -1.0, 0.0]),
                         np.array([0.0, 0.0, 2.0]))
     assert np.allclose(q, [0.0, 1.0, 1.0])
@@ -355,3 +454,91 @@ def test_guard_measures_on_healthy_fields(healthy):
     bad = _frame(healthy, lambda p: p.__setitem__(4, p[4] + 0.05 * np.cos(k * X) * np.cos(k * Y)))
     r = grid_scale_ratio(bad.state.phih, shells)
     assert int(np.argmax(r)) == 4 and r[4] > 10
+
+
+# ---------------------------------------------------------------------------------------
+# the per-cell spike check
+
+def _spike_frame(healthy, vx, vy, step=25, time=12.5):
+    sim, st, _ = healthy
+    rates = type("R", (), {"vcx": np.asarray(vx, float), "vcy": np.asarray(vy, float)})()
+    state = type("St", (), {"step": step, "time": time})()
+    return type("F", (), {"rates": rates, "sim": sim, "step": step, "time": time,
+                          "state": state})()
+
+
+def _look(guard, healthy, prev, now):
+    guard.prev = (24, np.asarray(prev[0], float), np.asarray(prev[1], float))
+    guard.check_spike(_spike_frame(healthy, *now))
+
+
+def test_spike_check_fires_on_one_cell_and_names_it(healthy):
+    """58 cells moving at ~0.1 in random directions; cell 7 reverses at 2.5 (a change
+    of 25 times the median speed, allowed 15): the check names the check, the cell, the time and the remedy."""
+    rng = np.random.default_rng(0)
+    n = healthy[0].n
+    ang = rng.uniform(-np.pi, np.pi, n)
+    speed = rng.uniform(0.05, 0.15, n)
+    vx, vy = speed * np.cos(ang), speed * np.sin(ang)
+    now_x, now_y = vx.copy(), vy.copy()
+    now_x[7], now_y[7] = -2.5 * np.cos(ang[7]), -2.5 * np.sin(ang[7])
+    q = velocity_spike(now_x, now_y, vx, vy)
+    assert int(np.argmax(q)) == 7 and q[7] > 20 and np.delete(q, 7).max() == 0.0
+    guard = DivergenceGuard.from_scene(healthy[0].scene)
+    with pytest.raises(SimulationDiverged) as exc:
+        _look(guard, healthy, (vx, vy), (now_x, now_y))
+    e = exc.value
+    assert (e.check, e.cell, e.time) == ("spike", 7, 12.5)
+    msg = str(e)
+    assert "'spike'" in msg and "cell 7" in msg and "t = 12.5" in msg
+    assert "time.dt" in msg and "\n" not in msg
+    # the threshold is the scene's guards.spike
+    lax = make_scene(MONOLAYER, **{"guards.spike": 50.0})
+    _look(DivergenceGuard.from_scene(lax), healthy, (vx, vy), (now_x, now_y))  # 25 < 50
+
+
+def test_spike_check_quiet_on_uniform_and_resting_layers(healthy):
+    guard = DivergenceGuard.from_scene(healthy[0].scene)
+    n = healthy[0].n
+    # every cell at the same velocity, turning slowly: nothing stands out
+    v = np.full(n, 0.1)
+    _look(guard, healthy, (v, 0 * v), (0.99 * v, 0.14 * v))
+    # the whole layer reversing is the ringing check's business (ratio 2 here)
+    assert velocity_spike(-v, 0 * v, v, 0 * v).max() == pytest.approx(2.0)
+    _look(guard, healthy, (v, 0 * v), (-v, 0 * v))
+    # a layer at rest: round-off velocities, median ~1e-16, one cell ten times noisier.
+    # Measured against the median they would be a 'spike'; the floor 0.01 lam/dt
+    # (a cell moving 1 % of the interface width per step) keeps them quiet.
+    rng = np.random.default_rng(1)
+    prev = rng.normal(0, 1e-16, (2, n))
+    now = rng.normal(0, 1e-16, (2, n))
+    now[:, 3] *= 1e3
+    assert velocity_spike(now[0], now[1], prev[0], prev[1]).max() > 100
+    _look(guard, healthy, prev, now)
+    # passive relaxation: slow cells (median 0.004), one moving 0.04
+    prev = np.full((2, n), 0.004)
+    now = prev.copy()
+    now[:, 5] = 0.04
+    _look(guard, healthy, prev, now)
+
+
+def test_single_cell_spike_at_too_large_dt_stops_the_run():
+    """The paper's parameters on the quarter box (58 cells), relaxed for 100 time units:
+    at dt = 0.5 one cell starts to oscillate at t = 132 (its velocity change reaches
+    44 times the median speed a few steps later) while the median-based ringing check
+    sees nothing; the spike check stops the run there. At dt = 0.25 the same stretch
+    runs through."""
+    base = {"domain.size": [54, 54], "cells.count": 58, "cells.relax": 100.0,
+            "output.fields": False}
+    paper = Path(__file__).parents[1] / "runs" / "paper.toml"
+    s = make_scene(paper.read_text(), **base, **{"time.dt": 0.5, "time.duration": 200.0})
+    sim, st = initial_state(s)
+    with pytest.raises(SimulationDiverged) as exc:
+        sim.run(st, s.steps, [DivergenceGuard.from_scene(s)])
+    assert exc.value.check == "spike" and 100.0 < exc.value.time < 200.0
+    assert "time.dt than 0.5" in str(exc.value)
+    t_fail = exc.value.time
+    s2 = make_scene(paper.read_text(), **base, **{"time.dt": 0.25,
+                                                   "time.duration": t_fail + 20.0})
+    sim2, st2 = initial_state(s2)
+    assert sim2.run(st2, s2.steps, [DivergenceGuard.from_scene(s2)]).step == s2.steps
