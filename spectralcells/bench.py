@@ -39,7 +39,10 @@ SCALING_RELAX = 100.0     # cell-count scaling scenes: the step cost does not de
 COLUMNS = ["scene", "cells", "grid", "threads", "dtype", "scheme", "dt", "ms_per_step",
            "time_units_per_s", "fft_ratio", "ms_fft_pair", "peak_mb", "ns_per_cell_point",
            "kernels", "ms_spectra",
-           "ms_transforms", "ms_real", "ms_step", "ms_polarity", "ms_observers", "reps"]
+           "ms_transforms", "ms_real", "ms_step", "ms_polarity", "ms_observers", "reps",
+           "coupling", "ms_coupling"]
+# the recommended step with the implicit velocity coupling (README, Performance)
+IMPLICIT_DT = 1.0
 
 
 def cache_dir() -> Path:
@@ -249,7 +252,8 @@ def measure_case(case) -> dict:
         "ms_transforms": t.get("transforms", 0.0) + t.get("forward", 0.0) if fused else float("nan"),
         "ms_real": ms_real if fused else float("nan"), "ms_step": ms_step,
         "ms_polarity": max(polarity, 0.0) if fused else float("nan"), "ms_observers": ms_obs,
-        "reps": reps,
+        "reps": reps, "coupling": scene.numerics.coupling,
+        "ms_coupling": t.get("coupling", 0.0) if fused else float("nan"),
     }
     return row
 
@@ -336,6 +340,11 @@ def suite(quick: bool, threads=(1, 2), relax_paper=PAPER_RELAX):
     for th in threads:
         cases.append(paper_case(threads=th, relax=relax_paper))
     cases.append(paper_case(dtype="float32", relax=relax_paper))
+    # the implicit velocity coupling at its recommended step (what meets the throughput
+    # target: validation/throughput.py has the errors)
+    for dtype in ("float64", "float32"):
+        cases.append(paper_case(scene="paper-implicit", dtype=dtype, dt=IMPLICIT_DT,
+                                relax=relax_paper, overrides={"numerics.coupling": "implicit"}))
     cases.append(paper_case(scene="paper-numpy", kernels="numpy", reps=3, relax=relax_paper))
     cases.append(paper_case(scene="paper-sbdf2", scheme="sbdf2", relax=relax_paper))
     # terms with zero coefficients must cost nothing: passive layer, one cell
@@ -372,7 +381,8 @@ def format_table(rows) -> str:
             ("ms_per_step", "{:.1f}"), ("ns_per_cell_point", "{:.1f}"),
             ("time_units_per_s", "{:.1f}"), ("fft_ratio", "{:.2f}"), ("peak_mb", "{:.0f}"),
             ("ms_spectra", "{:.1f}"), ("ms_transforms", "{:.1f}"), ("ms_real", "{:.1f}"),
-            ("ms_step", "{:.1f}"), ("ms_polarity", "{:.2f}"), ("ms_observers", "{:.2f}")]
+            ("ms_step", "{:.1f}"), ("ms_polarity", "{:.2f}"), ("ms_observers", "{:.2f}"),
+            ("coupling", "{}"), ("ms_coupling", "{:.1f}")]
     head = [c for c, _ in cols]
     body = [[f.format(r[c]) for c, f in cols] for r in rows]
     widths = [max(len(h), *(len(b[i]) for b in body)) for i, h in enumerate(head)]

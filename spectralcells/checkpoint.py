@@ -99,6 +99,8 @@ def save(path, scene, state: State, relaxation: Relaxation | None = None) -> Pat
             arrays["init_theta"] = np.asarray(relaxation.theta, dtype=float)
     if state.theta_drift is not None:
         arrays["theta_drift"] = np.asarray(state.theta_drift, dtype=float)
+    if state.velocity is not None:
+        arrays["velocity"] = np.asarray(state.velocity, dtype=float)
     for j, lev in enumerate(state.history.levels):
         arrays[f"level{j}_uh"] = lev.uh
         arrays[f"level{j}_Nh"] = lev.Nh
@@ -160,7 +162,8 @@ def load(path) -> Checkpoint:
             state = State(step=int(z["step"]), time=float(z["time"]), phih=z["phih"],
                           theta=z["theta"], rng=_rng_from_json(z["rng"]),
                           history=History(levels),
-                          theta_drift=z["theta_drift"] if "theta_drift" in z.files else None)
+                          theta_drift=z["theta_drift"] if "theta_drift" in z.files else None,
+                          velocity=z["velocity"] if "velocity" in z.files else None)
             relaxation = None
             phase = str(z["phase"]) if "phase" in z.files else "run"
             if phase == "relax":

@@ -145,7 +145,7 @@ def interaction_pressure(phi, lap, kappa, lam, omega, P):
 
 @_jit
 def local_rate(phi, area, Q, Gx, Gy, coupled, gamma, lam, mu, kappa, R, dA,
-               rate, fx, fy):
+               rate, fx, fy, cover, thr, cnt, occ):
     """Minus the explicit pointwise part of dF/dphi_i, and the cell forces.
 
     ``rate_i = -[8 gamma/lam phi_i (1-phi_i)(1-2phi_i)                 (bulk_ch)
@@ -156,8 +156,13 @@ def local_rate(phi, area, Q, Gx, Gy, coupled, gamma, lam, mu, kappa, R, dA,
     ``fy_i = int phi_i Gy``: the force field ``G = div sigma_D - grad P`` projected on
     the cell. ``coupled`` false (one cell, no active stress) skips repulsion and
     forces and leaves ``fx, fy`` untouched; otherwise ``Q`` may be zeros
-    (``kappa = 0``) and ``G`` zeros."""
+    (``kappa = 0``) and ``G`` zeros. With ``cover`` (and ``coupled``), also
+    :func:`cover_points` in the same pass (returns its count of ignored entries)."""
     n, ny, nx = phi.shape
+    maxk = occ.shape[2]
+    dropped = 0
+    if cover:
+        cnt[:, :] = 0
     a0 = np.pi * R * R
     c_bulk = 8.0 * gamma / lam
     c_rep = 2.0 * kappa / lam
@@ -173,6 +178,15 @@ def local_rate(phi, area, Q, Gx, Gy, coupled, gamma, lam, mu, kappa, R, dA,
                                       + c_rep * f * (Q[j, k] - f * f))
                     sx += f * Gx[j, k]
                     sy += f * Gy[j, k]
+                if cover:
+                    for k in range(nx):
+                        if phi[i, j, k] > thr:
+                            m = cnt[j, k]
+                            if m < maxk:
+                                occ[j, k, m] = i
+                                cnt[j, k] = m + 1
+                            else:
+                                dropped += 1
             fx[i] = sx * dA
             fy[i] = sy * dA
         else:
@@ -180,6 +194,7 @@ def local_rate(phi, area, Q, Gx, Gy, coupled, gamma, lam, mu, kappa, R, dA,
                 for k in range(nx):
                     f = phi[i, j, k]
                     rate[i, j, k] = -(c_bulk * f * (1.0 - f) * (1.0 - 2.0 * f) + c_area * f)
+    return dropped
 
 
 # ----------------------------------------------------------------------------------------
@@ -251,3 +266,158 @@ def solve_rank1(x, d, e, total, rank1, nyq_row, nyq_col):
         for j in range(ny):
             for k in range(nk):
                 x[i, j, k] = (x[i, j, k] - t[j, k]) * inv_d[j, k]
+
+
+# ----------------------------------------------------------------------------------------
+# the implicit rigid-body velocity coupling (:mod:`spectralcells.coupling`)
+
+@_jit
+def cover_points(phi, thr, cnt, occ):
+    """Which cells cover each point: ``cnt[y, x]`` cells with ``phi > thr`` there, listed
+    in ``occ[y, x, :cnt]`` (at most ``occ.shape[2]``; further ones are ignored). Returns
+    the number of ignored entries. (Fused into :func:`local_rate` on the fast path.)"""
+    n, ny, nx = phi.shape
+    maxk = occ.shape[2]
+    cnt[:, :] = 0
+    dropped = 0
+    for i in range(n):
+        for j in range(ny):
+            for k in range(nx):
+                if phi[i, j, k] > thr:
+                    m = cnt[j, k]
+                    if m < maxk:
+                        occ[j, k, m] = i
+                        cnt[j, k] = m + 1
+                    else:
+                        dropped += 1
+    return dropped
+
+
+@_jit
+def pair_stiffness(phi, cnt, occ, c, hx, hy, slot, pa, pb, T):
+    """For every pair ``a < b`` of cells covering a common point (``cnt, occ`` of
+    :func:`cover_points`): ``T[p] = c sum phi_a phi_b (phi_a + phi_b) grad phi_a (x)
+    grad phi_b``, symmetric part as ``(xx, xy, yy)``, ``p`` the pair's index, ``pa[p],
+    pb[p]`` its cells; the integral weight ``dA`` is in ``c``. Gradients by central
+    differences (spacings ``hx, hy``; the result is only a stabiliser, see
+    :mod:`spectralcells.coupling`). ``slot`` is ``(cell, cell)`` of ``-1`` on entry and
+    on return. Returns the number of pairs, or ``-1`` when more than ``len(pa)``."""
+    n, ny, nx = phi.shape
+    cap = pa.shape[0]
+    maxk = occ.shape[2]
+    npair = 0
+    overflow = False
+    gx = np.empty(maxk, dtype=np.float64)
+    gy = np.empty(maxk, dtype=np.float64)
+    f = np.empty(maxk, dtype=np.float64)
+    sx = 0.5 / hx
+    sy = 0.5 / hy
+    for j in range(ny):
+        jp = j + 1 if j + 1 < ny else 0
+        jm = j - 1 if j > 0 else ny - 1
+        for k in range(nx):
+            m = cnt[j, k]
+            if m < 2:
+                continue
+            kp = k + 1 if k + 1 < nx else 0
+            km = k - 1 if k > 0 else nx - 1
+            for q in range(m):
+                i = occ[j, k, q]
+                f[q] = phi[i, j, k]
+                gx[q] = (phi[i, j, kp] - phi[i, j, km]) * sx
+                gy[q] = (phi[i, jp, k] - phi[i, jm, k]) * sy
+            for q in range(m):
+                a = occ[j, k, q]
+                for r in range(q + 1, m):
+                    b = occ[j, k, r]
+                    lo, hi = (a, b) if a < b else (b, a)
+                    p = slot[lo, hi]
+                    if p < 0:
+                        if npair == cap:
+                            overflow = True
+                            continue
+                        p = npair
+                        slot[lo, hi] = p
+                        pa[p] = lo
+                        pb[p] = hi
+                        T[p, 0] = 0.0
+                        T[p, 1] = 0.0
+                        T[p, 2] = 0.0
+                        npair += 1
+                    w = c * f[q] * f[r] * (f[q] + f[r])
+                    T[p, 0] += w * gx[q] * gx[r]
+                    T[p, 1] += 0.5 * w * (gx[q] * gy[r] + gy[q] * gx[r])
+                    T[p, 2] += w * gy[q] * gy[r]
+    for p in range(npair):
+        slot[pa[p], pb[p]] = -1
+    return -1 if overflow else npair
+
+
+@_jit
+def rigid_cg(a, b, kxx, kxy, kyy, xi, dt, rhs, x, tol, maxit):
+    """Solves ``(xi + dt L) x = rhs`` by conjugate gradients with a Jacobi
+    preconditioner, ``L = sum_p (e_a - e_b)(e_a - e_b)^T (x) K_p`` over the pairs
+    ``p = (a[p], b[p])`` with 2x2 tensors ``(kxx, kxy, kyy)[p]``; vectors interleave
+    ``(x_0, y_0, x_1, ...)``. ``x`` holds the start and the result; stops when the
+    residual norm falls below ``tol |rhs|``. Returns the iterations used."""
+    n2 = rhs.shape[0]
+    npair = a.shape[0]
+    diag = np.full(n2, xi)
+    for p in range(npair):
+        diag[2 * a[p]] += dt * kxx[p]
+        diag[2 * a[p] + 1] += dt * kyy[p]
+        diag[2 * b[p]] += dt * kxx[p]
+        diag[2 * b[p] + 1] += dt * kyy[p]
+    r = np.empty(n2)
+    Ap = np.empty(n2)
+    z = np.empty(n2)
+    d = np.empty(n2)
+
+    def apply(v, out):
+        for i in range(n2):
+            out[i] = xi * v[i]
+        for p in range(npair):
+            i, j = 2 * a[p], 2 * b[p]
+            ux = v[i] - v[j]
+            uy = v[i + 1] - v[j + 1]
+            fx = dt * (kxx[p] * ux + kxy[p] * uy)
+            fy = dt * (kxy[p] * ux + kyy[p] * uy)
+            out[i] += fx
+            out[i + 1] += fy
+            out[j] -= fx
+            out[j + 1] -= fy
+
+    apply(x, Ap)
+    bnorm = 0.0
+    for i in range(n2):
+        r[i] = rhs[i] - Ap[i]
+        bnorm += rhs[i] * rhs[i]
+    stop = tol * tol * bnorm
+    rz = 0.0
+    rr = 0.0
+    for i in range(n2):
+        z[i] = r[i] / diag[i]
+        d[i] = z[i]
+        rz += r[i] * z[i]
+        rr += r[i] * r[i]
+    it = 0
+    while rr > stop and it < maxit:
+        apply(d, Ap)
+        dAd = 0.0
+        for i in range(n2):
+            dAd += d[i] * Ap[i]
+        alpha = rz / dAd
+        rr = 0.0
+        rz_new = 0.0
+        for i in range(n2):
+            x[i] += alpha * d[i]
+            r[i] -= alpha * Ap[i]
+            z[i] = r[i] / diag[i]
+            rz_new += r[i] * z[i]
+            rr += r[i] * r[i]
+        beta = rz_new / rz
+        rz = rz_new
+        for i in range(n2):
+            d[i] = z[i] + beta * d[i]
+        it += 1
+    return it

@@ -31,6 +31,7 @@ import numpy as np
 import pyfftw
 
 from . import kernels as _kernels, physics
+from .coupling import RigidCoupling
 
 
 @dataclass
@@ -63,7 +64,8 @@ class CellLayer:
     """
 
     def __init__(self, model, grid, n_cells: int, R: float, adhesion: str = "implicit",
-                 advect: str = "explicit", kernels: str | None = None):
+                 advect: str = "explicit", kernels: str | None = None,
+                 coupling: str = "explicit", dt: float | None = None):
         self.m = model
         self.grid = grid
         self.n = int(n_cells)
@@ -86,6 +88,16 @@ class CellLayer:
         if backend == "numba" and not _kernels.AVAILABLE:
             raise ValueError("kernels='numba' needs numba: pip install spectralcells[fast]")
         self.fused = backend != "numpy" and _kernels.AVAILABLE and self.velocity == "cell"
+        if coupling not in ("explicit", "implicit"):
+            raise ValueError(f"coupling={coupling!r}: use explicit or implicit")
+        # the implicit rigid-body coupling (spectralcells.coupling) needs the step and
+        # something stiff to treat: overlapping cells that repel
+        self.coupling = None
+        if coupling == "implicit" and self.velocity == "cell" and self.has_repulsion:
+            if dt is None:
+                raise ValueError("coupling='implicit' needs the time step dt")
+            self.coupling = RigidCoupling(self.n, model.kappa, model.lam, model.xi, grid.dA,
+                                          (grid.h, grid.h), dt, shape=grid.shape)
         self._buf = None
         # seconds per phase of the fused path, accumulated when set to a dict
         # (``spectralcells bench``): spectra, transforms, pressure, scalar, local, fourier
@@ -131,11 +143,12 @@ class CellLayer:
         return rhs
 
     # ---- explicit part ------------------------------------------------------------------
-    def explicit(self, phih, theta) -> Rates:
-        """The explicit rates at one time level (see :class:`Rates`)."""
+    def explicit(self, phih, theta, v_prev=None) -> Rates:
+        """The explicit rates at one time level (see :class:`Rates`). ``v_prev``: the
+        previous step's cell velocities ``(2, cell)``, used by the implicit coupling."""
         if self.fused:
-            return self._explicit_fused(phih, theta)
-        return self._explicit_numpy(phih, theta)
+            return self._explicit_fused(phih, theta, v_prev)
+        return self._explicit_numpy(phih, theta, v_prev)
 
     def _buffers(self):
         """Transform plans and work arrays of the fused path, built on first use."""
@@ -166,7 +179,7 @@ class CellLayer:
             self._buf = b
         return self._buf
 
-    def _explicit_fused(self, phih, theta) -> Rates:
+    def _explicit_fused(self, phih, theta, v_prev=None) -> Rates:
         """:meth:`_explicit_numpy` for the cell formulation, fused (see module doc).
 
         Passes over the cell fields: one over the spectra (inverse-transform inputs,
@@ -221,7 +234,7 @@ class CellLayer:
         _kernels.local_rate(phi, area, Q if self.has_repulsion else b["zeros"], G[0], G[1],
                             coupled, float(m.gamma), float(m.lam), float(m.mu),
                             float(m.kappa) if self.has_repulsion else 0.0, self.R, g.dA,
-                            fwd.input_array, fx, fy)
+                            fwd.input_array, fx, fy, *self._cover_args(coupled))
         t = self._tick("local", t)
         Nh = pyfftw.empty_aligned(fwd.output_array.shape, fwd.output_array.dtype)
         fwd.update_arrays(fwd.input_array, Nh)
@@ -234,10 +247,27 @@ class CellLayer:
                 px, py = physics.polar_unit(theta)
                 fx += m.alpha * px
                 fy += m.alpha * py
-            vx, vy = fx / m.xi, fy / m.xi
+            if self.coupling is not None:
+                vx, vy = self.coupling.velocities(phi, fx, fy, v_prev,
+                                                  covered=self._cover_args(coupled)[0])
+                t = self._tick("coupling", t)
+            else:
+                vx, vy = fx / m.xi, fy / m.xi
         self._fourier_terms(Nh, phih, vx, vy, b)
         self._tick("fourier", t)
         return Rates(Nh=Nh, phi=phi, area=area, Dxx=Dxx, Dxy=Dxy, vcx=vx, vcy=vy, vx=vx, vy=vy)
+
+    def _cover_args(self, coupled):
+        """``local_rate``'s last arguments: fill the coupling's point cover in its pass."""
+        c = self.coupling
+        if c is not None and coupled and c.cnt is not None:
+            from .coupling import THRESHOLD
+            return True, THRESHOLD, c.cnt, c.occ
+        b = self._buffers()
+        if "nocover" not in b:
+            b["nocover"] = (False, 0.0, np.zeros((1, 1), np.int32),
+                            np.zeros((1, 1, 1), np.int32))
+        return b["nocover"]
 
     def _fourier_terms(self, Nh, phih, vx, vy, b):
         """Explicit terms added to ``Nh`` in Fourier space (fused path)."""
@@ -248,7 +278,7 @@ class CellLayer:
         if self.advect == "explicit":
             _kernels.advect_explicit(Nh, phih, b["ikx"], b["iky"], vx, vy)
 
-    def _explicit_numpy(self, phih, theta) -> Rates:
+    def _explicit_numpy(self, phih, theta, v_prev=None) -> Rates:
         m, g = self.m, self.grid
         phi = g.irfft2(phih)
         area = physics.areas(phi, g.dA)
@@ -269,7 +299,7 @@ class CellLayer:
         vx = vy = None
         fourier_extra = None
         if self.velocity == "cell":
-            vx, vy = self._cell_velocity(phi, lap_phi, sum_phi2, fh, px, py)
+            vx, vy = self._cell_velocity(phi, lap_phi, sum_phi2, fh, px, py, v_prev)
             rate_real = -local
             if self.advect == "explicit":
                 fourier_extra = -(g.ikx * vx[:, None, None] + g.iky * vy[:, None, None]) * phih
@@ -292,7 +322,7 @@ class CellLayer:
             vcx, vcy = physics.centre_of_mass_velocity(phih, rate_h, g)
         return Rates(Nh=Nh, phi=phi, area=area, Dxx=Dxx, Dxy=Dxy, vcx=vcx, vcy=vcy, vx=vx, vy=vy)
 
-    def _cell_velocity(self, phi, lap_phi, sum_phi2, fh, px, py):
+    def _cell_velocity(self, phi, lap_phi, sum_phi2, fh, px, py, v_prev=None):
         """``xi V_i = int P grad phi_i + int phi_i div sigma_D + alpha p_i``.
 
         ``int P grad phi_i = -int phi_i grad P`` (periodic box), so one gradient of the
@@ -317,6 +347,8 @@ class CellLayer:
         if px is not None:
             fx += m.alpha * px
             fy += m.alpha * py
+        if self.coupling is not None:
+            return self.coupling.velocities(phi, fx, fy, v_prev)
         return fx / m.xi, fy / m.xi
 
     def _local_advection(self, phi, phih, local, lap_phi, fh, px, py):

@@ -94,12 +94,16 @@ class Numerics:
     ``"explicit"`` (kept to demonstrate why). ``advection``: ``"translate"`` moves each
     cell rigidly by an exact Fourier shift (cell formulation only), ``"explicit"``
     evaluates ``v . grad phi`` with the other explicit terms, ``"auto"`` picks the
-    first where it applies.
+    first where it applies. ``coupling``: ``"explicit"`` evaluates the cell velocities
+    from the forces at the start of the step, ``"implicit"`` solves the
+    backward-Euler-linearised rigid-body motion of overlapping cells
+    (:mod:`spectralcells.coupling`; cell formulation, ``kappa != 0``).
     """
 
     threads: int = 1
     adhesion: str = "implicit"
     advection: str = "auto"
+    coupling: str = "explicit"
     planner: str = "measure"
     wisdom: bool = True
     dtype: str = "float64"
@@ -408,6 +412,8 @@ def validate(s: Scene) -> None:
            f"numerics.threads must be between 1 and {MAX_THREADS}, got {nu.threads}")
     _check(nu.adhesion in ("implicit", "explicit"),
            f"numerics.adhesion {nu.adhesion!r} is not one of implicit, explicit")
+    _check(nu.coupling in ("explicit", "implicit"),
+           f"numerics.coupling {nu.coupling!r} is not one of explicit, implicit")
     _check(nu.advection in ("auto", "translate", "explicit"),
            f"numerics.advection {nu.advection!r} is not one of auto, translate, explicit")
     _check(not (nu.advection == "translate" and m.velocity == "local"),

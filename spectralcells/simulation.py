@@ -21,7 +21,9 @@ class State:
 
     ``phih``: spectra ``(cell, ny, nkx)``; ``theta``: polarity angles ``(cell,)``;
     ``history``: the multistep scheme's past levels; ``rng``: the noise generator;
-    ``theta_drift``: the polarity drift at the previous level (second-order schemes)."""
+    ``theta_drift``: the polarity drift at the previous level (second-order schemes);
+    ``velocity``: the cell velocities ``(2, cell)`` of the previous step (the implicit
+    velocity coupling solves for their increment, :mod:`spectralcells.coupling`)."""
 
     step: int
     time: float
@@ -30,6 +32,7 @@ class State:
     rng: np.random.Generator
     history: History = field(default_factory=History)
     theta_drift: np.ndarray | None = None
+    velocity: np.ndarray | None = None
 
 
 @dataclass
@@ -99,7 +102,8 @@ class Simulation:
         advect = scene.advection
         self.layer = CellLayer(model, self.grid, self.n, scene.cells.radius,
                                adhesion=nu.adhesion,
-                               advect="none" if advect == "translate" else advect)
+                               advect="none" if advect == "translate" else advect,
+                               coupling=nu.coupling, dt=scene.time.dt)
         self.integrator = Integrator(get_scheme(scene.time.scheme), self.layer, scene.time.dt,
                                      translate=advect == "translate")
 
@@ -108,7 +112,7 @@ class Simulation:
         return fields_to_state(self.grid, phi, theta, rng, time, step)
 
     def evaluate(self, state: State) -> Rates:
-        return self.layer.explicit(state.phih, state.theta)
+        return self.layer.explicit(state.phih, state.theta, state.velocity)
 
     def advance(self, state: State, rates: Rates) -> State:
         """One time step from ``state`` whose explicit ``rates`` are already evaluated."""
@@ -125,6 +129,8 @@ class Simulation:
                 state.theta_drift = f
             theta = polarity.advance(theta, dt, drifts, p.D_pol, state.rng)
         state.phih, state.theta = phih, theta
+        if self.layer.coupling is not None:
+            state.velocity = np.array([rates.vx, rates.vy])
         state.step += 1
         state.time = state.step * dt
         return state

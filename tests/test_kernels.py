@@ -78,7 +78,8 @@ def test_local_rate_matches_physics(grid, fields, rng, coupled):
     Gx, Gy = rng.standard_normal((2,) + grid.shape)
     rate = np.empty_like(phi)
     fx, fy = np.zeros(5), np.zeros(5)
-    kernels.local_rate(phi, area, Q, Gx, Gy, coupled, g, lam, mu, kappa, R, grid.dA, rate, fx, fy)
+    kernels.local_rate(phi, area, Q, Gx, Gy, coupled, g, lam, mu, kappa, R, grid.dA, rate, fx, fy,
+                       False, 0.0, np.zeros((1, 1), np.int32), np.zeros((1, 1, 1), np.int32))
     expected = physics.bulk_ch(phi, g, lam) + physics.area_term(phi, area, mu, R)
     if coupled:
         expected += physics.repulsion_term(phi, Q, kappa, lam)

@@ -54,7 +54,9 @@ from spectralcells.simulation import Observer, Simulation, relax  # noqa: E402
 RESULTS = HERE / "results"
 CACHE = HERE.parent / "out" / "stability-cache"
 SCHEMES = ("sbdf1", "sbdf2", "cnab2")
-LADDER = (0.05, 0.1, 0.25, 0.4, 0.5, 0.6, 0.75, 1.0, 1.5, 2.0, 3.0, 4.0)
+LADDER = (0.05, 0.1, 0.25, 0.4, 0.5, 0.6, 0.75, 1.0, 1.25, 1.5, 2.0, 3.0, 4.0)
+# numerics.coupling of every run (--coupling): the velocity coupling under study
+COUPLING = "explicit"
 
 
 def base_scene(cells: int, box: float, **over):
@@ -62,20 +64,25 @@ def base_scene(cells: int, box: float, **over):
     cells in a ``box`` x ``box`` periodic domain."""
     o = {"seed": 1, "domain.size": [box, box], "cells.count": cells, "cells.relax": 0,
          "time.dt": 0.5, "time.duration": 100.0, "time.output_interval": 0.5,
-         "numerics.planner": "estimate", "numerics.wisdom": False, "guards.every": 5}
+         "numerics.planner": "estimate", "numerics.wisdom": False, "guards.every": 5,
+         "numerics.coupling": COUPLING}
     o.update(over)
     return scene_mod.loads("", o, name="stability")
 
 
 SIZES = {"quick": (58, 54.0), "full": (233, 108.0), "movie": (800, 200.0)}
+LONG_HEADER = ("time,area_mean,area_min,area_max,speed_mean,free_energy,max_step_over_lam,"
+               "speed_max_over_median")
 
 
 class Track(Observer):
     """Per-frame summaries: mean and extreme area ``A/(pi R^2)``, mean speed, ``F``."""
 
-    def __init__(self, every):
+    def __init__(self, every, path=None):
         self.every = every
         self.rows = []
+        self.path = path   # when set, the rows so far are rewritten after each sample
+
 
     def __call__(self, frame):
         R = frame.sim.scene.cells.radius
@@ -84,7 +91,11 @@ class Track(Observer):
         s = frame.sim.scene
         self.rows.append((frame.time, float(a.mean()), float(a.min()), float(a.max()),
                           float(speed.mean()), frame.free_energy(),
-                          float(speed.max()) * s.time.dt / s.model.lam))
+                          float(speed.max()) * s.time.dt / s.model.lam,
+                          float(speed.max() / max(np.median(speed), 1e-300))))
+        if self.path is not None:
+            np.savetxt(self.path, np.array(self.rows), delimiter=",", header=LONG_HEADER,
+                       comments="")
 
 
 def start_fields(scene, kind: str, relax_time: float, log):
@@ -186,7 +197,8 @@ def ladder(scene, phi, theta, scheme, duration, start, log, max_runs=99):
 def quick_start(case, scheme):
     """The full study starts each ladder at the quick study's largest stable ``dt``
     (one rung below the first failure), to spend its time near the limit."""
-    path = RESULTS / "stability_quick.csv"
+    path = RESULTS / ("stability_implicit_quick.csv" if COUPLING == "implicit"
+                      else "stability_quick.csv")
     if not path.exists():
         return None
     with open(path) as fh:
@@ -210,7 +222,10 @@ def run_case(name, quick, schemes, log):
         over = {"model.lam": 1.0}
     elif name == "movie":
         cells, box = SIZES["movie"]
-        duration, relax_time, start, max_runs = 20.0, 50.0, 0.5, 2
+        # 60 time units per rung from 50 of relaxation (4 s per step here: a full
+        # ladder is out of reach), three rungs from where the quarter box says
+        duration, relax_time, max_runs = 60.0, 50.0, 3
+        start = 0.5 if COUPLING == "explicit" else 1.0
         schemes = schemes[:1]
     scene = base_scene(cells, box, **over)
     log(f"case {name}: {cells} cells on {box:g}x{box:g}, {duration:g} time units per run")
@@ -223,17 +238,19 @@ def run_case(name, quick, schemes, log):
     return rows
 
 
-def long_run(quick, dt, log, scheme="sbdf1"):
+def long_run(quick, dt, log, scheme="sbdf1", size="quick", path=None):
     """A long run at the shipped ``dt``: area and free energy sampled every 10 time
-    units. Returns the samples ``(t, area mean, area min, area max, speed, F)``."""
-    cells, box = SIZES["quick"]
+    units (written to ``path`` as they come). Returns the samples (columns:
+    ``LONG_HEADER``). ``size``: ``"quick"`` (58 cells) or ``"full"`` (the paper's 233,
+    relaxed for 200 time units)."""
+    cells, box = SIZES[size]
     duration = 1000.0 if quick else 10000.0
     scene = base_scene(cells, box)
-    phi, theta = start_fields(scene, "relaxed", 100.0, log)
+    phi, theta = start_fields(scene, "relaxed", 100.0 if size == "quick" else 200.0, log)
     s = scene.with_overrides({"time.scheme": scheme, "time.dt": dt, "time.duration": duration})
     sim = Simulation(s)
     state = sim.state_from_fields(phi, theta, np.random.default_rng(s.seed + 1))
-    track = Track(every=round(10.0 / dt))
+    track = Track(every=round(10.0 / dt), path=path)
     log(f"long run: {cells} cells on {box:g}x{box:g}, {scheme} dt = {dt:g}, {duration:g} time units")
     t0 = time.perf_counter()
     status = "ok"
@@ -368,13 +385,19 @@ def main(argv=None):
     p.add_argument("--cases",
                    default="paper,discs-R,active,thin,movie,shipped,stabilisation,long")
     p.add_argument("--schemes", default=",".join(SCHEMES))
-    p.add_argument("--long-dt", type=float, default=0.5, help="dt of the long run")
+    p.add_argument("--coupling", choices=("explicit", "implicit"), default="explicit",
+                   help="numerics.coupling of every run (results get an _implicit suffix)")
+    p.add_argument("--long-dt", type=float, default=0.25, help="dt of the long run")
+    p.add_argument("--long-size", choices=("quick", "full"), default="quick",
+                   help="long run on the quarter box (58 cells) or the paper's (233)")
     args = p.parse_args(argv)
     cases = args.cases.split(",")
     schemes = tuple(args.schemes.split(","))
     if args.quick and "movie" in cases:
         cases.remove("movie")
-    suffix = "_quick" if args.quick else ""
+    global COUPLING
+    COUPLING = args.coupling
+    suffix = ("_implicit" if COUPLING == "implicit" else "") + ("_quick" if args.quick else "")
     RESULTS.mkdir(parents=True, exist_ok=True)
 
     def log(msg):
@@ -406,12 +429,15 @@ def main(argv=None):
         log(f"wrote {RESULTS / f'stability{suffix}.csv'}\n")
         log(table(rows, schemes))
     if "long" in cases:
-        samples, status = long_run(args.quick, args.long_dt, log)
+        if args.long_size == "full":
+            suffix += "_paper"
         path = RESULTS / f"stability_long{suffix}.csv"
-        np.savetxt(path, samples, delimiter=",", header="time,area_mean,area_min,area_max,"
-                   "speed_mean,free_energy,max_step_over_lam", comments="")
+        samples, status = long_run(args.quick, args.long_dt, log, size=args.long_size,
+                                   path=path)
+        np.savetxt(path, samples, delimiter=",", header=LONG_HEADER, comments="")
         log(f"wrote {path}")
-        _plot_long(samples, RESULTS / f"stability_long{suffix}.png", args.long_dt)
+        _plot_long(samples, RESULTS / f"stability_long{suffix}.png", args.long_dt,
+                   SIZES[args.long_size])
         a, F = samples[:, 1], samples[:, 5]
         half = len(a) // 2
         log(f"long run ({status}): mean area {a[0]:.4f} -> {a[-1]:.4f} (second-half mean "
@@ -427,7 +453,7 @@ def _write_csv(path, rows):
         w.writerows(rows)
 
 
-def _plot_long(samples, path, dt):
+def _plot_long(samples, path, dt, size=SIZES["quick"]):
     try:
         import matplotlib
         matplotlib.use("Agg")
@@ -444,7 +470,8 @@ def _plot_long(samples, path, dt):
     ax[1].plot(t, samples[:, 5])
     ax[1].set_xlabel("t")
     ax[1].set_ylabel("free energy F")
-    fig.suptitle(f"long run, 58 cells on 54x54, sbdf1, dt = {dt:g}")
+    fig.suptitle(f"long run, {size[0]} cells on {size[1]:g}x{size[1]:g}, sbdf1, dt = {dt:g}, "
+                 f"{COUPLING} coupling")
     fig.tight_layout()
     fig.savefig(path, dpi=110)
     plt.close(fig)

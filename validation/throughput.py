@@ -1,0 +1,99 @@
+"""Error against cost on the paper's monolayer: which ``dt`` and scheme reach the
+throughput target at an error no worse than the finite-difference reference's.
+
+    python validation/throughput.py            # writes results/throughput.csv
+
+The validation study's monolayer scene (233 cells, paper parameters, velocity polarity,
+no noise, from the cached relaxed layer) over ``--duration`` time units. Every run's
+error is the validation study's measure (relative L2 of ``phi`` over all cells at the
+final time, and the largest centre-of-mass distance) against the converged spectral
+run (SBDF2, ``dt = 0.05``, ``h = 0.5``). Compared: the FD reference at ``h = 1`` and its
+stable ``dt``, and the spectral solver at ``h = 1`` (SBDF1, exact translation) with the
+explicit and the implicit velocity coupling (``numerics.coupling``), in float64 and
+float32, over a ladder of ``dt``. Wall times here are single measurements on a shared
+machine: the throughput figures quoted in the README come from ``spectralcells bench``
+(ms per step) times the number of steps; this script supplies the errors.
+"""
+from __future__ import annotations
+
+import argparse
+import csv
+import sys
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+
+import fd_reference  # noqa: E402
+from _common import RESULTS, com_error, initial_fields, load_scene, phi_error, run_fd, run_spectral  # noqa: E402
+
+DTS = (0.25, 0.5, 1.0, 1.25, 2.0)
+
+
+def main(argv=None):
+    p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    p.add_argument("--duration", type=float, default=20.0)
+    p.add_argument("--dts", default=",".join(f"{d:g}" for d in DTS))
+    p.add_argument("--csv", default=str(RESULTS / "throughput.csv"))
+    a = p.parse_args(argv)
+    base = load_scene("monolayer", {"time.duration": a.duration})
+    T = a.duration
+
+    def scene(h, dt, scheme="sbdf1", **over):
+        o = {"domain.spacing": h, "time.dt": dt, "time.scheme": scheme,
+             "time.output_interval": T}
+        o.update(over)
+        return base.with_overrides(o)
+
+    init = {}
+
+    def start(s):
+        h = s.domain.spacing
+        if h not in init:
+            init[h] = initial_fields(s)
+        return init[h]
+
+    print(f"reference: spectral sbdf2 h = 0.5 dt = 0.05 over {T:g} time units", flush=True)
+    s = scene(0.5, 0.05, "sbdf2")
+    ref = run_spectral(s, *start(s), frames=1)
+    rows = []
+
+    def record(label, s, r):
+        row = dict(method=label, scheme=s.time.scheme, h=s.domain.spacing, dt=s.time.dt,
+                   coupling=s.numerics.coupling, dtype=s.numerics.dtype,
+                   error=phi_error(r, ref), com_error=com_error(r, ref, base.domain.size),
+                   stable=r.stable, wall_s_per_time=r.wall_per_time, steps=s.steps)
+        rows.append(row)
+        print(f"  {label:9s} {row['coupling']:8s} {row['dtype']:7s} dt = {row['dt']:<5g} "
+              f"error {row['error']:.3e}  CoM {row['com_error']:.3f}  "
+              f"{row['wall_s_per_time']:.3f} s per time unit{'' if r.stable else '  DIVERGED'}",
+              flush=True)
+
+    s = scene(1.0, 0.05)
+    dt_fd = max(d for d in (0.05, 0.04, 0.025)
+                if d <= 0.8 * fd_reference.stable_dt_estimate(s))
+    s = scene(1.0, dt_fd)
+    record("fd", s, run_fd(s, *start(s), frames=1))
+    for coupling in ("explicit", "implicit"):
+        for dtype in ("float64", "float32"):
+            for dt in (float(x) for x in a.dts.split(",")):
+                s = scene(1.0, dt, **{"numerics.coupling": coupling, "numerics.dtype": dtype})
+                record("spectral", s, run_spectral(s, *start(s), frames=1))
+    path = Path(a.csv)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    with open(path, "w", newline="") as fh:
+        w = csv.DictWriter(fh, fieldnames=list(rows[0]))
+        w.writeheader()
+        w.writerows(rows)
+    fd_err = rows[0]["error"]
+    print(f"\nwrote {path}\n")
+    print("| method | coupling | dtype | dt | phi error | CoM error | <= FD error |")
+    print("|---|---|---|---|---|---|---|")
+    for r in rows:
+        ok = "yes" if r["error"] <= fd_err else "no"
+        print(f"| {r['method']} | {r['coupling'] if r['method'] != 'fd' else '-'} | "
+              f"{r['dtype'] if r['method'] != 'fd' else 'float64'} | {r['dt']:g} | "
+              f"{r['error']:.2e} | {r['com_error']:.3f} | {ok if r['method'] != 'fd' else '-'} |")
+
+
+if __name__ == "__main__":
+    main()
