@@ -305,9 +305,9 @@ class DivergenceGuard(Observer):
                        f"check 'ringing' failed: cell velocities jitter between steps "
                        f"(median |dV|/(|V|+|V'|) = {med:.2f} at two looks in a row, allowed "
                        f"{self.ringing:g}; worst cell {i}: {q[i]:.2f}) at t = "
-                       f"{frame.time:g} ({self.phase}, step {frame.step}): the explicit "
-                       f"velocity coupling is unstable; try a smaller time.dt than {dt:g} "
-                       f"(e.g. {dt / 2:g})")
+                       f"{frame.time:g} ({self.phase}, step {frame.step}): the "
+                       f"{s.numerics.coupling} velocity coupling is unstable; "
+                       f"{_coupling_remedy(s)}")
 
     def check_spike(self, frame) -> None:
         """The spike check, on every step (it needs the velocities of the step before)."""
@@ -326,9 +326,20 @@ class DivergenceGuard(Observer):
                        f"check 'spike' failed: the velocity of cell {i} changed by {dv:.3g} "
                        f"in one step, {q[i]:.1f} times the median cell speed "
                        f"{dv / q[i]:.3g} (allowed {self.spike:g}) at t = {frame.time:g} "
-                       f"({self.phase}, step {frame.step}): one cell's explicit velocity "
-                       f"coupling is unstable; "
-                       f"try a smaller time.dt than {dt:g} (e.g. {dt / 2:g})")
+                       f"({self.phase}, step {frame.step}): one cell's "
+                       f"{s.numerics.coupling} velocity coupling is unstable; "
+                       f"{_coupling_remedy(s)}")
 
     def _fail(self, check, cell, time, message):
         raise SimulationDiverged(message, check=check, cell=cell, time=time)
+
+
+def _coupling_remedy(scene) -> str:
+    """What to try when the cell velocities oscillate: the implicit coupling (stable to
+    two to three times the explicit one's step, validation/STABILITY.md), else a
+    smaller step."""
+    dt = scene.time.dt
+    smaller = f"try a smaller time.dt than {dt:g} (e.g. {dt / 2:g})"
+    if scene.numerics.coupling == "explicit" and scene.model.velocity == "cell":
+        return f"set numerics.coupling = 'implicit' or {smaller}"
+    return smaller

@@ -103,7 +103,7 @@ class Numerics:
     threads: int = 1
     adhesion: str = "implicit"
     advection: str = "auto"
-    coupling: str = "explicit"
+    coupling: str = "implicit"
     planner: str = "measure"
     wisdom: bool = True
     dtype: str = "float64"

@@ -205,20 +205,12 @@ def test_implicit_coupling_resumes_bit_for_bit(tmp_path):
     assert np.array_equal(end.velocity, full.velocity)
 
 
-def test_explicit_coupling_and_one_cell_build_no_solver():
+def test_coupling_solver_only_where_cells_interact():
+    """Implicit is the default; one cell, no repulsion, or the explicit coupling build
+    no solver (a term that is not there costs nothing)."""
+    four = {"cells.count": 4, "domain.size": [24.0, 24.0]}
+    assert Simulation(make_scene("", **four)).layer.coupling is not None
     assert Simulation(make_scene("", **{"cells.count": 1})).layer.coupling is None
-    assert Simulation(make_scene("", **{"numerics.coupling": "implicit", "cells.count": 1})
+    assert Simulation(make_scene("", **four, **{"model.kappa": 0.0})).layer.coupling is None
+    assert Simulation(make_scene("", **four, **{"numerics.coupling": "explicit"})
                       ).layer.coupling is None
-    assert Simulation(make_scene("", **{"cells.count": 4, "domain.size": [24.0, 24.0]})
-                      ).layer.coupling is None
-
-
-@pytest.mark.parametrize("scheme,order", [("sbdf1", 1), ("sbdf2", 2), ("cnab2", 2)])
-def test_schemes_keep_their_order_with_implicit_coupling(scheme, order):
-    """The coupling solves for the velocity's increment, so its correction to the
-    explicit velocity is O(dt^2): every scheme keeps its order (six interacting cells,
-    error against SBDF2 at dt = 0.005 with the same coupling)."""
-    from test_dynamics import _observed_order
-
-    observed, errs = _observed_order(scheme, 4.0, **{"numerics.coupling": "implicit"})
-    assert observed == pytest.approx(order, abs=0.3), errs

@@ -354,13 +354,15 @@ def test_velocity_ringing_is_caught_before_phi_leaves_its_range(tmp_path):
     still in range; the ringing check stops it at its second look (the first already
     sees it). With every check on, the spike check sees the first cell that starts to
     oscillate, earlier."""
-    s = make_scene(MONOLAYER, **{"time.dt": 1.0, "time.duration": 60, "guards.spike": 1e9})
+    explicit = {"numerics.coupling": "explicit"}   # the implicit coupling holds here
+    s = make_scene(MONOLAYER, **{"time.dt": 1.0, "time.duration": 60, "guards.spike": 1e9},
+                   **explicit)
     with pytest.raises(SimulationDiverged) as exc:
         run_scene(s, tmp_path / "r.nc", progress=False, png=False, quiet=True)
     assert exc.value.check == "ringing" and exc.value.time == 40.0
     assert "time.dt" in str(exc.value)
     with pytest.raises(SimulationDiverged) as exc:
-        run_scene(make_scene(MONOLAYER, **{"time.dt": 1.0, "time.duration": 60}),
+        run_scene(make_scene(MONOLAYER, **{"time.dt": 1.0, "time.duration": 60}, **explicit),
                   tmp_path / "s.nc", progress=False, png=False, quiet=True)
     assert exc.value.check == "spike" and exc.value.time < 40.0
     q = velocity_jitter(np.array([1.0, 1.0, 0.0]), np.zeros(3), np.array([1.0, -1.0, 0.0]),
@@ -527,9 +529,9 @@ def test_single_cell_spike_at_too_large_dt_stops_the_run():
     at dt = 0.5 one cell starts to oscillate at t = 132 (its velocity change reaches
     44 times the median speed a few steps later) while the median-based ringing check
     sees nothing; the spike check stops the run there. At dt = 0.25 the same stretch
-    runs through."""
+    runs through. (Explicit velocity coupling: the implicit one is spike-free at 0.5.)"""
     base = {"domain.size": [54, 54], "cells.count": 58, "cells.relax": 100.0,
-            "output.fields": False}
+            "output.fields": False, "numerics.coupling": "explicit"}
     paper = Path(__file__).parents[1] / "runs" / "paper.toml"
     s = make_scene(paper.read_text(), **base, **{"time.dt": 0.5, "time.duration": 200.0})
     sim, st = initial_state(s)
@@ -537,6 +539,7 @@ def test_single_cell_spike_at_too_large_dt_stops_the_run():
         sim.run(st, s.steps, [DivergenceGuard.from_scene(s)])
     assert exc.value.check == "spike" and 100.0 < exc.value.time < 200.0
     assert "time.dt than 0.5" in str(exc.value)
+    assert "numerics.coupling = 'implicit'" in str(exc.value)
     t_fail = exc.value.time
     s2 = make_scene(paper.read_text(), **base, **{"time.dt": 0.25,
                                                    "time.duration": t_fail + 20.0})

@@ -222,17 +222,20 @@ def run_case(name, quick, schemes, log):
         over = {"model.lam": 1.0}
     elif name == "movie":
         cells, box = SIZES["movie"]
-        # 60 time units per rung from 50 of relaxation (4 s per step here: a full
-        # ladder is out of reach), three rungs from where the quarter box says
-        duration, relax_time, max_runs = 60.0, 50.0, 3
+        # 60 time units per rung from 50 of relaxation (3-4 s per step here: a full
+        # ladder is out of reach): two rungs per scheme, from the quarter box's limit
+        # on the paper's parameters (up one rung if it holds, down one if not)
+        duration, relax_time, max_runs = 60.0, 50.0, 2
         start = 0.5 if COUPLING == "explicit" else 1.0
-        schemes = schemes[:1]
     scene = base_scene(cells, box, **over)
     log(f"case {name}: {cells} cells on {box:g}x{box:g}, {duration:g} time units per run")
     phi, theta = start_fields(scene, kind, relax_time, log)
     rows = []
     for scheme in schemes:
-        first = start if quick or name == "movie" else (quick_start(name, scheme) or start)
+        if name == "movie":
+            first = quick_start("paper", scheme) or start
+        else:
+            first = start if quick else (quick_start(name, scheme) or start)
         for r in ladder(scene, phi, theta, scheme, duration, first, log, max_runs):
             rows.append({"case": name, "cells": cells, "box": box, **r})
     return rows
@@ -247,7 +250,8 @@ def long_run(quick, dt, log, scheme="sbdf1", size="quick", path=None):
     duration = 1000.0 if quick else 10000.0
     scene = base_scene(cells, box)
     phi, theta = start_fields(scene, "relaxed", 100.0 if size == "quick" else 200.0, log)
-    s = scene.with_overrides({"time.scheme": scheme, "time.dt": dt, "time.duration": duration})
+    s = scene.with_overrides({"time.scheme": scheme, "time.dt": dt, "time.duration": duration,
+                              "time.output_interval": dt})
     sim = Simulation(s)
     state = sim.state_from_fields(phi, theta, np.random.default_rng(s.seed + 1))
     track = Track(every=round(10.0 / dt), path=path)
