@@ -421,3 +421,47 @@ def rigid_cg(a, b, kxx, kxy, kyy, xi, dt, rhs, x, tol, maxit):
             d[i] = z[i] + beta * d[i]
         it += 1
     return it
+
+
+# ----------------------------------------------------------------------------------------
+# diagnostics
+
+@_jit
+def free_energy_terms(phi, a, wk2):
+    """The sums behind :func:`spectralcells.physics.free_energy`, in one pass over the
+    fields and one over the spectra (no temporaries the size of the fields):
+    ``(sum_i int 4 phi_i^2 (1-phi_i)^2 / dA, sum_i int |grad phi_i|^2,
+    int |grad sum_i phi_i|^2, sum_points (Q^2 - Q4))`` with ``Q = sum_i phi_i^2``,
+    ``Q4 = sum_i phi_i^4``. ``a``: the spectra as interleaved real views,
+    ``wk2 = interleave(parseval_w k^2)``."""
+    n, ny, nx = phi.shape
+    well = 0.0
+    Q = np.zeros((ny, nx))
+    Q4 = np.zeros((ny, nx))
+    for i in range(n):
+        for j in range(ny):
+            for k in range(nx):
+                f = phi[i, j, k]
+                g = f * (1.0 - f)
+                well += g * g
+                f2 = f * f
+                Q[j, k] += f2
+                Q4[j, k] += f2 * f2
+    rep = 0.0
+    for j in range(ny):
+        for k in range(nx):
+            rep += Q[j, k] * Q[j, k] - Q4[j, k]
+    nk2 = a.shape[2]
+    S = np.zeros((ny, nk2))
+    grad2 = 0.0
+    for i in range(n):
+        for j in range(ny):
+            for k in range(nk2):
+                p = a[i, j, k]
+                grad2 += wk2[j, k] * p * p
+                S[j, k] += p
+    gS = 0.0
+    for j in range(ny):
+        for k in range(nk2):
+            gS += wk2[j, k] * S[j, k] * S[j, k]
+    return 4.0 * well, grad2, gS, rep

@@ -99,6 +99,9 @@ class CellLayer:
             self.coupling = RigidCoupling(self.n, model.kappa, model.lam, model.xi, grid.dA,
                                           (grid.h, grid.h), dt, shape=grid.shape)
         self._buf = None
+        # set by the integrator's owner when no step keeps an explicit rate (one-step
+        # schemes): the fused path then writes every rate into the same buffer
+        self.reuse_rate = False
         # seconds per phase of the fused path, accumulated when set to a dict
         # (``spectralcells bench``): spectra, transforms, pressure, scalar, local, fourier
         self.timings: dict | None = None
@@ -236,7 +239,13 @@ class CellLayer:
                             float(m.kappa) if self.has_repulsion else 0.0, self.R, g.dA,
                             fwd.input_array, fx, fy, *self._cover_args(coupled))
         t = self._tick("local", t)
-        Nh = pyfftw.empty_aligned(fwd.output_array.shape, fwd.output_array.dtype)
+        if self.reuse_rate:
+            # nothing keeps the rate past its step: one buffer for all of them
+            if "Nh" not in b:
+                b["Nh"] = pyfftw.empty_aligned(fwd.output_array.shape, fwd.output_array.dtype)
+            Nh = b["Nh"]
+        else:   # a multistep history keeps it
+            Nh = pyfftw.empty_aligned(fwd.output_array.shape, fwd.output_array.dtype)
         fwd.update_arrays(fwd.input_array, Nh)
         fwd.execute()
         t = self._tick("forward", t)

@@ -76,6 +76,26 @@ def free_energy(phi, grid, lam, gamma, kappa, mu, omega, R):
     return float(F)
 
 
+def free_energy_fused(phi, phih, area, grid, lam, gamma, kappa, mu, omega, R):
+    """:func:`free_energy` from fields whose spectra ``phih`` (Nyquist modes zero, as the
+    solver keeps them) and areas are already known, by the fused kernel
+    :func:`spectralcells.kernels.free_energy_terms` (one pass over the fields, no
+    field-sized temporaries); falls back to :func:`free_energy` without numba."""
+    from . import kernels
+
+    if not kernels.AVAILABLE:
+        return free_energy(phi, grid, lam, gamma, kappa, mu, omega, R)
+    wk2 = kernels.interleave((grid.parseval_w * grid.k2).astype(np.float64))
+    a = np.ascontiguousarray(phih).view(grid.dtype)
+    well, grad2, gS, rep = kernels.free_energy_terms(phi, a, wk2)
+    F = gamma / lam * (well * grid.dA + lam * lam * grad2)
+    F += float(np.sum(mu * (1.0 - np.asarray(area) / (np.pi * R * R)) ** 2))
+    if phi.shape[0] > 1:
+        F += kappa / lam * 0.5 * rep * grid.dA
+        F += 2.0 * omega * lam * 0.5 * (gS - grad2)
+    return float(F)
+
+
 def dF_dphi(phi, grid, lam, gamma, kappa, mu, omega, R, lap_phi=None):
     """Full ``dF/dphi_i`` of the module docstring, shape ``(cell, ny, nx)``."""
     if lap_phi is None:

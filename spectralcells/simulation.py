@@ -23,7 +23,9 @@ class State:
     ``history``: the multistep scheme's past levels; ``rng``: the noise generator;
     ``theta_drift``: the polarity drift at the previous level (second-order schemes);
     ``velocity``: the cell velocities ``(2, cell)`` of the previous step (the implicit
-    velocity coupling solves for their increment, :mod:`spectralcells.coupling`)."""
+    velocity coupling solves for their increment, :mod:`spectralcells.coupling`).
+
+    One-step schemes (SBDF1) advance ``phih`` in place: copy it to keep a level."""
 
     step: int
     time: float
@@ -63,9 +65,11 @@ class Frame:
                 "theta": self.state.theta, "area": r.area, "D_xx": r.Dxx, "D_xy": r.Dxy}
 
     def free_energy(self) -> float:
+        """``F`` of this frame (fused: one pass over ``phi`` and one over its spectra)."""
         m = self.sim.scene.model
-        return physics.free_energy(self.rates.phi, self.sim.grid, m.lam, m.gamma, m.kappa,
-                                   m.mu, m.omega, self.sim.scene.cells.radius)
+        return physics.free_energy_fused(self.rates.phi, self.state.phih, self.rates.area,
+                                         self.sim.grid, m.lam, m.gamma, m.kappa, m.mu,
+                                         m.omega, self.sim.scene.cells.radius)
 
 
 class Observer:
@@ -106,6 +110,9 @@ class Simulation:
                                coupling=nu.coupling, dt=scene.time.dt)
         self.integrator = Integrator(get_scheme(scene.time.scheme), self.layer, scene.time.dt,
                                      translate=advect == "translate")
+        # one-step schemes keep no rate and no past level: buffers are reused in place
+        self.layer.reuse_rate = self.integrator.stored_levels == 0
+        self.integrator.in_place = self.integrator.stored_levels == 0
 
     # ---- state -----------------------------------------------------------------------
     def state_from_fields(self, phi, theta, rng, time=0.0, step=0) -> State:

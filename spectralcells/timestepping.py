@@ -90,6 +90,7 @@ class Integrator:
         self.layer = layer
         self.dt = float(dt)
         self.translate = translate
+        self.in_place = False   # see _step_fused; set by the owner of the state
         # levels kept between steps: the new one plus these make a full step
         self.stored_levels = max(scheme.levels, scheme.order) - 1
         self.chain = [scheme]
@@ -156,7 +157,10 @@ class Integrator:
                 _kernels.shift_into(N, lev.Nh, ex, ey)
                 lev.uh, lev.Nh = u, N
                 lev.shifted = True
-        rhs = np.empty_like(levels[0].uh)
+        # one-step schemes: the new level overwrites the old one (each element of the
+        # rhs reads only the same element of u^n), which nothing keeps
+        rhs = levels[0].uh if self.in_place and not levels[0].shifted else \
+            np.empty_like(levels[0].uh)
         rank1 = getattr(self.layer, "lin_rank1", None) is not None
         total = np.empty(rhs.shape[1:], rhs.dtype)
         nterms = max(len(s.a) - 1, len(s.b))

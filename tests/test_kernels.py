@@ -192,3 +192,20 @@ def test_float32_fused_layer_agrees_with_float64_reference(fields, rng):
     close(got.Nh, ref.Nh, rtol=1e-5)
     close(got.vx, ref.vx, rtol=1e-4)
     close(got.area, ref.area, rtol=1e-6)
+
+
+@pytest.mark.parametrize("n", [1, 5])
+def test_fused_free_energy_matches_physics(n, grid):
+    """Frame.free_energy's fused kernel gives physics.free_energy to round-off (every
+    term on, from a real state: spectra with the Nyquist modes dropped)."""
+    from conftest import make_scene
+    from spectralcells.simulation import Frame, initial_state
+
+    s = make_scene("", **{"domain.size": [32.0, 24.0], "cells.count": n, "cells.radius": 3.0,
+                          "cells.relax": 2.0, "model.omega": 0.02})
+    sim, st = initial_state(s)
+    frame = Frame(st, sim.evaluate(st), sim)
+    m = s.model
+    want = physics.free_energy(frame.phi, sim.grid, m.lam, m.gamma, m.kappa, m.mu, m.omega,
+                               s.cells.radius)
+    assert frame.free_energy() == pytest.approx(want, rel=1e-11)

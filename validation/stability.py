@@ -284,6 +284,9 @@ def sweep_corners():
                 fixed.update(data["reduced"].get("set", {}))
                 grid.update(data["reduced"].get("grid", {}))
             over = {k: v for k, v in fixed.items() if k.startswith("model.")}
+            # the sweep's own velocity coupling (the solver's default unless it pins one)
+            over["numerics.coupling"] = fixed.get("numerics.coupling",
+                                                  scene_mod.Numerics().coupling)
             for k, vals in grid.items():
                 if not k.startswith("model.") or not vals:
                     continue
@@ -303,6 +306,7 @@ def shipped_cases():
     for path in sorted((HERE.parent / "runs").glob("*.toml")):
         sc = scene_mod.load(path)
         over = {k: v for k, v in scene_mod.flat_items(sc) if k.startswith("model.")}
+        over["numerics.coupling"] = sc.numerics.coupling
         out.append((path.stem, over, sc.time.dt, sc.time.scheme.lower()))
     return out + sweep_corners()
 
@@ -316,7 +320,8 @@ def run_shipped(log):
         phi, theta = start_fields(scene, "relaxed", 100.0, log)
         for factor in (1.0, 1.5, 2.0):
             r = trial(scene, phi, theta, scheme, dt * factor, 60.0)
-            rows.append({"case": "shipped", "scene": label, "factor": factor, **r})
+            rows.append({"case": "shipped", "scene": label, "factor": factor,
+                         "coupling": over["numerics.coupling"], **r})
             log(f"    {label:36s} {scheme} dt = {dt * factor:<5g} ({factor:g} x) "
                 f"{r['status']:8s} t_fail = {r['t_fail']!s:6s} speed {r['speed_mean']:.4f}  "
                 + " ".join(f"{k[6:]}={v}" for k, v in over.items()
@@ -345,7 +350,7 @@ def run_stabilisation(log):
 
 
 def shipped_table(rows):
-    out = ["| scene | scheme | shipped dt | 1.5 x | 2 x |", "|---|---|---|---|---|"]
+    out = ["| scene | scheme, coupling | shipped dt | 1.5 x | 2 x |", "|---|---|---|---|---|"]
     for label in dict.fromkeys(r["scene"] for r in rows):
         rs = {r["factor"]: r for r in rows if r["scene"] == label}
         r1 = rs[1.0]
@@ -354,7 +359,8 @@ def shipped_table(rows):
             r = rs.get(f)
             cells.append("-" if r is None else "ok" if r["status"] == "ok"
                          else f"{r['status']} (t = {r['t_fail']:g})")
-        out.append(f"| {label} | {r1['scheme']} | {r1['dt']:g}: {cells[0]} | {cells[1]} | "
+        out.append(f"| {label} | {r1['scheme']}, {r1.get('coupling', '')} | {r1['dt']:g}: "
+                   f"{cells[0]} | {cells[1]} | "
                    f"{cells[2]} |")
     return "\n".join(out)
 
