@@ -35,11 +35,21 @@ validate-quick: $(STAMP)
 validate: $(STAMP)
 	$(PY) validation/speed_vs_error.py
 
+# the velocity couplings side by side (validation/STABILITY.md); hours on two cores
+CASES = paper,discs-R,active,thin
 stability: $(STAMP)
-	$(PY) validation/stability.py
+	$(PY) validation/stability.py --quick --coupling implicit --cases $(CASES)
+	$(PY) validation/stability.py --coupling implicit --cases $(CASES),movie
+	$(PY) validation/stability.py --coupling implicit --cases long --long-size full --long-dt 1.0
+	$(PY) validation/stability.py --quick --cases $(CASES)
+	$(PY) validation/stability.py --cases $(CASES)
+	$(PY) validation/stability.py --cases movie --tag _movie --movie-rungs 2,1,1
+	$(PY) validation/stability.py --quick --cases shipped,stabilisation
 
 stability-quick: $(STAMP)
-	$(PY) validation/stability.py --quick
+	$(PY) validation/stability.py --quick --coupling implicit --cases $(CASES)
+	$(PY) validation/stability.py --quick --cases $(CASES),shipped
 
 bench: $(STAMP)
 	$(PY) -m spectralcells bench --csv validation/results/bench.csv
+	$(PY) validation/throughput.py

@@ -57,6 +57,7 @@ SCHEMES = ("sbdf1", "sbdf2", "cnab2")
 LADDER = (0.05, 0.1, 0.25, 0.4, 0.5, 0.6, 0.75, 1.0, 1.25, 1.5, 2.0, 3.0, 4.0)
 # numerics.coupling of every run (--coupling): the velocity coupling under study
 COUPLING = "explicit"
+MOVIE_RUNGS = {}   # scheme -> rungs of the 800-cell ladder (--movie-rungs)
 
 
 def base_scene(cells: int, box: float, **over):
@@ -234,6 +235,7 @@ def run_case(name, quick, schemes, log):
     for scheme in schemes:
         if name == "movie":
             first = quick_start("paper", scheme) or start
+            max_runs = MOVIE_RUNGS.get(scheme, 2)
         else:
             first = start if quick else (quick_start(name, scheme) or start)
         for r in ladder(scene, phi, theta, scheme, duration, first, log, max_runs):
@@ -398,6 +400,10 @@ def main(argv=None):
     p.add_argument("--coupling", choices=("explicit", "implicit"), default="explicit",
                    help="numerics.coupling of every run (results get an _implicit suffix)")
     p.add_argument("--long-dt", type=float, default=0.25, help="dt of the long run")
+    p.add_argument("--tag", default="", help="appended to the result file names")
+    p.add_argument("--movie-rungs", default="2",
+                   help="dt rungs per scheme for the 800-cell case: one number, or one per "
+                        "scheme (e.g. 2,1,1)")
     p.add_argument("--long-size", choices=("quick", "full"), default="quick",
                    help="long run on the quarter box (58 cells) or the paper's (233)")
     args = p.parse_args(argv)
@@ -407,7 +413,11 @@ def main(argv=None):
         cases.remove("movie")
     global COUPLING
     COUPLING = args.coupling
-    suffix = ("_implicit" if COUPLING == "implicit" else "") + ("_quick" if args.quick else "")
+    suffix = ("_implicit" if COUPLING == "implicit" else "") + ("_quick" if args.quick else "") \
+        + args.tag
+    global MOVIE_RUNGS
+    rungs = [int(x) for x in args.movie_rungs.split(",")]
+    MOVIE_RUNGS = dict(zip(schemes, rungs * len(schemes) if len(rungs) == 1 else rungs))
     RESULTS.mkdir(parents=True, exist_ok=True)
 
     def log(msg):

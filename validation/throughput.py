@@ -10,7 +10,8 @@ final time, and the largest centre-of-mass distance) against the converged spect
 run (SBDF2, ``dt = 0.05``, ``h = 0.5``). Compared: the FD reference at ``h = 1`` and its
 stable ``dt``, and the spectral solver at ``h = 1`` (SBDF1, exact translation) with the
 explicit and the implicit velocity coupling (``numerics.coupling``), in float64 and
-float32, over a ladder of ``dt``. Wall times here are single measurements on a shared
+float32, over a ladder of ``dt``, for SBDF1 and SBDF2 (``--schemes``). The reference is
+cached in ``results/cache``. Wall times here are single measurements on a shared
 machine: the throughput figures quoted in the README come from ``spectralcells bench``
 (ms per step) times the number of steps; this script supplies the errors.
 """
@@ -18,13 +19,14 @@ from __future__ import annotations
 
 import argparse
 import csv
+import pickle
 import sys
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
 import fd_reference  # noqa: E402
-from _common import RESULTS, com_error, initial_fields, load_scene, phi_error, run_fd, run_spectral  # noqa: E402
+from _common import CACHE, RESULTS, com_error, initial_fields, load_scene, phi_error, run_fd, run_spectral  # noqa: E402
 
 DTS = (0.25, 0.5, 1.0, 1.25, 2.0)
 
@@ -33,6 +35,7 @@ def main(argv=None):
     p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     p.add_argument("--duration", type=float, default=20.0)
     p.add_argument("--dts", default=",".join(f"{d:g}" for d in DTS))
+    p.add_argument("--schemes", default="sbdf1,sbdf2")
     p.add_argument("--csv", default=str(RESULTS / "throughput.csv"))
     a = p.parse_args(argv)
     base = load_scene("monolayer", {"time.duration": a.duration})
@@ -54,7 +57,15 @@ def main(argv=None):
 
     print(f"reference: spectral sbdf2 h = 0.5 dt = 0.05 over {T:g} time units", flush=True)
     s = scene(0.5, 0.05, "sbdf2")
-    ref = run_spectral(s, *start(s), frames=1)
+    cached = CACHE / f"throughput-reference-T{T:g}.pkl"   # minutes to compute
+    if cached.exists():
+        with open(cached, "rb") as fh:
+            ref = pickle.load(fh)
+    else:
+        ref = run_spectral(s, *start(s), frames=1)
+        cached.parent.mkdir(parents=True, exist_ok=True)
+        with open(cached, "wb") as fh:
+            pickle.dump(ref, fh)
     rows = []
 
     def record(label, s, r):
@@ -73,11 +84,13 @@ def main(argv=None):
                 if d <= 0.8 * fd_reference.stable_dt_estimate(s))
     s = scene(1.0, dt_fd)
     record("fd", s, run_fd(s, *start(s), frames=1))
-    for coupling in ("explicit", "implicit"):
-        for dtype in ("float64", "float32"):
-            for dt in (float(x) for x in a.dts.split(",")):
-                s = scene(1.0, dt, **{"numerics.coupling": coupling, "numerics.dtype": dtype})
-                record("spectral", s, run_spectral(s, *start(s), frames=1))
+    for scheme in a.schemes.split(","):
+        for coupling in ("explicit", "implicit"):
+            for dtype in ("float64", "float32"):
+                for dt in (float(x) for x in a.dts.split(",")):
+                    s = scene(1.0, dt, scheme, **{"numerics.coupling": coupling,
+                                                  "numerics.dtype": dtype})
+                    record("spectral", s, run_spectral(s, *start(s), frames=1))
     path = Path(a.csv)
     path.parent.mkdir(parents=True, exist_ok=True)
     with open(path, "w", newline="") as fh:
@@ -86,11 +99,12 @@ def main(argv=None):
         w.writerows(rows)
     fd_err = rows[0]["error"]
     print(f"\nwrote {path}\n")
-    print("| method | coupling | dtype | dt | phi error | CoM error | <= FD error |")
-    print("|---|---|---|---|---|---|---|")
+    print("| method | scheme | coupling | dtype | dt | phi error | CoM error | <= FD error |")
+    print("|---|---|---|---|---|---|---|---|")
     for r in rows:
         ok = "yes" if r["error"] <= fd_err else "no"
-        print(f"| {r['method']} | {r['coupling'] if r['method'] != 'fd' else '-'} | "
+        print(f"| {r['method']} | {r['scheme'] if r['method'] != 'fd' else 'heun'} | "
+              f"{r['coupling'] if r['method'] != 'fd' else '-'} | "
               f"{r['dtype'] if r['method'] != 'fd' else 'float64'} | {r['dt']:g} | "
               f"{r['error']:.2e} | {r['com_error']:.3f} | {ok if r['method'] != 'fd' else '-'} |")
 
