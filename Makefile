@@ -43,7 +43,7 @@ stability: $(STAMP)
 	$(PY) validation/stability.py --coupling implicit --cases long --long-size full --long-dt 1.0
 	$(PY) validation/stability.py --quick --cases $(CASES)
 	$(PY) validation/stability.py --cases $(CASES)
-	$(PY) validation/stability.py --cases movie --tag _movie --movie-rungs 2,1,1
+	$(PY) validation/stability.py --cases movie --tag _movie --schemes sbdf1 --movie-rungs 3
 	$(PY) validation/stability.py --quick --cases shipped,stabilisation
 
 stability-quick: $(STAMP)

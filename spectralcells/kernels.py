@@ -71,15 +71,18 @@ def prepare_spectra(a, scale, k2, wxx, wxy, w, phi_in, lap_in, want_lap,
                     p = a[i, j, k]
                     phi_in[i, j, k] = p * scale
                     lap_in[i, j, k] = p * k2[j, k]
+                    p2 = p * p
+                    a2 += w[j, k] * p2
+                    axx += wxx[j, k] * p2
+                    axy += wxy[j, k] * p2
             else:
                 for k in range(nk):
-                    phi_in[i, j, k] = a[i, j, k] * scale
-            for k in range(nk):
-                p = a[i, j, k]
-                p2 = p * p
-                a2 += w[j, k] * p2
-                axx += wxx[j, k] * p2
-                axy += wxy[j, k] * p2
+                    p = a[i, j, k]
+                    phi_in[i, j, k] = p * scale
+                    p2 = p * p
+                    a2 += w[j, k] * p2
+                    axx += wxx[j, k] * p2
+                    axy += wxy[j, k] * p2
         area[i] = a2
         Dxx[i] = -0.5 * axx
         Dxy[i] = -axy
@@ -233,6 +236,27 @@ def shift_axpy(out, first, u, cu, N, cN, ex, ey, shift, total, want_total):
             if want_total:
                 for k in range(nk):
                     total[j, k] += out[i, j, k]
+
+
+@_jit
+def shift_axpy_inplace(u, cu, N, cN, ex, ey, shift, total, want_total):
+    """:func:`shift_axpy` with ``out = u``, ``first`` true (one-step schemes): ``u <- E
+    (cu u + cN N)`` in place, one complex value at a time."""
+    n, ny, nk = u.shape
+    if want_total:
+        total[:, :] = 0.0
+    for i in range(n):
+        for j in range(ny):
+            if shift:
+                eyj = ey[i, j]
+                for k in range(nk):
+                    u[i, j, k] = (cu * u[i, j, k] + cN * N[i, j, k]) * (eyj * ex[i, k])
+            else:
+                for k in range(nk):
+                    u[i, j, k] = cu * u[i, j, k] + cN * N[i, j, k]
+            if want_total:
+                for k in range(nk):
+                    total[j, k] += u[i, j, k]
 
 
 @_jit

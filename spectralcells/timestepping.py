@@ -169,9 +169,12 @@ class Integrator:
             cu = -s.a[j + 1] if j + 1 < len(s.a) else 0.0
             cN = dt * s.b[j] if j < len(s.b) else 0.0
             shift = self.translate and not getattr(lev, "shifted", False)
-            _kernels.shift_axpy(rhs, j == 0, lev.uh, cu, lev.Nh, cN,
-                                ex if shift else _ONE2, ey if shift else _ONE2, shift,
-                                total, rank1 and j == nterms - 1)
+            args = (ex if shift else _ONE2, ey if shift else _ONE2, shift, total,
+                    rank1 and j == nterms - 1)
+            if rhs is lev.uh:
+                _kernels.shift_axpy_inplace(rhs, cu, lev.Nh, cN, *args)
+            else:
+                _kernels.shift_axpy(rhs, j == 0, lev.uh, cu, lev.Nh, cN, *args)
         for lev in levels:
             lev.shifted = False
         new = self.layer.solve_into(s.a[0], s.c[0] * dt, rhs, total if rank1 else None)

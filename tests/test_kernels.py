@@ -159,10 +159,13 @@ def test_fused_layer_equals_numpy_layer(grid, fields, rng, case):
     assert np.abs(got.Dxy - ref.Dxy).max() < 1e-12 * Dref
 
 
-@pytest.mark.parametrize("scheme,translate", [("sbdf1", True), ("sbdf2", True),
-                                              ("sbdf1", False), ("sbdf2", False)])
-def test_fused_integrator_equals_generic_step(grid, fields, rng, scheme, translate):
-    """Several steps, so the multistep history (shifted into each new frame) is used."""
+@pytest.mark.parametrize("scheme,translate,in_place", [
+    ("sbdf1", True, False), ("sbdf2", True, False), ("sbdf1", False, False),
+    ("sbdf2", False, False), ("sbdf1", True, True), ("sbdf1", False, True)])
+def test_fused_integrator_equals_generic_step(grid, fields, rng, scheme, translate, in_place):
+    """Several steps, so the multistep history (shifted into each new frame) is used;
+    ``in_place``: the one-step scheme's new level overwrites the old one, and the rate
+    buffer is reused (what Simulation sets up for SBDF1)."""
     _, phih = fields
     model = Model(zeta=0.03)
     theta = rng.uniform(-np.pi, np.pi, 5)
@@ -171,6 +174,7 @@ def test_fused_integrator_equals_generic_step(grid, fields, rng, scheme, transla
     for backend in ("numba", "numpy"):
         layer = CellLayer(model, grid, 5, 4.0, advect=advect, kernels=backend)
         integ = Integrator(get_scheme(scheme), layer, 0.5, translate=translate)
+        integ.in_place = layer.reuse_rate = in_place
         assert integ._fused(get_scheme(scheme)) == (backend == "numba")
         u, hist = phih.copy(), History()
         for _ in range(4):
