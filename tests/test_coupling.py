@@ -214,3 +214,32 @@ def test_coupling_solver_only_where_cells_interact():
     assert Simulation(make_scene("", **four, **{"model.kappa": 0.0})).layer.coupling is None
     assert Simulation(make_scene("", **four, **{"numerics.coupling": "explicit"})
                       ).layer.coupling is None
+
+
+def test_fallback_without_buffers_gives_the_same_velocities():
+    """Without numba the coupling assembles the sparse matrix from the NumPy pair
+    stiffnesses and solves directly; it must give the fast path's velocities."""
+    phi = _layer_phi(n=8, seed=5)
+    args = (len(phi), 0.4, 1.5, 1.0, 1.0, (1.0, 1.0), 1.5)
+    fast = cp.RigidCoupling(*args, shape=phi.shape[1:])
+    slow = cp.RigidCoupling(*args)            # no cover buffers: the reference path
+    slow.cnt = None
+    f = np.random.default_rng(3).normal(size=(2, len(phi)))
+    prev = np.random.default_rng(4).normal(size=(2, len(phi)))
+    for v_prev in (None, prev):
+        got = fast.velocities(phi, *f, v_prev) if kernels.AVAILABLE else None
+        want = slow.velocities(phi, *f, v_prev)
+        if got is not None:
+            np.testing.assert_allclose(got, want, atol=1e-11)
+    assert slow.pairs > 3
+
+
+@pytest.mark.parametrize("scheme,order", [("sbdf1", 1), ("sbdf2", 2), ("cnab2", 2)])
+def test_schemes_keep_their_order_with_implicit_coupling(scheme, order):
+    """The coupling solves for the velocity's increment, so its correction to the
+    explicit velocity is O(dt^2): every scheme keeps its order (six interacting cells,
+    error against SBDF2 at dt = 0.005 with the same coupling)."""
+    from test_dynamics import _observed_order
+
+    observed, errs = _observed_order(scheme, 4.0, **{"numerics.coupling": "implicit"})
+    assert observed == pytest.approx(order, abs=0.3), errs
