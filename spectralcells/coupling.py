@@ -152,9 +152,11 @@ class RigidCoupling:
 
     def matrix(self, phi):
         """``xi + dt L`` as a sparse CSC matrix over ``(x_0, y_0, x_1, y_1, ...)``."""
+        return self._assemble(*self.stiffness(phi))
+
+    def _assemble(self, a, b, kxx, kxy, kyy):
         from scipy import sparse
 
-        a, b, kxx, kxy, kyy = self.stiffness(phi)
         n2 = 2 * self.n
         dt = self.dt
         rows, cols, vals = [np.arange(n2)], [np.arange(n2)], [np.full(n2, self.xi)]
@@ -199,7 +201,9 @@ class RigidCoupling:
     def solve(self, phi, rhs, covered: bool = False):
         """``(xi + dt L)^{-1} rhs``: conjugate gradients on the pair list (numba; the
         system is symmetric positive definite with condition number below
-        ``1 + dt max eig(L)/xi``: a few tens of iterations), else a sparse direct solve."""
+        ``1 + dt max eig(L)/xi``: a few tens of iterations), else, and when CG has not
+        converged in ``CG_MAXIT`` iterations (a state far outside any healthy layer), a
+        sparse direct solve."""
         if self.cnt is None:
             from scipy.sparse.linalg import spsolve
 
@@ -209,6 +213,10 @@ class RigidCoupling:
         self.iterations = int(_kernels.rigid_cg(a, b, kxx, kxy, kyy, self.xi, self.dt, rhs, x,
                                                 CG_TOL, CG_MAXIT))
         if self.iterations >= CG_MAXIT:
-            raise RuntimeError(f"implicit velocity coupling: conjugate gradients did not "
-                               f"converge in {CG_MAXIT} iterations (dt = {self.dt:g})")
+            # ill-conditioned: dt k/xi >> 1, i.e. cells overlapping far more than in any
+            # healthy layer (a run diverging at a large dt); solve directly instead, and
+            # let the guards judge the state
+            from scipy.sparse.linalg import spsolve
+
+            x = spsolve(self._assemble(a, b, kxx, kxy, kyy), rhs)
         return x

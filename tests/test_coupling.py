@@ -243,3 +243,18 @@ def test_schemes_keep_their_order_with_implicit_coupling(scheme, order):
 
     observed, errs = _observed_order(scheme, 4.0, **{"numerics.coupling": "implicit"})
     assert observed == pytest.approx(order, abs=0.3), errs
+
+
+@needs_numba
+def test_ill_conditioned_solve_falls_back_to_direct(monkeypatch):
+    """When conjugate gradients stall (dt k/xi enormous: a diverging run at a large
+    step) the solve falls back to the direct one instead of failing."""
+    from scipy.sparse.linalg import spsolve
+
+    phi = _layer_phi(n=9)
+    c = cp.RigidCoupling(len(phi), 0.4, 1.5, 1.0, 1.0, (1.0, 1.0), 1e6, shape=phi.shape[1:])
+    rhs = np.random.default_rng(1).normal(size=2 * len(phi))
+    monkeypatch.setattr(cp, "CG_MAXIT", 1)
+    x = c.solve(phi, rhs)
+    assert c.iterations >= 1
+    np.testing.assert_allclose(x, spsolve(c.matrix(phi), rhs), rtol=1e-9, atol=1e-12)
