@@ -343,7 +343,7 @@ def suite(quick: bool, threads=(1, 2), relax_paper=PAPER_RELAX):
     # the implicit velocity coupling at its recommended step (what meets the throughput
     # target: validation/throughput.py has the errors)
     for dtype in ("float64", "float32"):
-        cases.append(paper_case(scene="paper-implicit", dtype=dtype, dt=IMPLICIT_DT,
+        cases.append(paper_case(scene="paper-dt1", dtype=dtype, dt=IMPLICIT_DT,
                                 relax=relax_paper, overrides={"numerics.coupling": "implicit"}))
     cases.append(paper_case(scene="paper-numpy", kernels="numpy", reps=3, relax=relax_paper))
     cases.append(paper_case(scene="paper-sbdf2", scheme="sbdf2", relax=relax_paper))
@@ -360,6 +360,12 @@ def suite(quick: bool, threads=(1, 2), relax_paper=PAPER_RELAX):
         for cells, size, reps in ((58, 54.0, 30), (932, 216.0, 8)):
             cases.append(paper_case(scene="cells", cells=cells, size=size, threads=th,
                                     relax=SCALING_RELAX, reps=reps))
+        # cells on the paper's grid: the step is linear in the cell count at a fixed
+        # grid (fewer cells than confluence: the cost does not depend on the packing)
+        if th == threads[0]:
+            for cells, reps in ((58, 20), (116, 15)):
+                cases.append(paper_case(scene="cells-fixed-grid", cells=cells, threads=th,
+                                        relax=SCALING_RELAX, reps=reps))
         # grids at fixed cells, refined h (the paper's relaxed state, resampled)
         for h, reps in ((2.0, 30), (0.5, 8), (0.25, 4)):
             cases.append(paper_case(scene="grid", spacing=h, threads=th, reps=reps,
