@@ -45,6 +45,7 @@ stability: $(STAMP)
 	$(PY) validation/stability.py --cases $(CASES)
 	$(PY) validation/stability.py --cases movie --tag _movie --schemes sbdf1 --movie-rungs 3
 	$(PY) validation/stability.py --quick --cases shipped,stabilisation
+	$(PY) validation/plot_coupling.py
 
 stability-quick: $(STAMP)
 	$(PY) validation/stability.py --quick --coupling implicit --cases $(CASES)
