@@ -162,7 +162,6 @@ def local_rate(phi, area, Q, Gx, Gy, coupled, gamma, lam, mu, kappa, R, dA,
     (``kappa = 0``) and ``G`` zeros. With ``cover`` (and ``coupled``), also
     :func:`cover_points` in the same pass (returns its count of ignored entries)."""
     n, ny, nx = phi.shape
-    maxk = occ.shape[2]
     dropped = 0
     if cover:
         cnt[:, :] = 0
@@ -182,14 +181,7 @@ def local_rate(phi, area, Q, Gx, Gy, coupled, gamma, lam, mu, kappa, R, dA,
                     sx += f * Gx[j, k]
                     sy += f * Gy[j, k]
                 if cover:
-                    for k in range(nx):
-                        if phi[i, j, k] > thr:
-                            m = cnt[j, k]
-                            if m < maxk:
-                                occ[j, k, m] = i
-                                cnt[j, k] = m + 1
-                            else:
-                                dropped += 1
+                    dropped += _cover_row(phi, i, j, thr, cnt, occ)
             fx[i] = sx * dA
             fy[i] = sy * dA
         else:
@@ -296,24 +288,33 @@ def solve_rank1(x, d, e, total, rank1, nyq_row, nyq_col):
 # the implicit rigid-body velocity coupling (:mod:`spectralcells.coupling`)
 
 @_jit
+def _cover_row(phi, i, j, thr, cnt, occ):
+    """Adds cell ``i`` to the cover of row ``j`` (see :func:`cover_points`); returns the
+    number of entries beyond ``occ.shape[2]`` it had to ignore."""
+    maxk = occ.shape[2]
+    dropped = 0
+    for k in range(phi.shape[2]):
+        if phi[i, j, k] > thr:
+            m = cnt[j, k]
+            if m < maxk:
+                occ[j, k, m] = i
+                cnt[j, k] = m + 1
+            else:
+                dropped += 1
+    return dropped
+
+
+@_jit
 def cover_points(phi, thr, cnt, occ):
     """Which cells cover each point: ``cnt[y, x]`` cells with ``phi > thr`` there, listed
     in ``occ[y, x, :cnt]`` (at most ``occ.shape[2]``; further ones are ignored). Returns
     the number of ignored entries. (Fused into :func:`local_rate` on the fast path.)"""
     n, ny, nx = phi.shape
-    maxk = occ.shape[2]
     cnt[:, :] = 0
     dropped = 0
     for i in range(n):
         for j in range(ny):
-            for k in range(nx):
-                if phi[i, j, k] > thr:
-                    m = cnt[j, k]
-                    if m < maxk:
-                        occ[j, k, m] = i
-                        cnt[j, k] = m + 1
-                    else:
-                        dropped += 1
+            dropped += _cover_row(phi, i, j, thr, cnt, occ)
     return dropped
 
 

@@ -31,7 +31,7 @@ import numpy as np
 import pyfftw
 
 from . import kernels as _kernels, physics
-from .coupling import RigidCoupling
+from .coupling import COUPLINGS, THRESHOLD, RigidCoupling
 
 
 @dataclass
@@ -88,7 +88,7 @@ class CellLayer:
         if backend == "numba" and not _kernels.AVAILABLE:
             raise ValueError("kernels='numba' needs numba: pip install spectralcells[fast]")
         self.fused = backend != "numpy" and _kernels.AVAILABLE and self.velocity == "cell"
-        if coupling not in ("explicit", "implicit"):
+        if coupling not in COUPLINGS:
             raise ValueError(f"coupling={coupling!r}: use explicit or implicit")
         # the implicit rigid-body coupling (spectralcells.coupling) needs the step and
         # something stiff to treat: overlapping cells that repel
@@ -234,10 +234,12 @@ class CellLayer:
         fx = np.zeros(n)
         fy = np.zeros(n)
         # without repulsion Q is zeros and its coefficient zero
-        _kernels.local_rate(phi, area, Q if self.has_repulsion else b["zeros"], G[0], G[1],
-                            coupled, float(m.gamma), float(m.lam), float(m.mu),
-                            float(m.kappa) if self.has_repulsion else 0.0, self.R, g.dA,
-                            fwd.input_array, fx, fy, *self._cover_args(coupled))
+        cover = self._cover_args(coupled)
+        dropped = _kernels.local_rate(phi, area, Q if self.has_repulsion else b["zeros"],
+                                      G[0], G[1], coupled, float(m.gamma), float(m.lam),
+                                      float(m.mu),
+                                      float(m.kappa) if self.has_repulsion else 0.0, self.R,
+                                      g.dA, fwd.input_array, fx, fy, *cover)
         t = self._tick("local", t)
         if self.reuse_rate:
             # nothing keeps the rate past its step: one buffer for all of them
@@ -257,8 +259,9 @@ class CellLayer:
                 fx += m.alpha * px
                 fy += m.alpha * py
             if self.coupling is not None:
-                vx, vy = self.coupling.velocities(phi, fx, fy, v_prev,
-                                                  covered=self._cover_args(coupled)[0])
+                if cover[0]:
+                    self.coupling.dropped = int(dropped)
+                vx, vy = self.coupling.velocities(phi, fx, fy, v_prev, covered=cover[0])
                 t = self._tick("coupling", t)
             else:
                 vx, vy = fx / m.xi, fy / m.xi
@@ -270,7 +273,6 @@ class CellLayer:
         """``local_rate``'s last arguments: fill the coupling's point cover in its pass."""
         c = self.coupling
         if c is not None and coupled and c.cnt is not None:
-            from .coupling import THRESHOLD
             return True, THRESHOLD, c.cnt, c.occ
         b = self._buffers()
         if "nocover" not in b:
