@@ -99,6 +99,24 @@ def _wait_for_checkpoint(proc, path, min_step, timeout=60.0):
     pytest.fail("no checkpoint appeared")
 
 
+def _sigterm(scene_file, out, ckpt, min_step):
+    """Start a run and stop it with SIGTERM once its checkpoint has reached
+    ``min_step``: it must exit 143 with a hint to ``--resume`` and no traceback."""
+    proc = _start(scene_file, out)
+    _wait_for_checkpoint(proc, ckpt, min_step=min_step)
+    proc.send_signal(signal.SIGTERM)
+    _, err = proc.communicate(timeout=60)
+    assert proc.returncode == 143, err
+    assert "SIGTERM" in err and "--resume" in err and "Traceback" not in err
+
+
+def _resume_matches(scene_file, out, ref):
+    """``--resume`` the stopped run to its end: bit-identical to the reference."""
+    assert main(["run", str(scene_file), "--out", str(out), "--resume", "--no-progress",
+                 "--no-png"]) == 0
+    assert_identical(read(out), ref)
+
+
 def test_sigkill_then_resume_is_bit_identical(reference, tmp_path):
     scene_file, ref = reference
     out = tmp_path / "run.nc"
@@ -119,9 +137,7 @@ def test_sigkill_then_resume_is_bit_identical(reference, tmp_path):
                      {v: ref[v][:done] for v in VARIABLES})
     with np.load(ckpt) as z:
         killed_at = int(z["step"])
-    assert main(["run", str(scene_file), "--out", str(out), "--resume", "--no-progress",
-                 "--no-png"]) == 0
-    assert_identical(read(out), ref)
+    _resume_matches(scene_file, out, ref)
     assert killed_at < 1200   # the run really was resumed part-way
 
 
@@ -129,20 +145,13 @@ def test_sigterm_writes_checkpoint_exits_143_and_resumes(reference, tmp_path):
     scene_file, ref = reference
     out = tmp_path / "run.nc"
     ckpt = ck.checkpoint_path(out)
-    proc = _start(scene_file, out)
-    _wait_for_checkpoint(proc, ckpt, min_step=120)
-    proc.send_signal(signal.SIGTERM)
-    _, err = proc.communicate(timeout=60)
-    assert proc.returncode == 143, err
-    assert "SIGTERM" in err and "--resume" in err and "Traceback" not in err
+    _sigterm(scene_file, out, ckpt, min_step=120)
     with np.load(ckpt) as z:
         stopped = int(z["step"])
     assert 120 <= stopped < 1200
     with netCDF4.Dataset(out) as ds:      # closed cleanly, frames up to the stop
         assert len(ds.dimensions["time"]) == stopped // 4 + 1
-    assert main(["run", str(scene_file), "--out", str(out), "--resume", "--no-progress",
-                 "--no-png"]) == 0
-    assert_identical(read(out), ref)
+    _resume_matches(scene_file, out, ref)
 
 
 # The same cells with a long passive relaxation (1200 steps of SBDF2, whose history
@@ -181,9 +190,7 @@ def test_sigkill_during_relaxation_then_resume_is_bit_identical(relax_reference,
     phase, step = _phase_step(ckpt)
     assert phase == "relax" and 200 <= step < 1200      # killed part-way through relaxation
     assert not out.exists()                              # the run had not started
-    assert main(["run", str(scene_file), "--out", str(out), "--resume", "--no-progress",
-                 "--no-png"]) == 0
-    assert_identical(read(out), ref)
+    _resume_matches(scene_file, out, ref)
     assert _phase_step(ckpt) == ("run", 40)              # the end of the run
 
 
@@ -191,17 +198,10 @@ def test_sigterm_during_relaxation_checkpoints_and_resumes(relax_reference, tmp_
     scene_file, ref = relax_reference
     out = tmp_path / "run.nc"
     ckpt = ck.checkpoint_path(out)
-    proc = _start(scene_file, out)
-    _wait_for_checkpoint(proc, ckpt, min_step=120)
-    proc.send_signal(signal.SIGTERM)
-    _, err = proc.communicate(timeout=60)
-    assert proc.returncode == 143, err
-    assert "SIGTERM" in err and "--resume" in err and "Traceback" not in err
+    _sigterm(scene_file, out, ckpt, min_step=120)
     phase, step = _phase_step(ckpt)
     assert phase == "relax" and 120 <= step < 1200
-    assert main(["run", str(scene_file), "--out", str(out), "--resume", "--no-progress",
-                 "--no-png"]) == 0
-    assert_identical(read(out), ref)
+    _resume_matches(scene_file, out, ref)
 
 
 def test_relaxation_checkpoint_round_trip_continues_exactly():

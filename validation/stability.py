@@ -431,18 +431,12 @@ def main(argv=None):
     if "stabilisation" in cases:
         stab = run_stabilisation(log)
         path = RESULTS / f"stability_stabilisation{suffix}.csv"
-        with open(path, "w", newline="") as fh:
-            w = csv.DictWriter(fh, fieldnames=list(stab[0]))
-            w.writeheader()
-            w.writerows(stab)
+        _write_csv(path, stab)
         log(f"wrote {path}")
     if "shipped" in cases:
         ship = run_shipped(log)
         path = RESULTS / f"stability_shipped{suffix}.csv"
-        with open(path, "w", newline="") as fh:
-            w = csv.DictWriter(fh, fieldnames=list(ship[0]))
-            w.writeheader()
-            w.writerows(ship)
+        _write_csv(path, ship)
         log(f"wrote {path}\n")
         log(shipped_table(ship))
     if rows:
