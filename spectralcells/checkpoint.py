@@ -101,6 +101,8 @@ def save(path, scene, state: State, relaxation: Relaxation | None = None) -> Pat
         arrays["theta_drift"] = np.asarray(state.theta_drift, dtype=float)
     if state.velocity is not None:
         arrays["velocity"] = np.asarray(state.velocity, dtype=float)
+    if state.origin is not None:
+        arrays["origin"] = np.asarray(state.origin, dtype=np.int64)
     for j, lev in enumerate(state.history.levels):
         arrays[f"level{j}_uh"] = lev.uh
         arrays[f"level{j}_Nh"] = lev.Nh
@@ -163,7 +165,8 @@ def load(path) -> Checkpoint:
                           theta=z["theta"], rng=_rng_from_json(z["rng"]),
                           history=History(levels),
                           theta_drift=z["theta_drift"] if "theta_drift" in z.files else None,
-                          velocity=z["velocity"] if "velocity" in z.files else None)
+                          velocity=z["velocity"] if "velocity" in z.files else None,
+                          origin=z["origin"].copy() if "origin" in z.files else None)
             relaxation = None
             phase = str(z["phase"]) if "phase" in z.files else "run"
             if phase == "relax":

@@ -118,6 +118,9 @@ class RigidCoupling:
         self.dropped = 0        # point entries beyond MAX_OVERLAP cells (ignored)
         self.iterations = 0     # conjugate-gradient iterations of the last solve
         self.cnt = self.occ = None
+        # where each cell's field starts on the grid of the cover: zeros for fields on
+        # the whole grid, the windows' origins (set before each solve) for windows
+        self.oy = self.ox = np.zeros(self.n, np.int64)
         if _kernels.AVAILABLE and shape is not None:
             self.cnt = np.zeros(shape, np.int32)
             self.occ = np.zeros(tuple(shape) + (MAX_OVERLAP,), np.int32)
@@ -135,7 +138,8 @@ class RigidCoupling:
             if not covered:
                 self.dropped = int(_kernels.cover_points(phi, THRESHOLD, self.cnt, self.occ))
             npair = _kernels.pair_stiffness(phi, self.cnt, self.occ, self.c, self.hx, self.hy,
-                                            self._slot, self._pa, self._pb, self._T)
+                                            self._slot, self._pa, self._pb, self._T,
+                                            self.oy, self.ox)
             if npair < 0:          # more pairs than the buffers hold: grow and redo
                 cap = 2 * len(self._pa)
                 self._pa, self._pb = np.zeros(cap, np.int64), np.zeros(cap, np.int64)

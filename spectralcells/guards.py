@@ -212,7 +212,7 @@ class DivergenceGuard(Observer):
         self.rang = 0
         self.last_step = None
         self.watched = np.zeros(sim.n, dtype=bool)
-        self.shells = spectral_shells(sim.grid)
+        self.shells = spectral_shells(getattr(sim, "cell_grid", sim.grid))
 
     def __call__(self, frame):
         if frame.step % self.period == 0:

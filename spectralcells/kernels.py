@@ -319,15 +319,18 @@ def cover_points(phi, thr, cnt, occ):
 
 
 @_jit
-def pair_stiffness(phi, cnt, occ, c, hx, hy, slot, pa, pb, T):
+def pair_stiffness(phi, cnt, occ, c, hx, hy, slot, pa, pb, T, oy, ox):
     """For every pair ``a < b`` of cells covering a common point (``cnt, occ`` of
     :func:`cover_points`): ``T[p] = c sum phi_a phi_b (phi_a + phi_b) grad phi_a (x)
     grad phi_b``, symmetric part as ``(xx, xy, yy)``, ``p`` the pair's index, ``pa[p],
     pb[p]`` its cells; the integral weight ``dA`` is in ``c``. Gradients by central
     differences (spacings ``hx, hy``; the result is only a stabiliser, see
     :mod:`spectralcells.coupling`). ``slot`` is ``(cell, cell)`` of ``-1`` on entry and
-    on return. Returns the number of pairs, or ``-1`` when more than ``len(pa)``."""
-    n, ny, nx = phi.shape
+    on return. ``oy, ox``: where each cell's field starts on the grid of ``cnt`` (zeros
+    for fields on the whole grid; :mod:`spectralcells.windows`). Returns the number of
+    pairs, or ``-1`` when more than ``len(pa)``."""
+    n, wy, wx = phi.shape
+    ny, nx = cnt.shape
     cap = pa.shape[0]
     maxk = occ.shape[2]
     npair = 0
@@ -338,19 +341,24 @@ def pair_stiffness(phi, cnt, occ, c, hx, hy, slot, pa, pb, T):
     sx = 0.5 / hx
     sy = 0.5 / hy
     for j in range(ny):
-        jp = j + 1 if j + 1 < ny else 0
-        jm = j - 1 if j > 0 else ny - 1
         for k in range(nx):
             m = cnt[j, k]
             if m < 2:
                 continue
-            kp = k + 1 if k + 1 < nx else 0
-            km = k - 1 if k > 0 else nx - 1
             for q in range(m):
                 i = occ[j, k, q]
-                f[q] = phi[i, j, k]
-                gx[q] = (phi[i, j, kp] - phi[i, j, km]) * sx
-                gy[q] = (phi[i, jp, k] - phi[i, jm, k]) * sy
+                # the point in cell i's own field, and its neighbours there
+                lj = j - oy[i]
+                lj = lj + ny if lj < 0 else lj
+                lk = k - ox[i]
+                lk = lk + nx if lk < 0 else lk
+                jp = lj + 1 if lj + 1 < wy else 0
+                jm = lj - 1 if lj > 0 else wy - 1
+                kp = lk + 1 if lk + 1 < wx else 0
+                km = lk - 1 if lk > 0 else wx - 1
+                f[q] = phi[i, lj, lk]
+                gx[q] = (phi[i, lj, kp] - phi[i, lj, km]) * sx
+                gy[q] = (phi[i, jp, lk] - phi[i, jm, lk]) * sy
             for q in range(m):
                 a = occ[j, k, q]
                 for r in range(q + 1, m):
@@ -490,3 +498,103 @@ def free_energy_terms(phi, a, wk2):
         for k in range(nk2):
             gS += wk2[j, k] * S[j, k] * S[j, k]
     return 4.0 * well, grad2, gS, rep
+
+
+# ----------------------------------------------------------------------------------------
+# per-cell windows (:mod:`spectralcells.windows`): cell i's window point (j, k) is the
+# grid point (oy[i] + j, ox[i] + k), periodically wrapped
+
+@_jit
+def _wrap(o, j, n):
+    g = o + j
+    return g - n if g >= n else g
+
+
+@_jit
+def window_sums(phi, lap, oy, ox, Dxx, Dxy, adh, stress, Q, Q4, S, LS, T, SXX, SXY):
+    """The sums over cells that the interactions need, scattered from the windows onto
+    the grid (arrays ``(NY, NX)``, zeroed here): ``Q = sum phi^2``, ``Q4 = sum phi^4``;
+    with ``adh``: ``S = sum phi``, ``LS = sum lap phi``, ``T = sum phi lap phi``; with
+    ``stress``: ``SXX = sum D_xx,i phi_i``, ``SXY = sum D_xy,i phi_i`` (the active stress
+    is ``-zeta`` times them). The windowed form of :func:`interaction_pressure`'s pass."""
+    n, wy, wx = phi.shape
+    NY, NX = Q.shape
+    Q[:, :] = 0.0
+    Q4[:, :] = 0.0
+    if adh:
+        S[:, :] = 0.0
+        LS[:, :] = 0.0
+        T[:, :] = 0.0
+    if stress:
+        SXX[:, :] = 0.0
+        SXY[:, :] = 0.0
+    for i in range(n):
+        dxx = Dxx[i]
+        dxy = Dxy[i]
+        for j in range(wy):
+            gj = _wrap(oy[i], j, NY)
+            for k in range(wx):
+                gk = _wrap(ox[i], k, NX)
+                f = phi[i, j, k]
+                f2 = f * f
+                Q[gj, gk] += f2
+                Q4[gj, gk] += f2 * f2
+                if adh:
+                    lp = lap[i, j, k]
+                    S[gj, gk] += f
+                    LS[gj, gk] += lp
+                    T[gj, gk] += f * lp
+                if stress:
+                    SXX[gj, gk] += dxx * f
+                    SXY[gj, gk] += dxy * f
+
+
+@_jit
+def local_rate_windows(phi, lap, oy, ox, area, Q, LS, Gx, Gy, coupled, adh, gamma, lam,
+                       mu, kappa, omega, stab, R, dA, rate, fx, fy, cover, thr, cnt, occ):
+    """:func:`local_rate` on windows, reading the grid sums at each window point, plus
+    the explicit adhesion ``+2 omega lam (LS - lap phi_i) - 2 lam stab lap phi_i``
+    (``adh``; windows in different frames cannot share the implicit rank-one solve,
+    and ``stab`` is the part of the stabiliser of
+    :func:`spectralcells.windows.adhesion_stabiliser` taken explicitly). ``rate`` may be the
+    array ``lap`` (each point is read before it is written). The cover (``cnt, occ``)
+    is of grid points. Returns the cover's count of ignored entries."""
+    n, wy, wx = phi.shape
+    NY, NX = Q.shape
+    maxk = occ.shape[2]
+    dropped = 0
+    if cover:
+        cnt[:, :] = 0
+    a0 = np.pi * R * R
+    c_bulk = 8.0 * gamma / lam
+    c_rep = 2.0 * kappa / lam
+    c_adh = 2.0 * omega * lam
+    c_self = c_adh + 2.0 * lam * stab
+    for i in range(n):
+        c_area = -(4.0 * mu / a0) * (1.0 - area[i] / a0)
+        sx = 0.0
+        sy = 0.0
+        for j in range(wy):
+            gj = _wrap(oy[i], j, NY)
+            for k in range(wx):
+                gk = _wrap(ox[i], k, NX)
+                f = phi[i, j, k]
+                r = -(c_bulk * f * (1.0 - f) * (1.0 - 2.0 * f) + c_area * f)
+                if coupled:
+                    r -= c_rep * f * (Q[gj, gk] - f * f)
+                    sx += f * Gx[gj, gk]
+                    sy += f * Gy[gj, gk]
+                    if cover and f > thr:
+                        m = cnt[gj, gk]
+                        if m < maxk:
+                            occ[gj, gk, m] = i
+                            cnt[gj, gk] = m + 1
+                        else:
+                            dropped += 1
+                if adh:
+                    r += c_adh * LS[gj, gk] - c_self * lap[i, j, k]
+                rate[i, j, k] = r
+        if coupled:
+            fx[i] = sx * dA
+            fy[i] = sy * dA
+    return dropped

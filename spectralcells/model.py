@@ -241,15 +241,7 @@ class CellLayer:
                                       float(m.kappa) if self.has_repulsion else 0.0, self.R,
                                       g.dA, fwd.input_array, fx, fy, *cover)
         t = self._tick("local", t)
-        if self.reuse_rate:
-            # nothing keeps the rate past its step: one buffer for all of them
-            if "Nh" not in b:
-                b["Nh"] = pyfftw.empty_aligned(fwd.output_array.shape, fwd.output_array.dtype)
-            Nh = b["Nh"]
-        else:   # a multistep history keeps it
-            Nh = pyfftw.empty_aligned(fwd.output_array.shape, fwd.output_array.dtype)
-        fwd.update_arrays(fwd.input_array, Nh)
-        fwd.execute()
+        Nh = self._forward(b, fwd)
         t = self._tick("forward", t)
 
         vx = vy = None
@@ -268,6 +260,20 @@ class CellLayer:
         self._fourier_terms(Nh, phih, vx, vy, b)
         self._tick("fourier", t)
         return Rates(Nh=Nh, phi=phi, area=area, Dxx=Dxx, Dxy=Dxy, vcx=vx, vcy=vy, vx=vx, vy=vy)
+
+    def _forward(self, b, fwd):
+        """The forward transform of the rate in ``fwd.input_array``, into a new array or,
+        with :attr:`reuse_rate`, into one buffer kept for every step."""
+        if self.reuse_rate:
+            # nothing keeps the rate past its step: one buffer for all of them
+            if "Nh" not in b:
+                b["Nh"] = pyfftw.empty_aligned(fwd.output_array.shape, fwd.output_array.dtype)
+            Nh = b["Nh"]
+        else:   # a multistep history keeps it
+            Nh = pyfftw.empty_aligned(fwd.output_array.shape, fwd.output_array.dtype)
+        fwd.update_arrays(fwd.input_array, Nh)
+        fwd.execute()
+        return Nh
 
     def _cover_args(self, coupled):
         """``local_rate``'s last arguments: fill the coupling's point cover in its pass."""

@@ -124,7 +124,7 @@ class NetCDFWriter(Observer):
         ds["free_energy"][k] = frame.free_energy()
         if "phi" in ds.variables and (frame.step // max(1, self.every)) % \
                 max(1, self.scene.output.field_every) == 0:
-            ds["phi"][k] = frame.phi
+            ds["phi"][k] = frame.phi_on_box()
         ds["time"][k] = frame.time
         ds.sync()
         self.frames = max(self.frames, k + 1)

@@ -130,7 +130,7 @@ def run_scene(scene, out, force: bool = False, progress: bool = True, png: bool 
             if ckpt_path.exists():
                 ckpt_path.unlink()        # it belongs to the output being replaced
             sim = Simulation(scene)
-            relaxation = start_relaxation(scene, sim.grid)
+            relaxation = start_relaxation(scene, sim.grid, sim.windows)
         # a run resumed after its relaxation appends to its output; any other starts it
         resumed_run = resume and relaxation is None
         if relaxation is not None:

@@ -97,7 +97,12 @@ class Numerics:
     first where it applies. ``coupling``: ``"explicit"`` evaluates the cell velocities
     from the forces at the start of the step, ``"implicit"`` solves the
     backward-Euler-linearised rigid-body motion of overlapping cells
-    (:mod:`spectralcells.coupling`; cell formulation, ``kappa != 0``).
+    (:mod:`spectralcells.coupling`; cell formulation, ``kappa != 0``). ``window``: 0
+    (default) puts every cell on the whole box; a length ``W > 0`` puts each cell on a
+    ``W x W`` periodic window that follows it (:mod:`spectralcells.windows`), so the
+    step costs cells x ``W^2`` instead of cells x box, linear in the cells at fixed
+    packing; adhesion is then explicit. ``W`` must hold a cell with room for its
+    interface tails to decay: 32 at the paper's parameters (README, Performance).
     """
 
     threads: int = 1
@@ -107,6 +112,7 @@ class Numerics:
     planner: str = "measure"
     wisdom: bool = True
     dtype: str = "float64"
+    window: float = 0.0
 
 
 @dataclass(frozen=True)
@@ -422,6 +428,16 @@ def validate(s: Scene) -> None:
     _check(nu.planner in ("estimate", "measure", "patient"),
            f"numerics.planner {nu.planner!r} is not one of estimate, measure, patient")
     _check(nu.dtype in ("float64", "float32"), f"numerics.dtype {nu.dtype!r} is not float64 or float32")
+    if nu.window:
+        _check(nu.window > 0, f"numerics.window must be > 0 (0: whole box), got {nu.window}")
+        _check(nu.window <= min(Lx, Ly),
+               f"numerics.window = {nu.window:g} is larger than the box {Lx:g}x{Ly:g} "
+               "(0 puts every cell on the whole box)")
+        _check(m.velocity == "cell", "numerics.window needs model.velocity = 'cell' (local "
+               "velocities couple each cell to the whole box)")
+        _check(nu.window >= 4 * c.radius,
+               f"numerics.window = {nu.window:g} cannot hold a cell of radius {c.radius:g} "
+               f"and its interface: use at least {4 * c.radius:g} (32 at R = 4, lam = 1.5)")
 
     _check(o.field_every >= 1, f"output.field_every must be >= 1, got {o.field_every}")
     _check(o.dtype in ("float32", "float64"), f"output.dtype {o.dtype!r} is not float32 or float64")

@@ -23,7 +23,9 @@ class State:
     ``history``: the multistep scheme's past levels; ``rng``: the noise generator;
     ``theta_drift``: the polarity drift at the previous level (second-order schemes);
     ``velocity``: the cell velocities ``(2, cell)`` of the previous step (the implicit
-    velocity coupling solves for their increment, :mod:`spectralcells.coupling`).
+    velocity coupling solves for their increment, :mod:`spectralcells.coupling`);
+    ``origin``: with per-cell windows (:mod:`spectralcells.windows`), where each
+    cell's window sits on the grid ``(cell, 2)``, and ``phih`` is then on the windows.
 
     One-step schemes (SBDF1) advance ``phih`` in place: copy it to keep a level."""
 
@@ -35,6 +37,7 @@ class State:
     history: History = field(default_factory=History)
     theta_drift: np.ndarray | None = None
     velocity: np.ndarray | None = None
+    origin: np.ndarray | None = None
 
 
 @dataclass
@@ -55,11 +58,19 @@ class Frame:
 
     @property
     def phi(self) -> np.ndarray:
+        """The real fields on the cells' grid (the box, or each cell's window)."""
         return self.rates.phi
+
+    def phi_on_box(self, dtype=None) -> np.ndarray:
+        """The real fields on the whole box ``(cell, ny, nx)`` (output)."""
+        w = self.sim.windows
+        if w is None:
+            return self.rates.phi
+        return w.to_grid(self.rates.phi, self.state.origin, dtype)
 
     def series(self) -> dict[str, np.ndarray]:
         """The per-cell time series written to the output, each ``(cell,)``."""
-        cx, cy = physics.centre_of_mass(self.state.phih, self.sim.grid)
+        cx, cy = self.sim.centres(self.state)
         r = self.rates
         return {"com_x": cx, "com_y": cy, "vel_x": r.vcx, "vel_y": r.vcy,
                 "theta": self.state.theta, "area": r.area, "D_xx": r.Dxx, "D_xy": r.Dxy}
@@ -67,6 +78,10 @@ class Frame:
     def free_energy(self) -> float:
         """``F`` of this frame (fused: one pass over ``phi`` and one over its spectra)."""
         m = self.sim.scene.model
+        if self.sim.windows is not None:
+            self.sim.windows._origin = self.state.origin
+            return self.sim.windows.free_energy(self.rates.phi, self.state.phih,
+                                                self.rates.area, m, self.sim.scene.cells.radius)
         return physics.free_energy_fused(self.rates.phi, self.state.phih, self.rates.area,
                                          self.sim.grid, m.lam, m.gamma, m.kappa, m.mu,
                                          m.omega, self.sim.scene.cells.radius)
@@ -104,10 +119,21 @@ class Simulation:
         self.model = model
         self.n = scene.cells.count
         advect = scene.advection
-        self.layer = CellLayer(model, self.grid, self.n, scene.cells.radius,
-                               adhesion=nu.adhesion,
-                               advect="none" if advect == "translate" else advect,
-                               coupling=nu.coupling, dt=scene.time.dt)
+        advect_layer = "none" if advect == "translate" else advect
+        # per-cell windows (numerics.window > 0): cells on small grids that follow them
+        self.windows = None
+        if getattr(nu, "window", 0.0):
+            from .windows import WindowLayer, window_grid
+
+            self.layer = WindowLayer(model, self.grid, window_grid(self.grid, nu.window),
+                                     self.n, scene.cells.radius, advect=advect_layer,
+                                     coupling=nu.coupling, dt=scene.time.dt)
+            self.windows = self.layer.windows
+        else:
+            self.layer = CellLayer(model, self.grid, self.n, scene.cells.radius,
+                                   adhesion=nu.adhesion, advect=advect_layer,
+                                   coupling=nu.coupling, dt=scene.time.dt)
+        self.cell_grid = self.layer.grid
         self.integrator = Integrator(get_scheme(scene.time.scheme), self.layer, scene.time.dt,
                                      translate=advect == "translate")
         # one-step schemes keep no rate and no past level: buffers are reused in place
@@ -116,9 +142,31 @@ class Simulation:
 
     # ---- state -----------------------------------------------------------------------
     def state_from_fields(self, phi, theta, rng, time=0.0, step=0) -> State:
-        return fields_to_state(self.grid, phi, theta, rng, time, step)
+        """A state from whole-box fields ``phi`` (cut into windows when there are)."""
+        if self.windows is None:
+            return fields_to_state(self.grid, phi, theta, rng, time, step)
+        phi = np.asarray(phi, dtype=self.grid.dtype)
+        cx, cy = physics.centre_of_mass(self.grid.rfft2(phi), self.grid)
+        origin = self.windows.origins_for(cx, cy)
+        state = fields_to_state(self.cell_grid, self.windows.cut(phi, origin), theta, rng,
+                                time, step)
+        state.origin = origin
+        return state
+
+    def phi_on_box(self, state: State) -> np.ndarray:
+        """The real fields of ``state`` on the whole box ``(cell, ny, nx)``."""
+        phi = self.cell_grid.irfft2(state.phih)
+        return phi if self.windows is None else self.windows.to_grid(phi, state.origin)
+
+    def centres(self, state: State):
+        """Centres of mass ``(x, y)`` of the cells of ``state``, each ``(cell,)``."""
+        if self.windows is None:
+            return physics.centre_of_mass(state.phih, self.grid)
+        return self.windows.centres(state.phih, state.origin)
 
     def evaluate(self, state: State) -> Rates:
+        if self.windows is not None:
+            self.layer.set_origin(state.origin)
         return self.layer.explicit(state.phih, state.theta, state.velocity)
 
     def advance(self, state: State, rates: Rates) -> State:
@@ -126,6 +174,8 @@ class Simulation:
         p = self.model.polarity
         dt = self.scene.time.dt
         phih = self.integrator.step(state.history, state.phih, rates)
+        if self.windows is not None:
+            self.windows.recentre(phih, state.origin, state.history.levels)
         theta = state.theta
         if not self.passive and self.model.alpha != 0.0:
             f = polarity.drift(p.mode, theta, p.J_pol, rates.vcx, rates.vcy, rates.Dxx, rates.Dxy)
@@ -181,42 +231,66 @@ class Relaxation:
 
     ``state``: the relaxation's own state (its ``step`` counts relaxation steps; its
     generator is never drawn from), ``None`` when ``cells.relax = 0``, and then ``phi``
-    holds the initial fields; ``rng``: the run's generator after placement (it draws
-    the polarity angles next); ``theta``: the angles read from ``cells.file``, else
-    ``None`` (drawn after relaxation)."""
+    holds the initial fields (with windows: on the windows at ``origin``); ``rng``:
+    the run's generator after placement (it draws the polarity angles next);
+    ``theta``: the angles read from ``cells.file``, else ``None`` (drawn after
+    relaxation)."""
 
     state: State | None
     rng: np.random.Generator
     theta: np.ndarray | None = None
     phi: np.ndarray | None = None
+    origin: np.ndarray | None = None
+
+
+def initial_discs(scene, rng):
+    """``(centres, radii)`` of the initial discs of ``[cells]`` (``None`` for
+    ``init = "file"``). Draws the placement from ``rng``."""
+    c = scene.cells
+    if c.init == "random":
+        d = c.min_distance or c.radius
+        return initial.random_centres(c.count, scene.domain.size, d, rng), 0.5 * c.radius
+    if c.init == "positions":
+        radii = c.radii if c.radii else (0.5 * c.radius,)
+        radii = radii * c.count if len(radii) == 1 else radii
+        return c.positions, radii
+    return None
 
 
 def initial_fields(scene, grid: Grid, rng) -> tuple[np.ndarray, np.ndarray | None]:
     """``(phi, theta)`` before relaxation: the configuration of ``[cells]``; ``theta``
     only for ``init = "file"`` (else ``None``). Draws the placement from ``rng``."""
     c = scene.cells
-    if c.init == "random":
-        d = c.min_distance or c.radius
-        centres = initial.random_centres(c.count, scene.domain.size, d, rng)
-        return initial.disc_fields(grid, centres, 0.5 * c.radius, scene.model.lam, c.profile,
-                                   grid.dtype), None
-    if c.init == "positions":
-        radii = c.radii if c.radii else (0.5 * c.radius,)
-        radii = radii * c.count if len(radii) == 1 else radii
-        return initial.disc_fields(grid, c.positions, radii, scene.model.lam, c.profile,
+    discs = initial_discs(scene, rng)
+    if discs is not None:
+        return initial.disc_fields(grid, discs[0], discs[1], scene.model.lam, c.profile,
                                    grid.dtype), None
     phi, theta, _ = initial.from_file(c.file, grid, c.count)
     return phi, theta
 
 
-def start_relaxation(scene, grid: Grid) -> Relaxation:
+def start_relaxation(scene, grid: Grid, windows=None) -> Relaxation:
     """Place the cells (generator seeded with ``scene.seed``) and set up the relaxation
-    at its step 0."""
+    at its step 0. ``windows``: a :class:`spectralcells.windows.Windows` to put the
+    cells on (discs are drawn on the windows directly, never on the whole box)."""
     rng = np.random.default_rng(scene.seed)
-    phi, theta = initial_fields(scene, grid, rng)
+    origin = None
+    discs = initial_discs(scene, rng) if windows is not None else None
+    if discs is not None:
+        phi, origin = windows.discs(discs[0], discs[1], scene.model.lam, scene.cells.profile)
+        theta = None
+    else:
+        phi, theta = initial_fields(scene, grid, rng)
+        if windows is not None:   # a saved frame: cut the windows around its cells
+            cx, cy = physics.centre_of_mass(grid.rfft2(phi), grid)
+            origin = windows.origins_for(cx, cy)
+            phi = windows.cut(phi, origin)
     if scene.relax_steps <= 0:
-        return Relaxation(None, rng, theta, phi)
-    state = fields_to_state(grid, phi, np.zeros(scene.cells.count), np.random.default_rng(0))
+        return Relaxation(None, rng, theta, phi, origin)
+    cell_grid = windows.cell_grid if windows is not None else grid
+    state = fields_to_state(cell_grid, phi, np.zeros(scene.cells.count),
+                            np.random.default_rng(0))
+    state.origin = origin
     return Relaxation(state, rng, theta)
 
 
@@ -225,13 +299,14 @@ def relax(scene, phi, grid, steps: int, observers=(), state: State | None = None
 
     ``state``: a relaxation state to continue instead (``phi`` is then ignored); it is
     advanced in place up to relaxation step ``steps``."""
-    if state is None:
-        if steps <= 0:
-            return phi
-        state = fields_to_state(grid, phi, np.zeros(scene.cells.count), np.random.default_rng(0))
+    if state is None and steps <= 0:
+        return phi
     sim = Simulation(scene, grid=grid, passive=True)
+    if state is None:
+        state = sim.state_from_fields(phi, np.zeros(scene.cells.count),
+                                      np.random.default_rng(0))
     state = sim.run(state, steps - state.step, observers)
-    return grid.irfft2(state.phih)
+    return sim.phi_on_box(state)
 
 
 def initial_state(scene, sim: Simulation | None = None, relax_observers=(),
@@ -243,9 +318,24 @@ def initial_state(scene, sim: Simulation | None = None, relax_observers=(),
     relaxation to continue (from a checkpoint, or set up by :func:`start_relaxation`
     so that observers can see it); the result is the same bit for bit."""
     sim = sim or Simulation(scene)
-    rel = relaxation if relaxation is not None else start_relaxation(scene, sim.grid)
-    phi = relax(scene, rel.phi, sim.grid, scene.relax_steps, relax_observers, state=rel.state)
+    rel = relaxation if relaxation is not None else start_relaxation(scene, sim.grid,
+                                                                     sim.windows)
+    if sim.windows is not None:
+        # stay on the windows: no field ever goes onto the whole box
+        if rel.state is None:
+            phih = sim.cell_grid.drop_nyquist(sim.cell_grid.rfft2(rel.phi))
+            origin = rel.origin
+        else:
+            passive = Simulation(scene, grid=sim.grid, passive=True)
+            st = passive.run(rel.state, scene.relax_steps - rel.state.step, relax_observers)
+            phih, origin = st.phih, st.origin
+    else:
+        phi = relax(scene, rel.phi, sim.grid, scene.relax_steps, relax_observers,
+                    state=rel.state)
     theta = rel.theta
     if theta is None:
         theta = polarity.wrap(rel.rng.uniform(-np.pi, np.pi, scene.cells.count))
+    if sim.windows is not None:
+        return sim, State(step=0, time=0.0, phih=phih, theta=np.asarray(theta, float),
+                          rng=rel.rng, origin=origin)
     return sim, sim.state_from_fields(phi, theta, rel.rng)

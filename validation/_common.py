@@ -196,8 +196,8 @@ def run_spectral(scene, phi0, theta0, frames: int = 2) -> Run:
 
         def __call__(self, frame):
             run.times.append(frame.time)
-            run.phi.append(frame.rates.phi.copy())
-            run.com.append(physics.centre_of_mass(frame.state.phih, frame.sim.grid))
+            run.phi.append(np.array(frame.phi_on_box(), copy=True))
+            run.com.append(frame.sim.centres(frame.state))
 
     sim = Simulation(scene)
     warm = sim.state_from_fields(phi0, theta0, np.random.default_rng(scene.seed))

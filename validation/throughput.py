@@ -37,6 +37,9 @@ def main(argv=None):
     p.add_argument("--dts", default=",".join(f"{d:g}" for d in DTS))
     p.add_argument("--schemes", default="sbdf1,sbdf2")
     p.add_argument("--csv", default=str(RESULTS / "throughput.csv"))
+    p.add_argument("--windows", default="",
+                   help="comma-separated numerics.window sizes: only the implicit coupling "
+                        "with per-cell windows (and the whole box for comparison) is run")
     a = p.parse_args(argv)
     base = load_scene("monolayer", {"time.duration": a.duration})
     T = a.duration
@@ -71,6 +74,7 @@ def main(argv=None):
     def record(label, s, r):
         row = dict(method=label, scheme=s.time.scheme, h=s.domain.spacing, dt=s.time.dt,
                    coupling=s.numerics.coupling, dtype=s.numerics.dtype,
+                   window=s.numerics.window,
                    error=phi_error(r, ref), com_error=com_error(r, ref, base.domain.size),
                    stable=r.stable, wall_s_per_time=r.wall_per_time, steps=s.steps)
         rows.append(row)
@@ -84,7 +88,15 @@ def main(argv=None):
                 if d <= 0.8 * fd_reference.stable_dt_estimate(s))
     s = scene(1.0, dt_fd)
     record("fd", s, run_fd(s, *start(s), frames=1))
-    for scheme in a.schemes.split(","):
+    windows = [float(x) for x in a.windows.split(",") if x]
+    for scheme in a.schemes.split(",") if windows else ():
+        for window in [0.0] + windows:
+            for dtype in ("float64", "float32"):
+                for dt in (float(x) for x in a.dts.split(",")):
+                    s = scene(1.0, dt, scheme, **{"numerics.window": window,
+                                                  "numerics.dtype": dtype})
+                    record("spectral", s, run_spectral(s, *start(s), frames=1))
+    for scheme in a.schemes.split(",") if not windows else ():
         for coupling in ("explicit", "implicit"):
             for dtype in ("float64", "float32"):
                 for dt in (float(x) for x in a.dts.split(",")):
@@ -99,12 +111,14 @@ def main(argv=None):
         w.writerows(rows)
     fd_err = rows[0]["error"]
     print(f"\nwrote {path}\n")
-    print("| method | scheme | coupling | dtype | dt | phi error | CoM error | <= FD error |")
-    print("|---|---|---|---|---|---|---|---|")
+    print("| method | scheme | coupling | window | dtype | dt | phi error | CoM error | "
+          "<= FD error |")
+    print("|---|---|---|---|---|---|---|---|---|")
     for r in rows:
         ok = "yes" if r["error"] <= fd_err else "no"
         print(f"| {r['method']} | {r['scheme'] if r['method'] != 'fd' else 'heun'} | "
               f"{r['coupling'] if r['method'] != 'fd' else '-'} | "
+              f"{r['window'] if r['method'] != 'fd' and r['window'] else '-'} | "
               f"{r['dtype'] if r['method'] != 'fd' else 'float64'} | {r['dt']:g} | "
               f"{r['error']:.2e} | {r['com_error']:.3f} | {ok if r['method'] != 'fd' else '-'} |")
 

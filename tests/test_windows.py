@@ -1,0 +1,225 @@
+"""Per-cell windows (numerics.window): the same equations as the whole-box solver, each
+cell on a small periodic grid that follows it."""
+import numpy as np
+import pytest
+import xarray as xr
+
+from conftest import make_scene
+from spectralcells import checkpoint as ck, physics
+from spectralcells.grid import Grid
+from spectralcells.initial import disc_fields
+from spectralcells.model import CellLayer
+from spectralcells.runner import run_scene
+from spectralcells.scene import Model, SceneError
+from spectralcells.simulation import Simulation, initial_state
+from spectralcells.windows import WindowLayer, Windows, adhesion_stabiliser, window_grid
+
+CENTRES = [(10.0, 12.0), (15.5, 11.0), (12.5, 16.0), (25.0, 6.0), (3.0, 22.0)]
+RADII = [4.0, 3.5, 4.5, 3.0, 4.0]
+MODEL = Model(alpha=0.05, zeta=0.03, omega=0.005)
+
+
+def close(a, b, rtol=1e-11):
+    a, b = np.asarray(a), np.asarray(b)
+    scale = max(np.abs(b).max(), 1e-300)
+    assert np.abs(a - b).max() <= rtol * scale, (np.abs(a - b).max(), scale)
+
+
+def _box_and_windows(L, W, kernels, rng):
+    grid = Grid((L, L), 1.0, planner="estimate", wisdom=False)
+    cg = window_grid(grid, W)
+    phi = disc_fields(grid, CENTRES, RADII, 1.5) + 0.005 * rng.standard_normal((5, L, L))
+    phih = grid.drop_nyquist(grid.rfft2(phi))
+    phi = grid.irfft2(phih)
+    box = CellLayer(MODEL, grid, 5, 4.0, adhesion="explicit", kernels=kernels, advect="none",
+                    coupling="implicit", dt=0.5)
+    win = WindowLayer(MODEL, grid, cg, 5, 4.0, kernels=kernels, coupling="implicit", dt=0.5)
+    return grid, cg, phi, box, win
+
+
+@pytest.mark.parametrize("kernels", ["numpy", "numba"])
+def test_box_sized_windows_reproduce_the_box_solver(kernels, rng):
+    """With W = L every window is the box rolled to its cell: rates, areas, shapes and
+    velocities equal the box solver's (explicit adhesion, stabiliser off) to round-off."""
+    if kernels == "numba":
+        pytest.importorskip("numba")
+    grid, cg, phi, box, win = _box_and_windows(30, 30.0, kernels, rng)
+    win.stab = 0.0
+    win.lin_diag = box.lin_diag
+    theta = rng.uniform(-np.pi, np.pi, 5)
+    v_prev = 0.01 * rng.standard_normal((2, 5))
+    ref = box.explicit(grid.rfft2(phi), theta, v_prev)
+    cx, cy = physics.centre_of_mass(grid.rfft2(phi), grid)
+    W = win.windows
+    origin = W.origins_for(cx, cy)
+    assert np.any(origin != 0)
+    win.set_origin(origin)
+    phih_w = cg.rfft2(W.cut(phi, origin))
+    got = win.explicit(phih_w, theta, v_prev)
+    close(W.to_grid(cg.irfft2(got.Nh), origin), grid.irfft2(ref.Nh))
+    for key in ("area", "Dxx", "Dxy", "vx", "vy"):
+        close(getattr(got, key), getattr(ref, key))
+    close(W.centres(phih_w, origin), (cx, cy))
+
+
+def test_fused_window_layer_equals_numpy_reference(rng):
+    pytest.importorskip("numba")
+    grid = Grid((40.0, 36.0), 1.0, planner="estimate", wisdom=False)
+    cg = window_grid(grid, 20.0)
+    W = Windows(grid, cg)
+    centres = np.array(CENTRES) + (1.0, 0.0)
+    phi_w, origin = W.discs(centres, RADII, 1.5)
+    phih = cg.drop_nyquist(cg.rfft2(phi_w + 0.005 * rng.standard_normal(phi_w.shape)))
+    theta = rng.uniform(-np.pi, np.pi, 5)
+    v_prev = 0.01 * rng.standard_normal((2, 5))
+    out = []
+    for kernels in ("numpy", "numba"):
+        layer = WindowLayer(MODEL, grid, cg, 5, 4.0, kernels=kernels, coupling="implicit",
+                            dt=0.5)
+        assert layer.fused == (kernels == "numba")
+        layer.set_origin(origin)
+        out.append(layer.explicit(phih.copy(), theta, v_prev))
+    ref, got = out
+    close(got.Nh, ref.Nh)
+    for key in ("area", "Dxx", "Dxy", "vx", "vy"):
+        close(getattr(got, key), getattr(ref, key))
+
+
+def test_recentre_is_an_exact_roll(rng):
+    grid = Grid((30.0, 30.0), 1.0, planner="estimate", wisdom=False)
+    cg = window_grid(grid, 30.0)
+    W = Windows(grid, cg)
+    phi_w, origin = W.discs(CENTRES, RADII, 1.5)
+    phih = cg.rfft2(phi_w)
+    ex, ey = cg.shift_axes(rng.uniform(-5, 5, 5), rng.uniform(-5, 5, 5))
+    phih *= ey[:, :, None] * ex[:, None, :]
+    cg.drop_nyquist(phih)
+    before, c0 = W.to_grid(cg.irfft2(phih), origin), W.centres(phih, origin)
+    moved = W.recentre(phih, origin)
+    assert moved > 0
+    dy, dx = W.offsets(phih)
+    assert np.abs(dx).max() <= 1.0 and np.abs(dy).max() <= 1.0
+    close(W.to_grid(cg.irfft2(phih), origin), before, 1e-12)
+    close(W.centres(phih, origin), c0, 1e-12)
+
+
+def test_adhesion_stabiliser_bound():
+    """``omega (M_max - 1) <= gamma + 2 s`` (per-mode stability at any dt), and no
+    stabiliser where few windows overlap."""
+    m = Model()
+    grid = Grid((108.0, 108.0), 1.0, planner="estimate", wisdom=False)
+    for W, n in ((32.0, 233), (24.0, 233), (54.0, 233), (32.0, 20)):
+        cg = window_grid(grid, W)
+        s = adhesion_stabiliser(m, n, cg, grid)
+        mean = n * W * W / 108.0 ** 2
+        m_max = min(n, int(np.ceil(2 * mean)) + 1)
+        assert m.omega * (m_max - 1) <= m.gamma + 2 * s + 1e-15
+        assert s == 0.0 or m.omega * (m_max - 1) == pytest.approx(m.gamma + 2 * s)
+    assert adhesion_stabiliser(m, 20, window_grid(grid, 32.0), grid) == 0.0
+
+
+QUICK = {"cells.relax": 100.0, "time.duration": 20.0, "time.output_interval": 20.0}
+
+
+def _run_from(sc, phi0, theta0):
+    sim = Simulation(sc)
+    st = sim.state_from_fields(phi0, theta0, np.random.default_rng(5))
+    st = sim.run(st, sc.steps)
+    return sim, st
+
+
+def test_windowed_run_tracks_the_box_solver():
+    """58 relaxed cells, 20 time units at dt = 0.5 from the same state: W = 32 stays
+    within a few 1e-3 of the whole-box solver (measured: L2 2.8e-3, CoM 0.09; the box
+    solver's own dt = 0.5 error against dt = 0.05 is 1.3e-3, CoM 0.05)."""
+    base = make_scene(open("runs/quickstart.toml").read(), **QUICK)
+    sim0, st0 = initial_state(base)
+    phi0, theta0 = sim0.phi_on_box(st0), st0.theta.copy()
+    box_sim, box = _run_from(base, phi0, theta0)
+    win_sim, win = _run_from(base.with_overrides({"numerics.window": 32.0}), phi0, theta0)
+    assert win.phih.shape == (58, 32, 17)
+    p_box, p_win = box_sim.phi_on_box(box), win_sim.phi_on_box(win)
+    assert np.sqrt(np.mean((p_win - p_box) ** 2)) < 6e-3
+    d = physics.minimum_image(np.array(win_sim.centres(win)) - np.array(box_sim.centres(box)),
+                              54.0)
+    assert np.abs(d).max() < 0.25
+    # and it did move: the cells travelled further than that difference
+    d0 = physics.minimum_image(np.array(box_sim.centres(box))
+                               - np.array(physics.centre_of_mass(box_sim.grid.rfft2(phi0),
+                                                                 box_sim.grid)), 54.0)
+    assert np.abs(d0).max() > 4 * np.abs(d).max()
+
+
+def test_stabiliser_keeps_crowded_windows_stable():
+    """Windows as large as the box put every cell over every point (M = 58): explicit
+    adhesion without the stabiliser blows the tails up at dt = 0.5 (as on the whole box,
+    where it is treated implicitly); with it the layer relaxes cleanly."""
+    sc = make_scene(open("runs/quickstart.toml").read(),
+                    **{"cells.relax": 40.0, "numerics.window": 54.0})
+    sim, st = initial_state(sc)
+    assert sim.layer.stab > 0
+    lo = sim.evaluate(st).phi.min()
+    assert lo > -0.02
+    sim_off = Simulation(sc, passive=True)
+    sim_off.layer.stab = 0.0
+    sim_off.layer.lin_diag = 2.0 * sc.model.lam * sim_off.cell_grid.k2 * sc.model.gamma
+    st = sim_off.state_from_fields(sim.phi_on_box(st), st.theta, np.random.default_rng(0))
+    st = sim_off.run(st, 80)
+    assert sim_off.evaluate(st).phi.min() < 5 * lo
+
+
+def test_windowed_checkpoint_round_trip_is_bit_identical(tmp_path):
+    sc = make_scene(open("runs/quickstart.toml").read(),
+                    **{"cells.relax": 5.0, "numerics.window": 24.0, "time.scheme": "sbdf2"})
+    sim, st = initial_state(sc)
+    st = sim.run(st, 12)
+    path = ck.save(tmp_path / "c.npz", sc, st)
+    whole = sim.run(st, 15)
+    saved = ck.load(path).state
+    assert saved.origin is not None and saved.step == 12
+    sim2 = Simulation(sc)
+    again = sim2.run(saved, 15)
+    assert np.array_equal(again.phih, whole.phih)
+    assert np.array_equal(again.origin, whole.origin)
+
+
+def test_windowed_output_is_on_the_box(tmp_path):
+    sc = make_scene(open("runs/quickstart.toml").read(),
+                    **{"cells.relax": 5.0, "numerics.window": 24.0, "time.duration": 5.0,
+                       "time.output_interval": 2.5})
+    out = tmp_path / "w.nc"
+    run_scene(sc, out, progress=False, png=False, quiet=True)
+    ds = xr.open_dataset(out)
+    assert ds.phi.shape == (3, 58, 54, 54)
+    phi = ds.phi.isel(time=-1).values.astype(float)
+    # each cell's field integrates to its recorded area, and peaks near its centre
+    assert np.allclose((phi ** 2).sum(axis=(1, 2)), ds.area.isel(time=-1).values, rtol=1e-3)
+    iy, ix = np.unravel_index(np.argmax(phi.reshape(58, -1), axis=1), (54, 54))
+    dx = physics.minimum_image(ix - ds.com_x.isel(time=-1).values, 54.0)
+    dy = physics.minimum_image(iy - ds.com_y.isel(time=-1).values, 54.0)
+    assert np.hypot(dx, dy).max() < 4.0
+    assert np.isfinite(ds.free_energy.values).all()
+
+
+@pytest.mark.parametrize("over, words", [
+    ({"numerics.window": 60.0}, "larger than the box"),
+    ({"numerics.window": 12.0}, "cannot hold a cell"),
+    ({"numerics.window": -1.0}, "must be > 0"),
+    ({"numerics.window": 32.0, "model.velocity": "local", "numerics.advection": "explicit"},
+     "model.velocity = 'cell'"),
+])
+def test_bad_windows_are_refused(over, words):
+    with pytest.raises(SceneError, match=words):
+        make_scene(open("runs/quickstart.toml").read(), **over)
+
+
+def test_windowed_free_energy_matches_box():
+    sc = make_scene(open("runs/quickstart.toml").read(),
+                    **{"cells.relax": 5.0, "numerics.window": 54.0})
+    sim, st = initial_state(sc)
+    from spectralcells.simulation import Frame
+    fr = Frame(st, sim.evaluate(st), sim)
+    m = sc.model
+    ref = physics.free_energy(fr.phi_on_box(), sim.grid, m.lam, m.gamma, m.kappa, m.mu,
+                              m.omega, sc.cells.radius)
+    assert fr.free_energy() == pytest.approx(ref, rel=1e-10)
