@@ -40,7 +40,9 @@ COLUMNS = ["scene", "cells", "grid", "threads", "dtype", "scheme", "dt", "ms_per
            "time_units_per_s", "fft_ratio", "ms_fft_pair", "peak_mb", "ns_per_cell_point",
            "kernels", "ms_spectra",
            "ms_transforms", "ms_real", "ms_step", "ms_polarity", "ms_observers", "reps",
-           "coupling", "ms_coupling"]
+           "coupling", "ms_coupling", "window"]
+# per-cell windows (numerics.window) for the scaling at fixed packing (README, Performance)
+WINDOW = 24.0
 # the recommended step with the implicit velocity coupling (README, Performance)
 IMPLICIT_DT = 1.0
 
@@ -81,6 +83,30 @@ def relaxed_fields(cells, size, relax, seed=0, quiet=False):
     np.savez(tmp, phi=phi, theta=state.theta)
     os.replace(tmp, path)
     return phi, state.theta
+
+
+def relaxed_windows(cells, size, relax, window, seed=0, quiet=False):
+    """``(phi, origin, theta)``: :func:`relaxed_fields` relaxed and kept on per-cell
+    windows of side ``window`` (no field ever on the whole box, so that scenes of
+    thousands of cells fit in memory); cached on disk."""
+    path = cache_dir() / (f"bench-{cells}cells-{size:g}L-relax{relax:g}-seed{seed}"
+                          f"-window{window:g}.npz")
+    if path.is_file():
+        with np.load(path) as f:
+            return f["phi"], f["origin"], f["theta"]
+    from .simulation import initial_state
+    if not quiet:
+        print(f"relaxing {cells} cells on {size:g}x{size:g} in windows of {window:g} for "
+              f"{relax:g} time units (once; cached in {path})", file=sys.stderr, flush=True)
+    scene = bench_scene(cells, size, overrides={"cells.relax": relax, "seed": seed,
+                                                "numerics.window": window})
+    sim, state = initial_state(scene)
+    phi = sim.cell_grid.irfft2(state.phih)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_suffix(f".tmp{os.getpid()}.npz")
+    np.savez(tmp, phi=phi, origin=state.origin, theta=state.theta)
+    os.replace(tmp, path)
+    return phi, state.origin, state.theta
 
 
 def resample(phi, shape):
@@ -197,15 +223,28 @@ def measure_case(case) -> dict:
 
     overrides = dict(case.get("overrides", {}))
     overrides.update({"time.scheme": case["scheme"], "time.dt": case["dt"]})
+    window = float(case.get("window", 0.0))
+    if window:
+        overrides["numerics.window"] = window
     scene = bench_scene(case["cells"], case["size"], case["spacing"], case["threads"],
                         case["dtype"], overrides)
-    phi, theta = _source_fields(case)
     if case.get("kernels"):
         os.environ["SPECTRALCELLS_KERNELS"] = case["kernels"]
     sim = Simulation(scene)
-    state = sim.state_from_fields(phi, theta, np.random.default_rng(1))
+    if window:
+        from .simulation import fields_to_state
+        phi, origin, theta = relaxed_windows(case["cells"], case["size"], case["relax"], window)
+        if phi.shape[-2:] != sim.cell_grid.shape:   # refined h: the same windows, finer
+            phi = resample(phi, sim.cell_grid.shape)
+            origin = origin * round(1.0 / case["spacing"])
+        state = fields_to_state(sim.cell_grid, phi, theta, np.random.default_rng(1))
+        state.origin = origin.copy()
+    else:
+        phi, theta = _source_fields(case)
+        state = sim.state_from_fields(phi, theta, np.random.default_rng(1))
     del phi
     layer, grid = sim.layer, sim.grid
+    cell_grid = sim.cell_grid
     reps = int(case["reps"])
     state, steps, pair, phases = timed_steps(sim, state, reps)
     if not np.all(np.isfinite(state.phih)):
@@ -245,8 +284,8 @@ def measure_case(case) -> dict:
         "time_units_per_s": case["dt"] / (ms * 1e-3), "fft_ratio": ms / ms_pair,
         "ms_fft_pair": ms_pair,
         "peak_mb": peak_mb(),
-        # the full-grid representation: every cell costs the whole grid
-        "ns_per_cell_point": 1e6 * ms / (sim.n * grid.nx * grid.ny),
+        # per point of the cells' own grids (the box, or the windows)
+        "ns_per_cell_point": 1e6 * ms / (sim.n * cell_grid.nx * cell_grid.ny),
         "kernels": "fused" if layer.fused else "numpy",
         "ms_spectra": t.get("spectra", float("nan")),
         "ms_transforms": t.get("transforms", 0.0) + t.get("forward", 0.0) if fused else float("nan"),
@@ -254,6 +293,7 @@ def measure_case(case) -> dict:
         "ms_polarity": max(polarity, 0.0) if fused else float("nan"), "ms_observers": ms_obs,
         "reps": reps, "coupling": scene.numerics.coupling,
         "ms_coupling": t.get("coupling", 0.0) if fused else float("nan"),
+        "window": f"{cell_grid.nx}x{cell_grid.ny}" if window else "box",
     }
     return row
 
@@ -353,8 +393,21 @@ def suite(quick: bool, threads=(1, 2), relax_paper=PAPER_RELAX):
     cases.append(paper_case(scene="one-cell", cells=1, size=108.0, relax=0.0, reps=20,
                             overrides={"model.zeta": 0.0, "model.alpha": 0.0}))
     cases.append(paper_case(scene="one-cell-active", cells=1, size=108.0, relax=0.0, reps=20))
+    # per-cell windows: the paper's scene at the recommended step
+    for dtype in ("float64", "float32"):
+        cases.append(paper_case(scene="paper-window", dtype=dtype, dt=IMPLICIT_DT,
+                                relax=SCALING_RELAX, window=WINDOW, reps=20))
     if quick:
         return cases
+    # cells at the paper's packing on windows: linear in the cell count
+    for cells, size, reps in ((58, 54.0, 40), (233, 108.0, 20), (932, 216.0, 10),
+                              (3728, 432.0, 5)):
+        cases.append(paper_case(scene="cells-window", cells=cells, size=size, dt=IMPLICIT_DT,
+                                relax=SCALING_RELAX, window=WINDOW, reps=reps))
+    # grids at fixed cells on windows: O(L^2 log L) in the window's points
+    for h, reps in ((0.5, 10), (0.25, 4)):
+        cases.append(paper_case(scene="grid-window", spacing=h, dt=IMPLICIT_DT,
+                                relax=SCALING_RELAX, window=WINDOW, reps=reps))
     for th in threads:
         # cells at the paper's packing (233 cells per 108^2)
         for cells, size, reps in ((58, 54.0, 30), (932, 216.0, 8)):
@@ -388,7 +441,7 @@ def format_table(rows) -> str:
             ("time_units_per_s", "{:.1f}"), ("fft_ratio", "{:.2f}"), ("peak_mb", "{:.0f}"),
             ("ms_spectra", "{:.1f}"), ("ms_transforms", "{:.1f}"), ("ms_real", "{:.1f}"),
             ("ms_step", "{:.1f}"), ("ms_polarity", "{:.2f}"), ("ms_observers", "{:.2f}"),
-            ("coupling", "{}"), ("ms_coupling", "{:.1f}")]
+            ("coupling", "{}"), ("ms_coupling", "{:.1f}"), ("window", "{}")]
     head = [c for c, _ in cols]
     body = [[f.format(r[c]) for c, f in cols] for r in rows]
     widths = [max(len(h), *(len(b[i]) for b in body)) for i, h in enumerate(head)]
@@ -439,7 +492,9 @@ def _cmd(args) -> int:
     cases = suite(args.quick, threads=tuple(args.threads), relax_paper=relax_paper)
     # build missing caches in this process before the timed subprocesses start
     for case in cases:
-        if case["relax"] > 0:
+        if case.get("window"):
+            relaxed_windows(case["cells"], case["size"], case["relax"], case["window"])
+        elif case["relax"] > 0:
             relaxed_fields(case["cells"], case["size"], case["relax"])
     print(f"# {machine()}", flush=True)
     rows = []

@@ -42,6 +42,13 @@ likely remedy. The checks, in the order they run:
                  unstable ones 0.3-1 for good. Heavily overlapping discs jitter as they
                  push apart (up to 0.9 in the first steps at dt = 0.5) but settle within
                  about ten steps, hence the second look.
+``window``       (per-cell windows only, ``numerics.window``) more than 1 % of a cell's
+                 ``int phi^2`` lies within two grid points of its window's edge: the cell
+                 has outgrown its window (an elongated cell under strong activity), and
+                 the periodic window would wrap it onto itself. Measured: 4.5e-5 on the
+                 relaxed paper monolayer in windows of 24 and 6e-5 in its active phase;
+                 under ``zeta = 0.1, alpha = 0.2`` 6.8e-4 (W = 24), 2.7e-3 (W = 20) and
+                 2.0e-2 (W = 16, too small).
 ``spike``        one cell's velocity changes within one step by more than 15 times the
                  median cell speed: ``|V_i^n - V_i^{n-1}| > 15 s`` with ``s`` the larger
                  of the median of ``|V_j|`` at steps ``n`` and ``n-1`` and the floor
@@ -83,6 +90,8 @@ LEAK_FRACTION = 0.5
 GRID_SCALE_RATIO = 1.5
 RINGING = 0.25
 SPIKE = 15.0
+WINDOW_EDGE = 0.01          # largest fraction of int phi^2 near a window's edge
+WINDOW_EDGE_WIDTH = 2       # grid points
 SPIKE_FLOOR = 0.01          # of lam / dt: the smallest speed a spike is measured against
 
 
@@ -104,6 +113,15 @@ class SimulationDiverged(RuntimeError):
 def phi_extremes(phi):
     """Per-cell ``(min, max)`` of ``(cell, ny, nx)`` fields; NaN propagates into both."""
     return phi.min(axis=(1, 2)), phi.max(axis=(1, 2))
+
+
+def window_edge_fraction(phi, total=None, width=WINDOW_EDGE_WIDTH):
+    """Fraction of each cell's ``int phi^2`` within ``width`` points of the edge of its
+    window (``phi``: window fields), ``(cell,)``. ``total``: ``sum phi^2`` per cell."""
+    if total is None:
+        total = np.einsum("ijk,ijk->i", phi, phi)
+    core = phi[:, width:-width, width:-width]
+    return (total - np.einsum("ijk,ijk->i", core, core)) / np.maximum(total, 1e-300)
 
 
 def leak_fraction(phi, total=None):
@@ -183,7 +201,7 @@ class DivergenceGuard(Observer):
 
     def __init__(self, every: int = 20, phi_range=PHI_RANGE, area_range=AREA_RANGE,
                  leak=LEAK_FRACTION, grid_scale=GRID_SCALE_RATIO, ringing=RINGING,
-                 spike=SPIKE, phase: str = "run"):
+                 spike=SPIKE, window_edge=WINDOW_EDGE, phase: str = "run"):
         self.period = max(1, int(every))
         self.every = 1
         self.ringing = ringing
@@ -193,6 +211,7 @@ class DivergenceGuard(Observer):
         self.phi_range = phi_range
         self.area_range = area_range
         self.leak = leak
+        self.window_edge = window_edge
         self.grid_scale = grid_scale
         self.phase = phase
         self.last_step = None
@@ -205,7 +224,8 @@ class DivergenceGuard(Observer):
         g = scene.guards
         return cls(every=g.every if every is None else every, phi_range=(g.phi_min, g.phi_max),
                    area_range=(g.area_min - 1.0, g.area_max - 1.0), leak=g.leak,
-                   grid_scale=g.grid_scale, ringing=g.ringing, spike=g.spike, phase=phase)
+                   grid_scale=g.grid_scale, ringing=g.ringing, spike=g.spike,
+                   window_edge=g.window_edge, phase=phase)
 
     def start(self, sim, state, total_steps):
         self.prev = None
@@ -258,6 +278,17 @@ class DivergenceGuard(Observer):
                            f"area int phi^2 lies where phi < 1/2 (allowed "
                            f"{100 * self.leak:.0f} %) {where}: {smaller}, or weaker activity "
                            "(model.zeta, model.alpha) or a finer domain.spacing")
+        if self.window_edge is not None and getattr(frame.sim, "windows", None) is not None:
+            f = window_edge_fraction(phi, frame.rates.area / frame.sim.grid.dA)
+            if f.max() > self.window_edge:
+                i = int(np.argmax(f))
+                w = scene.numerics.window
+                self._fail("window", i, t,
+                           f"check 'window' failed: cell {i} has outgrown its window, "
+                           f"{100 * f[i]:.2g} % of its area int phi^2 lies within "
+                           f"{WINDOW_EDGE_WIDTH} grid points of the window's edge (allowed "
+                           f"{100 * self.window_edge:.2g} %) {where}: use a larger "
+                           f"numerics.window than {w:g} (e.g. {1.5 * w:g})")
         if self.area_range is not None:
             a, b = self.area_range
             d = area_drift(frame.rates.area, scene.cells.radius)

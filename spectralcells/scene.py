@@ -137,7 +137,9 @@ class Guards:
     where ``phi < 1/2``; ``grid_scale``: largest ratio of the power per mode near the
     Nyquist wavenumber to that of the shell below it; ``ringing``: largest median
     step-to-step jitter of the cell velocities; ``spike``: largest change of one cell's
-    velocity in one step, in units of the median cell speed (checked every step)."""
+    velocity in one step, in units of the median cell speed (checked every step);
+    ``window_edge``: with per-cell windows, largest fraction of a cell's ``int phi^2``
+    within two points of its window's edge."""
 
     every: int = 20
     phi_min: float = -0.5
@@ -148,6 +150,7 @@ class Guards:
     grid_scale: float = 1.5
     ringing: float = 0.25
     spike: float = 15.0
+    window_edge: float = 0.01
 
 
 @dataclass(frozen=True)
@@ -456,6 +459,8 @@ def validate(s: Scene) -> None:
     _check(gd.grid_scale > 0, f"guards.grid_scale must be positive, got {gd.grid_scale}")
     _check(gd.ringing > 0, f"guards.ringing must be positive, got {gd.ringing}")
     _check(gd.spike > 0, f"guards.spike must be positive, got {gd.spike}")
+    _check(0 < gd.window_edge <= 1,
+           f"guards.window_edge must be in (0, 1], got {gd.window_edge}")
 
 
 # ---------------------------------------------------------------------------------------

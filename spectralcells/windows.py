@@ -38,6 +38,7 @@ from .grid import Grid
 from .model import CellLayer, Rates
 
 RECENTRE = 1.0   # re-centre a window when its cell is more than this many points off
+OVERLAP_MARGIN = 2.0   # largest windows over a point, in units of their mean (stabiliser)
 
 
 def window_grid(grid: Grid, window: float) -> Grid:
@@ -189,7 +190,7 @@ def adhesion_stabiliser(model, n, cell_grid, grid) -> float:
     with ``M_max`` twice the mean number of windows over a point (at most the cells),
     from the scene alone so that a resumed run is bit-identical."""
     mean = n * cell_grid.Lx * cell_grid.Ly / (grid.Lx * grid.Ly)
-    m_max = min(n, int(np.ceil(2.0 * mean)) + 1)
+    m_max = min(n, int(np.ceil(OVERLAP_MARGIN * mean)) + 1)
     return max(0.0, 0.5 * (model.omega * (m_max - 1) - model.gamma))
 
 

@@ -73,3 +73,16 @@ def test_measure_case_row_and_csv(tmp_path):
         rows = list(csv.DictReader(fh))
     assert rows[0]["scene"] == "tiny" and list(rows[0]) == bench.COLUMNS
     assert "fft_ratio" in bench.format_table([row])
+
+
+def test_windowed_case_times_the_windows(tmp_path, monkeypatch):
+    """A bench case on per-cell windows relaxes on the windows (cached) and reports
+    its cost per point of the windows."""
+    monkeypatch.setenv("SPECTRALCELLS_CACHE", str(tmp_path))
+    case = bench.paper_case(scene="tiny-window", cells=6, size=40.0, relax=2.0, reps=3,
+                            window=20.0, dt=1.0, overrides={"numerics.planner": "estimate"})
+    row = bench.measure_case(case)
+    assert row["window"] == "20x20" and row["grid"] == "40x40"
+    assert row["ns_per_cell_point"] == pytest.approx(1e6 * row["ms_per_step"] / (6 * 400))
+    phi, origin, theta = bench.relaxed_windows(6, 40.0, 2.0, 20.0, quiet=True)
+    assert phi.shape == (6, 20, 20) and origin.shape == (6, 2) and theta.shape == (6,)

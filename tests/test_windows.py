@@ -223,3 +223,22 @@ def test_windowed_free_energy_matches_box():
     ref = physics.free_energy(fr.phi_on_box(), sim.grid, m.lam, m.gamma, m.kappa, m.mu,
                               m.omega, sc.cells.radius)
     assert fr.free_energy() == pytest.approx(ref, rel=1e-10)
+
+
+def test_window_guard_names_a_cell_that_outgrew_its_window():
+    """Strong activity in windows of 16 (4 R) elongates cells to the windows' edges:
+    the 'window' guard stops the run and asks for a larger window, while windows of 24
+    carry the same layer without complaint (measured edge fractions 2e-2 and 7e-4)."""
+    from spectralcells.guards import DivergenceGuard, SimulationDiverged, window_edge_fraction
+
+    over = {"cells.relax": 50.0, "model.zeta": 0.1, "model.alpha": 0.2,
+            "numerics.window": 16.0, "guards.every": 5}
+    sc = make_scene(open("runs/quickstart.toml").read(), **over)
+    sim, st = initial_state(sc)
+    with pytest.raises(SimulationDiverged, match="numerics.window than 16") as err:
+        sim.run(st, 200, [DivergenceGuard.from_scene(sc)])
+    assert err.value.check == "window"
+    sc24 = sc.with_overrides({"numerics.window": 24.0})
+    sim, st = initial_state(sc24)
+    st = sim.run(st, 200, [DivergenceGuard.from_scene(sc24)])
+    assert window_edge_fraction(sim.evaluate(st).phi).max() < 0.01

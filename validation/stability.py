@@ -58,6 +58,9 @@ LADDER = (0.05, 0.1, 0.25, 0.4, 0.5, 0.6, 0.75, 1.0, 1.25, 1.5, 2.0, 3.0, 4.0)
 # numerics.coupling of every run (--coupling): the velocity coupling under study
 COUPLING = "explicit"
 MOVIE_RUNGS = {}   # scheme -> rungs of the 800-cell ladder (--movie-rungs)
+# numerics.window of every run (--window; 0: the whole box). Start fields are always
+# relaxed on the whole box, so both representations start from the same state.
+WINDOW = 0.0
 
 
 def base_scene(cells: int, box: float, **over):
@@ -66,7 +69,7 @@ def base_scene(cells: int, box: float, **over):
     o = {"seed": 1, "domain.size": [box, box], "cells.count": cells, "cells.relax": 0,
          "time.dt": 0.5, "time.duration": 100.0, "time.output_interval": 0.5,
          "numerics.planner": "estimate", "numerics.wisdom": False, "guards.every": 5,
-         "numerics.coupling": COUPLING}
+         "numerics.coupling": COUPLING, "numerics.window": WINDOW}
     o.update(over)
     return scene_mod.loads("", o, name="stability")
 
@@ -111,6 +114,7 @@ def start_fields(scene, kind: str, relax_time: float, log):
     rng = np.random.default_rng(scene.seed)
     centres = initial.random_centres(n, (Lx, Ly), R, rng)
     theta = rng.uniform(-np.pi, np.pi, n)
+    scene = scene.with_overrides({"numerics.window": 0.0})
     sim = Simulation(scene)
     g = sim.grid
     if kind == "discs":
@@ -228,16 +232,18 @@ def run_case(name, quick, schemes, log):
         # on the paper's parameters (up one rung if it holds, down one if not)
         duration, relax_time, max_runs = 60.0, 50.0, 2
         start = 0.5 if COUPLING == "explicit" else 1.0
+    if WINDOW:   # a new representation: every ladder from the same rung
+        start = 0.5
     scene = base_scene(cells, box, **over)
     log(f"case {name}: {cells} cells on {box:g}x{box:g}, {duration:g} time units per run")
     phi, theta = start_fields(scene, kind, relax_time, log)
     rows = []
     for scheme in schemes:
         if name == "movie":
-            first = quick_start("paper", scheme) or start
+            first = start if WINDOW else (quick_start("paper", scheme) or start)
             max_runs = MOVIE_RUNGS.get(scheme, 2)
         else:
-            first = start if quick else (quick_start(name, scheme) or start)
+            first = start if quick or WINDOW else (quick_start(name, scheme) or start)
         for r in ladder(scene, phi, theta, scheme, duration, first, log, max_runs):
             rows.append({"case": name, "cells": cells, "box": box, **r})
     return rows
@@ -404,6 +410,8 @@ def main(argv=None):
     p.add_argument("--movie-rungs", default="2",
                    help="dt rungs per scheme for the 800-cell case: one number, or one per "
                         "scheme (e.g. 2,1,1)")
+    p.add_argument("--window", type=float, default=0.0,
+                   help="numerics.window of every run (results get a _windowW suffix)")
     p.add_argument("--long-size", choices=("quick", "full"), default="quick",
                    help="long run on the quarter box (58 cells) or the paper's (233)")
     args = p.parse_args(argv)
@@ -411,10 +419,11 @@ def main(argv=None):
     schemes = tuple(args.schemes.split(","))
     if args.quick and "movie" in cases:
         cases.remove("movie")
-    global COUPLING
+    global COUPLING, WINDOW
     COUPLING = args.coupling
+    WINDOW = args.window
     suffix = ("_implicit" if COUPLING == "implicit" else "") + ("_quick" if args.quick else "") \
-        + args.tag
+        + (f"_window{WINDOW:g}" if WINDOW else "") + args.tag
     global MOVIE_RUNGS
     rungs = [int(x) for x in args.movie_rungs.split(",")]
     MOVIE_RUNGS = dict(zip(schemes, rungs * len(schemes) if len(rungs) == 1 else rungs))

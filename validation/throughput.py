@@ -87,7 +87,15 @@ def main(argv=None):
     dt_fd = max(d for d in (0.05, 0.04, 0.025)
                 if d <= 0.8 * fd_reference.stable_dt_estimate(s))
     s = scene(1.0, dt_fd)
-    record("fd", s, run_fd(s, *start(s), frames=1))
+    cached_fd = CACHE / f"throughput-fd-h1-dt{dt_fd:g}-T{T:g}.pkl"   # minutes as well
+    if cached_fd.exists():
+        with open(cached_fd, "rb") as fh:
+            fd = pickle.load(fh)
+    else:
+        fd = run_fd(s, *start(s), frames=1)
+        with open(cached_fd, "wb") as fh:
+            pickle.dump(fd, fh)
+    record("fd", s, fd)
     windows = [float(x) for x in a.windows.split(",") if x]
     for scheme in a.schemes.split(",") if windows else ():
         for window in [0.0] + windows:
