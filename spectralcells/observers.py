@@ -114,6 +114,20 @@ class NetCDFWriter(Observer):
     def frame_index(self, step: int) -> int:
         return (step - self.start_step) // max(1, self.every)
 
+    def _write_phi(self, var, k, frame):
+        """``phi`` of frame ``k`` on the whole box. With per-cell windows the box fields
+        are built a block of cells at a time (at most about 64 MB), so that the output
+        of a large layer never holds cells x box values in memory."""
+        if frame.sim.windows is None:
+            var[k] = frame.phi
+            return
+        w, phi, origin = frame.sim.windows, frame.phi, frame.state.origin
+        n = phi.shape[0]
+        block = max(1, (64 << 20) // (var.dtype.itemsize * w.grid.nx * w.grid.ny))
+        for i in range(0, n, block):
+            j = min(n, i + block)
+            var[k, i:j] = w.to_grid(phi[i:j], origin[i:j], var.dtype)
+
     def __call__(self, frame: Frame):
         if self.guard is not None:
             self.guard.check(frame)
@@ -124,7 +138,7 @@ class NetCDFWriter(Observer):
         ds["free_energy"][k] = frame.free_energy()
         if "phi" in ds.variables and (frame.step // max(1, self.every)) % \
                 max(1, self.scene.output.field_every) == 0:
-            ds["phi"][k] = frame.phi_on_box()
+            self._write_phi(ds["phi"], k, frame)
         ds["time"][k] = frame.time
         ds.sync()
         self.frames = max(self.frames, k + 1)

@@ -164,14 +164,27 @@ class Windows:
         F = m.gamma / m.lam * (well + m.lam * m.lam * grad2)
         F += float(np.sum(m.mu * (1.0 - np.asarray(area) / (np.pi * R * R)) ** 2))
         if phi.shape[0] > 1:
-            Q = self.sum_to_grid(phi * phi, origin)
-            Q4 = self.sum_to_grid(phi ** 4, origin)
+            Q, Q4, S = self._sums(phi, origin)
             F += m.kappa / m.lam * 0.5 * np.sum(Q * Q - Q4) * cg.dA
             g = self.grid
-            Sh = g.drop_nyquist(g.rfft2(self.sum_to_grid(phi, origin)))
+            Sh = g.drop_nyquist(g.rfft2(S))
             gS = np.sum(g.parseval_w * g.k2 * (Sh.real ** 2 + Sh.imag ** 2))
             F += 2.0 * m.omega * m.lam * 0.5 * (gS - grad2)
         return float(F)
+
+
+    def _sums(self, phi, origin):
+        """``sum phi^2``, ``sum phi^4``, ``sum phi`` on the grid (the fused scatter when
+        numba is there)."""
+        if not _kernels.AVAILABLE:
+            return (self.sum_to_grid(phi * phi, origin), self.sum_to_grid(phi ** 4, origin),
+                    self.sum_to_grid(phi, origin))
+        b = [np.zeros(self.grid.shape, phi.dtype) for _ in range(5)]
+        d = np.zeros(phi.shape[0])
+        _kernels.window_sums(phi, phi, np.ascontiguousarray(origin[:, 0]),
+                             np.ascontiguousarray(origin[:, 1]), d, d, True, False, b[0],
+                             b[1], b[2], b[3], b[4], b[0], b[0])
+        return b[0], b[1], b[2]
 
 
 def adhesion_stabiliser(model, n, cell_grid, grid) -> float:
