@@ -35,25 +35,50 @@ def last_field_index(ds) -> int:
     return int(idx[-1])
 
 
+def _outline(ax, x, y, f, level=0.5):
+    """The ``phi = level`` contour of one cell's field, drawn on the smallest block of
+    rows and columns that holds the cell (the whole axis where it wraps around)."""
+    rows = np.nonzero((f > 0.1 * level).any(axis=1))[0]
+    cols = np.nonzero((f > 0.1 * level).any(axis=0))[0]
+    if rows.size == 0:
+        return
+
+    def span(idx, size):
+        if idx[0] == 0 and idx[-1] == size - 1:   # touches both edges: may wrap
+            return slice(None)
+        return slice(max(idx[0] - 1, 0), min(idx[-1] + 2, size))
+
+    r, c = span(rows, y.size), span(cols, x.size)
+    ax.contour(x[c], y[r], f[r, c], levels=[level], colors="k", linewidths=0.5, zorder=2)
+
+
 def draw_cells(ax, ds, time_index=None, arrows=True, arrow_scale=None):
     """Cells coloured by index with ``phi = 1/2`` outlines and red centre-of-mass
     velocity arrows (as in the paper's supplementary movies)."""
     import matplotlib.pyplot as plt
 
     k = last_field_index(ds) if time_index is None else time_index
-    phi = ds.phi.isel(time=k).values            # (cell, y, x)
     x, y = ds.x.values, ds.y.values
-    n = phi.shape[0]
-    owner = np.argmax(phi, axis=0)
-    strength = np.clip(np.max(phi, axis=0), 0, 1)
+    n = ds.sizes["cell"]
+    # cells are read a block at a time (a large layer's frame is cells x box values)
+    block = max(1, (64 << 20) // (4 * x.size * y.size))
+    best = np.full((y.size, x.size), -np.inf)
+    owner = np.zeros((y.size, x.size), dtype=np.int64)
+    for i0 in range(0, n, block):   # plotting, not a time step
+        phi = ds.phi.isel(time=k, cell=slice(i0, i0 + block)).values
+        top = phi.max(axis=0)
+        new = top > best
+        best[new] = top[new]
+        owner[new] = phi.argmax(axis=0)[new] + i0
+        for f in phi:
+            _outline(ax, x, y, f)
+    strength = np.clip(best, 0, 1)
     rng = np.random.default_rng(1)
     colours = plt.get_cmap("tab20")(rng.permutation(n) % 20)[:, :3]
     img = np.clip(colours[owner] * strength[..., None] + (1 - strength[..., None]), 0, 1)
     h = float(x[1] - x[0]) if x.size > 1 else 1.0
     extent = (x[0] - h / 2, x[-1] + h / 2, y[0] - h / 2, y[-1] + h / 2)
-    ax.imshow(img, origin="lower", extent=extent, interpolation="bilinear")
-    for i in range(n):   # plotting, not a time step
-        ax.contour(x, y, phi[i], levels=[0.5], colors="k", linewidths=0.5)
+    ax.imshow(img, origin="lower", extent=extent, interpolation="bilinear", zorder=0)
     if arrows and "vel_x" in ds:
         cx, cy = ds.com_x.isel(time=k).values, ds.com_y.isel(time=k).values
         vx, vy = ds.vel_x.isel(time=k).values, ds.vel_y.isel(time=k).values

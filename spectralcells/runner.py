@@ -69,11 +69,18 @@ def preflight(scene, out: Path, force: bool, resume: bool) -> None:
     except (ValueError, OSError, AttributeError):
         phys = 0
     ny, nx = scene.domain.shape
-    need = _ARRAYS_PER_STEP * 8 * scene.cells.count * ny * nx
+    points = ny * nx
+    if scene.numerics.window:   # each cell on its window, plus a few box-sized fields
+        points = round(scene.numerics.window / scene.domain.spacing) ** 2
+    need = _ARRAYS_PER_STEP * 8 * (scene.cells.count * points + 16 * ny * nx)
     if phys and need > phys:
-        raise SceneError(f"{scene.cells.count} cells on a {nx}x{ny} grid need about "
+        where = f"windows of {scene.numerics.window:g}" if scene.numerics.window else \
+            f"a {nx}x{ny} grid"
+        raise SceneError(f"{scene.cells.count} cells on {where} need about "
                          f"{need / 2**30:.0f} GiB, more than this machine's "
-                         f"{phys / 2**30:.0f} GiB: reduce cells.count or the grid")
+                         f"{phys / 2**30:.0f} GiB: reduce cells.count or the grid"
+                         + ("" if scene.numerics.window else
+                            ", or put the cells on windows (numerics.window)"))
 
 
 def _output_frames(out: Path, scene) -> tuple[int, int]:

@@ -242,3 +242,19 @@ def test_window_guard_names_a_cell_that_outgrew_its_window():
     sim, st = initial_state(sc24)
     st = sim.run(st, 200, [DivergenceGuard.from_scene(sc24)])
     assert window_edge_fraction(sim.evaluate(st).phi).max() < 0.01
+
+
+def test_preflight_counts_window_points_not_box_points(tmp_path, monkeypatch):
+    """The large shipped scene (3728 cells, 432^2) needs ~100 GiB on the whole box and
+    about 1 GiB on windows: a 24 GiB machine refuses the first (naming windows as the
+    way out) and accepts the second."""
+    import os
+    from spectralcells import runner, scene as scene_mod
+
+    monkeypatch.setattr(os, "sysconf", lambda key: {"SC_PAGE_SIZE": 4096,
+                                                   "SC_PHYS_PAGES": 6 * 2 ** 20}[key])
+    large = scene_mod.load("runs/large.toml")
+    runner.preflight(large, tmp_path / "a.nc", force=False, resume=False)
+    with pytest.raises(SceneError, match="numerics.window"):
+        runner.preflight(large.with_overrides({"numerics.window": 0.0}), tmp_path / "b.nc",
+                         force=False, resume=False)
