@@ -45,6 +45,7 @@ stability: $(STAMP)
 	$(PY) validation/stability.py --cases $(CASES)
 	$(PY) validation/stability.py --cases movie --tag _movie --schemes sbdf1 --movie-rungs 3
 	$(PY) validation/stability.py --quick --cases shipped,stabilisation
+	$(PY) validation/stability.py --coupling implicit --window 24 --cases $(CASES),movie --movie-rungs 6
 	$(PY) validation/plot_coupling.py
 
 stability-quick: $(STAMP)
@@ -54,3 +55,6 @@ stability-quick: $(STAMP)
 bench: $(STAMP)
 	$(PY) -m spectralcells bench --csv validation/results/bench.csv
 	$(PY) validation/throughput.py
+	$(PY) validation/throughput.py --windows 20,24,32,40 --schemes sbdf1,sbdf2 \
+	    --dts 0.5,1.0,1.25 --csv validation/results/throughput_windows.csv
+	$(PY) validation/windows.py

@@ -79,9 +79,9 @@ class Frame:
         """``F`` of this frame (fused: one pass over ``phi`` and one over its spectra)."""
         m = self.sim.scene.model
         if self.sim.windows is not None:
-            self.sim.windows._origin = self.state.origin
             return self.sim.windows.free_energy(self.rates.phi, self.state.phih,
-                                                self.rates.area, m, self.sim.scene.cells.radius)
+                                                self.rates.area, self.state.origin, m,
+                                                self.sim.scene.cells.radius)
         return physics.free_energy_fused(self.rates.phi, self.state.phih, self.rates.area,
                                          self.sim.grid, m.lam, m.gamma, m.kappa, m.mu,
                                          m.omega, self.sim.scene.cells.radius)
@@ -122,7 +122,7 @@ class Simulation:
         advect_layer = "none" if advect == "translate" else advect
         # per-cell windows (numerics.window > 0): cells on small grids that follow them
         self.windows = None
-        if getattr(nu, "window", 0.0):
+        if nu.window:
             from .windows import WindowLayer, window_grid
 
             self.layer = WindowLayer(model, self.grid, window_grid(self.grid, nu.window),

@@ -21,15 +21,24 @@ After each step a cell whose centre has drifted more than a grid spacing from it
 window's centre is re-centred: its spectrum is multiplied by ``exp(i k . s h)`` for the
 integer shift ``s`` (an exact roll) and ``origin_i += s``. The roll carries the few
 values at one edge of the window to the other; the window must be large enough that
-the field there is negligible. ``validation/windows.py`` measures the error against
-whole-box fields: with ``W = 32`` at the paper's parameters it is far below the time
-discretisation error (README, Performance).
+the field there is negligible (the ``window`` guard of :mod:`spectralcells.guards`).
+
+What windows drop: with adhesion, a whole-box field ``phi_i`` carries a faint imprint
+(``|phi_i|`` up to 6e-3) of every other cell's interfaces, anywhere in the box, since
+``-2 omega lam sum_j lap phi_j`` acts on ``phi_i`` where it is zero. Windows keep it
+only within ``W/2`` of the cell, as the published code's per-cell patches do. Against
+the whole box this is a 1.5e-2 relative L2 difference in ``phi`` after 20 time units on
+the paper's monolayer, for any ``W`` from 24 to 64 (2e-3 to 4e-3 without adhesion):
+``validation/throughput.py --windows``; time averages of a long run are compared by
+``validation/windows.py`` (README, Performance).
 
 With ``W`` equal to the box the windows are the whole box, shifted: the results equal
 those of the whole-box solver with explicit adhesion to round-off
 (``tests/test_windows.py``).
 """
 from __future__ import annotations
+
+import time
 
 import numpy as np
 
@@ -155,10 +164,11 @@ class Windows:
         return int(moved.size)
 
     # ---- diagnostics --------------------------------------------------------------------
-    def free_energy(self, phi, phih, area, m, R):
-        """:func:`spectralcells.physics.free_energy` of window fields: the one-cell terms
-        on each window, the pair terms through sums on the grid."""
-        cg, origin = self.cell_grid, self._origin
+    def free_energy(self, phi, phih, area, origin, m, R):
+        """:func:`spectralcells.physics.free_energy` of window fields at ``origin``
+        (``m``: the model): the one-cell terms on each window, the pair terms through
+        sums on the grid."""
+        cg = self.cell_grid
         grad2 = np.sum(cg.parseval_w * cg.k2 * (phih.real ** 2 + phih.imag ** 2))
         well = 4.0 * np.sum((phi * (1 - phi)) ** 2) * cg.dA
         F = m.gamma / m.lam * (well + m.lam * m.lam * grad2)
@@ -237,7 +247,6 @@ class WindowLayer(CellLayer):
 
     def set_origin(self, origin):
         self.origin = origin
-        self.windows._origin = origin
 
     def _grid_buffers(self):
         if self._gbuf is None:
@@ -265,8 +274,6 @@ class WindowLayer(CellLayer):
         one scatter of the window fields onto the grid (:func:`kernels.window_sums`),
         the scalar fields there, one pass over the windows for the local rate and the
         forces, the forward transform."""
-        import time
-
         m, cg, n = self.m, self.grid, self.n
         b = self._buffers()
         gb = self._grid_buffers()
@@ -311,10 +318,9 @@ class WindowLayer(CellLayer):
         t = self._tick("scalar", t)
         fx, fy = np.zeros(n), np.zeros(n)
         cover = self._cover_args(coupled)
-        Q = gb["Q"]
-        if not self.has_repulsion:
-            Q = b["zeros_box"] if "zeros_box" in b else b.setdefault(
-                "zeros_box", np.zeros(self.box.shape, cg.dtype))
+        if "zeros_box" not in b:
+            b["zeros_box"] = np.zeros(self.box.shape, cg.dtype)
+        Q = gb["Q"] if self.has_repulsion else b["zeros_box"]   # kappa = 0: unread
         dropped = _kernels.local_rate_windows(
             phi, lap, oy, ox, area, Q, gb["LS"], G[0], G[1], coupled, adh, float(m.gamma),
             float(m.lam), float(m.mu), float(m.kappa) if self.has_repulsion else 0.0,

@@ -315,6 +315,8 @@ def shipped_cases():
         sc = scene_mod.load(path)
         over = {k: v for k, v in scene_mod.flat_items(sc) if k.startswith("model.")}
         over["numerics.coupling"] = sc.numerics.coupling
+        if sc.numerics.window:   # runs/large.toml: on its windows
+            over["numerics.window"] = sc.numerics.window
         out.append((path.stem, over, sc.time.dt, sc.time.scheme.lower()))
     return out + sweep_corners()
 
