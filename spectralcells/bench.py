@@ -399,15 +399,18 @@ def suite(quick: bool, threads=(1, 2), relax_paper=PAPER_RELAX):
                                 relax=SCALING_RELAX, window=WINDOW, reps=20))
     if quick:
         return cases
-    # cells at the paper's packing on windows: linear in the cell count
-    for cells, size, reps in ((58, 54.0, 40), (233, 108.0, 20), (932, 216.0, 10),
-                              (3728, 432.0, 5)):
-        cases.append(paper_case(scene="cells-window", cells=cells, size=size, dt=IMPLICIT_DT,
-                                relax=SCALING_RELAX, window=WINDOW, reps=reps))
-    # grids at fixed cells on windows: O(L^2 log L) in the window's points
-    for h, reps in ((0.5, 10), (0.25, 4)):
-        cases.append(paper_case(scene="grid-window", spacing=h, dt=IMPLICIT_DT,
-                                relax=SCALING_RELAX, window=WINDOW, reps=reps))
+    for th in threads:
+        # cells at the paper's packing on windows: linear in the cell count
+        for cells, size, reps in ((58, 54.0, 40), (233, 108.0, 20), (932, 216.0, 10),
+                                  (3728, 432.0, 5)):
+            cases.append(paper_case(scene="cells-window", cells=cells, size=size,
+                                    threads=th, dt=IMPLICIT_DT, relax=SCALING_RELAX,
+                                    window=WINDOW, reps=reps))
+        # grids at fixed cells on windows: O(L^2 log L) in the window's points
+        for h, reps in ((0.5, 10), (0.25, 4)):
+            cases.append(paper_case(scene="grid-window", spacing=h, threads=th,
+                                    dt=IMPLICIT_DT, relax=SCALING_RELAX, window=WINDOW,
+                                    reps=reps))
     for th in threads:
         # cells at the paper's packing (233 cells per 108^2)
         for cells, size, reps in ((58, 54.0, 30), (932, 216.0, 8)):

@@ -199,6 +199,17 @@ def test_windowed_output_is_on_the_box(tmp_path):
     dy = physics.minimum_image(iy - ds.com_y.isel(time=-1).values, 54.0)
     assert np.hypot(dx, dy).max() < 4.0
     assert np.isfinite(ds.free_energy.values).all()
+    # and a windowed run restarts from it: windows cut around the saved cells
+    again = sc.with_overrides({"cells.init": "file", "cells.file": str(out),
+                               "cells.relax": 0.0})
+    sim, st = initial_state(again)
+    assert st.phih.shape == (58, 24, 13)
+    d = physics.minimum_image(np.array(sim.centres(st))
+                              - np.array([ds.com_x.isel(time=-1).values,
+                                          ds.com_y.isel(time=-1).values]), 54.0)
+    assert np.abs(d).max() < 0.05     # float32 storage
+    assert np.allclose(st.theta, ds.theta.isel(time=-1).values)
+    ds.close()
 
 
 @pytest.mark.parametrize("over, words", [
