@@ -182,7 +182,6 @@ class Windows:
             F += 2.0 * m.omega * m.lam * 0.5 * (gS - grad2)
         return float(F)
 
-
     def _sums(self, phi, origin):
         """``sum phi^2``, ``sum phi^4``, ``sum phi`` on the grid (the fused scatter when
         numba is there)."""
@@ -207,11 +206,15 @@ def adhesion_stabiliser(model, n, cell_grid, grid) -> float:
     interface) as a diffusion of ``2 lam omega (M - 1)``: forward Euler for it is
     unstable once ``dt`` times it times ``k_max^2`` exceeds about 2 plus the implicit
     part's share (for all cells on the whole box, ``M`` is the cell count, which is why
-    the box solver treats adhesion implicitly). Per mode, the scheme is stable for
-    every ``dt`` when ``omega (M - 1) <= gamma + 2 s`` (the other modes need only
-    ``omega < gamma``, which the scene checks), so ``s = (omega (M_max - 1) - gamma)/2``,
-    with ``M_max`` twice the mean number of windows over a point (at most the cells),
-    from the scene alone so that a resumed run is bit-identical."""
+    the box solver treats adhesion implicitly). Per mode, backward/forward Euler is
+    stable for every ``dt`` when ``omega (M - 1) <= gamma + 2 s`` (the other modes need
+    only ``omega < gamma``, which the scene checks), so
+    ``s = (omega (M_max - 1) - gamma)/2``, with ``M_max`` :data:`OVERLAP_MARGIN` times
+    the mean number of windows over a point (at most the cells), from the scene alone so
+    that a resumed run is bit-identical. Relaxed layers reach 1.3-1.4 times the mean;
+    SBDF2 at ``dt = 1`` on the paper's monolayer broke down with a margin of 1 and held
+    with 1.5 and 2 (``validation/throughput.py`` runs), so 2. The stabiliser costs
+    SBDF1 accuracy, the more the larger ``W`` (README, Performance)."""
     mean = n * cell_grid.Lx * cell_grid.Ly / (grid.Lx * grid.Ly)
     m_max = min(n, int(np.ceil(OVERLAP_MARGIN * mean)) + 1)
     return max(0.0, 0.5 * (model.omega * (m_max - 1) - model.gamma))
