@@ -42,7 +42,7 @@ COLUMNS = ["scene", "cells", "grid", "threads", "dtype", "scheme", "dt", "ms_per
            "ms_transforms", "ms_real", "ms_step", "ms_polarity", "ms_observers", "reps",
            "coupling", "ms_coupling", "window"]
 # per-cell windows (numerics.window) for the scaling at fixed packing (README, Performance)
-WINDOW = 24.0
+WINDOW = 32.0
 # the recommended step with the implicit velocity coupling (README, Performance)
 IMPLICIT_DT = 1.0
 

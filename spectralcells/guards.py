@@ -48,7 +48,11 @@ likely remedy. The checks, in the order they run:
                  the periodic window would wrap it onto itself. Measured: 4.5e-5 on the
                  relaxed paper monolayer in windows of 24 and 6e-5 in its active phase;
                  under ``zeta = 0.1, alpha = 0.2`` 6.8e-4 (W = 24), 2.7e-3 (W = 20) and
-                 2.0e-2 (W = 16, too small).
+                 2.0e-2 (W = 16, too small). On 3728 cells at the paper's parameters
+                 (``runs/large.toml``) the most elongated cells (``|D|`` up to 5.7)
+                 outgrew windows of 24 and 28 at t = 250 and 680 (one pinched off a
+                 blob at its window's edge: 4.3 %), while windows of 32 stayed below
+                 1.6e-4 and ran 1000 time units without a guard firing.
 ``spike``        one cell's velocity changes within one step by more than 15 times the
                  median cell speed: ``|V_i^n - V_i^{n-1}| > 15 s`` with ``s`` the larger
                  of the median of ``|V_j|`` at steps ``n`` and ``n-1`` and the floor

@@ -440,7 +440,8 @@ def validate(s: Scene) -> None:
                "velocities couple each cell to the whole box)")
         _check(nu.window >= 4 * c.radius,
                f"numerics.window = {nu.window:g} cannot hold a cell of radius {c.radius:g} "
-               f"and its interface: use at least {4 * c.radius:g} (32 at R = 4, lam = 1.5)")
+               f"and its interface: use at least {4 * c.radius:g}; {8 * c.radius:g} (8 R) "
+               "is recommended")
 
     _check(o.field_every >= 1, f"output.field_every must be >= 1, got {o.field_every}")
     _check(o.dtype in ("float32", "float64"), f"output.dtype {o.dtype!r} is not float32 or float64")

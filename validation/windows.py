@@ -11,7 +11,9 @@ bench's relaxed state) on the whole box and on windows of ``--windows`` for
 the time averages after ``--skip`` of: the mean cell speed, the Vicsek order
 parameter ``|sum v_i| / sum |v_i|``, the mean area ``A/(pi R^2)``, the mean
 deformation magnitude ``|D|`` and the free energy per cell, each with the standard
-error of its mean over ``--blocks`` blocks of time.
+error of its mean over ``--blocks`` blocks of time. The solver's guards watch every
+run: a run they stop (a cell outgrowing its window) is reported with the time it
+stopped at, and its averages are over what it ran.
 """
 from __future__ import annotations
 
@@ -27,6 +29,7 @@ HERE = Path(__file__).resolve().parent
 sys.path.insert(0, str(HERE.parent))
 
 from spectralcells import bench  # noqa: E402
+from spectralcells.guards import DivergenceGuard, SimulationDiverged  # noqa: E402
 from spectralcells.simulation import Observer, Simulation  # noqa: E402
 
 RESULTS = HERE / "results"
@@ -58,17 +61,22 @@ def run(window, args, phi, theta):
     state = sim.state_from_fields(phi, theta, np.random.default_rng(7))
     sample = Sample(max(1, round(args.every / args.dt)), round(args.skip / args.dt))
     t0 = time.perf_counter()
-    sim.run(state, scene.steps, [sample])
+    stopped = ""
+    try:
+        sim.run(state, scene.steps, [DivergenceGuard.from_scene(scene), sample])
+    except SimulationDiverged as exc:
+        stopped = f"{exc.check} at t = {exc.time:g}"
+        print(f"  window {window:g}: {exc}", flush=True)
     wall = time.perf_counter() - t0
     x = np.array(sample.rows)
     blocks = np.array_split(x, args.blocks)
     means = np.array([b.mean(axis=0) for b in blocks])
-    return x.mean(axis=0), means.std(axis=0, ddof=1) / np.sqrt(args.blocks), wall
+    return x.mean(axis=0), means.std(axis=0, ddof=1) / np.sqrt(args.blocks), wall, stopped
 
 
 def main(argv=None):
     p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    p.add_argument("--windows", default="24,32")
+    p.add_argument("--windows", default="24,32")   # 24 outgrown at t = 2260 (README)
     p.add_argument("--dt", type=float, default=1.0)
     p.add_argument("--duration", type=float, default=3000.0)
     p.add_argument("--skip", type=float, default=500.0)
@@ -79,8 +87,8 @@ def main(argv=None):
     phi, theta = bench.relaxed_fields(233, 108.0, bench.PAPER_RELAX)
     rows = []
     for w in [0.0] + [float(x) for x in a.windows.split(",") if x]:
-        mean, err, wall = run(w, a, phi, theta)
-        row = {"window": w or "box", "wall_s": round(wall, 1)}
+        mean, err, wall, stopped = run(w, a, phi, theta)
+        row = {"window": w or "box", "wall_s": round(wall, 1), "stopped": stopped or "-"}
         for q, m, e in zip(QUANTITIES, mean, err):
             row[q], row[q + "_err"] = float(m), float(e)
         rows.append(row)
@@ -94,11 +102,12 @@ def main(argv=None):
     print(f"\nwrote {path}\n")
     print(f"233 cells, SBDF1, dt = {a.dt:g}, averages over t = {a.skip:g}..{a.duration:g} "
           f"(+- standard error over {a.blocks} blocks)\n")
-    print("| cells on | " + " | ".join(QUANTITIES) + " | wall s |")
-    print("|---" * (len(QUANTITIES) + 2) + "|")
+    print("| cells on | " + " | ".join(QUANTITIES) + " | wall s | stopped |")
+    print("|---" * (len(QUANTITIES) + 3) + "|")
     for r in rows:
         print(f"| {r['window']} | " + " | ".join(f"{r[q]:.4g} +- {r[q + '_err']:.2g}"
-                                                 for q in QUANTITIES) + f" | {r['wall_s']} |")
+                                                 for q in QUANTITIES)
+              + f" | {r['wall_s']} | {r['stopped']} |")
 
 
 if __name__ == "__main__":
