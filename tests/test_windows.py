@@ -130,7 +130,7 @@ def _run_from(sc, phi0, theta0):
 
 def test_windowed_run_tracks_the_box_solver():
     """58 relaxed cells, 20 time units at dt = 0.5 from the same state: W = 32 stays
-    within a few 1e-3 of the whole-box solver (measured: L2 2.8e-3, CoM 0.09; the box
+    within a few 1e-3 of the whole-box solver (measured: L2 2.1e-3, CoM 0.07; the box
     solver's own dt = 0.5 error against dt = 0.05 is 1.3e-3, CoM 0.05)."""
     base = make_scene(open("runs/quickstart.toml").read(), **QUICK)
     sim0, st0 = initial_state(base)
