@@ -25,25 +25,28 @@ def close(a, b, rtol=1e-11):
     assert np.abs(a - b).max() <= rtol * scale, (np.abs(a - b).max(), scale)
 
 
-def _box_and_windows(L, W, kernels, rng):
+def _box_and_windows(L, W, kernels, rng, advect="none"):
     grid = Grid((L, L), 1.0, planner="estimate", wisdom=False)
     cg = window_grid(grid, W)
     phi = disc_fields(grid, CENTRES, RADII, 1.5) + 0.005 * rng.standard_normal((5, L, L))
     phih = grid.drop_nyquist(grid.rfft2(phi))
     phi = grid.irfft2(phih)
-    box = CellLayer(MODEL, grid, 5, 4.0, adhesion="explicit", kernels=kernels, advect="none",
+    box = CellLayer(MODEL, grid, 5, 4.0, adhesion="explicit", kernels=kernels, advect=advect,
                     coupling="implicit", dt=0.5)
-    win = WindowLayer(MODEL, grid, cg, 5, 4.0, kernels=kernels, coupling="implicit", dt=0.5)
+    win = WindowLayer(MODEL, grid, cg, 5, 4.0, kernels=kernels, coupling="implicit", dt=0.5,
+                      advect=advect)
     return grid, cg, phi, box, win
 
 
-@pytest.mark.parametrize("kernels", ["numpy", "numba"])
-def test_box_sized_windows_reproduce_the_box_solver(kernels, rng):
+@pytest.mark.parametrize("kernels,advect", [("numpy", "none"), ("numba", "none"),
+                                            ("numba", "explicit")])
+def test_box_sized_windows_reproduce_the_box_solver(kernels, advect, rng):
     """With W = L every window is the box rolled to its cell: rates, areas, shapes and
-    velocities equal the box solver's (explicit adhesion, stabiliser off) to round-off."""
+    velocities equal the box solver's (explicit adhesion, stabiliser off) to round-off,
+    with the advection term in the rate too (``advect = "explicit"``)."""
     if kernels == "numba":
         pytest.importorskip("numba")
-    grid, cg, phi, box, win = _box_and_windows(30, 30.0, kernels, rng)
+    grid, cg, phi, box, win = _box_and_windows(30, 30.0, kernels, rng, advect)
     win.stab = 0.0
     win.lin_diag = box.lin_diag
     theta = rng.uniform(-np.pi, np.pi, 5)
