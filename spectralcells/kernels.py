@@ -511,12 +511,15 @@ def _wrap(o, j, n):
 
 
 @_jit
-def window_sums(phi, lap, oy, ox, Dxx, Dxy, adh, stress, Q, Q4, S, LS, T, SXX, SXY):
+def window_sums(phi, lap, oy, ox, order, Dxx, Dxy, adh, stress, Q, Q4, S, LS, T, SXX,
+                SXY):
     """The sums over cells that the interactions need, scattered from the windows onto
     the grid (arrays ``(NY, NX)``, zeroed here): ``Q = sum phi^2``, ``Q4 = sum phi^4``;
     with ``adh``: ``S = sum phi``, ``LS = sum lap phi``, ``T = sum phi lap phi``; with
     ``stress``: ``SXX = sum D_xx,i phi_i``, ``SXY = sum D_xy,i phi_i`` (the active stress
-    is ``-zeta`` times them). The windowed form of :func:`interaction_pressure`'s pass."""
+    is ``-zeta`` times them). The windowed form of :func:`interaction_pressure`'s pass.
+    Cells are visited in ``order`` (a permutation; neighbours in space one after the
+    other keep the grid arrays' lines in cache on large boxes)."""
     n, wy, wx = phi.shape
     NY, NX = Q.shape
     Q[:, :] = 0.0
@@ -528,7 +531,8 @@ def window_sums(phi, lap, oy, ox, Dxx, Dxy, adh, stress, Q, Q4, S, LS, T, SXX, S
     if stress:
         SXX[:, :] = 0.0
         SXY[:, :] = 0.0
-    for i in range(n):
+    for ii in range(n):
+        i = order[ii]
         dxx = Dxx[i]
         dxy = Dxy[i]
         for j in range(wy):
@@ -550,15 +554,17 @@ def window_sums(phi, lap, oy, ox, Dxx, Dxy, adh, stress, Q, Q4, S, LS, T, SXX, S
 
 
 @_jit
-def local_rate_windows(phi, lap, oy, ox, area, Q, LS, Gx, Gy, coupled, adh, gamma, lam,
-                       mu, kappa, omega, stab, R, dA, rate, fx, fy, cover, thr, cnt, occ):
+def local_rate_windows(phi, lap, oy, ox, order, area, Q, LS, Gx, Gy, coupled, adh, gamma,
+                       lam, mu, kappa, omega, stab, R, dA, rate, fx, fy, cover, thr, cnt,
+                       occ):
     """:func:`local_rate` on windows, reading the grid sums at each window point, plus
     the explicit adhesion ``+2 omega lam (LS - lap phi_i) - 2 lam stab lap phi_i``
     (``adh``; windows in different frames cannot share the implicit rank-one solve,
     and ``stab`` is the part of the stabiliser of
     :func:`spectralcells.windows.adhesion_stabiliser` taken explicitly). ``rate`` may be the
     array ``lap`` (each point is read before it is written). The cover (``cnt, occ``)
-    is of grid points. Returns the cover's count of ignored entries."""
+    is of grid points. Cells are visited in ``order`` (see :func:`window_sums`). Returns
+    the cover's count of ignored entries."""
     n, wy, wx = phi.shape
     NY, NX = Q.shape
     maxk = occ.shape[2]
@@ -570,7 +576,8 @@ def local_rate_windows(phi, lap, oy, ox, area, Q, LS, Gx, Gy, coupled, adh, gamm
     c_rep = 2.0 * kappa / lam
     c_adh = 2.0 * omega * lam
     c_self = c_adh + 2.0 * lam * stab
-    for i in range(n):
+    for ii in range(n):
+        i = order[ii]
         c_area = -(4.0 * mu / a0) * (1.0 - area[i] / a0)
         sx = 0.0
         sy = 0.0

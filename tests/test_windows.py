@@ -272,3 +272,17 @@ def test_preflight_counts_window_points_not_box_points(tmp_path, monkeypatch):
     with pytest.raises(SceneError, match="numerics.window"):
         runner.preflight(large.with_overrides({"numerics.window": 0.0}), tmp_path / "b.nc",
                          force=False, resume=False)
+
+
+def test_spatial_order_is_a_permutation_along_a_z_curve():
+    from spectralcells.windows import spatial_order
+
+    rng = np.random.default_rng(3)
+    origin = rng.integers(0, 432, size=(500, 2))
+    order = spatial_order(origin)
+    assert np.array_equal(np.sort(order), np.arange(500))
+    tiles = origin[order] // 16
+    # consecutive cells are mostly in the same or a neighbouring tile
+    jumps = np.abs(np.diff(tiles, axis=0)).max(axis=1)
+    assert np.median(jumps) <= 1
+    assert np.array_equal(spatial_order(origin), order)     # deterministic
