@@ -60,14 +60,17 @@ class CellLayer:
 
     ``model`` is a :class:`spectralcells.scene.Model` (possibly with ``alpha = zeta = 0``
     for passive relaxation), ``advect``: ``"translate"`` (the integrator moves cells; no
-    advection term here), ``"explicit"`` or ``"none"``.
+    advection term here), ``"explicit"`` or ``"none"``. ``box``: the periodic box the
+    cells live in, when ``grid`` is not it (per-cell windows, :mod:`spectralcells.windows`);
+    the velocity coupling's point cover is of its points.
     """
 
     def __init__(self, model, grid, n_cells: int, R: float, adhesion: str = "implicit",
                  advect: str = "explicit", kernels: str | None = None,
-                 coupling: str = "explicit", dt: float | None = None):
+                 coupling: str = "explicit", dt: float | None = None, box=None):
         self.m = model
         self.grid = grid
+        self.box = box if box is not None else grid
         self.n = int(n_cells)
         self.R = float(R)
         self.advect = advect
@@ -96,8 +99,9 @@ class CellLayer:
         if coupling == "implicit" and self.velocity == "cell" and self.has_repulsion:
             if dt is None:
                 raise ValueError("coupling='implicit' needs the time step dt")
-            self.coupling = RigidCoupling(self.n, model.kappa, model.lam, model.xi, grid.dA,
-                                          (grid.h, grid.h), dt, shape=grid.shape)
+            b = self.box
+            self.coupling = RigidCoupling(self.n, model.kappa, model.lam, model.xi, b.dA,
+                                          (b.h, b.h), dt, shape=b.shape)
         self._buf = None
         # set by the integrator's owner when no step keeps an explicit rate (one-step
         # schemes): the fused path then writes every rate into the same buffer
@@ -192,27 +196,9 @@ class CellLayer:
         transform. Scalar fields (``P``, ``grad P``, ``div sigma_D``) cost 1/N of that."""
         m, g, n = self.m, self.grid, self.n
         b = self._buffers()
-        inv_phi, fwd = b["inv_phi"], b["fwd"]
-        inv_lap = b.get("inv_lap")
-        area = np.empty(n)
-        Dxx = np.empty(n)
-        Dxy = np.empty(n)
-        t = time.perf_counter()
-        rv = g.dtype   # complex arrays enter the kernels as interleaved real views
-        _kernels.prepare_spectra(
-            phih.view(rv), b["scale"], b["k2s"], b["wxx"], b["wxy"], b["w"],
-            inv_phi.input_array.view(rv),
-            (inv_lap.input_array if inv_lap is not None else b["dummy3"]).view(rv),
-            inv_lap is not None, Dxx, Dxy, area, b["sxx"].view(rv), b["sxy"].view(rv),
-            float(m.zeta), self.has_active_stress)
-        t = self._tick("spectra", t)
-        inv_phi.execute()
-        phi = inv_phi.output_array
-        lap = None
-        if inv_lap is not None:
-            inv_lap.execute()
-            lap = inv_lap.output_array
-        t = self._tick("transforms", t)
+        fwd = b["fwd"]
+        phi, lap, area, Dxx, Dxy, t = self._fields(phih, b, float(m.zeta),
+                                                   self.has_active_stress)
 
         Q = None
         Gh = None
@@ -260,6 +246,29 @@ class CellLayer:
         self._fourier_terms(Nh, phih, vx, vy, b)
         self._tick("fourier", t)
         return Rates(Nh=Nh, phi=phi, area=area, Dxx=Dxx, Dxy=Dxy, vcx=vx, vcy=vy, vx=vx, vy=vy)
+
+    def _fields(self, phih, b, zeta, want_stress):
+        """The spectra pass and the inverse transforms of the fused path: ``(phi, lap,
+        area, Dxx, Dxy, t)`` with ``lap`` ``None`` without adhesion, ``t`` the clock after
+        them; with ``want_stress`` the active-stress spectra go to ``b["sxx"], b["sxy"]``."""
+        n, rv = self.n, self.grid.dtype   # complex arrays enter as interleaved real views
+        inv_phi, inv_lap = b["inv_phi"], b.get("inv_lap")
+        area, Dxx, Dxy = np.empty(n), np.empty(n), np.empty(n)
+        t = time.perf_counter()
+        _kernels.prepare_spectra(
+            phih.view(rv), b["scale"], b["k2s"], b["wxx"], b["wxy"], b["w"],
+            inv_phi.input_array.view(rv),
+            (inv_lap.input_array if inv_lap is not None else b["dummy3"]).view(rv),
+            inv_lap is not None, Dxx, Dxy, area, b["sxx"].view(rv), b["sxy"].view(rv),
+            zeta, want_stress)
+        t = self._tick("spectra", t)
+        inv_phi.execute()
+        lap = None
+        if inv_lap is not None:
+            inv_lap.execute()
+            lap = inv_lap.output_array
+        t = self._tick("transforms", t)
+        return inv_phi.output_array, lap, area, Dxx, Dxy, t
 
     def _forward(self, b, fwd):
         """The forward transform of the rate in ``fwd.input_array``, into a new array or,

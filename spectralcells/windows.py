@@ -38,8 +38,6 @@ those of the whole-box solver with explicit adhesion to round-off
 """
 from __future__ import annotations
 
-import time
-
 import numpy as np
 
 from . import kernels as _kernels, physics
@@ -247,19 +245,13 @@ class WindowLayer(CellLayer):
                              "'cell'): the local formulation couples every cell's "
                              "velocity field to the whole box")
         super().__init__(model, cell_grid, n_cells, R, adhesion="explicit", advect=advect,
-                         kernels=kernels, coupling=coupling, dt=dt)
+                         kernels=kernels, coupling=coupling, dt=dt, box=grid)
         self.stab = adhesion_stabiliser(model, self.n, cell_grid, grid) if \
             self.has_adhesion else 0.0
         # implicit 2 lam (gamma + s) k^2, explicit -2 lam s lap phi_i in the local rate
         self.lin_diag = 2.0 * model.lam * cell_grid.k2 * (model.gamma + self.stab)
-        self.box = grid
         self.windows = Windows(grid, cell_grid)
         self.origin = np.zeros((self.n, 2), np.int64)
-        if self.coupling is not None:
-            # the cover of the coupling is of grid points
-            c = self.coupling
-            self.coupling = type(c)(self.n, model.kappa, model.lam, model.xi, grid.dA,
-                                    (grid.h, grid.h), dt, shape=grid.shape)
         self._gbuf = None
 
     def set_origin(self, origin):
@@ -297,24 +289,11 @@ class WindowLayer(CellLayer):
         oy = np.ascontiguousarray(self.origin[:, 0])
         ox = np.ascontiguousarray(self.origin[:, 1])
         order = spatial_order(self.origin)
-        inv_phi, fwd, inv_lap = b["inv_phi"], b["fwd"], b.get("inv_lap")
-        area, Dxx, Dxy = np.empty(n), np.empty(n), np.empty(n)
-        t = time.perf_counter()
-        rv = cg.dtype
-        _kernels.prepare_spectra(
-            phih.view(rv), b["scale"], b["k2s"], b["wxx"], b["wxy"], b["w"],
-            inv_phi.input_array.view(rv),
-            (inv_lap.input_array if inv_lap is not None else b["dummy3"]).view(rv),
-            inv_lap is not None, Dxx, Dxy, area, b["sxx"].view(rv), b["sxy"].view(rv),
-            0.0, False)
-        t = self._tick("spectra", t)
-        inv_phi.execute()
-        phi = inv_phi.output_array
-        lap = phi
-        if inv_lap is not None:
-            inv_lap.execute()
-            lap = inv_lap.output_array
-        t = self._tick("transforms", t)
+        fwd = b["fwd"]
+        # the active stress is summed on the grid, not from the spectra (module doc)
+        phi, lap, area, Dxx, Dxy, t = self._fields(phih, b, 0.0, False)
+        if lap is None:
+            lap = phi    # unread without adhesion
 
         adh, stress = self.has_adhesion, self.has_active_stress
         interacting = self.has_repulsion or adh
