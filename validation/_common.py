@@ -13,7 +13,9 @@ grids.
 """
 from __future__ import annotations
 
+import csv
 import math
+import pickle
 import time as _time
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -27,6 +29,31 @@ SCENES = HERE / "scenes"
 RESULTS = HERE / "results"
 CACHE = RESULTS / "cache"
 H_PAPER = 1.0        # the paper's grid spacing: centre-of-mass errors are in this unit
+
+
+def write_rows(path, rows) -> Path:
+    """``rows`` (dicts with the same keys, in order) as a CSV file at ``path``."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    with open(path, "w", newline="") as fh:
+        w = csv.DictWriter(fh, fieldnames=list(rows[0]))
+        w.writeheader()
+        w.writerows(rows)
+    return path
+
+
+def cached(path, compute):
+    """``compute()``, pickled to ``path`` the first time and read back from it after
+    (runs that take minutes: the converged references)."""
+    path = Path(path)
+    if path.exists():
+        with open(path, "rb") as fh:
+            return pickle.load(fh)
+    value = compute()
+    path.parent.mkdir(parents=True, exist_ok=True)
+    with open(path, "wb") as fh:
+        pickle.dump(value, fh)
+    return value
 
 
 def load_scene(name: str, overrides: dict | None = None):

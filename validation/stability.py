@@ -45,7 +45,9 @@ import numpy as np
 
 HERE = Path(__file__).resolve().parent
 sys.path.insert(0, str(HERE.parent))
+sys.path.insert(0, str(HERE))
 
+from _common import write_rows  # noqa: E402
 from spectralcells import initial, physics  # noqa: E402
 from spectralcells import scene as scene_mod  # noqa: E402
 from spectralcells.guards import DivergenceGuard, SimulationDiverged  # noqa: E402
@@ -438,16 +440,16 @@ def main(argv=None):
     for c in cases:
         if c not in ("long", "shipped", "stabilisation"):
             rows += run_case(c, args.quick, schemes, log)
-            _write_csv(RESULTS / f"stability{suffix}.csv", rows)   # after each case
+            write_rows(RESULTS / f"stability{suffix}.csv", rows)   # after each case
     if "stabilisation" in cases:
         stab = run_stabilisation(log)
         path = RESULTS / f"stability_stabilisation{suffix}.csv"
-        _write_csv(path, stab)
+        write_rows(path, stab)
         log(f"wrote {path}")
     if "shipped" in cases:
         ship = run_shipped(log)
         path = RESULTS / f"stability_shipped{suffix}.csv"
-        _write_csv(path, ship)
+        write_rows(path, ship)
         log(f"wrote {path}\n")
         log(shipped_table(ship))
     if rows:
@@ -469,13 +471,6 @@ def main(argv=None):
             f"{a[half:].mean():.4f}, drift {a[half:].mean() - a[half // 2:half].mean():+.4f}), "
             f"F {F[0]:.3f} -> {F[-1]:.3f} (second-half mean {F[half:].mean():.3f} +- "
             f"{F[half:].std():.3f})")
-
-
-def _write_csv(path, rows):
-    with open(path, "w", newline="") as fh:
-        w = csv.DictWriter(fh, fieldnames=list(rows[0]))
-        w.writeheader()
-        w.writerows(rows)
 
 
 def _plot_long(samples, path, dt, size=SIZES["quick"]):

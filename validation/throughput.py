@@ -18,15 +18,14 @@ machine: the throughput figures quoted in the README come from ``spectralcells b
 from __future__ import annotations
 
 import argparse
-import csv
-import pickle
 import sys
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
 import fd_reference  # noqa: E402
-from _common import CACHE, RESULTS, com_error, initial_fields, load_scene, phi_error, run_fd, run_spectral  # noqa: E402
+from _common import (CACHE, RESULTS, cached, com_error, initial_fields, load_scene,  # noqa: E402
+                     phi_error, run_fd, run_spectral, write_rows)
 
 DTS = (0.25, 0.5, 1.0, 1.25, 2.0)
 
@@ -60,15 +59,8 @@ def main(argv=None):
 
     print(f"reference: spectral sbdf2 h = 0.5 dt = 0.05 over {T:g} time units", flush=True)
     s = scene(0.5, 0.05, "sbdf2")
-    cached = CACHE / f"throughput-reference-T{T:g}.pkl"   # minutes to compute
-    if cached.exists():
-        with open(cached, "rb") as fh:
-            ref = pickle.load(fh)
-    else:
-        ref = run_spectral(s, *start(s), frames=1)
-        cached.parent.mkdir(parents=True, exist_ok=True)
-        with open(cached, "wb") as fh:
-            pickle.dump(ref, fh)
+    ref = cached(CACHE / f"throughput-reference-T{T:g}.pkl",   # minutes to compute
+                 lambda: run_spectral(s, *start(s), frames=1))
     rows = []
 
     def record(label, s, r):
@@ -87,14 +79,8 @@ def main(argv=None):
     dt_fd = max(d for d in (0.05, 0.04, 0.025)
                 if d <= 0.8 * fd_reference.stable_dt_estimate(s))
     s = scene(1.0, dt_fd)
-    cached_fd = CACHE / f"throughput-fd-h1-dt{dt_fd:g}-T{T:g}.pkl"   # minutes as well
-    if cached_fd.exists():
-        with open(cached_fd, "rb") as fh:
-            fd = pickle.load(fh)
-    else:
-        fd = run_fd(s, *start(s), frames=1)
-        with open(cached_fd, "wb") as fh:
-            pickle.dump(fd, fh)
+    fd = cached(CACHE / f"throughput-fd-h1-dt{dt_fd:g}-T{T:g}.pkl",   # minutes as well
+                lambda: run_fd(s, *start(s), frames=1))
     record("fd", s, fd)
     windows = [float(x) for x in a.windows.split(",") if x]
     for scheme in a.schemes.split(",") if windows else ():
@@ -111,12 +97,7 @@ def main(argv=None):
                     s = scene(1.0, dt, scheme, **{"numerics.coupling": coupling,
                                                   "numerics.dtype": dtype})
                     record("spectral", s, run_spectral(s, *start(s), frames=1))
-    path = Path(a.csv)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    with open(path, "w", newline="") as fh:
-        w = csv.DictWriter(fh, fieldnames=list(rows[0]))
-        w.writeheader()
-        w.writerows(rows)
+    path = write_rows(a.csv, rows)
     fd_err = rows[0]["error"]
     print(f"\nwrote {path}\n")
     print("| method | scheme | coupling | window | dtype | dt | phi error | CoM error | "

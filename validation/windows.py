@@ -18,7 +18,6 @@ stopped at, and its averages are over what it ran.
 from __future__ import annotations
 
 import argparse
-import csv
 import sys
 import time
 from pathlib import Path
@@ -28,6 +27,7 @@ import numpy as np
 HERE = Path(__file__).resolve().parent
 sys.path.insert(0, str(HERE.parent))
 
+from _common import write_rows  # noqa: E402
 from spectralcells import bench  # noqa: E402
 from spectralcells.guards import DivergenceGuard, SimulationDiverged  # noqa: E402
 from spectralcells.simulation import Observer, Simulation  # noqa: E402
@@ -93,12 +93,7 @@ def main(argv=None):
             row[q], row[q + "_err"] = float(m), float(e)
         rows.append(row)
         print(row, flush=True)
-    path = Path(a.csv)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    with open(path, "w", newline="") as fh:
-        w = csv.DictWriter(fh, fieldnames=list(rows[0]))
-        w.writeheader()
-        w.writerows(rows)
+    path = write_rows(a.csv, rows)
     print(f"\nwrote {path}\n")
     print(f"233 cells, SBDF1, dt = {a.dt:g}, averages over t = {a.skip:g}..{a.duration:g} "
           f"(+- standard error over {a.blocks} blocks)\n")
