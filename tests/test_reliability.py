@@ -63,15 +63,20 @@ def assert_identical(a, b):
         assert np.array_equal(a[v], b[v], equal_nan=True), f"{v} differs"
 
 
-@pytest.fixture(scope="module")
-def reference(tmp_path_factory):
-    """An uninterrupted run of SCENE."""
-    d = tmp_path_factory.mktemp("ref")
-    scene_file = d / "resume.toml"
-    scene_file.write_text(SCENE)
+def _uninterrupted(tmp_path_factory, name, text):
+    """``(scene file, output variables)`` of an uninterrupted run of ``text``."""
+    d = tmp_path_factory.mktemp(name)
+    scene_file = d / f"{name}.toml"
+    scene_file.write_text(text)
     out = d / "ref.nc"
     run_scene(S.load(scene_file), out, progress=False, png=False, quiet=True)
     return scene_file, read(out)
+
+
+@pytest.fixture(scope="module")
+def reference(tmp_path_factory):
+    """An uninterrupted run of SCENE."""
+    return _uninterrupted(tmp_path_factory, "resume", SCENE)
 
 
 def _start(scene_file, out):
@@ -162,12 +167,8 @@ RELAX_SCENE = SCENE.replace("duration = 300", "duration = 10").replace(
 
 @pytest.fixture(scope="module")
 def relax_reference(tmp_path_factory):
-    d = tmp_path_factory.mktemp("relaxref")
-    scene_file = d / "relaxresume.toml"
-    scene_file.write_text(RELAX_SCENE)
-    out = d / "ref.nc"
-    run_scene(S.load(scene_file), out, progress=False, png=False, quiet=True)
-    return scene_file, read(out)
+    """An uninterrupted run of RELAX_SCENE."""
+    return _uninterrupted(tmp_path_factory, "relaxresume", RELAX_SCENE)
 
 
 def _phase_step(path):
