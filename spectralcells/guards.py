@@ -236,7 +236,7 @@ class DivergenceGuard(Observer):
         self.rang = 0
         self.last_step = None
         self.watched = np.zeros(sim.n, dtype=bool)
-        self.shells = spectral_shells(getattr(sim, "cell_grid", sim.grid))
+        self.shells = spectral_shells(sim.cell_grid)
 
     def __call__(self, frame):
         if frame.step % self.period == 0:
@@ -282,7 +282,7 @@ class DivergenceGuard(Observer):
                            f"area int phi^2 lies where phi < 1/2 (allowed "
                            f"{100 * self.leak:.0f} %) {where}: {smaller}, or weaker activity "
                            "(model.zeta, model.alpha) or a finer domain.spacing")
-        if self.window_edge is not None and getattr(frame.sim, "windows", None) is not None:
+        if self.window_edge is not None and frame.sim.windows is not None:
             f = window_edge_fraction(phi, frame.rates.area / frame.sim.grid.dA)
             if f.max() > self.window_edge:
                 i = int(np.argmax(f))
