@@ -157,46 +157,106 @@ def contact_lengths(phi, dA=1.0, lam=1.5):
 
 @dataclass(frozen=True)
 class Neighbours:
-    """Neighbour matrices at the field frames: ``adjacency[k, i, j]`` is True when cells
-    ``i`` and ``j`` touch at time ``time[k]``."""
+    """The neighbour graph over a run's sampling times: ``changes[k, i]`` is True when
+    cell ``i``'s neighbour set at ``time[k + 1]`` differs from that at ``time[k]``;
+    ``number[k, i]`` is its number of neighbours at ``time[k]``. ``source`` says what
+    it was computed from: ``"record"`` (the contact record written during the run,
+    :mod:`spectralcells.contacts`) or ``"phi"`` (the stored fields)."""
 
     time: np.ndarray
-    adjacency: np.ndarray
+    changes: np.ndarray
+    number: np.ndarray
+    source: str = "phi"
 
     def changed(self) -> np.ndarray:
         """``(frame - 1, cell)``: True where a cell's neighbour set differs from the
         previous frame's."""
-        return np.any(self.adjacency[1:] != self.adjacency[:-1], axis=-1)
+        return self.changes
 
     def counts(self) -> np.ndarray:
         """Number of neighbours of each cell, ``(frame, cell)``."""
-        return self.adjacency.sum(axis=-1)
+        return self.number
 
 
-def neighbours(ds, t_min=None, on=0.3, off=0.15) -> Neighbours:
-    """Neighbour sets at every stored ``phi`` frame at and after ``t_min``.
+def _pairs_of_phi(ds, idx, lam, h):
+    """``(i, j, l)`` of every pair at the ``phi`` frames ``idx`` (full integrals)."""
+    for it in idx:   # one frame at a time: frames do not fit in memory together
+        c = contact_lengths(ds.phi.isel(time=int(it)).values, h * h, lam)
+        i, j = np.nonzero(np.triu(c > 0, k=1))
+        yield i, j, c[i, j]
+
+
+def _graph(pairs, n, on, off):
+    """Neighbour changes and counts from per-frame ``(i, j, l)`` pairs, with the
+    hysteresis of :func:`neighbours`; pairs are kept as sorted keys ``i n + j``, so the
+    cost grows with the contacts, not with ``cells^2``."""
+    changes, number = [], []
+    prev = None
+    for i, j, l in pairs:
+        i = np.asarray(i, np.int64)
+        j = np.asarray(j, np.int64)
+        lo, hi = np.minimum(i, j), np.maximum(i, j)
+        key = lo * n + hi
+        strong = np.unique(key[l > on])
+        if prev is None:
+            adj = strong
+        else:
+            band = np.unique(key[l >= off])
+            adj = np.union1d(strong, np.intersect1d(prev, band, assume_unique=True))
+            flip = np.setxor1d(prev, adj, assume_unique=True)
+            ch = np.zeros(n, bool)
+            ch[flip // n] = True
+            ch[flip % n] = True
+            changes.append(ch)
+        number.append(np.bincount(adj // n, minlength=n) + np.bincount(adj % n, minlength=n))
+        prev = adj
+    changes = np.array(changes, bool).reshape(-1, n)
+    return changes, np.array(number, np.int64).reshape(-1, n)
+
+
+def neighbours(ds, t_min=None, on=0.3, off=0.15, source="auto", stride=1) -> Neighbours:
+    """Neighbour sets at every sampling time at and after ``t_min``.
 
     Two cells become neighbours when their contact length :func:`contact_lengths`
     exceeds ``on`` (default 0.3, the lower edge of the touching pairs of a relaxed
-    monolayer) and stop being neighbours when it drops below ``off`` (default 0.15); in between they keep their previous state.
-    The band keeps a contact that fluctuates around one threshold from counting as
-    repeated rearrangements; ``off = on`` is a single threshold."""
+    monolayer) and stop being neighbours when it drops below ``off`` (default 0.15); in
+    between they keep their previous state. The band keeps a contact that fluctuates
+    around one threshold from counting as repeated rearrangements; ``off = on`` is a
+    single threshold.
+
+    ``source``: ``"record"`` reads the contact record written during the run (every
+    output time; needs ``off >= contact_min`` of the run), ``"phi"`` computes the
+    contacts from the stored ``phi`` frames, ``"auto"`` (default) the record when the
+    file has one and the thresholds allow it, else ``phi``. ``stride = k`` uses every
+    k-th sampling time only (to measure how the rate depends on the interval)."""
+    from . import contacts
+
     if off > on:
         raise ValueError(f"neighbour threshold off = {off} must not exceed on = {on}")
-    idx = field_times(ds, t_min)
+    if source not in ("auto", "record", "phi"):
+        raise ValueError(f"source = {source!r}: use auto, record or phi")
+    n = ds.sizes["cell"]
+    cmin = float(ds.attrs.get("contact_min", np.inf))
+    has_record = "contact_start" in ds
+    if source == "record" and not has_record:
+        raise ValueError("dataset has no contact record (run with output.contacts = true)")
+    if source == "record" and off < cmin:
+        raise ValueError(f"off = {off} is below the record's contact_min = {cmin:g}: "
+                         "the record lacks the weaker contacts; use source='phi'")
+    if source == "record" or (source == "auto" and has_record and off >= cmin):
+        t, frames = contacts.read(ds, t_min)
+        t, frames = t[::stride], frames[::stride]
+        changes, number = _graph(frames, n, on, off)
+        return Neighbours(time=t, changes=changes, number=number, source="record")
+    idx = field_times(ds, t_min)[::stride]
     lam = float(ds.attrs.get("model.lam", 1.5))
     h = float(ds.x[1] - ds.x[0]) if ds.x.size > 1 else 1.0
-    n = ds.sizes["cell"]
-    adj = np.zeros((idx.size, n, n), dtype=bool)
-    prev = None
-    for k, it in enumerate(idx):   # one frame at a time: frames do not fit in memory together
-        c = contact_lengths(ds.phi.isel(time=int(it)).values, h * h, lam)
-        a = c > on if prev is None else np.where(prev, c >= off, c > on)
-        adj[k] = prev = a
-    return Neighbours(time=ds.time.values[idx], adjacency=adj)
+    changes, number = _graph(_pairs_of_phi(ds, idx, lam, h), n, on, off)
+    return Neighbours(time=ds.time.values[idx], changes=changes, number=number, source="phi")
 
 
-def rearrangement_rate(ds, t_min=None, on=0.3, off=0.15, neighbours_=None) -> float:
+def rearrangement_rate(ds, t_min=None, on=0.3, off=0.15, neighbours_=None,
+                       source="auto") -> float:
     """Mean number of cells that change neighbours per unit time (the paper's Fig. 4c,d).
 
     Between consecutive ``phi`` frames ``t_k, t_{k+1}`` a cell counts once when its
@@ -207,9 +267,10 @@ def rearrangement_rate(ds, t_min=None, on=0.3, off=0.15, neighbours_=None) -> fl
     shrinks below the lifetime of a contact; compare rates measured with the same
     interval. The rate is extensive (it counts cells of the whole layer); divide by
     the number of cells for a rate per cell."""
-    nb = neighbours(ds, t_min, on, off) if neighbours_ is None else neighbours_
+    nb = neighbours(ds, t_min, on, off, source) if neighbours_ is None else neighbours_
     if nb.time.size < 2:
-        raise ValueError("need at least two phi frames after t_min for a rearrangement rate")
+        raise ValueError("need at least two sampling times after t_min for a rearrangement "
+                         "rate (phi frames or a contact record)")
     return float(nb.changed().sum() / (nb.time[-1] - nb.time[0]))
 
 
@@ -349,16 +410,19 @@ def state_label(rearrangement_rate, vicsek_, n_cells=PAPER_CELLS, jammed_below=0
 
 
 def summary(ds_or_path, t_min=None, on=0.3, off=0.15, jammed_below=0.15, flocking_above=0.15,
-            reference_cells=PAPER_CELLS) -> dict:
+            reference_cells=PAPER_CELLS, source="auto", stride=1) -> dict:
     """All scalar observables of one run as a dict: ``rearrangement_rate``,
     ``rearrangement_rate_per_cell``, ``deformation``, ``speed``, ``vicsek``, ``state`` and
     the bookkeeping that says what they were computed from. The rearrangement rate is
-    NaN when the run stored fewer than two ``phi`` frames after ``t_min``."""
+    NaN when the run stored fewer than two sampling times after ``t_min``. ``source``
+    and ``stride`` as in :func:`neighbours`."""
     ds = _open(ds_or_path)
     try:
         n = ds.sizes["cell"]
+        src = "none"
         try:
-            nb = neighbours(ds, t_min, on, off)
+            nb = neighbours(ds, t_min, on, off, source, stride)
+            src = nb.source
             rate = rearrangement_rate(ds, neighbours_=nb) if nb.time.size >= 2 else float("nan")
             interval = float(np.median(np.diff(nb.time))) if nb.time.size >= 2 else float("nan")
             frames = int(nb.time.size)
@@ -379,6 +443,7 @@ def summary(ds_or_path, t_min=None, on=0.3, off=0.15, jammed_below=0.15, flockin
             "t_max": float(t[-1]),
             "field_frames": frames,
             "sampling_interval": interval,
+            "neighbour_source": src,
         }
     finally:
         if isinstance(ds_or_path, (str, Path)):
@@ -425,7 +490,8 @@ except ImportError:   # xarray is a base dependency; this only guards odd instal
 
 def _cmd(args):
     res = summary(args.dataset, t_min=args.t_min, on=args.on, off=args.off,
-                  jammed_below=args.jammed_below, flocking_above=args.flocking_above)
+                  jammed_below=args.jammed_below, flocking_above=args.flocking_above,
+                  source=args.neighbours, stride=args.stride)
     if args.json:
         print(json.dumps(res, indent=2))
         return 0
@@ -439,8 +505,9 @@ def _cmd(args):
         "cells": "cells",
         "t_min": "sampled from t",
         "t_max": "to t",
-        "field_frames": "phi frames used",
-        "sampling_interval": "phi frame interval",
+        "field_frames": "sampling times used",
+        "sampling_interval": "sampling interval",
+        "neighbour_source": "neighbours from",
     }
     w = max(len(v) for v in labels.values())
     for key, label in labels.items():
@@ -461,6 +528,11 @@ def add_parser(sub):
                    help="contact measure above which two cells become neighbours (default 0.3)")
     p.add_argument("--off", type=float, default=0.15,
                    help="contact measure below which neighbours separate (default 0.15)")
+    p.add_argument("--neighbours", choices=("auto", "record", "phi"), default="auto",
+                   help="neighbours from the run's contact record or from its phi frames "
+                        "(default: the record when there is one)")
+    p.add_argument("--stride", type=int, default=1,
+                   help="use every k-th sampling time for the rearrangement rate")
     p.add_argument("--jammed-below", type=float, default=0.15,
                    help="rearrangement rate (scaled to 233 cells) below which a run is jammed")
     p.add_argument("--flocking-above", type=float, default=0.15,

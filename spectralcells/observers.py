@@ -57,11 +57,17 @@ class NetCDFWriter(Observer):
         self.ds = None
         self.frames = 0
         self.start_step = 0
+        self.contacts = None
 
     def start(self, sim, state, total_steps):
         import netCDF4
 
         self.path.parent.mkdir(parents=True, exist_ok=True)
+        g, o, n = sim.grid, self.scene.output, sim.n
+        if o.contacts and n > 1:
+            from .contacts import ContactRecord
+
+            self.contacts = ContactRecord(o.contact_min, self.scene.model.lam, g.shape, g.dA)
         if self.mode == "a" and self.path.exists():
             self.ds = netCDF4.Dataset(self.path, "a")
             self.frames = len(self.ds.dimensions["time"])
@@ -73,7 +79,6 @@ class NetCDFWriter(Observer):
             self.ds.sync()
             return
         self.start_step = state.step
-        g, o, n = sim.grid, self.scene.output, sim.n
         ds = netCDF4.Dataset(self.path, "w", format="NETCDF4")
         self.ds = ds
         ds.createDimension("time", None)
@@ -102,6 +107,8 @@ class NetCDFWriter(Observer):
             v.long_name, v.units = long, units
         fe = ds.createVariable("free_energy", "f8", ("time",))
         fe.long_name, fe.units = "total free energy F", "energy"
+        if self.contacts is not None:
+            self.contacts.create(ds)
         ds.title = f"spectralcells run of scene {self.scene.name!r}"
         ds.Conventions = "CF-1.8"
         ds.source = f"spectralcells {__version__}"
@@ -139,6 +146,8 @@ class NetCDFWriter(Observer):
         if "phi" in ds.variables and (frame.step // max(1, self.every)) % \
                 max(1, self.scene.output.field_every) == 0:
             self._write_phi(ds["phi"], k, frame)
+        if self.contacts is not None and "contact_start" in ds.variables:
+            self.contacts.write(ds, k, frame)
         ds["time"][k] = frame.time
         ds.sync()
         self.frames = max(self.frames, k + 1)

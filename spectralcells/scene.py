@@ -118,7 +118,9 @@ class Numerics:
 @dataclass(frozen=True)
 class Output:
     """What goes to the netCDF file. ``field_every = k`` writes ``phi`` on every k-th
-    output time only (the per-cell series are written on all of them)."""
+    output time only (the per-cell series are written on all of them). ``contacts``:
+    record the neighbour graph at every output time (:mod:`spectralcells.contacts`),
+    the pairs whose contact length is at least ``contact_min``."""
 
     path: str = ""
     fields: bool = True
@@ -126,6 +128,8 @@ class Output:
     dtype: str = "float32"
     compress: bool = True
     checkpoint_interval: float = 500.0
+    contacts: bool = True
+    contact_min: float = 0.05
 
 
 @dataclass(frozen=True)
@@ -444,6 +448,7 @@ def validate(s: Scene) -> None:
                "is recommended")
 
     _check(o.field_every >= 1, f"output.field_every must be >= 1, got {o.field_every}")
+    _check(o.contact_min > 0, f"output.contact_min must be > 0, got {o.contact_min}")
     _check(o.dtype in ("float32", "float64"), f"output.dtype {o.dtype!r} is not float32 or float64")
     _check(o.checkpoint_interval >= 0,
            f"output.checkpoint_interval must be >= 0 (0: no periodic checkpoints), got "

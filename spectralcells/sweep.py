@@ -7,6 +7,8 @@ plot the runs::
     scene = "../quickstart.toml"    # optional base scene file, relative to this file
     out = "out/sweeps/fig2c_shape"  # run directory (default out/sweeps/NAME)
     t_min = 10000                   # analysis drops t < t_min (the transient)
+    csv = "../results/fig2c_shape.csv"  # one row per finished run (default OUT/NAME.csv),
+                                    # relative to this file; rewritten as runs finish
 
     [set]                           # overrides of the base scene for every run
     "cells.count" = 233
@@ -77,6 +79,7 @@ class Sweep:
     t_min: float | None = None
     analysis: dict[str, Any] = field(default_factory=dict)
     plots: tuple[dict, ...] = ()
+    csv: Path | None = None
 
     @property
     def dims(self) -> dict[str, str]:
@@ -117,7 +120,8 @@ def load(path, reduced: bool = False, out: str | None = None) -> Sweep:
         data = tomllib.loads(path.read_text())
     except tomllib.TOMLDecodeError as exc:
         raise SceneError(f"sweep file {str(path)!r} is not valid TOML: {exc}") from None
-    known = {"name", "scene", "out", "t_min", "set", "grid", "reduced", "plot", "analysis"}
+    known = {"name", "scene", "out", "t_min", "set", "grid", "reduced", "plot", "analysis",
+             "csv"}
     for key in data:
         if key not in known:
             raise SceneError(f"sweep file {path}: unknown key {key!r} "
@@ -143,6 +147,7 @@ def load(path, reduced: bool = False, out: str | None = None) -> Sweep:
         t_min = red.get("t_min", t_min)
         analysis.update(red.get("analysis", {}))
         name = red.get("name", f"{name}_reduced")
+        data.pop("csv", None)    # the full-size results file is not the reduced one's
     if not grid:
         raise SceneError(f"sweep file {path}: [grid] is empty: give at least one key with "
                          "a list of values, e.g. \"model.alpha\" = [0.0, 0.1]")
@@ -160,8 +165,9 @@ def load(path, reduced: bool = False, out: str | None = None) -> Sweep:
                 raise SceneError(f"sweep file {path}: plot {axis} = {p[axis]!r} is not a "
                                  f"grid key ({', '.join(grid)})")
     outdir = Path(out or data.get("out") or Path("out") / "sweeps" / name)
+    csv = (path.parent / data["csv"]) if "csv" in data else outdir / f"{name}.csv"
     sw = Sweep(name=name, base_toml=base, set=sets, grid=grid, out=outdir, t_min=t_min,
-               analysis=analysis, plots=plots)
+               analysis=analysis, plots=plots, csv=csv)
     for point in sw.points():   # fail early, with the scene's own message
         try:
             sw.scene(point)
@@ -236,6 +242,52 @@ def _client(scheduler: str | None, workers: int):
     return Client(cluster), cluster
 
 
+CSV_OBSERVABLES = ("rearrangement_rate", "deformation", "speed", "vicsek", "state")
+
+
+def csv_rows(sweep: Sweep, results: dict[int, dict]) -> list[dict]:
+    """One row per finished run: every grid key by its scene name, the formulation
+    (``model.velocity``), ``seed``, ``cells``, ``duration``, ``t_min``, the observables,
+    the run's ``status`` and ``wall`` seconds. Runs that diverged keep a row with
+    ``state = diverged``."""
+    points = sweep.points()
+    rows = []
+    for i in sorted(results):
+        point, res = points[i], results[i]
+        sc = sweep.scene(point)
+        row = {k: v for k, v in point.items()}
+        row.setdefault("model.velocity", sc.model.velocity)
+        row.setdefault("seed", sc.seed)
+        row["cells"] = sc.cells.count
+        row["duration"] = sc.time.duration
+        row["t_min"] = res.get("t_min", sweep.t_min)
+        for k in CSV_OBSERVABLES:
+            row[k] = res.get(k, "diverged" if k == "state" else float("nan"))
+        row["status"] = res.get("status", "")
+        row["wall"] = round(float(res.get("wall", 0.0)), 1)
+        rows.append(row)
+    return rows
+
+
+def write_csv(sweep: Sweep, results: dict[int, dict], path=None) -> Path:
+    """:func:`csv_rows` to ``path`` (default the sweep's ``csv``), replaced atomically
+    so that a stopped sweep leaves a complete file of the runs that finished."""
+    import csv
+
+    path = Path(path or sweep.csv)
+    rows = csv_rows(sweep, results)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_name(path.name + ".part")
+    cols = list(dict.fromkeys(k for r in rows for k in r))
+    with open(tmp, "w", newline="") as f:
+        w = csv.DictWriter(f, fieldnames=cols)
+        w.writeheader()
+        for r in rows:
+            w.writerow({k: (f"{v:.6g}" if isinstance(v, float) else v) for k, v in r.items()})
+    tmp.replace(path)
+    return path
+
+
 def run(sweep: Sweep, scheduler: str | None = None, workers: int = 1,
         retry_failed: bool = False, log=print, plots: bool = True):
     """Run every point of ``sweep`` on Dask, combine and plot. Returns the combined
@@ -259,6 +311,7 @@ def run(sweep: Sweep, scheduler: str | None = None, workers: int = 1,
             i = futures[fut]
             res = fut.result()
             results[i] = res
+            write_csv(sweep, results)
             log(f"[{n}/{len(points)}] {sweep.run_path(points[i]).name}: {res['status']}"
                 + (f" {res.get('state', '')} ({res['wall']:.1f} s)"
                    if res["status"] != "failed" else f": {res.get('message', '')}"))
@@ -272,6 +325,7 @@ def run(sweep: Sweep, scheduler: str | None = None, workers: int = 1,
     ds.to_netcdf(tmp)
     tmp.replace(path)
     log(f"wrote {path}")
+    log(f"wrote {sweep.csv}")
     if plots and sweep.plots:
         for fig in draw(sweep, ds):
             log(f"wrote {fig}")
@@ -361,6 +415,10 @@ def _cmd(args):
             print(f"{'done ' if done else 'to do'}  {sweep.run_path(point)}")
         print(f"{n} runs")
         return 0
+    if args.csv:
+        from dataclasses import replace
+
+        sweep = replace(sweep, csv=Path(args.csv))
     print(f"sweep {sweep.name}: {n} runs into {sweep.out}")
     run(sweep, scheduler=args.scheduler, workers=args.workers, retry_failed=args.retry_failed,
         plots=not args.no_plot)
@@ -379,6 +437,8 @@ def add_parser(sub):
     p.add_argument("--workers", type=int, default=1,
                    help="LocalCluster worker processes, one thread each (default 1)")
     p.add_argument("--out", help="run directory (default: the file's out, or out/sweeps/NAME)")
+    p.add_argument("--csv", help="results table, one row per run (default: the file's csv, "
+                                 "or OUT/NAME.csv)")
     p.add_argument("--retry-failed", action="store_true", help="rerun runs that diverged")
     p.add_argument("--dry-run", action="store_true", help="list the runs and stop")
     p.add_argument("--no-plot", action="store_true", help="no figures")

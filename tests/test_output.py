@@ -49,7 +49,11 @@ def test_run_writes_labelled_dataset(run_tiny):
         assert ds.phi.dims == ("time", "cell", "y", "x")
         assert ds.phi.dtype == np.float32
         assert ds.phi.encoding.get("zlib") is True
-        assert ds.sizes == {"time": 6, "cell": 3, "y": 24, "x": 24}
+        assert {k: ds.sizes[k] for k in ("time", "cell", "y", "x")} == \
+            {"time": 6, "cell": 3, "y": 24, "x": 24}
+        # the neighbour record: every frame has its offset and count
+        assert ds.contact_count.dims == ("time",)
+        assert int(ds.contact_count.sum()) == ds.sizes["contact"]
         assert np.allclose(ds.time, np.arange(6) * 1.0)
         for name in ("com_x", "com_y", "vel_x", "vel_y", "theta", "area", "D_xx", "D_xy"):
             assert ds[name].dims == ("time", "cell"), name

@@ -49,16 +49,22 @@ wisdom = false
 checkpoint_interval = 10
 """
 VARIABLES = ("phi", "time", "com_x", "com_y", "vel_x", "vel_y", "theta", "area", "D_xx",
-             "D_xy", "free_energy")
+             "D_xy", "free_energy", "contact_start", "contact_count")
+RECORD = ("contact_i", "contact_j", "contact_length")   # the neighbour record's pairs
 
 
 def read(path):
     with netCDF4.Dataset(path) as ds:
-        return {v: np.ma.filled(ds[v][:], np.nan) for v in VARIABLES}
+        out = {v: np.ma.filled(ds[v][:].astype(float), np.nan) for v in VARIABLES}
+        # the pairs of complete frames (a killed run may have written part of the next)
+        end = int(np.nansum(out["contact_count"][np.isfinite(out["time"])
+                                                 & (out["time"] < 1e30)]))
+        out.update({v: np.ma.filled(ds[v][:end].astype(float), np.nan) for v in RECORD})
+    return out
 
 
 def assert_identical(a, b):
-    for v in VARIABLES:
+    for v in VARIABLES + RECORD:
         assert a[v].shape == b[v].shape, v
         assert np.array_equal(a[v], b[v], equal_nan=True), f"{v} differs"
 
@@ -138,8 +144,11 @@ def test_sigkill_then_resume_is_bit_identical(reference, tmp_path):
     assert n >= step // 4 + 1
     complete = np.isfinite(part["time"]) & (part["time"] < 1e30)
     done = int(np.argmin(complete)) if not complete.all() else n
-    assert_identical({v: part[v][:done] for v in VARIABLES},
-                     {v: ref[v][:done] for v in VARIABLES})
+    end = int(part["contact_count"][:done].sum())
+    assert_identical({v: part[v][:done] if v in VARIABLES else part[v][:end]
+                      for v in VARIABLES + RECORD},
+                     {v: ref[v][:done] if v in VARIABLES else ref[v][:end]
+                      for v in VARIABLES + RECORD})
     with np.load(ckpt) as z:
         killed_at = int(z["step"])
     _resume_matches(scene_file, out, ref)
