@@ -605,3 +605,64 @@ def local_rate_windows(phi, lap, oy, ox, order, area, Q, LS, Gx, Gy, coupled, ad
             fx[i] = sx * dA
             fy[i] = sy * dA
     return dropped
+
+
+# ----------------------------------------------------------------------------------------
+# the pointwise formulation (model.velocity = "local"), on the box or on windows
+
+@_jit
+def local_rate_pointwise(phi, lap, gx, gy, oy, ox, order, area, Q, LS, Fx, Fy, px, py,
+                         rep, adh, adh_rate, stress, polar, gamma, lam, mu, kappa, omega,
+                         stab, alpha, xi, R, rate):
+    """The explicit rate of eq. 1 with the paper's pointwise velocity (eq. 2):
+
+    ``rate_i = -dF_loc - v_i . grad phi_i``, ``xi v_i = dF_i grad phi_i + alpha phi_i
+    p_i + div sigma_D``, where ``dF_loc`` is the pointwise part of ``dF/dphi_i`` (double
+    well, area, repulsion with ``Q = sum phi^2``) and ``dF_i = dF_loc - 2 gamma lam
+    lap phi_i - 2 omega lam (LS - lap phi_i)`` the whole functional derivative
+    (``LS = sum lap phi``). With ``adh_rate`` (windows: adhesion is explicit in real
+    space) the rate also gets ``+2 omega lam (LS - lap phi_i) - 2 lam stab lap phi_i``
+    (see :func:`local_rate_windows`). ``Fx, Fy``: ``div sigma_D`` on the grid; ``px, py``
+    the polarity. Cell ``i``'s window point ``(j, k)`` is grid point ``(oy_i + j, ox_i +
+    k)`` (the whole box: origins 0). ``rate`` may be the array ``lap``."""
+    n, wy, wx = phi.shape
+    NY, NX = Q.shape
+    a0 = np.pi * R * R
+    c_bulk = 8.0 * gamma / lam
+    c_rep = 2.0 * kappa / lam
+    c_lap = 2.0 * gamma * lam
+    c_adh = 2.0 * omega * lam
+    c_stab = 2.0 * lam * stab
+    inv_xi = 1.0 / xi
+    for ii in range(n):
+        i = order[ii]
+        c_area = -(4.0 * mu / a0) * (1.0 - area[i] / a0)
+        ax = alpha * px[i] if polar else 0.0
+        ay = alpha * py[i] if polar else 0.0
+        for j in range(wy):
+            gj = _wrap(oy[i], j, NY)
+            for k in range(wx):
+                gk = _wrap(ox[i], k, NX)
+                f = phi[i, j, k]
+                lp = lap[i, j, k]
+                ux = gx[i, j, k]
+                uy = gy[i, j, k]
+                loc = c_bulk * f * (1.0 - f) * (1.0 - 2.0 * f) + c_area * f
+                if rep:
+                    loc += c_rep * f * (Q[gj, gk] - f * f)
+                r = -loc
+                dF = loc - c_lap * lp
+                if adh:
+                    a = c_adh * (LS[gj, gk] - lp)
+                    dF -= a
+                    if adh_rate:
+                        r += a - c_stab * lp
+                vx = dF * ux
+                vy = dF * uy
+                if polar:
+                    vx += ax * f
+                    vy += ay * f
+                if stress:
+                    vx += Fx[gj, gk]
+                    vy += Fy[gj, gk]
+                rate[i, j, k] = r - inv_xi * (vx * ux + vy * uy)

@@ -90,7 +90,10 @@ class CellLayer:
             raise ValueError(f"kernels={backend!r}: use auto, numba or numpy")
         if backend == "numba" and not _kernels.AVAILABLE:
             raise ValueError("kernels='numba' needs numba: pip install spectralcells[fast]")
-        self.fused = backend != "numpy" and _kernels.AVAILABLE and self.velocity == "cell"
+        self.fused = backend != "numpy" and _kernels.AVAILABLE
+        # cells on windows of their own (spectralcells.windows) rather than on the box
+        self.windowed = False
+        self.stab = 0.0
         if coupling not in COUPLINGS:
             raise ValueError(f"coupling={coupling!r}: use explicit or implicit")
         # the implicit rigid-body coupling (spectralcells.coupling) needs the step and
@@ -154,6 +157,8 @@ class CellLayer:
         """The explicit rates at one time level (see :class:`Rates`). ``v_prev``: the
         previous step's cell velocities ``(2, cell)``, used by the implicit coupling."""
         if self.fused:
+            if self.velocity == "local":
+                return self._explicit_fused_local(phih, theta)
             return self._explicit_fused(phih, theta, v_prev)
         return self._explicit_numpy(phih, theta, v_prev)
 
@@ -162,7 +167,11 @@ class CellLayer:
         if self._buf is None:
             g, n = self.grid, self.n
             b = {"inv_phi": g.new_plan(n, inverse=True)}
-            if self.has_adhesion:
+            if self.velocity == "local":
+                # dF/dphi_i needs lap phi_i, the pointwise velocity grad phi_i
+                b["inv_gx"] = g.new_plan(n, inverse=True)
+                b["inv_gy"] = g.new_plan(n, inverse=True)
+            if self.has_adhesion or self.velocity == "local":
                 # lap phi is dead once the pressure is summed: the local rate reuses it
                 b["inv_lap"] = g.new_plan(n, inverse=True)
                 b["fwd"] = g.new_plan(n, inverse=False, real=b["inv_lap"].output_array)
@@ -183,6 +192,10 @@ class CellLayer:
             b["P"] = np.zeros(g.shape, g.dtype)
             b["dummy3"] = np.zeros((1, 1, 1), g.cdtype)
             b["dummy2"] = np.zeros((1, 1), g.dtype)
+            if self.velocity == "local":
+                # i k / (nx ny): the inverse transforms' normalisation folded in
+                b["ikx_s"] = (g.ikx[0] * scale).astype(g.cdtype)
+                b["iky_s"] = (g.iky[:, 0] * scale).astype(g.cdtype)[:, None]
             self._buf = b
         return self._buf
 
@@ -301,8 +314,106 @@ class CellLayer:
         if self.has_adhesion and not self.implicit_adhesion:
             Sh = phih.sum(axis=0)
             Nh -= 2.0 * m.omega * m.lam * g.k2 * (Sh - phih)
-        if self.advect == "explicit":
+        if self.advect == "explicit" and vx is not None:
             _kernels.advect_explicit(Nh, phih, b["ikx"], b["iky"], vx, vy)
+
+    # ---- the pointwise formulation (model.velocity = "local"), fused ---------------------
+    def _frames(self):
+        """``(oy, ox, order)``: where each cell's grid sits on the box and the order the
+        passes visit the cells in (the box: origins 0, cells in index order)."""
+        if "frames" not in self._buf:
+            z = np.zeros(self.n, np.int64)
+            self._buf["frames"] = (z, z, np.arange(self.n, dtype=np.int64))
+        return self._buf["frames"]
+
+    def _box_buffers(self):
+        """The box fields of the sums over cells and of the active force."""
+        if "box" not in self._buf:
+            shape, dt = self.box.shape, self.box.dtype
+            self._buf["box"] = {k: np.zeros(shape, dt)
+                                for k in ("Q", "Q4", "S", "LS", "T", "SXX", "SXY")}
+        return self._buf["box"]
+
+    def _forces_field(self, P, SXX, SXY):
+        """``G = div sigma_D - grad P`` on the box from box fields (``sigma_D = -zeta
+        (SXX, SXY)``, eq. 8); ``None`` when there is neither."""
+        g = self.box
+        Gh = None
+        if P is not None:
+            Ph = g.rfft2(P)
+            Gh = np.stack([-g.ikx[0] * Ph, -g.iky[:, 0, None] * Ph])
+        if SXX is not None:
+            sh = g.rfft2(np.stack([SXX, SXY])) * (-self.m.zeta)
+            fh = np.stack([g.ikx[0] * sh[0] + g.iky * sh[1], g.ikx[0] * sh[1] - g.iky * sh[0]])
+            Gh = fh if Gh is None else Gh + fh
+        return None if Gh is None else g.irfft2(Gh)
+
+    def _explicit_fused_local(self, phih, theta) -> Rates:
+        """The pointwise formulation (eq. 2 read literally) on the fused kernels, on the
+        box or on windows: the spectra pass, four inverse transforms (``phi``, ``lap
+        phi``, ``grad phi``), one scatter of the sums over cells onto the box (``sum
+        phi^2`` for repulsion, ``sum lap phi`` for adhesion's part of ``dF/dphi``, the
+        active stress on windows), ``div sigma_D`` on the box, one pass
+        (:func:`kernels.local_rate_pointwise`) for the rate, the forward transform. The
+        centre-of-mass velocity is the rate of change of the circular-mean centre (two
+        Fourier modes per cell)."""
+        m, g, n = self.m, self.grid, self.n
+        b = self._buffers()
+        fwd = b["fwd"]
+        stress = self.has_active_stress
+        # the box has the active stress from the spectra pass; windows sum it on the box
+        phi, lap, area, Dxx, Dxy, t = self._fields(phih, b, float(m.zeta),
+                                                   stress and not self.windowed)
+        gx_plan, gy_plan = b["inv_gx"], b["inv_gy"]
+        np.multiply(phih, b["ikx_s"], out=gx_plan.input_array)
+        np.multiply(phih, b["iky_s"], out=gy_plan.input_array)
+        gx_plan.execute()
+        gy_plan.execute()
+        t = self._tick("transforms", t)
+        oy, ox, order = self._frames()
+        box = self._box_buffers()
+        rep, adh = self.has_repulsion, self.has_adhesion
+        sum_stress = stress and self.windowed
+        if rep or adh or sum_stress:
+            _kernels.window_sums(phi, lap, oy, ox, order, Dxx, Dxy, adh, sum_stress,
+                                 box["Q"], box["Q4"], box["S"], box["LS"], box["T"],
+                                 box["SXX"], box["SXY"])
+        t = self._tick("pressure", t)
+        F = (box["SXX"], box["SXY"])     # unread without active stress
+        if sum_stress:
+            F = self._forces_field(None, box["SXX"], box["SXY"])
+        elif stress:
+            sxx, sxy = b["sxx"], b["sxy"]
+            F = g.irfft2(np.stack([g.ikx[0] * sxx + g.iky * sxy, g.ikx[0] * sxy - g.iky * sxx]))
+        t = self._tick("scalar", t)
+        px, py = physics.polar_unit(theta) if self.has_polar else (area, area)
+        _kernels.local_rate_pointwise(
+            phi, lap, gx_plan.output_array, gy_plan.output_array, oy, ox, order, area,
+            box["Q"], box["LS"], F[0], F[1], px, py, rep, adh, adh and self.windowed, stress,
+            self.has_polar, float(m.gamma), float(m.lam), float(m.mu), float(m.kappa),
+            float(m.omega), float(self.stab), float(m.alpha), float(m.xi), self.R,
+            fwd.input_array)
+        t = self._tick("local", t)
+        Nh = self._forward(b, fwd)
+        t = self._tick("forward", t)
+        self._fourier_terms(Nh, phih, None, None, b)
+        vcx, vcy = self._com_velocity(phih, Nh)
+        self._tick("fourier", t)
+        return Rates(Nh=Nh, phi=phi, area=area, Dxx=Dxx, Dxy=Dxy, vcx=vcx, vcy=vcy)
+
+    def _com_velocity(self, phih, Nh):
+        """:func:`physics.centre_of_mass_velocity` from the two Fourier modes it reads
+        of ``d phih/dt = Nh + L phih``."""
+        rows, cols = (0, 1), (1, 0)      # the modes (0, 1) and (1, 0), (cell, 2) each
+        p1 = phih[:, rows, cols]
+        rate = Nh[:, rows, cols] - self.lin_diag[rows, cols] * p1
+        if self.lin_rank1 is not None:
+            rate -= self.lin_rank1[rows, cols] * p1.sum(axis=0)
+        ph = np.zeros((self.n, 2, 2), phih.dtype)
+        rh = np.zeros((self.n, 2, 2), phih.dtype)
+        ph[:, rows, cols] = p1
+        rh[:, rows, cols] = rate
+        return physics.centre_of_mass_velocity(ph, rh, self.grid)
 
     def _explicit_numpy(self, phih, theta, v_prev=None) -> Rates:
         m, g = self.m, self.grid
@@ -387,13 +498,5 @@ class CellLayer:
         dF = local - 2.0 * m.gamma * m.lam * lap
         if self.has_adhesion:
             dF -= 2.0 * m.omega * m.lam * (lap.sum(axis=0) - lap)
-        vx = dF * gx
-        vy = dF * gy
-        if px is not None:
-            vx += m.alpha * px[:, None, None] * phi
-            vy += m.alpha * py[:, None, None] * phi
-        if fh is not None:
-            f = g.irfft2(np.stack(fh))
-            vx += f[0]
-            vy += f[1]
-        return (vx * gx + vy * gy) / m.xi
+        f = g.irfft2(np.stack(fh)) if fh is not None else None
+        return physics.pointwise_advection(dF, gx, gy, phi, px, py, m.alpha, f, m.xi)

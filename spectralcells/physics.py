@@ -158,6 +158,24 @@ def polar_unit(theta):
 # ----------------------------------------------------------------------------------------
 # kinematics
 
+def pointwise_advection(dF, gx, gy, phi, px, py, alpha, f_int, xi):
+    """``v_i . grad phi_i`` with the paper's pointwise velocity (eq. 2),
+    ``xi v_i = dF/dphi_i grad phi_i + alpha phi_i p_i + f_int``: ``dF`` the functional
+    derivative ``(cell, ny, nx)``, ``gx, gy`` the gradient of ``phi``, ``px, py`` the
+    polarity ``(cell,)`` (``None``: no polar force), ``f_int`` the active force density
+    ``div sigma_D`` as two fields ``(ny, nx)`` (or ``(cell, ny, nx)``, already read at
+    each cell's points; ``None``: none)."""
+    vx = dF * gx
+    vy = dF * gy
+    if px is not None:
+        vx += alpha * px[:, None, None] * phi
+        vy += alpha * py[:, None, None] * phi
+    if f_int is not None:
+        vx += f_int[0]
+        vy += f_int[1]
+    return (vx * gx + vy * gy) / xi
+
+
 def centre_of_mass(phih, grid):
     """Periodic-aware centres of mass ``(x, y)`` of ``phi_i``: the circular mean, which is
     the phase of the first Fourier mode along each axis. Shape ``(cell,)`` each, in

@@ -440,8 +440,6 @@ def validate(s: Scene) -> None:
         _check(nu.window <= min(Lx, Ly),
                f"numerics.window = {nu.window:g} is larger than the box {Lx:g}x{Ly:g} "
                "(0 puts every cell on the whole box)")
-        _check(m.velocity == "cell", "numerics.window needs model.velocity = 'cell' (local "
-               "velocities couple each cell to the whole box)")
         _check(nu.window >= 4 * c.radius,
                f"numerics.window = {nu.window:g} cannot hold a cell of radius {c.radius:g} "
                f"and its interface: use at least {4 * c.radius:g}; {8 * c.radius:g} (8 R) "

@@ -240,10 +240,6 @@ class WindowLayer(CellLayer):
 
     def __init__(self, model, grid, cell_grid, n_cells, R, advect="none", kernels=None,
                  coupling="implicit", dt=None):
-        if model.velocity != "cell":
-            raise ValueError("numerics.window needs the cell formulation (model.velocity = "
-                             "'cell'): the local formulation couples every cell's "
-                             "velocity field to the whole box")
         super().__init__(model, cell_grid, n_cells, R, adhesion="explicit", advect=advect,
                          kernels=kernels, coupling=coupling, dt=dt, box=grid)
         self.stab = adhesion_stabiliser(model, self.n, cell_grid, grid) if \
@@ -252,6 +248,7 @@ class WindowLayer(CellLayer):
         self.lin_diag = 2.0 * model.lam * cell_grid.k2 * (model.gamma + self.stab)
         self.windows = Windows(grid, cell_grid)
         self.origin = np.zeros((self.n, 2), np.int64)
+        self.windowed = True
         self._gbuf = None
 
     def set_origin(self, origin):
@@ -264,19 +261,10 @@ class WindowLayer(CellLayer):
                           for k in ("Q", "Q4", "S", "LS", "T", "SXX", "SXY")}
         return self._gbuf
 
-    def _forces_field(self, P, SXX, SXY):
-        """``G = div sigma_D - grad P`` on the grid (``sigma_D = -zeta (SXX, SXY)``, eq.
-        8); ``None`` when there is neither."""
-        g = self.box
-        Gh = None
-        if P is not None:
-            Ph = g.rfft2(P)
-            Gh = np.stack([-g.ikx[0] * Ph, -g.iky[:, 0, None] * Ph])
-        if SXX is not None:
-            sh = g.rfft2(np.stack([SXX, SXY])) * (-self.m.zeta)
-            fh = np.stack([g.ikx[0] * sh[0] + g.iky * sh[1], g.ikx[0] * sh[1] - g.iky * sh[0]])
-            Gh = fh if Gh is None else Gh + fh
-        return None if Gh is None else g.irfft2(Gh)
+    def _frames(self):
+        oy = np.ascontiguousarray(self.origin[:, 0])
+        ox = np.ascontiguousarray(self.origin[:, 1])
+        return oy, ox, spatial_order(self.origin)
 
     def _explicit_fused(self, phih, theta, v_prev=None) -> Rates:
         """The fused pass of :class:`CellLayer` on windows: spectra, inverse transforms,
@@ -352,7 +340,7 @@ class WindowLayer(CellLayer):
 
     def _fourier_terms(self, Nh, phih, vx, vy, b):
         # adhesion is in the real-space rate; only advection is left
-        if self.advect == "explicit":
+        if self.advect == "explicit" and vx is not None:
             _kernels.advect_explicit(Nh, phih, b["ikx"], b["iky"], vx, vy)
 
     def _explicit_numpy(self, phih, theta, v_prev=None) -> Rates:
@@ -362,26 +350,38 @@ class WindowLayer(CellLayer):
         phi = cg.irfft2(phih)
         area = physics.areas(phi, cg.dA)
         Dxx, Dxy = physics.deformation_tensor(phih, cg)
-        rate = -(physics.bulk_ch(phi, m.gamma, m.lam) + physics.area_term(phi, area, m.mu,
-                                                                          self.R))
+        dF = physics.bulk_ch(phi, m.gamma, m.lam) + physics.area_term(phi, area, m.mu, self.R)
+        lap = cg.irfft2(-cg.k2 * phih) if self.has_adhesion or self.velocity == "local" \
+            else None
         P = None
         if self.has_repulsion or self.has_adhesion:
             Q = W.sum_to_grid(phi * phi, o)
             kappa = m.kappa if self.has_repulsion else 0.0
             P = (2.0 * kappa / m.lam) * (Q * Q - W.sum_to_grid(phi ** 4, o))
             if self.has_repulsion:
-                rate -= physics.repulsion_term(phi, W.gather(Q, o), m.kappa, m.lam)
-            if self.has_adhesion:
-                lap = cg.irfft2(-cg.k2 * phih)
-                LS = W.sum_to_grid(lap, o)
-                P -= 2.0 * m.omega * m.lam * (W.sum_to_grid(phi, o) * LS
-                                              - W.sum_to_grid(phi * lap, o))
-                rate += 2.0 * m.omega * m.lam * (W.gather(LS, o) - lap) \
-                    - 2.0 * m.lam * self.stab * lap
+                dF += physics.repulsion_term(phi, W.gather(Q, o), m.kappa, m.lam)
+        rate = -dF
+        if self.has_adhesion:
+            LS = W.sum_to_grid(lap, o)
+            P -= 2.0 * m.omega * m.lam * (W.sum_to_grid(phi, o) * LS
+                                          - W.sum_to_grid(phi * lap, o))
+            adhesion = 2.0 * m.omega * m.lam * (W.gather(LS, o) - lap)
+            rate += adhesion - 2.0 * m.lam * self.stab * lap
+            dF -= adhesion
         stress = None
         if self.has_active_stress:
             stress = (W.sum_to_grid(Dxx[:, None, None] * phi, o),
                       W.sum_to_grid(Dxy[:, None, None] * phi, o))
+        if self.velocity == "local":
+            F = self._forces_field(None, *stress) if stress else None
+            px, py = physics.polar_unit(theta) if self.has_polar else (None, None)
+            rate -= physics.pointwise_advection(
+                dF - 2.0 * m.gamma * m.lam * lap, cg.irfft2(cg.ikx * phih),
+                cg.irfft2(cg.iky * phih), phi, px, py, m.alpha,
+                None if F is None else (W.gather(F[0], o), W.gather(F[1], o)), m.xi)
+            Nh = cg.rfft2(rate)
+            vcx, vcy = self._com_velocity(phih, Nh)
+            return Rates(Nh=Nh, phi=phi, area=area, Dxx=Dxx, Dxy=Dxy, vcx=vcx, vcy=vcy)
         G = self._forces_field(P, *(stress or (None, None)))
         fx, fy = np.zeros(self.n), np.zeros(self.n)
         if G is not None:

@@ -17,6 +17,7 @@ from spectralcells.windows import WindowLayer, Windows, adhesion_stabiliser, win
 CENTRES = [(10.0, 12.0), (15.5, 11.0), (12.5, 16.0), (25.0, 6.0), (3.0, 22.0)]
 RADII = [4.0, 3.5, 4.5, 3.0, 4.0]
 MODEL = Model(alpha=0.05, zeta=0.03, omega=0.005)
+LOCAL = Model(alpha=0.05, zeta=0.03, omega=0.005, velocity="local")
 
 
 def close(a, b, rtol=1e-11):
@@ -25,28 +26,30 @@ def close(a, b, rtol=1e-11):
     assert np.abs(a - b).max() <= rtol * scale, (np.abs(a - b).max(), scale)
 
 
-def _box_and_windows(L, W, kernels, rng, advect="none"):
+def _box_and_windows(L, W, kernels, rng, advect="none", model=MODEL):
     grid = Grid((L, L), 1.0, planner="estimate", wisdom=False)
     cg = window_grid(grid, W)
     phi = disc_fields(grid, CENTRES, RADII, 1.5) + 0.005 * rng.standard_normal((5, L, L))
     phih = grid.drop_nyquist(grid.rfft2(phi))
     phi = grid.irfft2(phih)
-    box = CellLayer(MODEL, grid, 5, 4.0, adhesion="explicit", kernels=kernels, advect=advect,
+    box = CellLayer(model, grid, 5, 4.0, adhesion="explicit", kernels=kernels, advect=advect,
                     coupling="implicit", dt=0.5)
-    win = WindowLayer(MODEL, grid, cg, 5, 4.0, kernels=kernels, coupling="implicit", dt=0.5,
+    win = WindowLayer(model, grid, cg, 5, 4.0, kernels=kernels, coupling="implicit", dt=0.5,
                       advect=advect)
     return grid, cg, phi, box, win
 
 
-@pytest.mark.parametrize("kernels,advect", [("numpy", "none"), ("numba", "none"),
-                                            ("numba", "explicit")])
-def test_box_sized_windows_reproduce_the_box_solver(kernels, advect, rng):
+@pytest.mark.parametrize("kernels,advect,model", [
+    ("numpy", "none", MODEL), ("numba", "none", MODEL), ("numba", "explicit", MODEL),
+    ("numpy", "explicit", LOCAL), ("numba", "explicit", LOCAL)])
+def test_box_sized_windows_reproduce_the_box_solver(kernels, advect, model, rng):
     """With W = L every window is the box rolled to its cell: rates, areas, shapes and
     velocities equal the box solver's (explicit adhesion, stabiliser off) to round-off,
-    with the advection term in the rate too (``advect = "explicit"``)."""
+    with the advection term in the rate too (``advect = "explicit"``), and in the
+    pointwise formulation (``velocity = "local"``: centre-of-mass velocities)."""
     if kernels == "numba":
         pytest.importorskip("numba")
-    grid, cg, phi, box, win = _box_and_windows(30, 30.0, kernels, rng, advect)
+    grid, cg, phi, box, win = _box_and_windows(30, 30.0, kernels, rng, advect, model)
     win.stab = 0.0
     win.lin_diag = box.lin_diag
     theta = rng.uniform(-np.pi, np.pi, 5)
@@ -60,12 +63,14 @@ def test_box_sized_windows_reproduce_the_box_solver(kernels, advect, rng):
     phih_w = cg.rfft2(W.cut(phi, origin))
     got = win.explicit(phih_w, theta, v_prev)
     close(W.to_grid(cg.irfft2(got.Nh), origin), grid.irfft2(ref.Nh))
-    for key in ("area", "Dxx", "Dxy", "vx", "vy"):
+    keys = ("vx", "vy") if model.velocity == "cell" else ("vcx", "vcy")
+    for key in ("area", "Dxx", "Dxy") + keys:
         close(getattr(got, key), getattr(ref, key))
     close(W.centres(phih_w, origin), (cx, cy))
 
 
-def test_fused_window_layer_equals_numpy_reference(rng):
+@pytest.mark.parametrize("model", [MODEL, LOCAL])
+def test_fused_window_layer_equals_numpy_reference(model, rng):
     pytest.importorskip("numba")
     grid = Grid((40.0, 36.0), 1.0, planner="estimate", wisdom=False)
     cg = window_grid(grid, 20.0)
@@ -77,14 +82,15 @@ def test_fused_window_layer_equals_numpy_reference(rng):
     v_prev = 0.01 * rng.standard_normal((2, 5))
     out = []
     for kernels in ("numpy", "numba"):
-        layer = WindowLayer(MODEL, grid, cg, 5, 4.0, kernels=kernels, coupling="implicit",
-                            dt=0.5)
+        layer = WindowLayer(model, grid, cg, 5, 4.0, kernels=kernels, coupling="implicit",
+                            dt=0.5, advect="explicit" if model.velocity == "local" else "none")
         assert layer.fused == (kernels == "numba")
         layer.set_origin(origin)
         out.append(layer.explicit(phih.copy(), theta, v_prev))
     ref, got = out
     close(got.Nh, ref.Nh)
-    for key in ("area", "Dxx", "Dxy", "vx", "vy"):
+    keys = ("vx", "vy") if model.velocity == "cell" else ("vcx", "vcy")
+    for key in ("area", "Dxx", "Dxy") + keys:
         close(getattr(got, key), getattr(ref, key))
 
 
@@ -219,7 +225,7 @@ def test_windowed_output_is_on_the_box(tmp_path):
     ({"numerics.window": 60.0}, "larger than the box"),
     ({"numerics.window": 12.0}, "cannot hold a cell"),
     ({"numerics.window": -1.0}, "must be > 0"),
-    ({"numerics.window": 32.0, "model.velocity": "local", "numerics.advection": "explicit"},
+    ({"numerics.window": 32.0, "model.velocity": "local", "numerics.advection": "translate"},
      "model.velocity = 'cell'"),
 ])
 def test_bad_windows_are_refused(over, words):
