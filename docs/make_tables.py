@@ -1,0 +1,460 @@
+"""Regenerate the tables in ``docs/*.md`` from the committed CSVs in ``validation/results``.
+
+Each table sits between two marker comments in a Markdown file::
+
+    <!-- table:bench -->
+    | ... generated ... |
+    <!-- /table -->
+
+and everything between the markers is replaced by the table of that name. Tables are
+never edited by hand: change the CSV (rerun the study that writes it) or the table's
+definition below, then run ``make docs``. ``--check`` rewrites nothing and exits 1 when a
+file would change (the test suite runs it, so a stale table fails CI).
+
+Only the standard library is used (``csv``), so the script runs without the package.
+"""
+from __future__ import annotations
+
+import argparse
+import csv
+import math
+import re
+import statistics
+import sys
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+MARKER = re.compile(r"(<!-- table:(?P<name>[\w-]+) -->\n)(?P<body>.*?)(<!-- /table -->)",
+                    re.DOTALL)
+
+
+# ---------------------------------------------------------------------------------------
+# reading and formatting
+
+def read_csv(results: Path, name: str) -> list[dict]:
+    with open(results / name, newline="") as fh:
+        return list(csv.DictReader(fh))
+
+
+def num(x) -> float:
+    try:
+        return float(x)
+    except (TypeError, ValueError):
+        return math.nan
+
+
+def sig(x, digits=3) -> str:
+    """``x`` to ``digits`` significant figures, without exponent for ordinary sizes
+    (61.27 -> 61.3, 390.8 -> 391, 0.1484 -> 0.148); blank for NaN."""
+    x = num(x)
+    if math.isnan(x):
+        return ""
+    if math.isinf(x):
+        return "inf"
+    if x == 0:
+        return "0"
+    e = math.floor(math.log10(abs(x)))
+    decimals = max(digits - 1 - e, 0)
+    return f"{round(x, decimals):.{decimals}f}"
+
+
+def fixed(x, decimals=1) -> str:
+    x = num(x)
+    return "" if math.isnan(x) else f"{x:.{decimals}f}"
+
+
+def sci(x, digits=3) -> str:
+    """``2.24e-2`` style, as the validation reports write errors."""
+    x = num(x)
+    if math.isnan(x):
+        return ""
+    if math.isinf(x):
+        return "inf"
+    if x == 0:
+        return "0"
+    m, e = f"{x:.{digits - 1}e}".split("e")
+    return f"{m}e{int(e)}"
+
+
+def dt_str(x) -> str:
+    return f"{num(x):g}"
+
+
+def table(header: list[str], rows: list[list[str]]) -> str:
+    lines = ["| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
+    lines += ["| " + " | ".join(r) + " |" for r in rows]
+    return "\n".join(lines) + "\n"
+
+
+def pick(rows: list[dict], **where) -> dict:
+    """The one row whose columns equal ``where`` (numbers compared as numbers)."""
+    def match(r):
+        for k, v in where.items():
+            if isinstance(v, (list, tuple)):
+                if r[k] not in v:
+                    return False
+            elif isinstance(v, (int, float)):
+                if num(r[k]) != v:
+                    return False
+            elif r[k] != v:
+                return False
+        return True
+    found = [r for r in rows if match(r)]
+    if len(found) != 1:
+        raise LookupError(f"{len(found)} rows match {where}")
+    return found[0]
+
+
+def grid_label(r: dict, h) -> str:
+    n = r["grid"].split("x")[0]
+    return f"{n}^2 ({h:g})"
+
+
+# ---------------------------------------------------------------------------------------
+# performance (bench.csv and its sibling runs)
+
+# The whole-box tables are the full run bench_run2.csv; bench_run1/3.csv are the two
+# runs beside it that give the ranges in the throughput table.
+WHOLE_BOX_RUN = "bench_run2.csv"
+THREE_RUNS = ("bench_run1.csv", "bench_run2.csv", "bench_run3.csv")
+PAPER_DT1 = ("paper-dt1", "paper-implicit")   # the scene's name in older CSVs
+
+
+def t_bench(results):
+    rows = read_csv(results, WHOLE_BOX_RUN)
+    spec = [("paper", dict(scene="paper", threads=1, dtype="float64")),
+            ("paper", dict(scene="paper", threads=2, dtype="float64")),
+            ("paper", dict(scene="paper", threads=1, dtype="float32")),
+            ("paper", dict(scene=PAPER_DT1, threads=1, dtype="float64")),
+            ("paper", dict(scene=PAPER_DT1, threads=1, dtype="float32")),
+            ("paper, NumPy reference", dict(scene="paper-numpy")),
+            ("paper, SBDF2", dict(scene="paper-sbdf2")),
+            ("paper, `zeta = alpha = 0`", dict(scene="paper-passive")),
+            ("one cell, `zeta = alpha = 0`", dict(scene="one-cell")),
+            ("one cell, active", dict(scene="one-cell-active"))]
+    out = []
+    for label, where in spec:
+        r = pick(rows, **where)
+        one_cell = r["cells"] == "1"
+        out.append([label, r["cells"], r["grid"].split("x")[0] + "^2",
+                    r["threads"], r["dtype"], dt_str(r["dt"]), sig(r["ms_per_step"]),
+                    "" if one_cell else sig(r["time_units_per_s"]), fixed(r["fft_ratio"], 2),
+                    sig(r["peak_mb"]), fixed(r["ms_spectra"]), fixed(r["ms_transforms"]),
+                    fixed(r["ms_real"]), fixed(r["ms_coupling"]), fixed(r["ms_step"]),
+                    fixed(r["ms_observers"])])
+    return table(["scene", "cells", "grid", "thr", "dtype", "dt", "ms/step", "units/s",
+                  "FFT ratio", "peak MB", "spectra", "transforms", "real space", "coupling",
+                  "integrator", "observers"], out)
+
+
+def t_scaling(results):
+    rows = read_csv(results, WHOLE_BOX_RUN)
+    spec = [(dict(scene="cells", cells=58), 1), (dict(scene="paper", dtype="float64"), 1),
+            (dict(scene="cells", cells=932), 1), (dict(scene="cells-fixed-grid", cells=58), 1),
+            (dict(scene="cells-fixed-grid", cells=116), 1),
+            (dict(scene="grid", grid="54x54"), 2), (dict(scene="grid", grid="216x216"), 0.5),
+            (dict(scene="grid", grid="432x432"), 0.25)]
+    out = []
+    for where, h in spec:
+        r1 = pick(rows, threads=1, **where)
+        try:
+            r2 = sig(pick(rows, threads=2, **where)["ms_per_step"])
+        except LookupError:
+            r2 = ""
+        out.append([f"{r1['cells']}, {grid_label(r1, h)}", sig(r1["ms_per_step"]),
+                    fixed(r1["ns_per_cell_point"]), fixed(r1["fft_ratio"], 2),
+                    sig(r1["peak_mb"]), r2])
+    return table(["cells, grid (h)", "1 thread ms/step", "ns/(cell point)", "FFT ratio",
+                  "peak MB", "2 threads ms/step"], out)
+
+
+def t_bench_runs(results):
+    """The paper's step (one thread, float64, dt 0.5) in every committed run."""
+    out = []
+    for name in ("bench_run1.csv", "bench_run2.csv", "bench_run3.csv", "bench.csv",
+                 "bench_quick_run1.csv", "bench_quick_run2.csv", "bench_quick_run3.csv",
+                 "bench_zorder_run1.csv", "bench_zorder_run2.csv"):
+        if not (results / name).exists():
+            continue
+        rows = read_csv(results, name)
+        r = pick(rows, scene="paper", threads=1, dtype="float64")
+        f32 = pick(rows, scene=PAPER_DT1, threads=1, dtype="float32")
+        try:
+            w = sig(pick(rows, scene="paper-window", dtype="float64")["ms_per_step"])
+        except LookupError:
+            w = ""
+        out.append([f"`{name}`", sig(r["ms_per_step"]), sig(r["ms_fft_pair"]),
+                    fixed(r["fft_ratio"], 2), fixed(f32["time_units_per_s"]), w])
+    return table(["run", "ms/step", "FFT pair ms", "FFT ratio",
+                  "units/s (float32, dt 1)", "windows of 32 ms/step (dt 1)"], out)
+
+
+def t_windows_bench(results):
+    rows = read_csv(results, "bench.csv")
+    spec = [(dict(scene="cells-window", cells=58), dict(scene="cells", cells=58), 1),
+            (dict(scene="cells-window", cells=233), dict(scene="paper", dtype="float64"), 1),
+            (dict(scene="cells-window", cells=932), dict(scene="cells", cells=932), 1),
+            (dict(scene="cells-window", cells=3728), None, 1),
+            (dict(scene="grid-window", grid="216x216"), dict(scene="grid", grid="216x216"), 0.5),
+            (dict(scene="grid-window", grid="432x432"), dict(scene="grid", grid="432x432"),
+             0.25)]
+    out = []
+    for where, box, h in spec:
+        r1 = pick(rows, threads=1, **where)
+        r2 = pick(rows, threads=2, **where)
+        wb = ("(about 100 GiB: not run)" if box is None
+              else sig(pick(rows, threads=1, **box)["ms_per_step"]))
+        out.append([f"{r1['cells']}, {grid_label(r1, h)}",
+                    r1["window"].split("x")[0] + "^2", sig(r1["ms_per_step"]),
+                    fixed(1000 * num(r1["ms_per_step"]) / num(r1["cells"]), 0),
+                    sig(r1["ms_fft_pair"], 2), fixed(r1["fft_ratio"], 1), sig(r1["peak_mb"]),
+                    sig(r1["time_units_per_s"]), sig(r2["ms_per_step"]), wb])
+    return table(["cells, box (h)", "window points", "ms/step (1 thread)", "us per cell",
+                  "FFT pair ms", "FFT ratio", "peak MB", "units/s", "2 threads ms/step",
+                  "whole box ms/step (dt 0.5, 1 thread)"], out)
+
+
+def _units_per_s(results, **where):
+    """Median and range of time units per second over the three whole-box runs."""
+    v = [num(pick(read_csv(results, f), **where)["time_units_per_s"]) for f in THREE_RUNS]
+    return statistics.median(v), min(v), max(v)
+
+
+def t_throughput(results):
+    tp = read_csv(results, "throughput.csv")
+    tw = read_csv(results, "throughput_windows.csv")
+    bench = read_csv(results, "bench.csv")
+
+    def err(**where):
+        r = pick(tp, method="spectral", h=1.0, **where)
+        return sci(r["error"]), fixed(r["com_error"], 2)
+
+    def ups(m, lo, hi, factor=1.0):
+        s = f"{m * factor:.1f} ({lo * factor:.1f}-{hi * factor:.1f})"
+        return s if factor == 1.0 else f"~{s}"
+
+    f32 = _units_per_s(results, scene=PAPER_DT1, threads=1, dtype="float32")
+    f64 = _units_per_s(results, scene=PAPER_DT1, threads=1, dtype="float64")
+    out = []
+    fd = pick(tp, method="fd")
+    out.append(["finite differences (FD reference)", dt_str(fd["dt"]), sci(fd["error"]),
+                fixed(fd["com_error"], 2), fixed(1 / num(fd["wall_s_per_time"]), 3),
+                "the error to beat"])
+    out.append(["SBDF1, implicit coupling, float32", "1", *err(scheme="sbdf1", dt=1.0,
+                coupling="implicit", dtype="float32"), ups(*f32), ""])
+    w = pick(tw, method="spectral", scheme="sbdf1", dt=1.0, dtype="float64", window=32.0)
+    wb = pick(bench, scene="paper-window", dtype="float64")
+    out.append(["SBDF1, implicit coupling, windows of 32, float64", "1", sci(w["error"]),
+                fixed(w["com_error"], 2), sig(wb["time_units_per_s"]),
+                "per-cell windows, one run (`bench.csv`)"])
+    out.append(["SBDF1, implicit coupling, float32", "1.25", *err(scheme="sbdf1", dt=1.25,
+                coupling="implicit", dtype="float32"), ups(*f32, factor=1.25),
+                "the `dt = 1` step cost x 1.25"])
+    out.append(["SBDF1, implicit coupling, float64", "1", *err(scheme="sbdf1", dt=1.0,
+                coupling="implicit", dtype="float64"), ups(*f64), ""])
+    out.append(["SBDF1, implicit coupling, float64 (shipped)", "0.5",
+                *err(scheme="sbdf1", dt=0.5, coupling="implicit", dtype="float64"),
+                ups(*_units_per_s(results, scene="paper", threads=1, dtype="float64")), ""])
+    out.append(["SBDF2, implicit coupling, float64", "0.5",
+                *err(scheme="sbdf2", dt=0.5, coupling="implicit", dtype="float64"),
+                ups(*_units_per_s(results, scene="paper-sbdf2")), "at the spatial error floor"])
+    out.append(["SBDF1, explicit coupling, float64", "0.25",
+                *err(scheme="sbdf1", dt=0.25, coupling="explicit", dtype="float64"),
+                ups(*f64, factor=0.25), "the `dt = 1` step cost x 0.25; the explicit "
+                "coupling's largest safe step"])
+    return table(["setting (h = 1, one core)", "dt", "error", "CoM error",
+                  "units/s (median, range of 3 runs)", ""], out)
+
+
+def t_throughput_all(results):
+    """Every row of throughput.csv: error against the converged reference."""
+    out = []
+    for r in read_csv(results, "throughput.csv"):
+        if r["method"] == "fd":
+            continue
+        ok = r["stable"] == "True" and math.isfinite(num(r["error"]))
+        out.append([r["scheme"].upper(), r["coupling"], r["dtype"], dt_str(r["dt"]),
+                    sci(r["error"]) if ok else "unstable",
+                    fixed(r["com_error"], 2) if ok else ""])
+    return table(["scheme", "coupling", "dtype", "dt", "error", "CoM error"], out)
+
+
+def t_throughput_windows(results):
+    rows = [r for r in read_csv(results, "throughput_windows.csv")
+            if r["method"] == "spectral" and r["dtype"] == "float64"]
+    windows = sorted({num(r["window"]) for r in rows})
+    keys = []
+    for r in rows:
+        k = (r["scheme"], num(r["dt"]))
+        if k not in keys:
+            keys.append(k)
+    out = []
+    for scheme, dt in keys:
+        out.append([f"{scheme.upper()}, {dt:g}"]
+                   + [sci(pick(rows, scheme=scheme, dt=dt, window=w)["error"]) for w in windows])
+    head = ["whole box" if w == 0 else f"W = {w:g}" for w in windows]
+    return table(["scheme, dt"] + head, out)
+
+
+def t_windows_stats(results):
+    rows = read_csv(results, "windows_stats.csv")
+
+    def pm(r, k, d):
+        return f"{num(r[k]):.{d}f} +- {num(r[k + '_err']):.{d}f}"
+
+    out = []
+    for r in rows:
+        if r["window"] == "box":
+            label = "whole box"
+        else:
+            label = f"W = {num(r['window']):g}"
+            if r["stopped"] not in ("", "-"):
+                label += f" (stopped by the `{r['stopped'].replace(' at ', '` guard at ')}; " \
+                         "averages to then)"
+        out.append([label, pm(r, "speed", 4), pm(r, "vicsek", 3), pm(r, "area", 4),
+                    pm(r, "deformation", 3), pm(r, "free_energy_per_cell", 3),
+                    fixed(r["wall_s"], 0)])
+    order = {"whole box": 0}
+    out.sort(key=lambda row: (order.get(row[0], 1), "stopped" in row[0]))
+    return table(["cells on", "mean speed", "Vicsek order", "area / pi R^2",
+                  "deformation abs(D)", "F per cell", "wall s"], out)
+
+
+# ---------------------------------------------------------------------------------------
+# stability (validation/stability.py)
+
+CASES = {"paper": "paper (the paper's monolayer)", "discs-R": "discs-R (discs of radius R)",
+         "active": "active (`zeta = 0.1, alpha = 0.2`)", "thin": "thin (`lam = 1`)",
+         "movie": "movie (800 cells on 200 x 200)"}
+
+
+def _stability(results, name):
+    rows = read_csv(results, name)
+    cases = []
+    for r in rows:
+        if r["case"] not in cases:
+            cases.append(r["case"])
+    out = []
+    for case in cases:
+        cells = [CASES.get(case, case)]
+        for scheme in ("sbdf1", "sbdf2", "cnab2"):
+            runs = [r for r in rows if r["case"] == case and r["scheme"] == scheme]
+            ok = [num(r["dt"]) for r in runs if r["status"] == "ok"]
+            bad = sorted((r for r in runs if r["status"] != "ok"), key=lambda r: num(r["dt"]))
+            s = f"{max(ok):g}" if ok else "-"
+            if bad:
+                b = bad[0]
+                s += f" ({num(b['dt']):g}: {b['status']} at t = {num(b['t_fail']):g})"
+            cells.append(s)
+        out.append(cells)
+    return table(["case", "sbdf1", "sbdf2", "cnab2"], out)
+
+
+def t_stability_implicit(results):
+    return _stability(results, "stability_implicit.csv")
+
+
+def t_stability_explicit(results):
+    return _stability(results, "stability.csv")
+
+
+# ---------------------------------------------------------------------------------------
+# validation (validation/speed_vs_error.py)
+
+def t_space(results):
+    rows = [r for r in read_csv(results, "speed_vs_error.csv") if r["study"] == "space"]
+    hs = sorted({num(r["h"]) for r in rows}, reverse=True)
+    keys = []
+    for r in rows:
+        if (r["scene"], r["velocity"]) not in keys:
+            keys.append((r["scene"], r["velocity"]))
+    out = []
+    for scene, vel in keys:
+        for method in ("spectral", "fd"):
+            line = [f"{scene} ({vel})", "spectral" if method == "spectral" else "FD"]
+            for h in hs:
+                m = [r for r in rows if (r["scene"], r["velocity"], r["method"]) ==
+                     (scene, vel, method) and num(r["h"]) == h]
+                line.append(sci(m[0]["error"], 2) if m else "")
+            out.append(line)
+    return table(["scene", "method"] + [f"h = {h:g}" for h in hs], out)
+
+
+def t_largest_stable(results):
+    """Largest stable dt tried, by scheme and advection (the local formulation always
+    advects pointwise, i.e. explicitly)."""
+    rows = [r for r in read_csv(results, "speed_vs_error.csv") if r["study"] == "stability"]
+
+    def method(r):
+        if r["method"] == "fd":
+            return "FD (Heun)"
+        scheme, _, adv = r["scheme"].partition("/")
+        return f"{scheme.upper()} {adv or 'explicit'}"
+
+    methods = [f"{s} {a}" for s in ("SBDF1", "SBDF2", "CNAB2") for a in ("translate", "explicit")]
+    methods.append("FD (Heun)")
+    keys = []
+    for r in rows:
+        if (r["scene"], r["velocity"]) not in keys:
+            keys.append((r["scene"], r["velocity"]))
+    out = []
+    for scene, vel in keys:
+        line = [f"{scene} ({vel})"]
+        for m in methods:
+            f = [r for r in rows if (r["scene"], r["velocity"]) == (scene, vel) and method(r) == m]
+            line.append(dt_str(f[0]["dt"]) if f else "-")
+        out.append(line)
+    return table(["scene"] + methods, out)
+
+
+TABLES = {
+    "bench": t_bench,
+    "scaling": t_scaling,
+    "bench-runs": t_bench_runs,
+    "windows-bench": t_windows_bench,
+    "throughput": t_throughput,
+    "throughput-all": t_throughput_all,
+    "throughput-windows": t_throughput_windows,
+    "windows-stats": t_windows_stats,
+    "stability-implicit": t_stability_implicit,
+    "stability-explicit": t_stability_explicit,
+    "space": t_space,
+    "largest-stable": t_largest_stable,
+}
+
+
+# ---------------------------------------------------------------------------------------
+
+def render(text: str, results: Path, source: str = "") -> str:
+    """``text`` with every marked table regenerated."""
+    def sub(m):
+        name = m.group("name")
+        if name not in TABLES:
+            raise SystemExit(f"{source}: unknown table {name!r}; known: {', '.join(TABLES)}")
+        return m.group(1) + TABLES[name](results) + m.group(4)
+    return MARKER.sub(sub, text)
+
+
+def main(argv=None) -> int:
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p.add_argument("--root", type=Path, default=ROOT,
+                   help="repository root holding docs/ and validation/results/")
+    p.add_argument("--check", action="store_true",
+                   help="rewrite nothing; exit 1 if a table is out of date")
+    a = p.parse_args(argv)
+    results = a.root / "validation" / "results"
+    stale = []
+    for md in sorted((a.root / "docs").glob("*.md")):
+        old = md.read_text()
+        new = render(old, results, str(md))
+        if new != old:
+            stale.append(md)
+            if not a.check:
+                md.write_text(new)
+    for md in stale:
+        print(f"{'out of date' if a.check else 'updated'}: {md.relative_to(a.root)}")
+    return 1 if (a.check and stale) else 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
