@@ -1,12 +1,15 @@
 # Two entry points that set everything up on a fresh machine with only Python:
 #   make run    install, then run the default scene runs/quickstart.toml
 #   make test   install with the test extras, then run the tests
+# and, once installed:
+#   make test-fast  the tests without the slow ones (subprocesses, FD reference)
+#   make docs       regenerate the tables in docs/*.md from validation/results/*.csv
 PYTHON ?= python3
 VENV   ?= .venv
 PY     := $(VENV)/bin/python
 STAMP  := $(VENV)/.installed
 
-.PHONY: run test install clean
+.PHONY: run test test-fast docs install clean
 
 $(PY):
 	$(PYTHON) -m venv $(VENV)
@@ -23,6 +26,12 @@ run: $(STAMP)
 
 test: $(STAMP)
 	$(PY) -m pytest -q
+
+test-fast: $(STAMP)
+	$(PY) -m pytest -q -m "not slow"
+
+docs: $(STAMP)
+	$(PY) docs/make_tables.py
 
 clean:
 	rm -rf $(VENV) out build *.egg-info

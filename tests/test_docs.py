@@ -1,0 +1,96 @@
+"""The tables in docs/*.md are generated from the committed CSVs (docs/make_tables.py):
+a CSV changed without `make docs` leaves a stale table, and this test fails."""
+import re
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
+SCRIPT = ROOT / "docs" / "make_tables.py"
+
+
+def _copy(tmp_path):
+    shutil.copytree(ROOT / "docs", tmp_path / "docs")
+    shutil.copytree(ROOT / "validation" / "results", tmp_path / "validation" / "results")
+    return tmp_path
+
+
+def _generate(root, *args):
+    return subprocess.run([sys.executable, str(SCRIPT), "--root", str(root), *args],
+                          capture_output=True, text=True)
+
+
+def test_committed_docs_equal_the_regenerated_tables(tmp_path):
+    root = _copy(tmp_path)
+    r = _generate(root)
+    assert r.returncode == 0, r.stderr
+    stale = [md.name for md in sorted((ROOT / "docs").glob("*.md"))
+             if (root / "docs" / md.name).read_text() != md.read_text()]
+    assert not stale, f"tables out of date in {stale}: run `make docs` and commit"
+
+
+def test_every_marker_is_filled_and_check_sees_a_stale_table(tmp_path):
+    root = _copy(tmp_path)
+    perf = root / "docs" / "performance.md"
+    text = perf.read_text()
+    assert "<!-- table:bench -->\n<!-- /table -->" not in text, "an empty table"
+    # edit one number of a CSV: --check must fail, a rerun must bring the number in
+    csv = root / "validation" / "results" / "bench_run2.csv"
+    lines = csv.read_text().splitlines()
+    fields = lines[1].split(",")
+    assert fields[0] == "paper" and fields[3] == "1" and fields[4] == "float64"
+    fields[7] = "12345"                     # ms_per_step of the paper's step
+    csv.write_text("\n".join([lines[0], ",".join(fields)] + lines[2:]) + "\n")
+    assert _generate(root, "--check").returncode == 1
+    assert perf.read_text() == text, "--check must not write"
+    assert _generate(root).returncode == 0
+    assert "| 12345 |" in perf.read_text()
+
+
+def test_unknown_table_is_an_error(tmp_path):
+    root = _copy(tmp_path)
+    (root / "docs" / "extra.md").write_text("<!-- table:nonsense -->\n<!-- /table -->\n")
+    r = _generate(root)
+    assert r.returncode != 0 and "nonsense" in r.stderr
+
+
+@pytest.mark.parametrize("name", ["model", "numerics", "validation", "performance",
+                                  "reliability", "analysis"])
+def test_docs_have_no_dated_lab_notebook_entries(name):
+    text = (ROOT / "docs" / f"{name}.md").read_text().lower()
+    for phrase in ("slow spell", "previous commit", "this session", " utc", "2026-"):
+        assert phrase not in text, f"docs/{name}.md: {phrase!r}"
+
+
+def test_readme_is_short_and_keeps_the_set_up_commands():
+    text = (ROOT / "README.md").read_text()
+    assert len(text.splitlines()) <= 250
+    for needle in ("make run", "make test", "spectralcells run", "spectralcells analyze",
+                   "spectralcells plot", "spectralcells sweep", "spectralcells bench"):
+        assert needle in text, needle
+
+
+LINK = re.compile(r"\]\(([^)#\s]*)(?:#([^)]*))?\)")
+
+
+def _anchors(path):
+    """GitHub's heading anchors: lower case, punctuation dropped, spaces to hyphens."""
+    heads = re.findall(r"^#+ (.*)$", path.read_text(), re.MULTILINE)
+    return {re.sub(r"[^\w\- ]", "", h.lower()).replace(" ", "-") for h in heads}
+
+
+@pytest.mark.parametrize("md", ["README.md"] + [f"docs/{n}.md" for n in
+                                                ("model", "numerics", "validation",
+                                                 "performance", "reliability", "analysis")])
+def test_relative_links_point_to_files(md):
+    path = ROOT / md
+    for target, anchor in LINK.findall(path.read_text()):
+        if "://" in target:
+            continue
+        dest = path.parent / target if target else path
+        assert dest.exists(), f"{md}: broken link {target}"
+        if anchor and dest.suffix == ".md":
+            assert anchor in _anchors(dest), f"{md}: no heading #{anchor} in {target or md}"
