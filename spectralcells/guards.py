@@ -4,7 +4,9 @@ A run that diverges must say so at once instead of writing NaN (or, worse, plaus
 looking garbage) for hours. Each check is a pure function of the arrays a frame
 already holds; :class:`DivergenceGuard` runs them every few steps and raises
 :class:`SimulationDiverged` with a message naming the check, the cell, the time and a
-likely remedy. The checks, in the order they run:
+likely remedy. Thresholds are keys of ``[guards]``; the measurements on healthy and
+broken runs that set them are in ``docs/reliability.md`` (Guard calibration). The
+checks, in the order they run:
 
 ``finite``       NaN or Inf anywhere in ``phi``.
 ``range``        ``phi`` outside ``[-0.5, 1.5]`` (the double well keeps a healthy field
@@ -13,72 +15,50 @@ likely remedy. The checks, in the order they run:
                  the cell has dissolved into the background.
 ``area``         a cell's area ``A_i`` grew more than 20 % above ``pi R^2``, or collapsed
                  below 20 % of it. The band is one-sided on purpose: in a confluent
-                 layer every other force compresses cells, and healthy runs at the
-                 paper's parameters sit 6-34 % *below* ``pi R^2`` (67 % below at
-                 ``zeta = 0.1, alpha = 0.2``; ``int phi^2`` counts the interfaces at less
-                 than their width and the area term is soft), so a symmetric 20 % band
-                 would stop healthy runs. Growth beyond the target has no physical
-                 cause: it is an overshooting area constraint or two cells merging.
-                 A cell is only watched once its area has been inside the band.
+                 layer every other force compresses cells, and healthy runs sit well
+                 *below* ``pi R^2`` (``int phi^2`` counts the interfaces at less than
+                 their width and the area term is soft), so a symmetric band would stop
+                 healthy runs. Growth beyond the target has no physical cause: it is an
+                 overshooting area constraint or two cells merging. A cell is only
+                 watched once its area has been inside the band.
 ``grid-scale``   the power spectrum of a cell rises towards the grid scale. This is
                  the signature of a numerical instability that the range check cannot
-                 see: explicit adhesion at too large a ``dt`` grows a checkerboard by
-                 about -2.8x per step until the double well saturates it, so ``phi``
-                 stays in range while the solution is garbage. A healthy field's
-                 spectrum decays with ``|k|`` (a tanh interface of width ``lam`` decays
-                 like ``exp(-pi lam |k| / 2)``), whatever ``lam`` and ``h``; so the check
-                 compares the mean power per mode in the top shell
-                 ``0.8 < max(|kx|, |ky|)/k_N <= 1`` with the shell below it
-                 (``0.6 .. 0.8``) and fires when the top one is 1.5 times larger. Healthy
-                 runs measure 0.03 (``h = 0.5``) to 0.9 (``lam = 1, h = 1``: the aliasing
-                 floor); broken explicit-adhesion runs 2.4 to 30 within the first ten
-                 steps. An absolute measure (the fraction of power beyond ``0.8 k_N``)
-                 overlaps between healthy thin interfaces and broken runs.
+                 see: explicit adhesion at too large a ``dt`` grows a checkerboard
+                 until the double well saturates it, so ``phi`` stays in range while the
+                 solution is garbage. A healthy field's spectrum decays with ``|k|`` (a
+                 tanh interface of width ``lam`` decays like ``exp(-pi lam |k| / 2)``),
+                 whatever ``lam`` and ``h``; so the check compares the mean power per
+                 mode in the top shell ``0.8 < max(|kx|, |ky|)/k_N <= 1`` with the shell
+                 below it (``0.6 .. 0.8``) and fires when the top one is 1.5 times
+                 larger. A relative measure, because an absolute one (the fraction of
+                 power beyond ``0.8 k_N``) overlaps between healthy thin interfaces and
+                 broken runs.
 ``ringing``      the cell velocities jitter from one step to the next: the median over
                  cells of ``|V^n - V^{n-1}| / (|V^n| + |V^{n-1}|)`` exceeds 0.25 at two
                  consecutive checks. The explicit velocity coupling of overlapping
                  cells is then unstable: it grows for tens of time units at a plausible
-                 ``phi`` before the range check sees it. Healthy runs measure 0.00-0.04;
-                 unstable ones 0.3-1 for good. Heavily overlapping discs jitter as they
-                 push apart (up to 0.9 in the first steps at dt = 0.5) but settle within
-                 about ten steps, hence the second look.
+                 ``phi`` before the range check sees it. Heavily overlapping discs
+                 jitter as they push apart in the first steps but settle within about
+                 ten steps, hence the second look.
 ``window``       (per-cell windows only, ``numerics.window``) more than 1 % of a cell's
                  ``int phi^2`` lies within two grid points of its window's edge: the cell
                  has outgrown its window (an elongated cell under strong activity), and
-                 the periodic window would wrap it onto itself. Measured: 4.5e-5 on the
-                 relaxed paper monolayer in windows of 24 and 6e-5 in its active phase;
-                 under ``zeta = 0.1, alpha = 0.2`` 6.8e-4 (W = 24), 2.7e-3 (W = 20) and
-                 2.0e-2 (W = 16, too small). On 3728 cells at the paper's parameters
-                 (``runs/large.toml``) the most elongated cells (``|D|`` up to 5.7)
-                 outgrew windows of 24 and 28 at t = 250 and 680 (one pinched off a
-                 blob at its window's edge: 4.3 %), while windows of 32 stayed below
-                 1.6e-4 and ran 1000 time units without a guard firing.
+                 the periodic window would wrap it onto itself.
 ``spike``        one cell's velocity changes within one step by more than 15 times the
                  median cell speed: ``|V_i^n - V_i^{n-1}| > 15 s`` with ``s`` the larger
                  of the median of ``|V_j|`` at steps ``n`` and ``n-1`` and the floor
                  ``0.01 lam/dt``. It sees a single cell oscillating (its velocity
                  reversing from step to step) while the rest of the layer is fine, which
-                 the median of the ringing check cannot see. At ``dt = 0.5`` single cells
-                 do this for 5-7 time units now and then, their speed rising to 10-30
-                 times the median; the velocity change is the sharper signal (about
-                 twice the speed in a reversal, small in any healthy motion). Largest
-                 ratio measured on every step, SBDF1: healthy runs at ``dt = 0.25`` 0.5
-                 (quickstart, 1000 time units), 0.8 (the paper's parameters on the
-                 quarter box, 1000), 0.6 (the paper's 233 cells, 400), 0.3 and 0.4
-                 (movie3 and movie4 parameters, 500), 4.6 (``zeta = 0.1, alpha = 0.2``,
-                 300); passive relaxation 0.5 at ``dt = 0.25``, 1.5 at 0.5; 60 time
-                 units from the relaxed quarter box 1.2 (dt = 0.5) to 1.9 (0.75); from
-                 heavily overlapping discs of radius ``R`` 4.1 (0.25) to 12.1 (0.75),
-                 a start-up transient that settles within ten steps (the median at the
-                 step before is in ``s`` for this: the layer decelerates from speeds of
-                 about 2). Runs with spikes at ``dt = 0.5``: quickstart 56.8 (first
-                 above 15 at t = 225), the paper's parameters 43.8 on the quarter box
-                 (t = 133) and 28.5 with 233 cells (t = 143). The floor (a velocity
-                 that moves a cell by 1 % of the interface width per step) keeps a layer
-                 at rest, whose median speed is round-off, from firing. The speed itself
-                 is not used: healthy cells reach 5.3 times the median speed. Unlike the
-                 other checks this one runs on every step (a spike lasts a few steps);
-                 it sees only the ``2 x cell`` velocities, tens of microseconds a step.
+                 the median of the ringing check cannot see. The velocity change is the
+                 sharper signal (about twice the speed in a reversal, small in any
+                 healthy motion); the speed itself is not used, since healthy cells reach
+                 several times the median speed. The median at the step before is in
+                 ``s`` so that a layer decelerating from a start-up transient does not
+                 fire; the floor (a velocity that moves a cell by 1 % of the interface
+                 width per step) keeps a layer at rest, whose median speed is round-off,
+                 from firing. Unlike the other checks this one runs on every step (a
+                 spike lasts a few steps); it sees only the ``2 x cell`` velocities, tens
+                 of microseconds a step.
 """
 from __future__ import annotations
 
