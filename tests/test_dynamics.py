@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 from scipy.optimize import curve_fit
 
-from conftest import make_scene
+from conftest import make_scene, run_from
 from spectralcells import physics, polarity
 from spectralcells.observers import DivergenceGuard, SimulationDiverged
 from spectralcells.simulation import Observer, Simulation, initial_state
@@ -146,9 +146,8 @@ def test_explicit_advection_speed_converges_at_first_order():
 
 
 def _run_from(s, phi, theta, steps):
-    sim = Simulation(s)
-    st = sim.state_from_fields(phi, theta, np.random.default_rng(99))
-    st = sim.run(st, steps)
+    """Final fields and angles of ``steps`` steps from ``phi``, ``theta``."""
+    sim, st = run_from(s, phi, theta, steps, seed=99)
     return sim.grid.irfft2(st.phih), st.theta
 
 

@@ -3,6 +3,8 @@
 import numpy as np
 import pytest
 
+from conftest import assert_close
+
 pytest.importorskip("numba")
 
 from spectralcells import kernels, physics  # noqa: E402
@@ -16,11 +18,7 @@ CENTRES = [(10.0, 12.0), (15.5, 11.0), (12.5, 16.0), (25.0, 6.0), (3.0, 20.0)]
 RADII = [4.0, 3.5, 4.5, 3.0, 4.0]
 
 
-def close(a, b, rtol=1e-12):
-    """Agreement to round-off relative to the size of the reference."""
-    a, b = np.asarray(a), np.asarray(b)
-    scale = max(np.abs(b).max(), 1e-300)
-    assert np.abs(a - b).max() <= rtol * scale, (np.abs(a - b).max(), scale)
+close = assert_close   # round-off: rtol 1e-12 unless a test says otherwise
 
 
 @pytest.fixture

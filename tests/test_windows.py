@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 import xarray as xr
 
-from conftest import make_scene
+from conftest import assert_close, make_scene, run_from
 from spectralcells import checkpoint as ck, physics
 from spectralcells.grid import Grid
 from spectralcells.initial import disc_fields
@@ -20,9 +20,8 @@ MODEL = Model(alpha=0.05, zeta=0.03, omega=0.005)
 
 
 def close(a, b, rtol=1e-11):
-    a, b = np.asarray(a), np.asarray(b)
-    scale = max(np.abs(b).max(), 1e-300)
-    assert np.abs(a - b).max() <= rtol * scale, (np.abs(a - b).max(), scale)
+    """Round-off agreement; windows reorder sums, hence 1e-11 by default."""
+    assert_close(a, b, rtol)
 
 
 def _box_and_windows(L, W, kernels, rng, advect="none"):
@@ -124,13 +123,6 @@ def test_adhesion_stabiliser_bound():
 QUICK = {"cells.relax": 100.0, "time.duration": 20.0, "time.output_interval": 20.0}
 
 
-def _run_from(sc, phi0, theta0):
-    sim = Simulation(sc)
-    st = sim.state_from_fields(phi0, theta0, np.random.default_rng(5))
-    st = sim.run(st, sc.steps)
-    return sim, st
-
-
 def test_windowed_run_tracks_the_box_solver():
     """58 relaxed cells, 20 time units at dt = 0.5 from the same state: W = 32 stays
     within a few 1e-3 of the whole-box solver (measured: L2 2.1e-3, CoM 0.07; the box
@@ -138,8 +130,9 @@ def test_windowed_run_tracks_the_box_solver():
     base = make_scene(open("runs/quickstart.toml").read(), **QUICK)
     sim0, st0 = initial_state(base)
     phi0, theta0 = sim0.phi_on_box(st0), st0.theta.copy()
-    box_sim, box = _run_from(base, phi0, theta0)
-    win_sim, win = _run_from(base.with_overrides({"numerics.window": 32.0}), phi0, theta0)
+    box_sim, box = run_from(base, phi0, theta0, seed=5)
+    win_sim, win = run_from(base.with_overrides({"numerics.window": 32.0}), phi0, theta0,
+                              seed=5)
     assert win.phih.shape == (58, 32, 17)
     p_box, p_win = box_sim.phi_on_box(box), win_sim.phi_on_box(win)
     assert np.sqrt(np.mean((p_win - p_box) ** 2)) < 6e-3
