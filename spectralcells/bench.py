@@ -41,9 +41,9 @@ COLUMNS = ["scene", "cells", "grid", "threads", "dtype", "scheme", "dt", "ms_per
            "kernels", "ms_spectra",
            "ms_transforms", "ms_real", "ms_step", "ms_polarity", "ms_observers", "reps",
            "coupling", "ms_coupling", "window"]
-# per-cell windows (numerics.window) for the scaling at fixed packing (README, Performance)
+# per-cell windows (numerics.window) for the scaling at fixed packing (docs/performance.md)
 WINDOW = 32.0
-# the recommended step with the implicit velocity coupling (README, Performance)
+# the recommended step with the implicit velocity coupling (docs/performance.md)
 IMPLICIT_DT = 1.0
 
 

@@ -45,7 +45,7 @@ differences). Cost per step: the cover of the grid by cells (``phi > THRESHOLD``
 recorded during the local-rate pass of :mod:`spectralcells.kernels`, one pass over the
 points where cells overlap (:func:`spectralcells.kernels.pair_stiffness`), and
 conjugate gradients on ``2N`` unknowns (about 20 iterations): a few per cent of a step
-(README, Performance).
+(docs/performance.md).
 """
 from __future__ import annotations
 

@@ -102,7 +102,7 @@ class Numerics:
     ``W x W`` periodic window that follows it (:mod:`spectralcells.windows`), so the
     step costs cells x ``W^2`` instead of cells x box, linear in the cells at fixed
     packing; adhesion is then explicit. ``W`` must hold a cell with room for its
-    interface tails to decay: 32 at the paper's parameters (README, Performance).
+    interface tails to decay: 32 at the paper's parameters (docs/performance.md).
     """
 
     threads: int = 1

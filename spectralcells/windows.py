@@ -30,7 +30,7 @@ only within ``W/2`` of the cell, as the published code's per-cell patches do. Ag
 the whole box this is a 1.5e-2 relative L2 difference in ``phi`` after 20 time units on
 the paper's monolayer, for any ``W`` from 24 to 64 (2e-3 to 4e-3 without adhesion):
 ``validation/throughput.py --windows``; time averages of a long run are compared by
-``validation/windows.py`` (README, Performance).
+``validation/windows.py`` (docs/performance.md).
 
 With ``W`` equal to the box the windows are the whole box, shifted: the results equal
 those of the whole-box solver with explicit adhesion to round-off
@@ -226,7 +226,7 @@ def adhesion_stabiliser(model, n, cell_grid, grid) -> float:
     that a resumed run is bit-identical. Relaxed layers reach 1.3-1.4 times the mean;
     SBDF2 at ``dt = 1`` on the paper's monolayer broke down with a margin of 1 and held
     with 1.5 and 2 (``validation/throughput.py`` runs), so 2. The stabiliser costs
-    SBDF1 accuracy, the more the larger ``W`` (README, Performance)."""
+    SBDF1 accuracy, the more the larger ``W`` (docs/performance.md)."""
     mean = n * cell_grid.Lx * cell_grid.Ly / (grid.Lx * grid.Ly)
     m_max = min(n, int(np.ceil(OVERLAP_MARGIN * mean)) + 1)
     return max(0.0, 0.5 * (model.omega * (m_max - 1) - model.gamma))

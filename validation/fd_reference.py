@@ -1,6 +1,6 @@
 """Finite-difference reference solver: the yardstick the spectral solver is checked against.
 
-The same equations as ``spectralcells`` (README, "The model and its conventions"),
+The same equations as ``spectralcells`` (docs/model.md),
 discretised the way established phase-field codes do it: second-order central
 differences for first derivatives, the five-point Laplacian, explicit Heun
 (predictor-corrector, second order) time stepping, on the same periodic grid.

@@ -12,7 +12,7 @@ stable ``dt``, and the spectral solver at ``h = 1`` (SBDF1, exact translation) w
 explicit and the implicit velocity coupling (``numerics.coupling``), in float64 and
 float32, over a ladder of ``dt``, for SBDF1 and SBDF2 (``--schemes``). The reference is
 cached in ``results/cache``. Wall times here are single measurements on a shared
-machine: the throughput figures quoted in the README come from ``spectralcells bench``
+machine: the throughput figures in docs/performance.md come from ``spectralcells bench``
 (ms per step) times the number of steps; this script supplies the errors.
 """
 from __future__ import annotations

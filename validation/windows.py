@@ -76,7 +76,7 @@ def run(window, args, phi, theta):
 
 def main(argv=None):
     p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    p.add_argument("--windows", default="24,32")   # 24 outgrown at t = 2260 (README)
+    p.add_argument("--windows", default="24,32")   # 24 outgrown at t = 2260 (docs/performance.md)
     p.add_argument("--dt", type=float, default=1.0)
     p.add_argument("--duration", type=float, default=3000.0)
     p.add_argument("--skip", type=float, default=500.0)
