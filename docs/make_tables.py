@@ -407,7 +407,44 @@ def t_largest_stable(results):
     return table(["scene"] + methods, out)
 
 
+def t_local_dt(results):
+    """The pointwise formulation: error against dt and the observed order
+    (validation/local.py)."""
+    rows = read_csv(results, "local_dt.csv")
+    out = []
+    for r in rows:
+        geom = f"windows of {num(r['window']):g}" if num(r["window"]) else "whole box"
+        out.append([geom, r["scheme"].upper(), dt_str(r["dt"]), sci(r["error"]),
+                    sig(r["com_error"]), fixed(r["order"], 2) if math.isfinite(num(r["order"]))
+                    else ""])
+    return table(["geometry", "scheme", "dt", "phi error", "CoM error", "order"], out)
+
+
+def t_local_stability(results):
+    """Largest dt that held 100 time units, per case and scheme (validation/local.py)."""
+    rows = read_csv(results, "local_stability.csv")
+    keys = []
+    for r in rows:
+        if (r["case"], r["window"]) not in keys:
+            keys.append((r["case"], r["window"]))
+    out = []
+    for case, w in keys:
+        line = [case, f"windows of {num(w):g}" if num(w) else "whole box"]
+        for scheme in ("sbdf1", "sbdf2"):
+            runs = [r for r in rows if (r["case"], r["window"], r["scheme"]) == (case, w, scheme)]
+            ok = [num(r["dt"]) for r in runs if r["held"] == "True"]
+            bad = sorted((r for r in runs if r["held"] != "True"), key=lambda r: num(r["dt"]))
+            cell = f"{max(ok):g}" if ok else "-"
+            if bad:
+                cell += f" ({num(bad[0]['dt']):g}: {bad[0]['guard'].split(':')[0]})"
+            line.append(cell)
+        out.append(line)
+    return table(["case", "geometry", "sbdf1", "sbdf2"], out)
+
+
 TABLES = {
+    "local-dt": t_local_dt,
+    "local-stability": t_local_stability,
     "bench": t_bench,
     "scaling": t_scaling,
     "bench-runs": t_bench_runs,

@@ -397,6 +397,14 @@ def suite(quick: bool, threads=(1, 2), relax_paper=PAPER_RELAX):
     for dtype in ("float64", "float32"):
         cases.append(paper_case(scene="paper-window", dtype=dtype, dt=IMPLICIT_DT,
                                 relax=SCALING_RELAX, window=WINDOW, reps=20))
+    # the pointwise formulation (model.velocity = "local") at the settings of its cell
+    # counterparts above (the ratio of the steps), and at its recommended step (SBDF2)
+    local = {"model.velocity": "local"}
+    cases.append(paper_case(scene="paper-local", relax=relax_paper, overrides=local))
+    cases.append(paper_case(scene="paper-local-window", dt=IMPLICIT_DT, relax=SCALING_RELAX,
+                            window=WINDOW, reps=20, overrides=local))
+    cases.append(paper_case(scene="paper-local-window", dt=IMPLICIT_DT, scheme="sbdf2",
+                            relax=SCALING_RELAX, window=WINDOW, reps=20, overrides=local))
     if quick:
         return cases
     for th in threads:

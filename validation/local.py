@@ -1,0 +1,102 @@
+"""The pointwise formulation (``model.velocity = "local"``): error against ``dt``, time
+order, and the largest stable ``dt``, on the whole box and on windows of 32.
+
+    python validation/local.py              # results/local_dt.csv, results/local_stability.csv
+    python validation/local.py --quick      # windows only, fewer rungs
+
+Accuracy: the validation monolayer (233 cells, paper parameters, velocity polarity, no
+noise, from the cached relaxed layer) in the local formulation over 20 time units; the
+error is the validation measure (relative L2 of ``phi`` at the end, largest
+centre-of-mass distance) against SBDF2 at ``dt = 1/32`` on the same geometry, and the
+observed order between successive rungs. Stability: the same layer over 100 time units
+at the paper's parameters (``zeta = 0.02, alpha = 0.05``), under strong activity
+(``zeta = 0.1, alpha = 0.2``) and with thin interfaces (``lam = 1``), with the solver's
+guards; a rung holds when no guard fires.
+"""
+from __future__ import annotations
+
+import argparse
+import math
+import sys
+import time
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+
+from _common import (CACHE, RESULTS, cached, com_error, initial_fields, load_scene,  # noqa: E402
+                     order, phi_error, run_spectral, write_rows)
+
+CASES = {"paper": {}, "active": {"model.zeta": 0.1, "model.alpha": 0.2},
+         "thin": {"model.lam": 1.0}}
+
+
+def holds(scene, phi0, theta0):
+    """``(held, note, wall)``: ``scene`` from ``(phi0, theta0)`` with its guards."""
+    import numpy as np
+
+    from spectralcells.guards import DivergenceGuard, SimulationDiverged
+    from spectralcells.simulation import Simulation
+
+    sim = Simulation(scene)
+    st = sim.state_from_fields(phi0, theta0, np.random.default_rng(scene.seed))
+    t0 = time.perf_counter()
+    try:
+        with np.errstate(over="ignore", invalid="ignore"):
+            sim.run(st, scene.steps, [DivergenceGuard.from_scene(scene)])
+    except SimulationDiverged as exc:
+        return False, str(exc).split(";")[0], time.perf_counter() - t0
+    return True, "", time.perf_counter() - t0
+
+
+def main(argv=None):
+    p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    p.add_argument("--quick", action="store_true", help="windows only, fewer rungs")
+    a = p.parse_args(argv)
+    windows = (32.0,) if a.quick else (32.0, 0.0)
+    dts = (0.25, 0.5, 1.0, 2.0) if a.quick else (0.125, 0.25, 0.5, 1.0, 1.5, 2.0)
+    base = load_scene("monolayer", {"model.velocity": "local", "time.duration": 20.0,
+                                    "time.output_interval": 20.0})
+    phi0, theta0 = initial_fields(base)
+    rows = []
+    for window in windows:
+        ref_s = base.with_overrides({"time.dt": 1 / 32, "time.scheme": "sbdf2",
+                                     "numerics.window": window})
+        ref = cached(CACHE / f"local-reference-W{window:g}.pkl",
+                     lambda: run_spectral(ref_s, phi0, theta0, frames=1))
+        for scheme in ("sbdf1", "sbdf2"):
+            prev = None
+            for dt in dts:
+                s = base.with_overrides({"time.dt": dt, "time.scheme": scheme,
+                                         "numerics.window": window})
+                r = run_spectral(s, phi0, theta0, frames=1)
+                e = phi_error(r, ref)
+                row = dict(window=window, scheme=scheme, dt=dt, error=e,
+                           com_error=com_error(r, ref, base.domain.size),
+                           order=order(prev, e) if prev is not None else math.nan,
+                           stable=r.stable, wall_s_per_time=r.wall_per_time)
+                prev = e
+                rows.append(row)
+                print(f"W = {window:g} {scheme} dt = {dt:<5g} error {e:.3e} CoM "
+                      f"{row['com_error']:.3f} order {row['order']:.2f}", flush=True)
+    print(f"wrote {write_rows(RESULTS / ('local_dt_quick.csv' if a.quick else 'local_dt.csv'), rows)}")
+
+    srows = []
+    for case, over in CASES.items():
+        for window in windows if case == "paper" else windows[:1]:
+            for scheme in ("sbdf1", "sbdf2"):
+                for dt in (0.5, 1.0, 1.5, 2.0):
+                    s = base.with_overrides({**over, "time.dt": dt, "time.scheme": scheme,
+                                             "numerics.window": window,
+                                             "time.duration": 100.0,
+                                             "time.output_interval": 100.0})
+                    ok, note, wall = holds(s, phi0, theta0)
+                    srows.append(dict(case=case, window=window, scheme=scheme, dt=dt,
+                                      held=ok, guard=note))
+                    print(f"{case:7s} W = {window:g} {scheme} dt = {dt:<4g} "
+                          f"{'holds' if ok else 'fails: ' + note}", flush=True)
+    name = "local_stability_quick.csv" if a.quick else "local_stability.csv"
+    print(f"wrote {write_rows(RESULTS / name, srows)}")
+
+
+if __name__ == "__main__":
+    main()
