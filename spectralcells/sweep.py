@@ -49,7 +49,6 @@ from __future__ import annotations
 import itertools
 import json
 import time as _time
-import tomllib
 import uuid
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -57,6 +56,7 @@ from typing import Any
 
 import numpy as np
 
+from ._toml import tomllib
 from .scene import SceneError
 
 PLOT_KINDS = ("phase", "curve")

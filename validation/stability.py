@@ -280,7 +280,7 @@ def sweep_corners():
     """``(label, model overrides, dt, scheme)`` of the most active corner of every sweep
     in ``runs/sweeps/`` (full and ``[reduced]``): each numeric ``model.*`` grid key at
     its largest value, ``model.polarity.mode`` at ``velocity`` when it is swept."""
-    import tomllib
+    from spectralcells._toml import tomllib
 
     out = []
     for path in sorted((HERE.parent / "runs" / "sweeps").glob("*.toml")):
