@@ -6,11 +6,17 @@ time, spectra ``phih``, polarity angles ``theta``, the random generator's
 ``bit_generator.state`` and the multistep scheme's past levels (``History``: SBDF2 and
 CNAB2 need them to resume exactly), plus the resolved scene and the FFTW wisdom of the
 process that wrote it (so the resumed process plans the same transforms and rounds
-the same way). A checkpoint written during the passive relaxation (``phase =
+the same way), and the ``--set`` overrides the run was started with (so that
+``--resume`` needs no ``--set`` repeated). A checkpoint written during the passive relaxation (``phase =
 "relax"``) holds the relaxation's state instead, plus the run's generator after
 placement and any polarity angles read from ``cells.file``
 (:class:`spectralcells.simulation.Relaxation`): a resumed run finishes the relaxation
 and then starts the run exactly as an uninterrupted one would.
+
+A SHA-256 ``checksum`` over every array guards against a file damaged after it was
+written, and :func:`check_state` checks shapes, dtypes and finiteness against the
+scene being resumed before anything is written: a damaged checkpoint is a one-line
+error (exit 2) and the output stays as it was.
 
 It is written to a temporary file in the same folder, flushed to disk and moved over
 the old one with ``os.replace``: a run killed at any moment (SIGKILL included) leaves
@@ -22,11 +28,12 @@ checkpoint at the next step boundary followed by :class:`RunInterrupted`.
 """
 from __future__ import annotations
 
+import hashlib
 import json
 import os
 import signal
 import threading
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
@@ -61,6 +68,7 @@ class Checkpoint:
     state: State
     wisdom: tuple | None = None
     relaxation: Relaxation | None = None
+    overrides: dict = field(default_factory=dict)
 
     @property
     def phase(self) -> str:
@@ -78,9 +86,22 @@ def _rng_from_json(text) -> np.random.Generator:
     return np.random.Generator(bitgen)
 
 
-def save(path, scene, state: State, relaxation: Relaxation | None = None) -> Path:
+def checksum(arrays) -> str:
+    """SHA-256 over the names, dtypes, shapes and bytes of ``arrays`` (a mapping),
+    ``checksum`` itself left out."""
+    h = hashlib.sha256()
+    for key in sorted(k for k in arrays if k != "checksum"):
+        a = np.ascontiguousarray(arrays[key])
+        h.update(f"{key}|{a.dtype.str}|{a.shape}|".encode())
+        h.update(a.tobytes())
+    return h.hexdigest()
+
+
+def save(path, scene, state: State, relaxation: Relaxation | None = None,
+         overrides: dict | None = None) -> Path:
     """Write ``state`` of a run of ``scene`` to ``path`` atomically; returns ``path``.
-    ``relaxation``: ``state`` is that of this (unfinished) relaxation."""
+    ``relaxation``: ``state`` is that of this (unfinished) relaxation; ``overrides``:
+    the ``--set`` values ``scene`` was built with."""
     path = Path(path)
     arrays = {
         "format": np.int64(FORMAT),
@@ -92,6 +113,7 @@ def save(path, scene, state: State, relaxation: Relaxation | None = None) -> Pat
         "scene_toml": np.array(to_toml(scene)),
         "levels": np.int64(len(state.history.levels)),
         "phase": np.array("run" if relaxation is None else "relax"),
+        "overrides": np.array(json.dumps(overrides or {})),
     }
     if relaxation is not None:
         arrays["run_rng"] = _rng_json(relaxation.rng)
@@ -115,6 +137,7 @@ def save(path, scene, state: State, relaxation: Relaxation | None = None) -> Pat
             arrays[f"wisdom{j}"] = np.frombuffer(w, dtype=np.uint8)
     except ImportError:  # pragma: no cover - pyFFTW is a hard dependency
         pass
+    arrays["checksum"] = np.array(checksum(arrays))
     path.parent.mkdir(parents=True, exist_ok=True)
     tmp = path.with_name(f".{path.name}.tmp{os.getpid()}")
     try:
@@ -154,6 +177,11 @@ def load(path) -> Checkpoint:
             if int(z["format"]) != FORMAT:
                 raise SceneError(f"checkpoint {str(path)!r} has format {int(z['format'])}, "
                                  f"this version reads format {FORMAT}")
+            if "checksum" in z.files:      # older checkpoints have none
+                stored = str(z["checksum"])
+                if checksum({k: z[k] for k in z.files}) != stored:
+                    raise SceneError(f"checkpoint {str(path)!r} is damaged (its contents do "
+                                     "not match its checksum): start again with --force")
             levels = []
             for j in range(int(z["levels"])):
                 vx = z[f"level{j}_vx"] if f"level{j}_vx" in z.files else None
@@ -174,8 +202,12 @@ def load(path) -> Checkpoint:
                                         z["init_theta"] if "init_theta" in z.files else None)
             elif phase != "run":
                 raise ValueError(f"unknown phase {phase!r}")
+            overrides = json.loads(str(z["overrides"])) if "overrides" in z.files else {}
+            if not isinstance(overrides, dict):
+                raise ValueError("overrides is not a table")
             return Checkpoint(scene_toml=str(z["scene_toml"]), state=state,
-                              wisdom=wisdom or None, relaxation=relaxation)
+                              wisdom=wisdom or None, relaxation=relaxation,
+                              overrides=overrides)
     except SceneError:
         raise
     except Exception as exc:  # zip, key, json, value errors: all mean "damaged"
@@ -199,6 +231,61 @@ def check_compatible(ckpt: Checkpoint, scene, path) -> None:
     if ckpt.relaxation is None and st.step > scene.steps:
         raise SceneError(f"cannot resume from {str(path)!r}: its time {st.time:g} is beyond "
                          f"time.duration = {scene.time.duration:g}")
+
+
+def check_state(ckpt: Checkpoint, sim, path) -> None:
+    """The arrays of ``ckpt`` fit the simulation ``sim`` that resumes it: shapes and
+    dtypes of its grid, cell count and scheme, and finite values (a NaN would
+    otherwise surface steps later as a guard blaming ``time.dt``). Raises
+    :class:`SceneError`, before anything is written."""
+    st = ckpt.state
+    n = sim.n
+    fshape = (n,) + sim.cell_grid.fshape
+    cdtype = np.dtype(sim.cell_grid.cdtype)
+
+    def bad(what):
+        raise SceneError(f"checkpoint {str(path)!r} is damaged: {what}; start again with --force")
+
+    def spectrum(name, a):
+        if not isinstance(a, np.ndarray) or a.shape != fshape:
+            bad(f"{name} has shape {getattr(a, 'shape', None)}, the scene needs {fshape}")
+        if a.dtype != cdtype:
+            bad(f"{name} has dtype {a.dtype}, the scene needs {cdtype}")
+        if not np.isfinite(a).all():
+            bad(f"{name} holds NaN or Inf")
+
+    def real(name, a, shape, kind="f"):
+        if a is None:
+            return
+        a = np.asarray(a)
+        if shape is not None and a.shape != shape:
+            bad(f"{name} has shape {a.shape}, the scene needs {shape}")
+        if a.dtype.kind != kind:
+            bad(f"{name} has dtype {a.dtype}, expected {'float' if kind == 'f' else 'integer'}")
+        if kind == "f" and not np.isfinite(a).all():
+            bad(f"{name} holds NaN or Inf")
+
+    if st.step < 0 or not np.isfinite(st.time):
+        bad(f"step {st.step}, time {st.time}")
+    spectrum("phih", st.phih)
+    real("theta", st.theta, (n,))
+    real("theta_drift", st.theta_drift, (n,))
+    real("velocity", st.velocity, None)
+    if sim.windows is not None:
+        if st.origin is None:
+            bad("origin (the windows' positions) is missing")
+        real("origin", st.origin, (n, 2), kind="i")
+    limit = sim.integrator.stored_levels
+    if len(st.history.levels) > limit:
+        bad(f"it holds {len(st.history.levels)} past levels, time.scheme keeps {limit}")
+    for j, lev in enumerate(st.history.levels):
+        spectrum(f"level{j}_uh", lev.uh)
+        spectrum(f"level{j}_Nh", lev.Nh)
+        # per cell, or fields with model.velocity = "local": only their values
+        real(f"level{j}_vx", lev.vx, None)
+        real(f"level{j}_vy", lev.vy, None)
+    if ckpt.relaxation is not None and ckpt.relaxation.theta is not None:
+        real("init_theta", ckpt.relaxation.theta, (n,))
 
 
 def import_wisdom(wisdom, use_cache: bool = True) -> None:
@@ -225,13 +312,14 @@ class Checkpointer(Observer):
     ``relaxation``: the frames are those of this relaxation (saved with it)."""
 
     def __init__(self, path, scene, every: int, guard=None, skip_step: int | None = None,
-                 relaxation: Relaxation | None = None):
+                 relaxation: Relaxation | None = None, overrides: dict | None = None):
         self.path = Path(path)
         self.scene = scene
         self.every = every if every > 0 else 1 << 62
         self.guard = guard
         self.last_step = skip_step
         self.relaxation = relaxation
+        self.overrides = overrides or {}
 
     def __call__(self, frame):
         self.save(frame)
@@ -241,7 +329,7 @@ class Checkpointer(Observer):
             return
         if self.guard is not None:
             self.guard.check(frame)
-        save(self.path, self.scene, frame.state, self.relaxation)
+        save(self.path, self.scene, frame.state, self.relaxation, self.overrides)
         self.last_step = frame.step
 
 

@@ -40,16 +40,18 @@ _ARRAYS_PER_STEP = 20
 
 def preflight(scene, out: Path, force: bool, resume: bool) -> None:
     """Everything about the command line and the machine that can be checked before a
-    file is touched; raises :class:`SceneError`."""
+    file is touched; raises :class:`SceneError`. :func:`run_scene` runs the two halves
+    on either side of taking the output's lock: what another run could change (does
+    the output exist?) is only looked at while holding it."""
+    preflight_paths(scene, out, force, resume)
+    preflight_existing(out, force, resume)
+
+
+def preflight_existing(out: Path, force: bool, resume: bool) -> None:
+    """The checks that depend on which files exist (run under the output's lock)."""
     from .checkpoint import checkpoint_path
 
     ckpt = checkpoint_path(out)
-    if resume and force:
-        raise SceneError("--resume and --force exclude each other: --resume continues "
-                         f"{str(out)!r}, --force starts it again")
-    if out.is_dir():
-        raise SceneError(f"output {str(out)!r} is a directory: give a file name, e.g. "
-                         f"--out {out / (scene.name + '.nc')}")
     if resume:
         if not out.exists() and not ckpt.exists():
             raise SceneError(f"cannot resume: output {str(out)!r} does not exist "
@@ -57,6 +59,16 @@ def preflight(scene, out: Path, force: bool, resume: bool) -> None:
     elif out.exists() and not force:
         hint = " or --resume to continue it from its checkpoint" if ckpt.exists() else ""
         raise SceneError(f"output {str(out)!r} exists: pass --force to overwrite it{hint}")
+
+
+def preflight_paths(scene, out: Path, force: bool, resume: bool) -> None:
+    """The checks of the command line, the output's folder and the machine's memory."""
+    if resume and force:
+        raise SceneError("--resume and --force exclude each other: --resume continues "
+                         f"{str(out)!r}, --force starts it again")
+    if out.is_dir():
+        raise SceneError(f"output {str(out)!r} is a directory: give a file name, e.g. "
+                         f"--out {out / (scene.name + '.nc')}")
     folder = out.parent if str(out.parent) else Path(".")
     probe = folder
     while not probe.exists() and probe != probe.parent:
@@ -95,22 +107,54 @@ def _output_frames(out: Path, scene) -> tuple[int, int]:
 
 
 def run_scene(scene, out, force: bool = False, progress: bool = True, png: bool = True,
-              quiet: bool = False, resume: bool = False, checkpoint: bool = True):
+              quiet: bool = False, resume: bool = False, checkpoint: bool = True,
+              overrides: dict | None = None, command: str | None = None):
     """Run ``scene`` and write ``out``; returns the final :class:`State`.
 
     Refuses to overwrite an existing ``out`` unless ``force``; ``resume`` continues it
     from its checkpoint. ``checkpoint=False`` writes no checkpoint file (and cannot be
-    resumed). Raises :class:`SceneError` (bad input, nothing touched),
-    :class:`SimulationDiverged` (a guard fired) or
+    resumed). ``overrides``: the ``--set`` values ``scene`` was built with, stored in
+    the checkpoint so that ``--resume`` applies them again (:func:`resume_scene`);
+    ``command``: the command line, for the output's ``history``. Holds the output's
+    lock (:mod:`spectralcells.outputlock`) from before the first file is touched to
+    the end. Raises :class:`SceneError` (bad input, or the output is being written by
+    another run: nothing touched), :class:`SimulationDiverged` (a guard fired) or
     :class:`spectralcells.checkpoint.RunInterrupted` (SIGINT/SIGTERM)."""
+    from .outputlock import OutputLock
+
+    out = Path(out)
+    preflight_paths(scene, out, force, resume)
+    lock = OutputLock(out)
+    lock.acquire()
+    try:
+        if lock.stale_pid is not None and not quiet:
+            sys.stderr.write(f"spectralcells: note: {str(out)!r} was last locked by pid "
+                             f"{lock.stale_pid}, which is no longer running\n")
+        preflight_existing(out, force, resume)
+        return _run_locked(scene, out, force, progress, png, quiet, resume, checkpoint,
+                           overrides or {}, command)
+    finally:
+        lock.release()
+
+
+def _history(command: str | None, scene) -> str:
+    from datetime import datetime, timezone
+
+    from . import __version__
+
+    stamp = datetime.now(timezone.utc).strftime("%Y-%m-%dT%H:%M:%SZ")
+    what = command or f"spectralcells.runner.run_scene (scene {scene.name!r})"
+    return f"{stamp} spectralcells {__version__}: {what}"
+
+
+def _run_locked(scene, out: Path, force, progress, png, quiet, resume, checkpoint,
+                overrides, command):
     from . import checkpoint as ck
     from .guards import DivergenceGuard, SimulationDiverged
     from .observers import NetCDFWriter, ProgressBar
     from .simulation import Frame, Simulation, initial_state, start_relaxation
 
-    out = Path(out)
     ckpt_path = ck.checkpoint_path(out)
-    preflight(scene, out, force, resume)
     t0 = _time.perf_counter()
     guards_on = scene.guards.every > 0
 
@@ -119,6 +163,7 @@ def run_scene(scene, out, force: bool = False, progress: bool = True, png: bool 
         if resume:
             saved = ck.load(ckpt_path)
             ck.check_compatible(saved, scene, ckpt_path)
+            overrides = {**saved.overrides, **overrides}
             relaxation = saved.relaxation
             if relaxation is None:
                 if not out.exists():
@@ -132,6 +177,7 @@ def run_scene(scene, out, force: bool = False, progress: bool = True, png: bool 
                                      f"follows frame {need - 1}; start again with --force")
             ck.import_wisdom(saved.wisdom, use_cache=scene.numerics.wisdom)
             sim = Simulation(scene)
+            ck.check_state(saved, sim, ckpt_path)   # before anything is written
             state = saved.state
         else:
             if ckpt_path.exists():
@@ -147,23 +193,35 @@ def run_scene(scene, out, force: bool = False, progress: bool = True, png: bool 
             if checkpoint and relaxation.state is not None:
                 relax_ckpt = ck.Checkpointer(
                     ckpt_path, scene, scene.checkpoint_every, guard=relax_guard,
-                    skip_step=relaxation.state.step if resume else None, relaxation=relaxation)
+                    skip_step=relaxation.state.step if resume else None, relaxation=relaxation,
+                    overrides=overrides)
             stop.checkpointer = relax_ckpt
             relax_obs = ([relax_guard] if relax_guard else []) + (
                 [relax_ckpt] if relax_ckpt else []) + [stop]
             if progress:
                 relax_obs.append(ProgressBar(desc="relax", every=10))
-            sim, state = initial_state(scene, sim, relax_observers=relax_obs,
-                                       relaxation=relaxation)
+            try:
+                sim, state = initial_state(scene, sim, relax_observers=relax_obs,
+                                           relaxation=relaxation)
+            except SimulationDiverged as exc:
+                kept = (f"; the run had not started, {str(out)!r} was not written"
+                        + (f", {str(ckpt_path)!r} keeps the relaxation at its step "
+                           f"{relax_ckpt.last_step}"
+                           if relax_ckpt is not None and relax_ckpt.last_step is not None
+                           else ""))
+                exc.args = (str(exc) + kept,) + exc.args[1:]
+                raise
 
         guard = DivergenceGuard.from_scene(scene) if guards_on else None
         ckpt = None
         if checkpoint:
             ckpt = ck.Checkpointer(ckpt_path, scene, scene.checkpoint_every, guard=guard,
-                                   skip_step=state.step if resumed_run else None)
+                                   skip_step=state.step if resumed_run else None,
+                                   overrides=overrides)
         stop.checkpointer = ckpt
         writer = NetCDFWriter(out, scene, every=scene.output_every,
-                              mode="a" if resumed_run else "w", guard=guard)
+                              mode="a" if resumed_run else "w", guard=guard,
+                              history=_history(command, scene))
         observers = ([guard] if guard else []) + [writer] + ([ckpt] if ckpt else []) + [stop]
         if progress:
             observers.append(ProgressBar(desc="resume" if resumed_run else "run", every=10))
@@ -172,16 +230,22 @@ def run_scene(scene, out, force: bool = False, progress: bool = True, png: bool 
             if ckpt is not None:       # the end state, to extend the run later
                 ckpt.save(Frame(state, sim.evaluate(state), sim))
         except SimulationDiverged as exc:
-            kept = (f"; {str(out)!r} keeps {writer.frames} good frames"
-                    + (f", {str(ckpt_path)!r} the state at step {ckpt.last_step}"
-                       if ckpt is not None and ckpt.last_step is not None else ""))
+            if writer.frames == 0 and not resumed_run:
+                # not one frame passed the guards: a file without frames is no result,
+                # and every other verb would have to refuse it
+                out.unlink(missing_ok=True)
+                kept = f"; no frame passed the guards, {str(out)!r} was not kept"
+            else:
+                kept = f"; {str(out)!r} keeps {writer.frames} good frames"
+            if ckpt is not None and ckpt.last_step is not None:
+                kept += f", {str(ckpt_path)!r} the state at step {ckpt.last_step}"
             exc.args = (str(exc) + kept,) + exc.args[1:]
             raise
     wall = _time.perf_counter() - t0
     if not quiet:
         what = "resumed" if resume else "wrote"
         print(f"{what} {out} ({scene.steps} steps of dt = {scene.time.dt:g}, "
-              f"{scene.cells.count} cells on {sim.grid.nx}x{sim.grid.ny}, {wall:.1f} s)")
+              f"{_cells(scene.cells.count)} on {sim.grid.nx}x{sim.grid.ny}, {wall:.1f} s)")
     if png and scene.output.fields:
         try:
             from .plotting import snapshot
@@ -194,15 +258,54 @@ def run_scene(scene, out, force: bool = False, progress: bool = True, png: bool 
     return state
 
 
+def _cells(n: int) -> str:
+    return "1 cell" if n == 1 else f"{n} cells"
+
+
+def resume_scene(scene_file, sets: list[str], out: Path):
+    """``(scene, overrides)`` that continue the run stopped at ``out``: the scene file
+    with the ``--set`` overrides the run was started with (stored in its checkpoint),
+    then this command's. Whatever then differs from the run's stored scene beyond what
+    may change on resume is refused by :func:`spectralcells.checkpoint.check_compatible`,
+    naming the key. Without a readable checkpoint: the file with ``sets`` (the error
+    comes from :func:`run_scene`)."""
+    from . import checkpoint as ck
+
+    new = dict(scene_mod.parse_override(s) for s in sets)
+    path = ck.checkpoint_path(out)
+    stored = {}
+    if path.is_file():
+        stored = ck.load(path).overrides
+    merged = {**stored, **new}
+    return scene_mod.load(scene_file, merged), merged
+
+
+def _command_line(args, out: Path) -> str:
+    """``spectralcells run ...`` as a shell would take it (each word quoted)."""
+    import shlex
+
+    words = ["spectralcells", "run", str(args.scene), "--out", str(out)]
+    for s in args.set:
+        words += ["--set", s]
+    words += [flag for flag, on in (("--force", args.force), ("--resume", args.resume)) if on]
+    return shlex.join(words)
+
+
 def _cmd(args) -> int:
+    import shlex
+
     from .checkpoint import RunInterrupted
     from .guards import SimulationDiverged
 
     scene = scene_mod.load(args.scene, args.set)
     out = output_path(scene, args.out)
+    overrides = dict(scene_mod.parse_override(s) for s in args.set)
+    if args.resume:
+        scene, overrides = resume_scene(args.scene, args.set, out)
     try:
         run_scene(scene, out, force=args.force, progress=not args.no_progress,
-                  png=not args.no_png, resume=args.resume)
+                  png=not args.no_png, resume=args.resume, overrides=overrides,
+                  command=_command_line(args, out))
     except SimulationDiverged as exc:
         sys.stderr.write(f"spectralcells: run stopped: {exc}\n")
         return 1
@@ -212,9 +315,12 @@ def _cmd(args) -> int:
         return 2
     except RunInterrupted as exc:
         if exc.checkpoint is not None:
+            # the run's --set values are in the checkpoint: the scene file and the
+            # output name all that --resume needs
+            hint = shlex.join(["spectralcells", "run", str(args.scene), "--resume", "--out",
+                               str(out)])
             sys.stderr.write(f"spectralcells: {exc}; checkpoint {str(exc.checkpoint)!r} written, "
-                             f"continue with: spectralcells run {args.scene} --resume"
-                             + (f" --out {args.out}" if args.out else "") + "\n")
+                             f"continue with: {hint}\n")
         else:
             sys.stderr.write(f"spectralcells: {exc} during relaxation; nothing to resume\n")
         return exc.exit_status

@@ -175,6 +175,17 @@ def load(path, reduced: bool = False, out: str | None = None) -> Sweep:
 
 def run_point(scene_toml: str, overrides: dict, path: str, t_min, analysis: dict,
               retry_failed: bool = False) -> dict:
+    """:func:`_run_point` holding the lock of the point's output (one writer per output,
+    :mod:`spectralcells.outputlock`): a point being written by another process raises
+    :class:`spectralcells.outputlock.OutputBusy`."""
+    from .outputlock import OutputLock
+
+    with OutputLock(path):
+        return _run_point(scene_toml, overrides, path, t_min, analysis, retry_failed)
+
+
+def _run_point(scene_toml: str, overrides: dict, path: str, t_min, analysis: dict,
+               retry_failed: bool = False) -> dict:
     """Run one scene unless its output is complete, then analyse it. Runs on a worker.
 
     An interrupted run (a ``.part.nc`` with its checkpoint) is resumed from the
@@ -361,9 +372,13 @@ def _cmd(args):
             print(f"{'done ' if done else 'to do'}  {sweep.run_path(point)}")
         print(f"{n} runs")
         return 0
-    print(f"sweep {sweep.name}: {n} runs into {sweep.out}")
-    run(sweep, scheduler=args.scheduler, workers=args.workers, retry_failed=args.retry_failed,
-        plots=not args.no_plot)
+    from .outputlock import OutputLock
+
+    # one sweep per run directory: a second one exits 2 before it submits any run
+    with OutputLock(sweep.out / "observables.nc"):
+        print(f"sweep {sweep.name}: {n} runs into {sweep.out}")
+        run(sweep, scheduler=args.scheduler, workers=args.workers,
+            retry_failed=args.retry_failed, plots=not args.no_plot)
     return 0
 
 

@@ -252,7 +252,7 @@ def test_finished_run_extends_with_resume_like_a_longer_run(tmp_path):
                  "--set", "time.duration=20"]) == 0
     assert_identical(read(short), read(longer))
     with netCDF4.Dataset(short) as ds:
-        assert getattr(ds, "time.duration") == 20.0
+        assert getattr(ds, "time_duration") == 20.0
 
 
 def test_resume_refuses_a_different_scene_and_touches_nothing(tmp_path, capsys):
