@@ -25,6 +25,8 @@ from pathlib import Path
 
 import numpy as np
 
+from .ncattrs import read_param
+
 STATES = ("jammed", "liquid", "flocking")
 
 #: the paper's system: 233 cells. Its thresholds for the state label are for that many
@@ -48,8 +50,9 @@ def _after(da, t_min):
 
 def box_size(ds) -> tuple[float, float]:
     """``(Lx, Ly)`` of the periodic box, from the attributes or the coordinates."""
-    if "domain.size" in ds.attrs:
-        Lx, Ly = np.broadcast_to(np.asarray(ds.attrs["domain.size"], float), (2,))
+    size = read_param(ds.attrs, "domain.size")
+    if size is not None:
+        Lx, Ly = np.broadcast_to(np.asarray(size, float), (2,))
         return float(Lx), float(Ly)
     h = float(ds.x[1] - ds.x[0])
     return ds.x.size * h, ds.y.size * h
@@ -184,7 +187,7 @@ def neighbours(ds, t_min=None, on=0.3, off=0.15) -> Neighbours:
     if off > on:
         raise ValueError(f"neighbour threshold off = {off} must not exceed on = {on}")
     idx = field_times(ds, t_min)
-    lam = float(ds.attrs.get("model.lam", 1.5))
+    lam = float(read_param(ds.attrs, "model.lam", 1.5))
     h = float(ds.x[1] - ds.x[0]) if ds.x.size > 1 else 1.0
     n = ds.sizes["cell"]
     adj = np.zeros((idx.size, n, n), dtype=bool)

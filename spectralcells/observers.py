@@ -16,16 +16,24 @@ import numpy as np
 
 from . import __version__
 from .guards import DivergenceGuard, SimulationDiverged  # noqa: F401  (re-exported)
+from .ncattrs import param_attr
 from .scene import flat_items, to_toml
 from .simulation import Frame, Observer
 
+# The model is solved in dimensionless simulation units (lengths in the units of
+# domain.size, times in those of time.dt), so every unit is "1" for UDUNITS and the
+# long_name says which simulation unit a value is in.
+SIM_UNITS = ("dimensionless simulation units of the phase-field model: lengths in the "
+             "units of domain.size and domain.spacing, times in those of time.dt, "
+             "energies in those of the free-energy coefficients (Zhang et al. 2020)")
+
 SERIES_ATTRS = {
-    "com_x": ("centre of mass x (periodic circular mean of phi)", "length"),
-    "com_y": ("centre of mass y (periodic circular mean of phi)", "length"),
-    "vel_x": ("centre-of-mass velocity x", "length/time"),
-    "vel_y": ("centre-of-mass velocity y", "length/time"),
+    "com_x": ("centre of mass x (periodic circular mean of phi), simulation length", "1"),
+    "com_y": ("centre of mass y (periodic circular mean of phi), simulation length", "1"),
+    "vel_x": ("centre-of-mass velocity x, simulation length per simulation time", "1"),
+    "vel_y": ("centre-of-mass velocity y, simulation length per simulation time", "1"),
     "theta": ("polarity angle, in (-pi, pi]", "rad"),
-    "area": ("cell area int phi^2", "length^2"),
+    "area": ("cell area int phi^2, simulation length squared", "1"),
     "D_xx": ("deformation tensor xx component, -1/2 int (phi_x^2 - phi_y^2)", "1"),
     "D_xy": ("deformation tensor xy component, -int phi_x phi_y", "1"),
 }
@@ -37,7 +45,10 @@ class NetCDFWriter(Observer):
     Dimensions ``time`` (unlimited), ``cell``, ``y``, ``x``; ``phi(time, cell, y, x)``
     (``output.dtype``, zlib-compressed, written every ``output.field_every``-th frame:
     the other frames read as NaN); per-cell series ``(time, cell)``; ``free_energy(time)``.
-    Global attributes hold every parameter (``model.alpha`` ...) and ``scene_toml``.
+    Global attributes hold every parameter (``model_alpha`` ...: CF names have no dots,
+    :mod:`spectralcells.ncattrs`), ``scene_toml``, and a CF ``history`` with one line
+    per run or resume (``history``: this one's line). Units follow CF-1.8 (UDUNITS):
+    "1" for the dimensionless simulation units, "rad" for angles.
 
     Frame ``k`` is the state at step ``start_step + k * every`` (``start_step``, a global
     attribute, is the step the file began at), so a resumed run (``mode="a"``) writes
@@ -48,12 +59,14 @@ class NetCDFWriter(Observer):
     so that only good frames reach the file.
     """
 
-    def __init__(self, path, scene, every: int, mode: str = "w", guard=None):
+    def __init__(self, path, scene, every: int, mode: str = "w", guard=None,
+                 history: str | None = None):
         self.path = Path(path)
         self.scene = scene
         self.every = every
         self.mode = mode
         self.guard = guard
+        self.history = history
         self.ds = None
         self.frames = 0
         self.start_step = 0
@@ -68,8 +81,10 @@ class NetCDFWriter(Observer):
             self.start_step = int(getattr(self.ds, "start_step", 0))
             # a longer time.duration on resume: keep the file's parameters truthful
             self.ds.scene_toml = to_toml(self.scene)
-            for key, val in flat_items(self.scene):
-                self.ds.setncattr(key, _attr(val))
+            _write_params(self.ds, self.scene)
+            if self.history:
+                old = getattr(self.ds, "history", "")
+                self.ds.history = (old + "\n" if old else "") + self.history
             self.ds.sync()
             return
         self.start_step = state.step
@@ -81,14 +96,16 @@ class NetCDFWriter(Observer):
         ds.createDimension("y", g.ny)
         ds.createDimension("x", g.nx)
         t = ds.createVariable("time", "f8", ("time",))
-        t.units, t.long_name, t.axis = "simulation time", "time", "T"
+        # no axis = "T": CF takes a T axis for calendar time, which needs "since" units
+        t.units, t.long_name, t.comment = "1", "time, simulation time", SIM_UNITS
         for name, vals, axis in (("x", g.x, "X"), ("y", g.y, "Y")):
             v = ds.createVariable(name, "f8", (name,))
             v[:] = vals
-            v.units, v.long_name, v.axis = "simulation length", f"position {name}", axis
+            v.units, v.long_name, v.axis = "1", f"position {name}, simulation length", axis
+            v.comment = SIM_UNITS
         c = ds.createVariable("cell", "i4", ("cell",))
         c[:] = np.arange(n)
-        c.long_name = "cell index"
+        c.long_name, c.units = "cell index", "1"
         if o.fields:
             dtype = "f4" if o.dtype == "float32" else "f8"
             phi = ds.createVariable("phi", dtype, ("time", "cell", "y", "x"), zlib=o.compress,
@@ -101,14 +118,21 @@ class NetCDFWriter(Observer):
             v = ds.createVariable(name, "f8", ("time", "cell"), zlib=o.compress)
             v.long_name, v.units = long, units
         fe = ds.createVariable("free_energy", "f8", ("time",))
-        fe.long_name, fe.units = "total free energy F", "energy"
+        fe.long_name, fe.units = "total free energy F, simulation energy", "1"
+        fe.comment = SIM_UNITS
         ds.title = f"spectralcells run of scene {self.scene.name!r}"
         ds.Conventions = "CF-1.8"
         ds.source = f"spectralcells {__version__}"
+        ds.references = ("Zhang, Mueller, Doostmohammadi & Yeomans (2020), "
+                         "multi-phase-field model of confluent cell monolayers")
+        ds.comment = ("every scene parameter is a global attribute named by its key with "
+                      "underscores (model.alpha -> model_alpha); scene_toml holds the "
+                      "resolved scene file")
+        if self.history:
+            ds.history = self.history
         ds.scene_toml = to_toml(self.scene)
         ds.start_step = np.int64(self.start_step)
-        for key, val in flat_items(self.scene):
-            ds.setncattr(key, _attr(val))
+        _write_params(ds, self.scene)
         ds.sync()
 
     def frame_index(self, step: int) -> int:
@@ -146,6 +170,16 @@ class NetCDFWriter(Observer):
     def finish(self, sim, state):
         if self.ds is not None and self.ds.isopen():
             self.ds.close()
+
+
+def _write_params(ds, scene) -> None:
+    """Every parameter of ``scene`` as a global attribute under its CF name; the dotted
+    name of an older file (appended to on resume) is removed, so a file never holds
+    two values of one parameter."""
+    for key, val in flat_items(scene):
+        if key in ds.ncattrs():
+            ds.delncattr(key)
+        ds.setncattr(param_attr(key), _attr(val))
 
 
 def _attr(val):

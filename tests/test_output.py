@@ -55,8 +55,8 @@ def test_run_writes_labelled_dataset(run_tiny):
             assert ds[name].dims == ("time", "cell"), name
             assert "units" in ds[name].attrs and "long_name" in ds[name].attrs
         assert ds.x.attrs["units"] and ds.time.attrs["units"]
-        assert ds.attrs["model.alpha"] == 0.05
-        assert ds.attrs["model.polarity.mode"] == "velocity"
+        assert ds.attrs["model_alpha"] == 0.05
+        assert ds.attrs["model_polarity_mode"] == "velocity"
         assert "[model.polarity]" in ds.attrs["scene_toml"]
         # the series are consistent with the stored fields
         phi = ds.phi.isel(time=-1).values.astype(float)

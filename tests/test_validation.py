@@ -141,4 +141,4 @@ def test_fd_output_is_the_solver_format_and_passive_energy_decreases(tmp_path):
         assert np.allclose(ds.phi.isel(time=-1).values, res.phi[-1], atol=1e-6)
         assert np.allclose(ds.com_x.values, np.asarray(res.com_x))
         assert scene_mod.loads(ds.attrs["scene_toml"]) == scene_mod.loads(scene_mod.to_toml(s))
-        assert ds.attrs["model.kappa"] == s.model.kappa
+        assert ds.attrs["model_kappa"] == s.model.kappa
