@@ -343,6 +343,16 @@ def _multiple(value: float, dt: float) -> bool:
     return abs(n - round(n)) < 1e-6 * max(1.0, abs(n))
 
 
+def _divisor_hint(t: Time) -> str:
+    """", e.g. 2.5": the largest output interval below the given one that divides the
+    duration in whole steps (empty when none is found quickly)."""
+    steps, every = round(t.duration / t.dt), round(t.output_interval / t.dt)
+    for k in range(min(every, steps), max(0, every - 100000), -1):
+        if steps % k == 0:
+            return f", e.g. {k * t.dt:g}"
+    return ""
+
+
 # Sanity bounds: far beyond any real run, they turn absurd input (a 1e300 box, 1e-300
 # time step) into a message instead of an allocation failure or an endless loop.
 MAX_STEPS = 10 ** 12
@@ -383,6 +393,13 @@ def validate(s: Scene) -> None:
     for key, value in (("time.duration", t.duration), ("time.output_interval", t.output_interval),
                        ("cells.relax", c.relax)):
         _check(_multiple(value, t.dt), f"{key} = {value} is not a multiple of time.dt = {t.dt}")
+    if t.duration > 0:
+        # frames are written every output_interval from t = 0: one that does not divide
+        # the duration never writes the final state (498 of 500 with an interval of 3)
+        _check(_multiple(t.duration, t.output_interval),
+               f"time.output_interval = {t.output_interval:g} does not divide time.duration = "
+               f"{t.duration:g}, so the final state would never be written: use an interval "
+               f"that divides it{_divisor_hint(t)}")
     _check(t.scheme.lower() in SCHEMES,
            f"time.scheme {t.scheme!r} is not one of {', '.join(SCHEMES)}")
     _check(c.relax >= 0, f"cells.relax must be >= 0, got {c.relax}")

@@ -87,7 +87,8 @@ def malformed(draw, files):
     """``(scene_text, extra_cli_args, what)``: BASE with one mutation."""
     data = {k: (dict(v) if isinstance(v, dict) else v) for k, v in BASE.items()}
     kind = draw(st.sampled_from(["unknown", "type", "enum", "positive", "negative",
-                                 "radius", "count", "omega", "file", "toml", "set", "grid"]))
+                                 "radius", "count", "omega", "file", "toml", "set", "grid",
+                                 "interval"]))
     extra = []
     if kind == "unknown":
         sec = draw(st.sampled_from(["", *SECTIONS]))
@@ -119,6 +120,8 @@ def malformed(draw, files):
     elif kind == "file":          # init = "file" from something that is not our output
         _set(data, "cells.init", "file")
         _set(data, "cells.file", str(files[draw(st.sampled_from(sorted(files)))]))
+    elif kind == "interval":      # frames that never reach the final state (duration 2)
+        _set(data, "time.output_interval", draw(st.sampled_from([1.5, 2.5, 3.0, 10.0])))
     elif kind == "grid":          # absurd resolution or time step
         key, value = draw(st.sampled_from([("domain.size", [1e12, 1e12]),
                                            ("domain.spacing", 1e-9), ("time.dt", 1e-300),
