@@ -427,8 +427,25 @@ except ImportError:   # xarray is a base dependency; this only guards odd instal
 # command line: spectralcells analyze OUT.nc
 
 def _cmd(args):
-    res = summary(args.dataset, t_min=args.t_min, on=args.on, off=args.off,
-                  jammed_below=args.jammed_below, flocking_above=args.flocking_above)
+    from .datasets import finite, open_output, read_errors
+    from .scene import SceneError
+
+    for opt in ("t_min", "on", "off", "jammed_below", "flocking_above"):
+        finite(getattr(args, opt), "--" + opt.replace("_", "-"))
+    if not 0 <= args.off <= args.on:
+        raise SceneError(f"--off {args.off:g} and --on {args.on:g} must satisfy "
+                         "0 <= off <= on (contact measures)")
+    ds = open_output(args.dataset)
+    with ds, read_errors(args.dataset):
+        last = float(ds.time[-1])
+        if args.t_min is not None and args.t_min > last:
+            raise SceneError(f"--t-min {args.t_min:g} is after the last frame of "
+                             f"{str(args.dataset)!r} (t = {last:g})")
+        try:
+            res = summary(ds, t_min=args.t_min, on=args.on, off=args.off,
+                          jammed_below=args.jammed_below, flocking_above=args.flocking_above)
+        except ValueError as exc:   # the data cannot give an observable (too few frames)
+            raise SceneError(f"cannot analyze {str(args.dataset)!r}: {exc}") from None
     if args.json:
         print(json.dumps(res, indent=2))
         return 0

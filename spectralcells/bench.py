@@ -481,10 +481,23 @@ def machine() -> str:
             f"pyFFTW {pyfftw.__version__}, numba {nb}")
 
 
+def _check_options(args) -> None:
+    """Refuse bad options before minutes of measuring (exit 2, one line)."""
+    from .datasets import writable_file
+    from .scene import SceneError
+
+    bad = [t for t in args.threads if t < 1]
+    if bad:
+        raise SceneError(f"--threads must be at least 1, got {bad[0]}")
+    if args.csv:
+        writable_file(args.csv, "--csv")
+
+
 def _cmd(args) -> int:
     if args.case:
         print(json.dumps(measure_case(json.loads(args.case))))
         return 0
+    _check_options(args)
     if args.dt_limits:
         return _dt_limits(args)
     relax_paper = PAPER_RELAX

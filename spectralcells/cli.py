@@ -69,6 +69,10 @@ def main(argv=None) -> int:
     except SceneError as exc:
         sys.stderr.write(f"spectralcells: error: {exc}\n")
         return 2
+    except OSError as exc:   # the file system refused (a figure's folder, disk full)
+        name = f" {exc.filename!r}" if exc.filename else ""
+        sys.stderr.write(f"spectralcells: error: cannot write{name}: {exc.strerror or exc}\n")
+        return 2
     except KeyboardInterrupt:
         sys.stderr.write("spectralcells: interrupted\n")
         return 130

@@ -354,23 +354,40 @@ def sweep_curves(ds, path, x="zeta", ys=("rearrangement_rate", "deformation", "s
 
 
 def _cmd(args):
+    from .datasets import (check_time_index, finite, open_output, positive, read_errors,
+                           writable_file)
+
+    positive(args.fps, "--fps")
+    positive(args.every, "--every")
+    finite(args.t_min, "--t-min")
     stem = Path(args.dataset)
+    # the figures go next to the dataset unless --out/--movie say where
+    outs = {"png": args.out or str(stem.with_suffix(".png"))}
     if args.movie is not None:
-        out = movie(args.dataset, args.movie or stem.with_suffix(".mp4"), fps=args.fps,
-                    every=args.every)
-        print(f"wrote {out}")
-    if args.fields:
-        out = fields_figure(args.dataset, stem.with_name(stem.stem + "_fields.png"),
-                            time_index=args.time_index)
-        print(f"wrote {out}")
-    if args.trajectories:
-        out = trajectories_figure(args.dataset, stem.with_name(stem.stem + "_trajectories.png"),
-                                  t_min=args.t_min)
-        print(f"wrote {out}")
-    if args.movie is None or args.out:
-        out = args.out or str(stem.with_suffix(".png"))
-        snapshot(args.dataset, out, time_index=args.time_index)
-        print(f"wrote {out}")
+        outs["movie"] = args.movie or str(stem.with_suffix(".mp4"))
+    for key, p in outs.items():
+        writable_file(p, "--movie" if key == "movie" else "--out")
+    ds = open_output(args.dataset, need_phi=True)
+    with ds, read_errors(args.dataset):
+        k = check_time_index(ds, args.time_index)
+        last = float(ds.time[-1])
+        if args.trajectories and args.t_min is not None and args.t_min > last:
+            from .scene import SceneError
+            raise SceneError(f"--t-min {args.t_min:g} is after the last frame of "
+                             f"{str(args.dataset)!r} (t = {last:g})")
+        if args.movie is not None:
+            out = movie(ds, outs["movie"], fps=args.fps, every=args.every)
+            print(f"wrote {out}")
+        if args.fields:
+            out = fields_figure(ds, stem.with_name(stem.stem + "_fields.png"), time_index=k)
+            print(f"wrote {out}")
+        if args.trajectories:
+            out = trajectories_figure(ds, stem.with_name(stem.stem + "_trajectories.png"),
+                                      t_min=args.t_min)
+            print(f"wrote {out}")
+        if args.movie is None or args.out:
+            snapshot(ds, outs["png"], time_index=k)
+            print(f"wrote {outs['png']}")
     return 0
 
 

@@ -207,13 +207,26 @@ class Scene:
 def load(path: str | Path, overrides: list[str] | dict[str, Any] | None = None) -> Scene:
     """Read a TOML scene file, apply ``--set`` style overrides, validate."""
     path = Path(path)
+    return loads(read_text(path, "scene file"), overrides, name=path.stem)
+
+
+def read_text(path: Path, what: str) -> str:
+    """The UTF-8 text of the TOML file ``path`` (``what``: "scene file", "sweep file"),
+    with a message that says what is wrong with it otherwise."""
+    path = Path(path)
+    if path.is_dir():
+        raise SceneError(f"{what} {str(path)!r} is a directory, not a TOML file")
     if not path.is_file():
-        raise SceneError(f"scene file {str(path)!r} does not exist")
+        raise SceneError(f"{what} {str(path)!r} does not exist")
     try:
-        text = path.read_text()
+        # TOML is UTF-8 by definition: read it so whatever the locale
+        return path.read_text(encoding="utf-8")
+    except UnicodeDecodeError as exc:
+        raise SceneError(f"{what} {str(path)!r} is not UTF-8 text (byte "
+                         f"0x{exc.object[exc.start]:02x} at offset {exc.start}): TOML files "
+                         "must be saved as UTF-8") from None
     except OSError as exc:
-        raise SceneError(f"cannot read scene file {str(path)!r}: {exc.strerror}") from None
-    return loads(text, overrides, name=path.stem)
+        raise SceneError(f"cannot read {what} {str(path)!r}: {exc.strerror}") from None
 
 
 def loads(text: str, overrides: list[str] | dict[str, Any] | None = None,

@@ -110,11 +110,12 @@ def _fmt(v) -> str:
 def load(path, reduced: bool = False, out: str | None = None) -> Sweep:
     """Read a sweep file; ``reduced`` applies its ``[reduced]`` table. Every scene of the
     grid is built and validated here, so a bad key stops the sweep before any run."""
+    from .scene import read_text
+
     path = Path(path)
-    if not path.is_file():
-        raise SceneError(f"sweep file {str(path)!r} does not exist")
+    text = read_text(path, "sweep file")
     try:
-        data = tomllib.loads(path.read_text())
+        data = tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
         raise SceneError(f"sweep file {str(path)!r} is not valid TOML: {exc}") from None
     known = {"name", "scene", "out", "t_min", "set", "grid", "reduced", "plot", "analysis"}
@@ -125,11 +126,11 @@ def load(path, reduced: bool = False, out: str | None = None) -> Sweep:
     name = data.get("name", path.stem)
     base = ""
     if "scene" in data:
-        sp = (path.parent / data["scene"]).resolve()
-        if not sp.is_file():
+        sp = (path.parent / str(data["scene"])).resolve()
+        if not sp.exists():
             raise SceneError(f"sweep file {path}: scene {data['scene']!r} not found "
                              f"(looked for {sp}; the path is relative to the sweep file)")
-        base = sp.read_text()
+        base = read_text(sp, f"sweep file {path}: scene")
     sets = dict(data.get("set", {}))
     grid = dict(data.get("grid", {}))
     t_min = data.get("t_min")
@@ -364,6 +365,8 @@ def draw(sweep: Sweep, ds) -> list[Path]:
 # command line
 
 def _cmd(args):
+    if args.workers < 1:
+        raise SceneError(f"--workers must be at least 1, got {args.workers}")
     sweep = load(args.sweep, reduced=args.reduced, out=args.out)
     n = len(sweep.points())
     if args.dry_run:
