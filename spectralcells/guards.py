@@ -221,6 +221,7 @@ class DivergenceGuard(Observer):
         self.last_step = None
         self.watched = None
         self.shells = None
+        self.stop = None
 
     @classmethod
     def from_scene(cls, scene, phase: str = "run", every: int | None = None):
@@ -237,15 +238,28 @@ class DivergenceGuard(Observer):
         self.last_step = None
         self.watched = np.zeros(sim.n, dtype=bool)
         self.shells = spectral_shells(sim.cell_grid)
+        self.stop = state.step + total_steps
 
     def __call__(self, frame):
-        if frame.step % self.period == 0:
+        # the last frame of the phase too: a relaxation whose length is not a multiple
+        # of guards.every would otherwise hand a broken state to the run, whose guard
+        # then reported it "at t = 0 (run, step 0)"
+        if frame.step % self.period == 0 or frame.step == self.stop:
             self.check(frame)
             self.check_ringing(frame)
         self.check_spike(frame)
         r = frame.rates
         if (self.ringing is not None or self.spike is not None) and r.vcx is not None:
             self.prev = (frame.step, np.array(r.vcx, copy=True), np.array(r.vcy, copy=True))
+
+    def where(self, frame) -> str:
+        """When a frame is, in the words of its phase: the relaxation counts its own
+        time from 0 to ``cells.relax``, before the run's t = 0."""
+        if self.phase == "relaxation":
+            relax = frame.sim.scene.cells.relax
+            return (f"at relaxation time {frame.time:g} of cells.relax = {relax:g} "
+                    f"(relaxation step {frame.step}, before the run's t = 0)")
+        return f"at t = {frame.time:g} ({self.phase}, step {frame.step})"
 
     def check(self, frame) -> None:
         """Raise :class:`SimulationDiverged` if ``frame`` fails a check (once per step)."""
@@ -256,8 +270,12 @@ class DivergenceGuard(Observer):
         phi, t = frame.phi, frame.time
         scene = frame.sim.scene
         dt = scene.time.dt
-        where = f"at t = {t:g} ({self.phase}, step {frame.step})"
+        where = self.where(frame)
         smaller = f"try a smaller time.dt than {dt:g} (e.g. {dt / 2:g})"
+        # only the checks known to depend on the step (NaN, the spectrum, the velocity
+        # ringing and spikes) advise a smaller one; the others say what the state may
+        # mean and how to tell
+        halve = f"a run at half the time.dt ({dt / 2:g}) tells a numerical cause"
 
         lo, hi = phi_extremes(phi)
         bad = ~(np.isfinite(lo) & np.isfinite(hi))
@@ -272,7 +290,9 @@ class DivergenceGuard(Observer):
                 i = int(np.argmax(out))
                 self._fail("range", i, t,
                            f"check 'range' failed: phi of cell {i} spans [{lo[i]:.3g}, "
-                           f"{hi[i]:.3g}], outside [{a:g}, {b:g}], {where}: {smaller}")
+                           f"{hi[i]:.3g}], outside [{a:g}, {b:g}], {where}: the double well "
+                           "keeps a healthy field near [0, 1], so this is a numerical "
+                           f"blow-up or an unresolved interface (domain.spacing); {halve}")
         if self.leak is not None:
             f = leak_fraction(phi, frame.rates.area / frame.sim.grid.dA)
             if f.max() > self.leak:
@@ -280,8 +300,9 @@ class DivergenceGuard(Observer):
                 self._fail("leak", i, t,
                            f"check 'leak' failed: cell {i} leaks, {100 * f[i]:.0f} % of its "
                            f"area int phi^2 lies where phi < 1/2 (allowed "
-                           f"{100 * self.leak:.0f} %) {where}: {smaller}, or weaker activity "
-                           "(model.zeta, model.alpha) or a finer domain.spacing")
+                           f"{100 * self.leak:.0f} %) {where}: it has dissolved into the "
+                           "background, which strong activity (model.zeta, model.alpha) or "
+                           f"a coarse domain.spacing can cause; {halve}")
         if self.window_edge is not None and frame.sim.windows is not None:
             f = window_edge_fraction(phi, frame.rates.area / frame.sim.grid.dA)
             if f.max() > self.window_edge:
@@ -302,11 +323,20 @@ class DivergenceGuard(Observer):
             if off.max() > 0:
                 i = int(np.argmax(off))
                 R = scene.cells.radius
+                if d[i] < a:
+                    why = ("the cell may be squeezed by its neighbours, a physical state "
+                           "under strong activity (model.zeta, model.alpha) that a smaller "
+                           "time.dt does not change; if it is wanted, lower "
+                           f"guards.area_min (now {1 + a:g}), and a stiffer area constraint "
+                           "(model.mu) resists it")
+                else:
+                    why = ("growth beyond pi R^2 has no physical cause in the model: the "
+                           "area constraint overshoots or two cells merged; "
+                           f"{halve}, a stiffer model.mu holds the area closer")
                 self._fail("area", i, t,
                            f"check 'area' failed: the area of cell {i} is {100 * d[i]:+.0f} % "
                            f"off pi R^2 = {math.pi * R * R:.4g} (allowed {100 * a:+.0f} % to "
-                           f"{100 * b:+.0f} %) {where}: {smaller}, or a stiffer area "
-                           "constraint (model.mu)")
+                           f"{100 * b:+.0f} %) {where}: {why}")
         if self.grid_scale is not None:
             r = grid_scale_ratio(frame.state.phih, self.shells)
             if r.max() > self.grid_scale:
@@ -339,8 +369,8 @@ class DivergenceGuard(Observer):
             self._fail("ringing", i, frame.time,
                        f"check 'ringing' failed: cell velocities jitter between steps "
                        f"(median |dV|/(|V|+|V'|) = {med:.2f} at two looks in a row, allowed "
-                       f"{self.ringing:g}; worst cell {i}: {q[i]:.2f}) at t = "
-                       f"{frame.time:g} ({self.phase}, step {frame.step}): the "
+                       f"{self.ringing:g}; worst cell {i}: {q[i]:.2f}) "
+                       f"{self.where(frame)}: the "
                        f"{s.numerics.coupling} velocity coupling is unstable; "
                        f"{_coupling_remedy(s)}")
 
@@ -360,8 +390,7 @@ class DivergenceGuard(Observer):
             self._fail("spike", i, frame.time,
                        f"check 'spike' failed: the velocity of cell {i} changed by {dv:.3g} "
                        f"in one step, {q[i]:.1f} times the median cell speed "
-                       f"{dv / q[i]:.3g} (allowed {self.spike:g}) at t = {frame.time:g} "
-                       f"({self.phase}, step {frame.step}): one cell's "
+                       f"{dv / q[i]:.3g} (allowed {self.spike:g}) {self.where(frame)}: one cell's "
                        f"{s.numerics.coupling} velocity coupling is unstable; "
                        f"{_coupling_remedy(s)}")
 

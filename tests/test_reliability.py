@@ -546,3 +546,63 @@ def test_single_cell_spike_at_too_large_dt_stops_the_run():
                                                    "time.duration": t_fail + 20.0})
     sim2, st2 = initial_state(s2)
     assert sim2.run(st2, s2.steps, [DivergenceGuard.from_scene(s2)]).step == s2.steps
+
+
+# ---------------------------------------------------------------------------------------
+# guard messages that are true
+
+def _edit_squeeze(phi):   # cell 2 shrinks to a disc of radius 0.4 R: 84 % too small
+    from spectralcells.grid import Grid
+    from spectralcells.initial import disc_fields
+    g = Grid((54.0, 54.0), 1.0, planner="estimate", wisdom=False)
+    phi[2] = disc_fields(g, [(20.0, 30.0)], 0.4 * 4.0, 1.5)[0]
+
+
+@pytest.mark.parametrize("edit,dt_advice,says", [
+    (_edit_finite, True, "the time step is too large"),
+    (_edit_range, False, "numerical blow-up or an unresolved interface"),
+    (_edit_leak, False, "dissolved into the background"),
+    (_edit_area, False, "no physical cause"),
+    (_edit_squeeze, False, "squeezed by its neighbours, a physical state"),
+])
+def test_only_dt_dependent_checks_advise_a_smaller_dt(healthy, edit, dt_advice, says):
+    """NaN, the spectrum, ringing and spikes are known to go with the step; a squeezed
+    cell can be physical (strong activity: dt = 0.125 and 0.5 squeeze alike), so the
+    area check must not promise that a smaller time.dt helps."""
+    guard = DivergenceGuard.from_scene(healthy[0].scene)
+    guard.check(_frame(healthy))
+    with pytest.raises(SimulationDiverged) as exc:
+        guard.check(_frame(healthy, edit))
+    msg = str(exc.value)
+    assert says in msg and "\n" not in msg
+    assert ("try a smaller time.dt" in msg) == dt_advice, msg
+    if exc.value.check == "area" and "squeezed" in msg:
+        assert "lower guards.area_min (now 0.2)" in msg
+
+
+def test_failure_during_relaxation_names_the_relaxation_and_its_time(tmp_path, capsys):
+    """Explicit adhesion at dt = 0.5 breaks during a relaxation of 10 steps, shorter
+    than guards.every = 20: the guard checks the relaxation's last frame, so the
+    message names the relaxation and its time (it said "at t = 0 (run, step 0)"),
+    and no output is left behind."""
+    f = tmp_path / "m.toml"
+    f.write_text(MONOLAYER.replace("relax = 0", "relax = 5") + 'adhesion = "explicit"\n')
+    out = tmp_path / "m.nc"
+    assert main(["run", str(f), "--out", str(out), "--no-progress", "--no-png"]) == 1
+    err = capsys.readouterr().err
+    assert len(err.strip().splitlines()) == 1, err
+    assert ("at relaxation time 5 of cells.relax = 5 (relaxation step 10, before the run's "
+            "t = 0)") in err
+    assert "(run, step 0)" not in err and "the run had not started" in err
+    assert not out.exists()
+
+
+def test_guard_rejecting_the_first_frame_leaves_no_empty_output(tmp_path, capsys):
+    f = tmp_path / "m.toml"
+    f.write_text(MONOLAYER + 'adhesion = "explicit"\n')
+    out = tmp_path / "m.nc"
+    assert main(["run", str(f), "--out", str(out), "--no-progress", "--no-png",
+                 "--set", "guards.grid_scale=1e-9"]) == 1
+    err = capsys.readouterr().err
+    assert "at t = 0 (run, step 0)" in err and "no frame passed the guards" in err
+    assert not out.exists()
