@@ -342,7 +342,11 @@ def state_label(rearrangement_rate, vicsek_, n_cells=PAPER_CELLS, jammed_below=0
       ``flocking_above * sqrt(reference_cells / n_cells)``, the same multiple of that
       random baseline as in the paper.
 
-    ``reference_cells=None`` compares the raw values with the raw thresholds."""
+    ``reference_cells=None`` compares the raw values with the raw thresholds. A single
+    cell is ``"unknown"``: jamming and flocking are states of a layer (its ``V_a`` is 1
+    and its rearrangement rate 0 by definition)."""
+    if n_cells < 2:
+        return "unknown"
     scale = 1.0 if reference_cells is None else reference_cells / n_cells
     if np.isfinite(vicsek_) and vicsek_ > flocking_above * np.sqrt(scale):
         return "flocking"

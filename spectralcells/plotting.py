@@ -52,11 +52,55 @@ def _outline(ax, x, y, f, level=0.5):
     ax.contour(x[c], y[r], f[r, c], levels=[level], colors="k", linewidths=0.5, zorder=2)
 
 
-def draw_cells(ax, ds, time_index=None, arrows=True, arrow_scale=None):
-    """Cells coloured by index with ``phi = 1/2`` outlines and red centre-of-mass
-    velocity arrows (as in the paper's supplementary movies)."""
+def touching(owner, inside, n) -> np.ndarray:
+    """``(n, n)`` bool: which cells touch, from the map of which cell owns each point
+    (``owner``, ``(ny, nx)``) where a cell is present (``inside``): two cells touch when
+    their regions meet at a side or corner of a grid point, across the periodic box's
+    edges too."""
+    adj = np.zeros((n, n), dtype=bool)
+    for dy, dx in ((0, 1), (1, 0), (1, 1), (1, -1)):
+        o2 = np.roll(owner, (-dy, -dx), axis=(0, 1))
+        i2 = np.roll(inside, (-dy, -dx), axis=(0, 1))
+        m = inside & i2 & (owner != o2)
+        adj[owner[m], o2[m]] = True
+    return adj | adj.T
+
+
+def colour_cells(adjacency, ncolours: int = 20) -> np.ndarray:
+    """A colour index per cell such that touching cells never share one: greedy
+    colouring, most-connected cells first, each taking the least-used colour its
+    neighbours do not have (so the palette is spread over the layer). A contact graph
+    of cells in a plane needs few colours; should it need more than ``ncolours``, new
+    indices beyond them are used (the caller's palette must then wrap to a second
+    one)."""
+    adjacency = np.asarray(adjacency, dtype=bool)
+    n = adjacency.shape[0]
+    colour = np.full(n, -1, dtype=np.int64)
+    used = np.zeros(max(ncolours, n + 1), dtype=np.int64)
+    for i in sorted(range(n), key=lambda i: (-int(adjacency[i].sum()), i)):
+        taken = set(colour[adjacency[i] & (colour >= 0)].tolist())
+        free = [c for c in range(ncolours) if c not in taken]
+        if not free:   # beyond the palette: the first index no neighbour has
+            free = [next(c for c in range(ncolours, n + 1) if c not in taken)]
+        c = min(free, key=lambda c: (used[c], c))
+        colour[i] = c
+        used[c] += 1
+    return colour
+
+
+def _palette(k):
+    """``k`` distinct RGB colours: tab20, then tab20b and tab20c."""
     import matplotlib.pyplot as plt
 
+    cols = np.concatenate([plt.get_cmap(m)(np.arange(20))[:, :3]
+                           for m in ("tab20", "tab20b", "tab20c")])
+    return cols[np.arange(k) % len(cols)]
+
+
+def draw_cells(ax, ds, time_index=None, arrows=True, arrow_scale=None):
+    """Cells in colours that touching cells never share (:func:`colour_cells`), with
+    ``phi = 1/2`` outlines and red centre-of-mass velocity arrows (as in the paper's
+    supplementary movies)."""
     k = last_field_index(ds) if time_index is None else time_index
     x, y = ds.x.values, ds.y.values
     n = ds.sizes["cell"]
@@ -73,8 +117,10 @@ def draw_cells(ax, ds, time_index=None, arrows=True, arrow_scale=None):
         for f in phi:
             _outline(ax, x, y, f)
     strength = np.clip(best, 0, 1)
-    rng = np.random.default_rng(1)
-    colours = plt.get_cmap("tab20")(rng.permutation(n) % 20)[:, :3]
+    # colours by the contact graph: with 58 cells on tab20's 20 colours at random,
+    # neighbours could match
+    index = colour_cells(touching(owner, best > 0.25, n), 20)
+    colours = _palette(int(index.max()) + 1)[index]
     img = np.clip(colours[owner] * strength[..., None] + (1 - strength[..., None]), 0, 1)
     h = float(x[1] - x[0]) if x.size > 1 else 1.0
     extent = (x[0] - h / 2, x[-1] + h / 2, y[0] - h / 2, y[-1] + h / 2)
@@ -146,6 +192,8 @@ def draw_velocity(ax, v, every=3):
     sl = (slice(None, None, every), slice(None, None, every))
     ax.quiver(x[::every], y[::every], vx[sl], vy[sl], color="w", angles="xy", width=0.003)
     ax.set_aspect("equal")
+    ax.set_xlabel("x")
+    ax.set_ylabel("y")
     ax.set_title("velocity")
     return im
 
@@ -156,6 +204,8 @@ def draw_vorticity(ax, w):
     im = ax.pcolormesh(w.x.values, w.y.values, w.values, cmap="RdBu_r", vmin=-lim, vmax=lim,
                        shading="nearest")
     ax.set_aspect("equal")
+    ax.set_xlabel("x")
+    ax.set_ylabel("y")
     ax.set_title("vorticity")
     return im
 
