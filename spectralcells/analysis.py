@@ -59,16 +59,32 @@ def box_size(ds) -> tuple[float, float]:
 
 
 def field_times(ds, t_min=None) -> np.ndarray:
-    """Indices of the times at and after ``t_min`` that carry a complete ``phi`` frame
-    (``output.field_every`` thins them; the other frames are NaN)."""
+    """Indices into ``ds.time`` of the times at and after ``t_min`` that carry a
+    complete ``phi`` frame (``output.field_every`` thins them: ``phi`` is then on its
+    own time coordinate ``time_phi``; files written before that hold NaN frames)."""
     if "phi" not in ds:
         raise ValueError("dataset has no phi: run with output.fields = true to compute "
                          "neighbours, rearrangements and velocity fields")
-    ok = np.isfinite(ds.phi.isel(cell=0, y=0, x=0).values)
     t = ds.time.values
+    if "time_phi" in ds.phi.dims:
+        tp = ds.time_phi.values
+        ok = np.isin(t, tp[np.isfinite(tp)])
+    else:
+        ok = np.isfinite(ds.phi.isel(cell=0, y=0, x=0).values)
     if t_min is not None:
         ok &= t >= t_min
     return np.nonzero(ok)[0]
+
+
+def phi_frame(ds, it: int):
+    """``phi`` ``(cell, y, x)`` at index ``it`` of ``ds.time`` (one of
+    :func:`field_times`), on whichever time coordinate the file keeps it."""
+    if "time_phi" in ds.phi.dims:
+        j = np.nonzero(ds.time_phi.values == ds.time.values[it])[0]
+        if j.size == 0:
+            raise ValueError(f"frame {it} (t = {float(ds.time[it]):g}) has no phi")
+        return ds.phi.isel(time_phi=int(j[0]))
+    return ds.phi.isel(time=it)
 
 
 # ----------------------------------------------------------------------------------------
@@ -193,7 +209,7 @@ def neighbours(ds, t_min=None, on=0.3, off=0.15) -> Neighbours:
     adj = np.zeros((idx.size, n, n), dtype=bool)
     prev = None
     for k, it in enumerate(idx):   # one frame at a time: frames do not fit in memory together
-        c = contact_lengths(ds.phi.isel(time=int(it)).values, h * h, lam)
+        c = contact_lengths(phi_frame(ds, int(it)).values, h * h, lam)
         a = c > on if prev is None else np.where(prev, c >= off, c > on)
         adj[k] = prev = a
     return Neighbours(time=ds.time.values[idx], adjacency=adj)
@@ -229,7 +245,7 @@ def velocity_field(ds, t_min=None, time_index=None):
     vx = np.empty((len(idx), ds.sizes["y"], ds.sizes["x"]))
     vy = np.empty_like(vx)
     for k, it in enumerate(idx):
-        phi = np.clip(ds.phi.isel(time=int(it)).values.astype(np.float64), 0.0, None)
+        phi = np.clip(phi_frame(ds, int(it)).values.astype(np.float64), 0.0, None)
         s = phi.sum(axis=0)
         s = np.where(s > 1e-12, s, np.inf)
         vx[k] = np.einsum("i,ijk->jk", ds.vel_x.isel(time=int(it)).values, phi) / s

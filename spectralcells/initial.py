@@ -81,9 +81,11 @@ def from_file(path, grid, count):
             raise SceneError(f"cells.file {str(p)!r} was not written by spectralcells "
                              "(no phi/theta variables)")
         phi_v = ds.variables["phi"]
-        if tuple(phi_v.dimensions) != ("time", "cell", "y", "x"):
+        dims = tuple(phi_v.dimensions)
+        if dims[1:] != ("cell", "y", "x") or dims[0] not in ("time", "time_phi") \
+                or dims[0] not in ds.variables:
             raise SceneError(f"cells.file {str(p)!r}: phi has dimensions {phi_v.dimensions}, "
-                             "expected (time, cell, y, x)")
+                             "expected (time, cell, y, x) or (time_phi, cell, y, x)")
         nt, nc, ny, nx = phi_v.shape
         if nc != count:
             raise SceneError(f"cells.file {str(p)!r} holds {nc} cells but cells.count = {count}")
@@ -97,8 +99,15 @@ def from_file(path, grid, count):
                 break
         else:
             raise SceneError(f"cells.file {str(p)!r} has no complete phi frame")
+        time = float(ds.variables[dims[0]][k])
+        if dims[0] == "time_phi":   # thinned fields: the series frame at the same time
+            times = np.ma.filled(ds.variables["time"][:], np.nan)
+            match = np.nonzero(times == time)[0]
+            if match.size == 0:
+                raise SceneError(f"cells.file {str(p)!r}: its last phi frame (t = {time:g}) "
+                                 "has no frame of the series")
+            k = int(match[0])
         theta = np.ma.filled(ds.variables["theta"][k], 0.0).astype(float)
-        time = float(ds.variables["time"][k])
     finally:
         ds.close()
     return phi, theta, time

@@ -43,8 +43,11 @@ class NetCDFWriter(Observer):
     """One netCDF4 file per run.
 
     Dimensions ``time`` (unlimited), ``cell``, ``y``, ``x``; ``phi(time, cell, y, x)``
-    (``output.dtype``, zlib-compressed, written every ``output.field_every``-th frame:
-    the other frames read as NaN); per-cell series ``(time, cell)``; ``free_energy(time)``.
+    (``output.dtype``, zlib-compressed); per-cell series ``(time, cell)``;
+    ``free_energy(time)``. With ``output.field_every = k > 1`` the fields are written on
+    every k-th frame and the last one only, on their own time coordinate:
+    ``phi(time_phi, cell, y, x)`` with ``time_phi`` the times of those frames (no NaN
+    frames: ``ds.phi.isel(time_phi=-1)`` is the final state).
     Global attributes hold every parameter (``model_alpha`` ...: CF names have no dots,
     :mod:`spectralcells.ncattrs`), ``scene_toml``, and a CF ``history`` with one line
     per run or resume (``history``: this one's line). Units follow CF-1.8 (UDUNITS):
@@ -70,10 +73,12 @@ class NetCDFWriter(Observer):
         self.ds = None
         self.frames = 0
         self.start_step = 0
+        self.stop = None
 
     def start(self, sim, state, total_steps):
         import netCDF4
 
+        self.stop = state.step + total_steps
         self.path.parent.mkdir(parents=True, exist_ok=True)
         if self.mode == "a" and self.path.exists():
             self.ds = netCDF4.Dataset(self.path, "a")
@@ -108,7 +113,15 @@ class NetCDFWriter(Observer):
         c.long_name, c.units = "cell index", "1"
         if o.fields:
             dtype = "f4" if o.dtype == "float32" else "f8"
-            phi = ds.createVariable("phi", dtype, ("time", "cell", "y", "x"), zlib=o.compress,
+            tdim = "time"
+            if o.field_every > 1:
+                tdim = "time_phi"
+                ds.createDimension(tdim, None)
+                tp = ds.createVariable(tdim, "f8", (tdim,))
+                tp.units, tp.comment = "1", SIM_UNITS
+                tp.long_name = (f"time of the phi frames (every {o.field_every}th output "
+                                "time and the last), simulation time")
+            phi = ds.createVariable("phi", dtype, (tdim, "cell", "y", "x"), zlib=o.compress,
                                     complevel=4, shuffle=True,
                                     chunksizes=(1, min(n, 16), g.ny, g.nx),
                                     fill_value=np.nan)
@@ -160,9 +173,16 @@ class NetCDFWriter(Observer):
         for name, vals in frame.series().items():
             ds[name][k, :] = vals
         ds["free_energy"][k] = frame.free_energy()
-        if "phi" in ds.variables and (frame.step // max(1, self.every)) % \
-                max(1, self.scene.output.field_every) == 0:
-            self._write_phi(ds["phi"], k, frame)
+        if "phi" in ds.variables:
+            fe = max(1, self.scene.output.field_every)
+            if fe == 1:
+                self._write_phi(ds["phi"], k, frame)
+            elif k % fe == 0 or frame.step == self.stop:
+                # each phi frame at its own index (a resume rewrites, never appends):
+                # the final frame of a run takes the slot the next k-th frame would
+                j = k // fe + (k % fe != 0)
+                self._write_phi(ds["phi"], j, frame)
+                ds["time_phi"][j] = frame.time
         ds["time"][k] = frame.time
         ds.sync()
         self.frames = max(self.frames, k + 1)

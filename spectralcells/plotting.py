@@ -27,9 +27,11 @@ def _open(ds_or_path):
 
 
 def last_field_index(ds) -> int:
-    """Index of the last time with a complete ``phi`` frame (thinned output has gaps)."""
-    ok = np.isfinite(ds.phi.isel(cell=0, y=0, x=0).values)
-    idx = np.nonzero(ok)[0]
+    """Index into ``ds.time`` of the last time with a complete ``phi`` frame (thinned
+    output has fewer)."""
+    from .analysis import field_times
+
+    idx = field_times(ds)
     if idx.size == 0:
         raise ValueError("dataset has no phi frame")
     return int(idx[-1])
@@ -101,7 +103,10 @@ def draw_cells(ax, ds, time_index=None, arrows=True, arrow_scale=None):
     """Cells in colours that touching cells never share (:func:`colour_cells`), with
     ``phi = 1/2`` outlines and red centre-of-mass velocity arrows (as in the paper's
     supplementary movies)."""
+    from .analysis import phi_frame
+
     k = last_field_index(ds) if time_index is None else time_index
+    frame = phi_frame(ds, k)
     x, y = ds.x.values, ds.y.values
     n = ds.sizes["cell"]
     # cells are read a block at a time (a large layer's frame is cells x box values)
@@ -109,7 +114,7 @@ def draw_cells(ax, ds, time_index=None, arrows=True, arrow_scale=None):
     best = np.full((y.size, x.size), -np.inf)
     owner = np.zeros((y.size, x.size), dtype=np.int64)
     for i0 in range(0, n, block):   # plotting, not a time step
-        phi = ds.phi.isel(time=k, cell=slice(i0, i0 + block)).values
+        phi = frame.isel(cell=slice(i0, i0 + block)).values
         top = phi.max(axis=0)
         new = top > best
         best[new] = top[new]

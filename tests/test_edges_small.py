@@ -105,3 +105,71 @@ def test_one_cell_run_says_1_cell(tmp_path, capsys):
     assert main(["run", str(f), "--out", str(out), "--no-progress", "--no-png"]) == 0
     assert "1 cell on 24x24" in capsys.readouterr().out
     assert summary(out)["state"] == "unknown"
+
+
+THIN = """
+name = "thin"
+seed = 1
+[domain]
+size = [24, 24]
+[time]
+dt = 0.5
+duration = 2
+output_interval = 0.5
+[cells]
+count = 3
+relax = 0
+[numerics]
+planner = "estimate"
+wisdom = false
+[output]
+field_every = 3
+"""
+
+
+def test_thinned_phi_has_its_own_time_and_no_nan_frames(tmp_path):
+    """field_every = 3 on 5 frames: phi at frames 0 and 3 and the final one (4), on
+    ``time_phi``; analysis maps them back to ``time``; extending the run with --resume
+    gives the file an uninterrupted longer run writes."""
+    from spectralcells.analysis import field_times, phi_frame
+
+    f = tmp_path / "thin.toml"
+    f.write_text(THIN)
+    out, longer = tmp_path / "a.nc", tmp_path / "b.nc"
+    assert main(["run", str(f), "--out", str(out), "--no-progress", "--no-png"]) == 0
+    with xr.open_dataset(out) as ds:
+        assert ds.phi.dims == ("time_phi", "cell", "y", "x")
+        assert list(ds.time_phi.values) == [0.0, 1.5, 2.0]
+        assert np.isfinite(ds.phi.values).all()
+        assert list(field_times(ds)) == [0, 3, 4]
+        assert phi_frame(ds, 4).equals(ds.phi.isel(time_phi=-1))
+    assert main(["run", str(f), "--out", str(out), "--resume", "--no-progress", "--no-png",
+                 "--set", "time.duration=3"]) == 0
+    assert main(["run", str(f), "--out", str(longer), "--no-progress", "--no-png",
+                 "--set", "time.duration=3"]) == 0
+    with xr.open_dataset(out) as a, xr.open_dataset(longer) as b:
+        assert list(a.time_phi.values) == [0.0, 1.5, 3.0]
+        assert np.array_equal(a.phi.values, b.phi.values)
+        assert np.array_equal(a.time_phi.values, b.time_phi.values)
+    # a thinned output is a valid cells.file: its last phi frame and the series there
+    g = tmp_path / "from.toml"
+    g.write_text(THIN.replace('relax = 0', f'relax = 0\ninit = "file"\nfile = "{out}"'))
+    assert main(["run", str(g), "--out", str(tmp_path / "c.nc"), "--no-progress",
+                 "--no-png"]) == 0
+
+
+def test_old_files_with_nan_frames_are_still_read(tmp_path):
+    """Before time_phi, thinned frames were NaN on ``time``."""
+    import netCDF4
+    from spectralcells.analysis import field_times
+
+    f = tmp_path / "thin.toml"
+    f.write_text(THIN.replace("field_every = 3", "field_every = 1"))
+    out = tmp_path / "old.nc"
+    assert main(["run", str(f), "--out", str(out), "--no-progress", "--no-png"]) == 0
+    with netCDF4.Dataset(out, "a") as ds:
+        for k in (1, 2, 4):
+            ds["phi"][k] = np.nan
+    with xr.open_dataset(out) as ds:
+        assert list(field_times(ds)) == [0, 3]
+    assert main(["plot", str(out)]) == 0
