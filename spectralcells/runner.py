@@ -62,7 +62,9 @@ def preflight_existing(out: Path, force: bool, resume: bool) -> None:
 
 
 def preflight_paths(scene, out: Path, force: bool, resume: bool) -> None:
-    """The checks of the command line, the output's folder and the machine's memory."""
+    """The checks of the command line, the output's folder, the frames the scene
+    writes and the machine's memory."""
+    scene_mod.check_output_interval(scene)
     if resume and force:
         raise SceneError("--resume and --force exclude each other: --resume continues "
                          f"{str(out)!r}, --force starts it again")

@@ -356,6 +356,22 @@ def _multiple(value: float, dt: float) -> bool:
     return abs(n - round(n)) < 1e-6 * max(1.0, abs(n))
 
 
+def check_output_interval(s: Scene) -> None:
+    """Refuse an output interval that does not divide the duration: frames are written
+    every ``time.output_interval`` from t = 0, so the final state would never be written
+    (the last frame of 500 time units every 3 is t = 498). Checked by ``run`` and
+    ``sweep`` before anything is written, like every scene error; not by
+    :func:`validate`, since a scene that only drives a :class:`Simulation` writes no
+    frames (a checkpoint interval may stay non-dividing: the end state is always
+    checkpointed)."""
+    t = s.time
+    if t.duration > 0:
+        _check(_multiple(t.duration, t.output_interval),
+               f"time.output_interval = {t.output_interval:g} does not divide time.duration = "
+               f"{t.duration:g}, so the final state would never be written: use an interval "
+               f"that divides it{_divisor_hint(t)}")
+
+
 def _divisor_hint(t: Time) -> str:
     """", e.g. 2.5": the largest output interval below the given one that divides the
     duration in whole steps (empty when none is found quickly)."""
@@ -406,13 +422,6 @@ def validate(s: Scene) -> None:
     for key, value in (("time.duration", t.duration), ("time.output_interval", t.output_interval),
                        ("cells.relax", c.relax)):
         _check(_multiple(value, t.dt), f"{key} = {value} is not a multiple of time.dt = {t.dt}")
-    if t.duration > 0:
-        # frames are written every output_interval from t = 0: one that does not divide
-        # the duration never writes the final state (498 of 500 with an interval of 3)
-        _check(_multiple(t.duration, t.output_interval),
-               f"time.output_interval = {t.output_interval:g} does not divide time.duration = "
-               f"{t.duration:g}, so the final state would never be written: use an interval "
-               f"that divides it{_divisor_hint(t)}")
     _check(t.scheme.lower() in SCHEMES,
            f"time.scheme {t.scheme!r} is not one of {', '.join(SCHEMES)}")
     _check(c.relax >= 0, f"cells.relax must be >= 0, got {c.relax}")

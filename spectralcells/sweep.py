@@ -110,7 +110,7 @@ def _fmt(v) -> str:
 def load(path, reduced: bool = False, out: str | None = None) -> Sweep:
     """Read a sweep file; ``reduced`` applies its ``[reduced]`` table. Every scene of the
     grid is built and validated here, so a bad key stops the sweep before any run."""
-    from .scene import read_text
+    from .scene import check_output_interval, read_text
 
     path = Path(path)
     text = read_text(path, "sweep file")
@@ -165,7 +165,7 @@ def load(path, reduced: bool = False, out: str | None = None) -> Sweep:
                analysis=analysis, plots=plots)
     for point in sw.points():   # fail early, with the scene's own message
         try:
-            sw.scene(point)
+            check_output_interval(sw.scene(point))
         except SceneError as exc:
             raise SceneError(f"sweep {name}, run {point}: {exc}") from None
     return sw

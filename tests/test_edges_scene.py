@@ -1,5 +1,5 @@
-"""Scene edges: an output interval that does not divide the duration is refused like
-a dt that does not divide it; a checkpoint interval need not divide it, because the
+"""Scene edges: an output interval that does not divide the duration is refused (by
+run and sweep, before anything is written) like a dt that does not divide it; a checkpoint interval need not divide it, because the
 end state is always checkpointed."""
 import numpy as np
 import pytest
@@ -12,8 +12,9 @@ from spectralcells.cli import main
 @pytest.mark.parametrize("interval,duration,hint", [(3, 500, "e.g. 2.5"), (0.75, 2, "e.g. 0.5"),
                                                      (50, 20, "e.g. 20")])
 def test_output_interval_must_divide_the_duration(interval, duration, hint):
+    s = S.loads(f"[time]\ndt = 0.25\nduration = {duration}\noutput_interval = {interval}\n")
     with pytest.raises(S.SceneError) as exc:
-        S.loads(f"[time]\ndt = 0.25\nduration = {duration}\noutput_interval = {interval}\n")
+        S.check_output_interval(s)
     msg = str(exc.value)
     assert msg.startswith(f"time.output_interval = {interval:g} does not divide "
                           f"time.duration = {duration:g}")
@@ -31,8 +32,19 @@ def test_output_interval_probe_exits_2_with_one_line(tmp_path, capsys):
 
 
 def test_dividing_intervals_and_zero_duration_are_accepted():
-    S.loads("[time]\ndt = 0.25\nduration = 500\noutput_interval = 2.5\n")
-    S.loads("[time]\ndt = 0.25\nduration = 0\noutput_interval = 3\n")
+    S.check_output_interval(S.loads("[time]\ndt = 0.25\nduration = 500\noutput_interval = 2.5\n"))
+    S.check_output_interval(S.loads("[time]\ndt = 0.25\nduration = 0\noutput_interval = 3\n"))
+
+
+def test_sweep_refuses_a_point_whose_interval_does_not_divide(tmp_path, capsys):
+    from spectralcells.cli import main as cli
+    (tmp_path / "base.toml").write_text("[time]\ndt = 0.5\nduration = 10\noutput_interval = 2\n")
+    sw = tmp_path / "sw.toml"
+    sw.write_text('scene = "base.toml"\n[grid]\n"time.duration" = [10, 11]\n')
+    assert cli(["sweep", str(sw), "--out", str(tmp_path / "runs")]) == 2
+    err = capsys.readouterr().err
+    assert "time.output_interval = 2 does not divide time.duration = 11" in err
+    assert not (tmp_path / "runs").exists()
 
 
 def test_checkpoint_interval_that_does_not_divide_still_checkpoints_the_end(tmp_path):

@@ -39,7 +39,8 @@ def test_fd_reference_shares_no_physics_with_the_solver():
             "print(' '.join(sorted(m for m in sys.modules if m.startswith('spectralcells'))))")
     out = subprocess.run([sys.executable, "-c", code], cwd=ROOT, capture_output=True,
                          text=True, check=True).stdout.split()
-    assert set(out) <= {"spectralcells", "spectralcells.scene"}, out
+    # the TOML reader (tomllib or tomli) is no physics
+    assert set(out) <= {"spectralcells", "spectralcells.scene", "spectralcells._toml"}, out
 
 
 def test_fourier_resample_is_exact_for_band_limited_fields():

@@ -343,7 +343,7 @@ def write_netcdf(result: FDResult, scene, path) -> None:
             elif isinstance(val, tuple):
                 val = np.asarray(val, dtype=float) if val and all(
                     isinstance(v, (int, float)) for v in val) else repr(val)
-            ds.setncattr(key, val)
+            ds.setncattr(key.replace(".", "_"), val)   # CF names: no dots, like the solver
 
 
 def main(argv=None) -> int:
