@@ -32,6 +32,9 @@ class OutputBusy(SceneError):
         super().__init__(f"{str(out)} is being written by another run ({who})")
         self.out, self.pid = out, pid
 
+    def __reduce__(self):   # raised in a Dask worker, it travels back pickled
+        return (OutputBusy, (self.out, self.pid))
+
 
 def lock_path(out) -> Path:
     out = Path(out)

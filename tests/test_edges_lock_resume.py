@@ -201,11 +201,15 @@ def test_second_sweep_on_one_directory_is_refused(tmp_path, capsys):
 def test_sweep_point_being_written_elsewhere_raises_busy(tmp_path):
     from spectralcells.sweep import run_point
 
+    import pickle
+
     path = tmp_path / "alpha=0.nc"
     with OutputLock(path):
-        with pytest.raises(OutputBusy):
+        with pytest.raises(OutputBusy) as exc:
             run_point(SCENE, {"time.duration": 1.0}, str(path), None, {})
     assert not path.exists()
+    back = pickle.loads(pickle.dumps(exc.value))   # as from a Dask worker
+    assert str(back) == str(exc.value) and back.pid == os.getpid()
 
 
 def test_resume_takes_the_stored_overrides_and_refuses_contradictions(tmp_path, capsys):
