@@ -175,8 +175,9 @@ class NetCDFWriter(Observer):
         ds["free_energy"][k] = frame.free_energy()
         if "phi" in ds.variables:
             fe = max(1, self.scene.output.field_every)
-            if fe == 1:
-                self._write_phi(ds["phi"], k, frame)
+            if ds["phi"].dimensions[0] == "time":   # every frame, or an older thinned file
+                if k % fe == 0:
+                    self._write_phi(ds["phi"], k, frame)
             elif k % fe == 0 or frame.step == self.stop:
                 # each phi frame at its own index (a resume rewrites, never appends):
                 # the final frame of a run takes the slot the next k-th frame would
