@@ -173,3 +173,27 @@ def test_old_files_with_nan_frames_are_still_read(tmp_path):
     with xr.open_dataset(out) as ds:
         assert list(field_times(ds)) == [0, 3]
     assert main(["plot", str(out)]) == 0
+
+
+def test_resume_of_an_older_thinned_file_keeps_its_layout(tmp_path):
+    """An older file keeps thinned phi as NaN frames on ``time``: appending to it with
+    field_every = 2 writes phi on that axis (there is no time_phi to write to)."""
+    import netCDF4
+    from spectralcells.observers import NetCDFWriter
+    from spectralcells.simulation import Frame, Simulation, initial_state
+
+    s1 = S.loads(THIN.replace("field_every = 3", "field_every = 1"))
+    out = tmp_path / "old.nc"
+    run_scene(s1, out, progress=False, png=False, quiet=True)
+    with netCDF4.Dataset(out, "a") as ds:
+        ds["phi"][1:] = np.nan                    # as an older thinned writer left it
+    s2 = S.loads(THIN.replace("field_every = 3", "field_every = 2"))
+    sim, st = initial_state(s2)
+    st = sim.run(st, 2)                           # frame 2 (t = 1)
+    w = NetCDFWriter(out, s2, every=1, mode="a")
+    w.start(sim, st, 0)
+    w(Frame(st, sim.evaluate(st), sim))
+    w.finish(sim, st)
+    with xr.open_dataset(out) as ds:
+        assert "time_phi" not in ds.variables and ds.phi.dims[0] == "time"
+        assert np.isfinite(ds.phi.isel(time=2).values).all()
