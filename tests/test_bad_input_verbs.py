@@ -10,7 +10,6 @@ import tempfile
 from pathlib import Path
 
 import netCDF4
-import numpy as np
 import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
@@ -19,7 +18,7 @@ from spectralcells import scene as S
 from spectralcells.cli import main
 from spectralcells.observers import NetCDFWriter
 from spectralcells.runner import run_scene
-from spectralcells.simulation import Simulation, initial_state
+from spectralcells.simulation import initial_state
 
 SCENE = """
 name = "verbs"

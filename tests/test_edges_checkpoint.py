@@ -4,7 +4,6 @@ import numpy as np
 import pytest
 
 from spectralcells import checkpoint as ck
-from spectralcells import scene as S
 from spectralcells.cli import main
 
 SCENE = """
@@ -111,6 +110,6 @@ def test_checkpoint_checksum_covers_every_array(tmp_path):
     a = {"x": np.arange(3.0), "y": np.array("text")}
     c = ck.checksum(a)
     assert c == ck.checksum({**a, "checksum": np.array("anything")})
-    assert c != ck.checksum({**a, "x": np.arange(3.0) + 1e-16 * 0 + np.array([0, 0, 1e-9])})
+    assert c != ck.checksum({**a, "x": np.arange(3.0) + np.array([0, 0, 1e-9])})
     assert c != ck.checksum({**a, "x": np.arange(3, dtype=np.float32)})
     assert c != ck.checksum({**a, "x": np.arange(3.0).reshape(3, 1)})

@@ -180,7 +180,7 @@ def test_resume_of_an_older_thinned_file_keeps_its_layout(tmp_path):
     field_every = 2 writes phi on that axis (there is no time_phi to write to)."""
     import netCDF4
     from spectralcells.observers import NetCDFWriter
-    from spectralcells.simulation import Frame, Simulation, initial_state
+    from spectralcells.simulation import Frame, initial_state
 
     s1 = S.loads(THIN.replace("field_every = 3", "field_every = 1"))
     out = tmp_path / "old.nc"
