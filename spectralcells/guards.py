@@ -324,11 +324,14 @@ class DivergenceGuard(Observer):
                 i = int(np.argmax(off))
                 R = scene.cells.radius
                 if d[i] < a:
-                    why = ("the cell may be squeezed by its neighbours, a physical state "
-                           "under strong activity (model.zeta, model.alpha) that a smaller "
-                           "time.dt does not change; if it is wanted, lower "
-                           f"guards.area_min (now {1 + a:g}), and a stiffer area constraint "
-                           "(model.mu) resists it")
+                    # measured on the quickstart scene at zeta = 0.2, alpha = 0.3: cells
+                    # squeezed below 0.2 pi R^2 at dt = 0.125, 0.25 and 0.5 alike (minima
+                    # 0.17, 0.09, 0.13 within 500 time units)
+                    why = ("the cell may be squeezed by its neighbours, which can be "
+                           "physical under strong activity (model.zeta, model.alpha); "
+                           f"a run at half the time.dt ({dt / 2:g}) that squeezes alike "
+                           "says it is; if it is wanted, lower guards.area_min (now "
+                           f"{1 + a:g}); a stiffer area constraint (model.mu) resists it")
                 else:
                     why = ("growth beyond pi R^2 has no physical cause in the model: the "
                            "area constraint overshoots or two cells merged; "

@@ -563,7 +563,7 @@ def _edit_squeeze(phi):   # cell 2 shrinks to a disc of radius 0.4 R: 84 % too s
     (_edit_range, False, "numerical blow-up or an unresolved interface"),
     (_edit_leak, False, "dissolved into the background"),
     (_edit_area, False, "no physical cause"),
-    (_edit_squeeze, False, "squeezed by its neighbours, a physical state"),
+    (_edit_squeeze, False, "squeezed by its neighbours, which can be physical"),
 ])
 def test_only_dt_dependent_checks_advise_a_smaller_dt(healthy, edit, dt_advice, says):
     """NaN, the spectrum, ringing and spikes are known to go with the step; a squeezed
@@ -577,7 +577,7 @@ def test_only_dt_dependent_checks_advise_a_smaller_dt(healthy, edit, dt_advice, 
     assert says in msg and "\n" not in msg
     assert ("try a smaller time.dt" in msg) == dt_advice, msg
     if exc.value.check == "area" and "squeezed" in msg:
-        assert "lower guards.area_min (now 0.2)" in msg
+        assert "lower guards.area_min (now 0.2)" in msg and "half the time.dt" in msg
 
 
 def test_failure_during_relaxation_names_the_relaxation_and_its_time(tmp_path, capsys):
