@@ -25,6 +25,8 @@ from pathlib import Path
 
 import numpy as np
 
+from .ncattrs import read_param
+
 STATES = ("jammed", "liquid", "flocking")
 
 #: the paper's system: 233 cells. Its thresholds for the state label are for that many
@@ -48,24 +50,41 @@ def _after(da, t_min):
 
 def box_size(ds) -> tuple[float, float]:
     """``(Lx, Ly)`` of the periodic box, from the attributes or the coordinates."""
-    if "domain.size" in ds.attrs:
-        Lx, Ly = np.broadcast_to(np.asarray(ds.attrs["domain.size"], float), (2,))
+    size = read_param(ds.attrs, "domain.size")
+    if size is not None:
+        Lx, Ly = np.broadcast_to(np.asarray(size, float), (2,))
         return float(Lx), float(Ly)
     h = float(ds.x[1] - ds.x[0])
     return ds.x.size * h, ds.y.size * h
 
 
 def field_times(ds, t_min=None) -> np.ndarray:
-    """Indices of the times at and after ``t_min`` that carry a complete ``phi`` frame
-    (``output.field_every`` thins them; the other frames are NaN)."""
+    """Indices into ``ds.time`` of the times at and after ``t_min`` that carry a
+    complete ``phi`` frame (``output.field_every`` thins them: ``phi`` is then on its
+    own time coordinate ``time_phi``; files written before that hold NaN frames)."""
     if "phi" not in ds:
         raise ValueError("dataset has no phi: run with output.fields = true to compute "
                          "neighbours, rearrangements and velocity fields")
-    ok = np.isfinite(ds.phi.isel(cell=0, y=0, x=0).values)
     t = ds.time.values
+    if "time_phi" in ds.phi.dims:
+        tp = ds.time_phi.values
+        ok = np.isin(t, tp[np.isfinite(tp)])
+    else:
+        ok = np.isfinite(ds.phi.isel(cell=0, y=0, x=0).values)
     if t_min is not None:
         ok &= t >= t_min
     return np.nonzero(ok)[0]
+
+
+def phi_frame(ds, it: int):
+    """``phi`` ``(cell, y, x)`` at index ``it`` of ``ds.time`` (one of
+    :func:`field_times`), on whichever time coordinate the file keeps it."""
+    if "time_phi" in ds.phi.dims:
+        j = np.nonzero(ds.time_phi.values == ds.time.values[it])[0]
+        if j.size == 0:
+            raise ValueError(f"frame {it} (t = {float(ds.time[it]):g}) has no phi")
+        return ds.phi.isel(time_phi=int(j[0]))
+    return ds.phi.isel(time=it)
 
 
 # ----------------------------------------------------------------------------------------
@@ -181,7 +200,7 @@ class Neighbours:
 def _pairs_of_phi(ds, idx, lam, h):
     """``(i, j, l)`` of every pair at the ``phi`` frames ``idx`` (full integrals)."""
     for it in idx:   # one frame at a time: frames do not fit in memory together
-        c = contact_lengths(ds.phi.isel(time=int(it)).values, h * h, lam)
+        c = contact_lengths(phi_frame(ds, int(it)).values, h * h, lam)
         i, j = np.nonzero(np.triu(c > 0, k=1))
         yield i, j, c[i, j]
 
@@ -249,7 +268,7 @@ def neighbours(ds, t_min=None, on=0.3, off=0.15, source="auto", stride=1) -> Nei
         changes, number = _graph(frames, n, on, off)
         return Neighbours(time=t, changes=changes, number=number, source="record")
     idx = field_times(ds, t_min)[::stride]
-    lam = float(ds.attrs.get("model.lam", 1.5))
+    lam = float(read_param(ds.attrs, "model.lam", 1.5))
     h = float(ds.x[1] - ds.x[0]) if ds.x.size > 1 else 1.0
     changes, number = _graph(_pairs_of_phi(ds, idx, lam, h), n, on, off)
     return Neighbours(time=ds.time.values[idx], changes=changes, number=number, source="phi")
@@ -287,7 +306,7 @@ def velocity_field(ds, t_min=None, time_index=None):
     vx = np.empty((len(idx), ds.sizes["y"], ds.sizes["x"]))
     vy = np.empty_like(vx)
     for k, it in enumerate(idx):
-        phi = np.clip(ds.phi.isel(time=int(it)).values.astype(np.float64), 0.0, None)
+        phi = np.clip(phi_frame(ds, int(it)).values.astype(np.float64), 0.0, None)
         s = phi.sum(axis=0)
         s = np.where(s > 1e-12, s, np.inf)
         vx[k] = np.einsum("i,ijk->jk", ds.vel_x.isel(time=int(it)).values, phi) / s
@@ -400,7 +419,11 @@ def state_label(rearrangement_rate, vicsek_, n_cells=PAPER_CELLS, jammed_below=0
       ``flocking_above * sqrt(reference_cells / n_cells)``, the same multiple of that
       random baseline as in the paper.
 
-    ``reference_cells=None`` compares the raw values with the raw thresholds."""
+    ``reference_cells=None`` compares the raw values with the raw thresholds. A single
+    cell is ``"unknown"``: jamming and flocking are states of a layer (its ``V_a`` is 1
+    and its rearrangement rate 0 by definition)."""
+    if n_cells < 2:
+        return "unknown"
     scale = 1.0 if reference_cells is None else reference_cells / n_cells
     if np.isfinite(vicsek_) and vicsek_ > flocking_above * np.sqrt(scale):
         return "flocking"
@@ -489,9 +512,26 @@ except ImportError:   # xarray is a base dependency; this only guards odd instal
 # command line: spectralcells analyze OUT.nc
 
 def _cmd(args):
-    res = summary(args.dataset, t_min=args.t_min, on=args.on, off=args.off,
-                  jammed_below=args.jammed_below, flocking_above=args.flocking_above,
-                  source=args.neighbours, stride=args.stride)
+    from .datasets import finite, open_output, read_errors
+    from .scene import SceneError
+
+    for opt in ("t_min", "on", "off", "jammed_below", "flocking_above"):
+        finite(getattr(args, opt), "--" + opt.replace("_", "-"))
+    if not 0 <= args.off <= args.on:
+        raise SceneError(f"--off {args.off:g} and --on {args.on:g} must satisfy "
+                         "0 <= off <= on (contact measures)")
+    ds = open_output(args.dataset)
+    with ds, read_errors(args.dataset):
+        last = float(ds.time[-1])
+        if args.t_min is not None and args.t_min > last:
+            raise SceneError(f"--t-min {args.t_min:g} is after the last frame of "
+                             f"{str(args.dataset)!r} (t = {last:g})")
+        try:
+            res = summary(ds, t_min=args.t_min, on=args.on, off=args.off,
+                          jammed_below=args.jammed_below, flocking_above=args.flocking_above,
+                          source=args.neighbours, stride=args.stride)
+        except ValueError as exc:   # the data cannot give an observable (too few frames)
+            raise SceneError(f"cannot analyze {str(args.dataset)!r}: {exc}") from None
     if args.json:
         print(json.dumps(res, indent=2))
         return 0

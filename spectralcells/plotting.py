@@ -27,9 +27,11 @@ def _open(ds_or_path):
 
 
 def last_field_index(ds) -> int:
-    """Index of the last time with a complete ``phi`` frame (thinned output has gaps)."""
-    ok = np.isfinite(ds.phi.isel(cell=0, y=0, x=0).values)
-    idx = np.nonzero(ok)[0]
+    """Index into ``ds.time`` of the last time with a complete ``phi`` frame (thinned
+    output has fewer)."""
+    from .analysis import field_times
+
+    idx = field_times(ds)
     if idx.size == 0:
         raise ValueError("dataset has no phi frame")
     return int(idx[-1])
@@ -52,12 +54,59 @@ def _outline(ax, x, y, f, level=0.5):
     ax.contour(x[c], y[r], f[r, c], levels=[level], colors="k", linewidths=0.5, zorder=2)
 
 
-def draw_cells(ax, ds, time_index=None, arrows=True, arrow_scale=None):
-    """Cells coloured by index with ``phi = 1/2`` outlines and red centre-of-mass
-    velocity arrows (as in the paper's supplementary movies)."""
+def touching(owner, inside, n) -> np.ndarray:
+    """``(n, n)`` bool: which cells touch, from the map of which cell owns each point
+    (``owner``, ``(ny, nx)``) where a cell is present (``inside``): two cells touch when
+    their regions meet at a side or corner of a grid point, across the periodic box's
+    edges too."""
+    adj = np.zeros((n, n), dtype=bool)
+    for dy, dx in ((0, 1), (1, 0), (1, 1), (1, -1)):
+        o2 = np.roll(owner, (-dy, -dx), axis=(0, 1))
+        i2 = np.roll(inside, (-dy, -dx), axis=(0, 1))
+        m = inside & i2 & (owner != o2)
+        adj[owner[m], o2[m]] = True
+    return adj | adj.T
+
+
+def colour_cells(adjacency, ncolours: int = 20) -> np.ndarray:
+    """A colour index per cell such that touching cells never share one: greedy
+    colouring, most-connected cells first, each taking the least-used colour its
+    neighbours do not have (so the palette is spread over the layer). A contact graph
+    of cells in a plane needs few colours; should it need more than ``ncolours``, new
+    indices beyond them are used (the caller's palette must then wrap to a second
+    one)."""
+    adjacency = np.asarray(adjacency, dtype=bool)
+    n = adjacency.shape[0]
+    colour = np.full(n, -1, dtype=np.int64)
+    used = np.zeros(max(ncolours, n + 1), dtype=np.int64)
+    for i in sorted(range(n), key=lambda i: (-int(adjacency[i].sum()), i)):
+        taken = set(colour[adjacency[i] & (colour >= 0)].tolist())
+        free = [c for c in range(ncolours) if c not in taken]
+        if not free:   # beyond the palette: the first index no neighbour has
+            free = [next(c for c in range(ncolours, n + 1) if c not in taken)]
+        c = min(free, key=lambda c: (used[c], c))
+        colour[i] = c
+        used[c] += 1
+    return colour
+
+
+def _palette(k):
+    """``k`` distinct RGB colours: tab20, then tab20b and tab20c."""
     import matplotlib.pyplot as plt
 
+    cols = np.concatenate([plt.get_cmap(m)(np.arange(20))[:, :3]
+                           for m in ("tab20", "tab20b", "tab20c")])
+    return cols[np.arange(k) % len(cols)]
+
+
+def draw_cells(ax, ds, time_index=None, arrows=True, arrow_scale=None):
+    """Cells in colours that touching cells never share (:func:`colour_cells`), with
+    ``phi = 1/2`` outlines and red centre-of-mass velocity arrows (as in the paper's
+    supplementary movies)."""
+    from .analysis import phi_frame
+
     k = last_field_index(ds) if time_index is None else time_index
+    frame = phi_frame(ds, k)
     x, y = ds.x.values, ds.y.values
     n = ds.sizes["cell"]
     # cells are read a block at a time (a large layer's frame is cells x box values)
@@ -65,7 +114,7 @@ def draw_cells(ax, ds, time_index=None, arrows=True, arrow_scale=None):
     best = np.full((y.size, x.size), -np.inf)
     owner = np.zeros((y.size, x.size), dtype=np.int64)
     for i0 in range(0, n, block):   # plotting, not a time step
-        phi = ds.phi.isel(time=k, cell=slice(i0, i0 + block)).values
+        phi = frame.isel(cell=slice(i0, i0 + block)).values
         top = phi.max(axis=0)
         new = top > best
         best[new] = top[new]
@@ -73,8 +122,10 @@ def draw_cells(ax, ds, time_index=None, arrows=True, arrow_scale=None):
         for f in phi:
             _outline(ax, x, y, f)
     strength = np.clip(best, 0, 1)
-    rng = np.random.default_rng(1)
-    colours = plt.get_cmap("tab20")(rng.permutation(n) % 20)[:, :3]
+    # colours by the contact graph: with 58 cells on tab20's 20 colours at random,
+    # neighbours could match
+    index = colour_cells(touching(owner, best > 0.25, n), 20)
+    colours = _palette(int(index.max()) + 1)[index]
     img = np.clip(colours[owner] * strength[..., None] + (1 - strength[..., None]), 0, 1)
     h = float(x[1] - x[0]) if x.size > 1 else 1.0
     extent = (x[0] - h / 2, x[-1] + h / 2, y[0] - h / 2, y[-1] + h / 2)
@@ -146,6 +197,8 @@ def draw_velocity(ax, v, every=3):
     sl = (slice(None, None, every), slice(None, None, every))
     ax.quiver(x[::every], y[::every], vx[sl], vy[sl], color="w", angles="xy", width=0.003)
     ax.set_aspect("equal")
+    ax.set_xlabel("x")
+    ax.set_ylabel("y")
     ax.set_title("velocity")
     return im
 
@@ -156,6 +209,8 @@ def draw_vorticity(ax, w):
     im = ax.pcolormesh(w.x.values, w.y.values, w.values, cmap="RdBu_r", vmin=-lim, vmax=lim,
                        shading="nearest")
     ax.set_aspect("equal")
+    ax.set_xlabel("x")
+    ax.set_ylabel("y")
     ax.set_title("vorticity")
     return im
 
@@ -354,23 +409,40 @@ def sweep_curves(ds, path, x="zeta", ys=("rearrangement_rate", "deformation", "s
 
 
 def _cmd(args):
+    from .datasets import (check_time_index, finite, open_output, positive, read_errors,
+                           writable_file)
+
+    positive(args.fps, "--fps")
+    positive(args.every, "--every")
+    finite(args.t_min, "--t-min")
     stem = Path(args.dataset)
+    # the figures go next to the dataset unless --out/--movie say where
+    outs = {"png": args.out or str(stem.with_suffix(".png"))}
     if args.movie is not None:
-        out = movie(args.dataset, args.movie or stem.with_suffix(".mp4"), fps=args.fps,
-                    every=args.every)
-        print(f"wrote {out}")
-    if args.fields:
-        out = fields_figure(args.dataset, stem.with_name(stem.stem + "_fields.png"),
-                            time_index=args.time_index)
-        print(f"wrote {out}")
-    if args.trajectories:
-        out = trajectories_figure(args.dataset, stem.with_name(stem.stem + "_trajectories.png"),
-                                  t_min=args.t_min)
-        print(f"wrote {out}")
-    if args.movie is None or args.out:
-        out = args.out or str(stem.with_suffix(".png"))
-        snapshot(args.dataset, out, time_index=args.time_index)
-        print(f"wrote {out}")
+        outs["movie"] = args.movie or str(stem.with_suffix(".mp4"))
+    for key, p in outs.items():
+        writable_file(p, "--movie" if key == "movie" else "--out")
+    ds = open_output(args.dataset, need_phi=True)
+    with ds, read_errors(args.dataset):
+        k = check_time_index(ds, args.time_index)
+        last = float(ds.time[-1])
+        if args.trajectories and args.t_min is not None and args.t_min > last:
+            from .scene import SceneError
+            raise SceneError(f"--t-min {args.t_min:g} is after the last frame of "
+                             f"{str(args.dataset)!r} (t = {last:g})")
+        if args.movie is not None:
+            out = movie(ds, outs["movie"], fps=args.fps, every=args.every)
+            print(f"wrote {out}")
+        if args.fields:
+            out = fields_figure(ds, stem.with_name(stem.stem + "_fields.png"), time_index=k)
+            print(f"wrote {out}")
+        if args.trajectories:
+            out = trajectories_figure(ds, stem.with_name(stem.stem + "_trajectories.png"),
+                                      t_min=args.t_min)
+            print(f"wrote {out}")
+        if args.movie is None or args.out:
+            snapshot(ds, outs["png"], time_index=k)
+            print(f"wrote {outs['png']}")
     return 0
 
 

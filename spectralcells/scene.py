@@ -9,10 +9,11 @@ from __future__ import annotations
 
 import dataclasses
 import math
-import tomllib
 from dataclasses import dataclass, field, fields, is_dataclass, replace
 from pathlib import Path
 from typing import Any, get_type_hints
+
+from ._toml import tomllib
 
 SCHEMES = ("sbdf1", "sbdf2", "cnab2")
 
@@ -210,13 +211,26 @@ class Scene:
 def load(path: str | Path, overrides: list[str] | dict[str, Any] | None = None) -> Scene:
     """Read a TOML scene file, apply ``--set`` style overrides, validate."""
     path = Path(path)
+    return loads(read_text(path, "scene file"), overrides, name=path.stem)
+
+
+def read_text(path: Path, what: str) -> str:
+    """The UTF-8 text of the TOML file ``path`` (``what``: "scene file", "sweep file"),
+    with a message that says what is wrong with it otherwise."""
+    path = Path(path)
+    if path.is_dir():
+        raise SceneError(f"{what} {str(path)!r} is a directory, not a TOML file")
     if not path.is_file():
-        raise SceneError(f"scene file {str(path)!r} does not exist")
+        raise SceneError(f"{what} {str(path)!r} does not exist")
     try:
-        text = path.read_text()
+        # TOML is UTF-8 by definition: read it so whatever the locale
+        return path.read_text(encoding="utf-8")
+    except UnicodeDecodeError as exc:
+        raise SceneError(f"{what} {str(path)!r} is not UTF-8 text (byte "
+                         f"0x{exc.object[exc.start]:02x} at offset {exc.start}): TOML files "
+                         "must be saved as UTF-8") from None
     except OSError as exc:
-        raise SceneError(f"cannot read scene file {str(path)!r}: {exc.strerror}") from None
-    return loads(text, overrides, name=path.stem)
+        raise SceneError(f"cannot read {what} {str(path)!r}: {exc.strerror}") from None
 
 
 def loads(text: str, overrides: list[str] | dict[str, Any] | None = None,
@@ -344,6 +358,32 @@ def _multiple(value: float, dt: float) -> bool:
     if not math.isfinite(n):
         return False
     return abs(n - round(n)) < 1e-6 * max(1.0, abs(n))
+
+
+def check_output_interval(s: Scene) -> None:
+    """Refuse an output interval that does not divide the duration: frames are written
+    every ``time.output_interval`` from t = 0, so the final state would never be written
+    (the last frame of 500 time units every 3 is t = 498). Checked by ``run`` and
+    ``sweep`` before anything is written, like every scene error; not by
+    :func:`validate`, since a scene that only drives a :class:`Simulation` writes no
+    frames (a checkpoint interval may stay non-dividing: the end state is always
+    checkpointed)."""
+    t = s.time
+    if t.duration > 0:
+        _check(_multiple(t.duration, t.output_interval),
+               f"time.output_interval = {t.output_interval:g} does not divide time.duration = "
+               f"{t.duration:g}, so the final state would never be written: use an interval "
+               f"that divides it{_divisor_hint(t)}")
+
+
+def _divisor_hint(t: Time) -> str:
+    """", e.g. 2.5": the largest output interval below the given one that divides the
+    duration in whole steps (empty when none is found quickly)."""
+    steps, every = round(t.duration / t.dt), round(t.output_interval / t.dt)
+    for k in range(min(every, steps), max(0, every - 100000), -1):
+        if steps % k == 0:
+            return f", e.g. {k * t.dt:g}"
+    return ""
 
 
 # Sanity bounds: far beyond any real run, they turn absurd input (a 1e300 box, 1e-300

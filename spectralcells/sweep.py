@@ -51,7 +51,6 @@ from __future__ import annotations
 import itertools
 import json
 import time as _time
-import tomllib
 import uuid
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -59,6 +58,7 @@ from typing import Any
 
 import numpy as np
 
+from ._toml import tomllib
 from .scene import SceneError
 
 PLOT_KINDS = ("phase", "curve")
@@ -113,11 +113,12 @@ def _fmt(v) -> str:
 def load(path, reduced: bool = False, out: str | None = None) -> Sweep:
     """Read a sweep file; ``reduced`` applies its ``[reduced]`` table. Every scene of the
     grid is built and validated here, so a bad key stops the sweep before any run."""
+    from .scene import check_output_interval, read_text
+
     path = Path(path)
-    if not path.is_file():
-        raise SceneError(f"sweep file {str(path)!r} does not exist")
+    text = read_text(path, "sweep file")
     try:
-        data = tomllib.loads(path.read_text())
+        data = tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
         raise SceneError(f"sweep file {str(path)!r} is not valid TOML: {exc}") from None
     known = {"name", "scene", "out", "t_min", "set", "grid", "reduced", "plot", "analysis",
@@ -129,11 +130,11 @@ def load(path, reduced: bool = False, out: str | None = None) -> Sweep:
     name = data.get("name", path.stem)
     base = ""
     if "scene" in data:
-        sp = (path.parent / data["scene"]).resolve()
-        if not sp.is_file():
+        sp = (path.parent / str(data["scene"])).resolve()
+        if not sp.exists():
             raise SceneError(f"sweep file {path}: scene {data['scene']!r} not found "
                              f"(looked for {sp}; the path is relative to the sweep file)")
-        base = sp.read_text()
+        base = read_text(sp, f"sweep file {path}: scene")
     sets = dict(data.get("set", {}))
     grid = dict(data.get("grid", {}))
     t_min = data.get("t_min")
@@ -170,7 +171,7 @@ def load(path, reduced: bool = False, out: str | None = None) -> Sweep:
                analysis=analysis, plots=plots, csv=csv)
     for point in sw.points():   # fail early, with the scene's own message
         try:
-            sw.scene(point)
+            check_output_interval(sw.scene(point))
         except SceneError as exc:
             raise SceneError(f"sweep {name}, run {point}: {exc}") from None
     return sw
@@ -181,6 +182,17 @@ def load(path, reduced: bool = False, out: str | None = None) -> Sweep:
 
 def run_point(scene_toml: str, overrides: dict, path: str, t_min, analysis: dict,
               retry_failed: bool = False) -> dict:
+    """:func:`_run_point` holding the lock of the point's output (one writer per output,
+    :mod:`spectralcells.outputlock`): a point being written by another process raises
+    :class:`spectralcells.outputlock.OutputBusy`."""
+    from .outputlock import OutputLock
+
+    with OutputLock(path):
+        return _run_point(scene_toml, overrides, path, t_min, analysis, retry_failed)
+
+
+def _run_point(scene_toml: str, overrides: dict, path: str, t_min, analysis: dict,
+               retry_failed: bool = False) -> dict:
     """Run one scene unless its output is complete, then analyse it. Runs on a worker.
 
     An interrupted run (a ``.part.nc`` with its checkpoint) is resumed from the
@@ -407,6 +419,8 @@ def draw(sweep: Sweep, ds) -> list[Path]:
 # command line
 
 def _cmd(args):
+    if args.workers < 1:
+        raise SceneError(f"--workers must be at least 1, got {args.workers}")
     sweep = load(args.sweep, reduced=args.reduced, out=args.out)
     n = len(sweep.points())
     if args.dry_run:
@@ -419,9 +433,13 @@ def _cmd(args):
         from dataclasses import replace
 
         sweep = replace(sweep, csv=Path(args.csv))
-    print(f"sweep {sweep.name}: {n} runs into {sweep.out}")
-    run(sweep, scheduler=args.scheduler, workers=args.workers, retry_failed=args.retry_failed,
-        plots=not args.no_plot)
+    from .outputlock import OutputLock
+
+    # one sweep per run directory: a second one exits 2 before it submits any run
+    with OutputLock(sweep.out / "observables.nc"):
+        print(f"sweep {sweep.name}: {n} runs into {sweep.out}")
+        run(sweep, scheduler=args.scheduler, workers=args.workers,
+            retry_failed=args.retry_failed, plots=not args.no_plot)
     return 0
 
 

@@ -91,7 +91,8 @@ def test_rate_from_the_record_equals_the_rate_from_phi(tmp_path, window):
 def test_no_record_for_one_cell_or_when_switched_off(tmp_path):
     for overrides in ({"cells.count": 1}, {"output.contacts": False}):
         s = make_scene("", **{"domain.size": [24, 24], "cells.count": 4, "cells.relax": 2,
-                              "time.dt": 0.5, "time.duration": 2, **overrides})
+                              "time.dt": 0.5, "time.duration": 2, "time.output_interval": 1,
+                              **overrides})
         out = tmp_path / "o.nc"
         run_scene(s, out, force=True, progress=False, png=False, quiet=True)
         with xr.open_dataset(out) as ds:

@@ -39,7 +39,8 @@ def test_fd_reference_shares_no_physics_with_the_solver():
             "print(' '.join(sorted(m for m in sys.modules if m.startswith('spectralcells'))))")
     out = subprocess.run([sys.executable, "-c", code], cwd=ROOT, capture_output=True,
                          text=True, check=True).stdout.split()
-    assert set(out) <= {"spectralcells", "spectralcells.scene"}, out
+    # the TOML reader (tomllib or tomli) is no physics
+    assert set(out) <= {"spectralcells", "spectralcells.scene", "spectralcells._toml"}, out
 
 
 def test_fourier_resample_is_exact_for_band_limited_fields():
@@ -141,4 +142,4 @@ def test_fd_output_is_the_solver_format_and_passive_energy_decreases(tmp_path):
         assert np.allclose(ds.phi.isel(time=-1).values, res.phi[-1], atol=1e-6)
         assert np.allclose(ds.com_x.values, np.asarray(res.com_x))
         assert scene_mod.loads(ds.attrs["scene_toml"]) == scene_mod.loads(scene_mod.to_toml(s))
-        assert ds.attrs["model.kappa"] == s.model.kappa
+        assert ds.attrs["model_kappa"] == s.model.kappa
