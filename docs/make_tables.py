@@ -413,6 +413,10 @@ def t_local_dt(results):
     rows = read_csv(results, "local_dt.csv")
     out = []
     for r in rows:
+        if r["window"] == "fd":
+            out.append(["FD reference, h = 1 (whole box)", "Heun", dt_str(r["dt"]),
+                        sci(r["error"]), sig(r["com_error"]), ""])
+            continue
         geom = f"windows of {num(r['window']):g}" if num(r["window"]) else "whole box"
         out.append([geom, r["scheme"].upper(), dt_str(r["dt"]), sci(r["error"]),
                     sig(r["com_error"]), fixed(r["order"], 2) if math.isfinite(num(r["order"]))
