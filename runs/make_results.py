@@ -22,7 +22,7 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT / "docs"))
 
-from make_tables import MARKER, num, sig, table  # noqa: E402
+from make_tables import num, render, sig, table  # noqa: E402
 
 RESULTS = ROOT / "runs" / "results"
 FIGURES = ROOT / "runs" / "figures"
@@ -76,10 +76,12 @@ def t_line(rows, x, xlabel):
         cells = [group[0], group[1], f"{xv:g}", str(len(rs))]
         for o in OBS:
             cells.append(pm(*mean_se(r[o] for r in rs)[:2]))
+        rate = mean_se(r["rearrangement_rate"] for r in rs)[0]
+        cells.append("jammed" if rate < 0.15 else "liquid")
         cells.append(states(rs))
         body.append(cells)
     return table(["velocity", "polarity", xlabel, "seeds", "rate (cells/time)", "D", "V",
-                  "V_a", "state"], body)
+                  "V_a", "by the rate", "state label"], body)
 
 
 def t_zeta_line(_):
@@ -92,20 +94,11 @@ def t_discrepancy(_):
     if not rows:
         return "(not computed yet)\n"
     cols = [k for k in rows[0] if k not in ("run",)]
-    return table(cols, [[r[k] if not math.isfinite(num(r[k])) else sig(r[k], 3) for k in cols]
-                        for r in rows])
+    return table(cols, [[r[k] if k in ("seeds", "model.zeta") or not math.isfinite(num(r[k]))
+                         else sig(r[k], 3) for k in cols] for r in rows])
 
 
 TABLES = {"zeta_line": t_zeta_line, "discrepancy": t_discrepancy}
-
-
-def render(text: str) -> str:
-    def sub(m):
-        name = m.group("name")
-        if name not in TABLES:
-            raise SystemExit(f"RESULTS.md: unknown table {name!r} (known: {', '.join(TABLES)})")
-        return m.group(1) + TABLES[name](None) + m.group(4)
-    return MARKER.sub(sub, text)
 
 
 def figure_line(rows, x, path, title, paper_x=None):
@@ -129,7 +122,9 @@ def figure_line(rows, x, path, title, paper_x=None):
                         ls="-" if vel == "local" else "--", label=f"{vel}, {mode}")
         if o == "rearrangement_rate":
             ax.axhline(0.15, color="0.5", ls=":", lw=1)
-            ax.set_yscale("symlog", linthresh=0.1)
+            ax.set_yscale("symlog", linthresh=1e-3, linscale=0.5)
+        if o == "speed":
+            ax.set_yscale("log")
         if o == "vicsek":
             ax.axhline(0.15, color="0.5", ls=":", lw=1)
         if paper_x is not None:
@@ -151,7 +146,7 @@ def main(argv=None) -> int:
     a = p.parse_args(argv)
     md = ROOT / "runs" / "RESULTS.md"
     old = md.read_text()
-    new = render(old)
+    new = render(old, RESULTS, "runs/RESULTS.md", TABLES)
     if a.check:
         if new != old:
             print("runs/RESULTS.md has stale tables: run runs/make_results.py", file=sys.stderr)

@@ -8,7 +8,8 @@ accessor: ``ds.cells.vicsek(t_min=100)``.
 Observables (Zhang et al. 2020, section 3):
 
 - neighbours and the **rearrangement rate** (Fig. 4c,d), from the overlaps
-  ``int phi_i^2 phi_j^2`` of the stored ``phi`` frames;
+  ``int phi_i^2 phi_j^2``: the contact record a run writes at every frame
+  (:mod:`spectralcells.contacts`), or the stored ``phi`` frames;
 - **deformation** ``D = <sqrt(D_xx^2 + D_xy^2)>_{i,t}`` (section 3.3);
 - **speed** ``V = <|v_i|>_{i,t}`` and the **Vicsek order parameter**
   ``V_a = <|sum_i v_i/|v_i|| / N>_t`` (section 3.4);
@@ -28,6 +29,8 @@ import numpy as np
 from .ncattrs import read_param
 
 STATES = ("jammed", "liquid", "flocking")
+#: integer codes of the state labels in a sweep's ``observables.nc`` (``flag_values``)
+STATE_CODES = {"jammed": 0, "liquid": 1, "flocking": 2, "unknown": -1, "diverged": -2}
 
 #: the paper's system: 233 cells. Its thresholds for the state label are for that many
 #: cells; :func:`state_label` carries them over to other sizes.

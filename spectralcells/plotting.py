@@ -330,7 +330,7 @@ def phase_diagram(ds, path, x="alpha", y="zeta", panel=None, title=None):
     is recomputed from the seed-averaged rearrangement rate and Vicsek order. The colour
     behind each marker is the rearrangement rate."""
     from .analysis import state_label
-    from .sweep import STATE_CODES
+    from .analysis import STATE_CODES
 
     plt = _agg()
     panels = list(ds[panel].values) if panel else [None]

@@ -59,10 +59,10 @@ from typing import Any
 import numpy as np
 
 from ._toml import tomllib
+from .analysis import STATE_CODES  # noqa: F401  (the codes live with the labels)
 from .scene import SceneError
 
 PLOT_KINDS = ("phase", "curve")
-STATE_CODES = {"jammed": 0, "liquid": 1, "flocking": 2, "unknown": -1, "diverged": -2}
 OBSERVABLES = ("rearrangement_rate", "rearrangement_rate_per_cell", "deformation", "speed",
                "vicsek")
 

@@ -94,3 +94,11 @@ def test_relative_links_point_to_files(md):
         assert dest.exists(), f"{md}: broken link {target}"
         if anchor and dest.suffix == ".md":
             assert anchor in _anchors(dest), f"{md}: no heading #{anchor} in {target or md}"
+
+
+def test_results_tables_equal_the_committed_csvs():
+    """runs/RESULTS.md's tables come from runs/results/*.csv (runs/make_results.py):
+    a CSV changed without regenerating leaves a stale table, and this fails."""
+    r = subprocess.run([sys.executable, str(ROOT / "runs" / "make_results.py"), "--check"],
+                       capture_output=True, text=True)
+    assert r.returncode == 0, r.stderr
