@@ -353,8 +353,7 @@ class DivergenceGuard(Observer):
                        f"check 'ringing' failed: cell velocities jitter between steps "
                        f"(median |dV|/(|V|+|V'|) = {med:.2f} at two looks in a row, allowed "
                        f"{self.ringing:g}; worst cell {i}: {q[i]:.2f}) "
-                       f"{self.where(frame)}: the "
-                       f"{s.numerics.coupling} velocity coupling is unstable; "
+                       f"{self.where(frame)}: {_unstable_what(s, 'the')}; "
                        f"{_coupling_remedy(s)}")
 
     def check_spike(self, frame) -> None:
@@ -373,12 +372,23 @@ class DivergenceGuard(Observer):
             self._fail("spike", i, frame.time,
                        f"check 'spike' failed: the velocity of cell {i} changed by {dv:.3g} "
                        f"in one step, {q[i]:.1f} times the median cell speed "
-                       f"{dv / q[i]:.3g} (allowed {self.spike:g}) {self.where(frame)}: one cell's "
-                       f"{s.numerics.coupling} velocity coupling is unstable; "
-                       f"{_coupling_remedy(s)}")
+                       f"{dv / q[i]:.3g} (allowed {self.spike:g}) {self.where(frame)}: "
+                       f"{_unstable_what(s, ONE_CELLS)}; {_coupling_remedy(s)}")
 
     def _fail(self, check, cell, time, message):
         raise SimulationDiverged(message, check=check, cell=cell, time=time)
+
+
+ONE_CELLS = "one cell's"
+
+
+def _unstable_what(scene, whose: str) -> str:
+    """What oscillating cell velocities say is unstable: the cell formulation's velocity
+    coupling, or the local formulation's explicit pointwise advection (it has no
+    coupling to solve)."""
+    if scene.model.velocity == "local":
+        return f"{whose} explicit pointwise advection (model.velocity = 'local') is unstable"
+    return f"{whose} {scene.numerics.coupling} velocity coupling is unstable"
 
 
 def _coupling_remedy(scene) -> str:
