@@ -300,6 +300,39 @@ def write_csv(sweep: Sweep, results: dict[int, dict], path=None) -> Path:
     return path
 
 
+def _same(text, value) -> bool:
+    try:
+        return float(text) == float(value)
+    except (TypeError, ValueError):
+        return str(text) == str(value)
+
+
+def recorded(sweep: Sweep) -> dict[int, dict]:
+    """The finished runs in the sweep's results table, as results by point index.
+
+    The table is small and committed; the runs' netCDF files are large and are not. A
+    sweep restarted where its run files are gone (another machine) takes these rows
+    instead of running the points again; a point whose run file (finished or
+    interrupted) exists is analysed or continued from the file as usual. Rows of runs that diverged are not taken (they are retried
+    like any missing run)."""
+    import csv
+
+    if sweep.csv is None or not Path(sweep.csv).is_file():
+        return {}
+    with open(sweep.csv, newline="") as fh:
+        rows = [r for r in csv.DictReader(fh) if r.get("state") not in ("", "diverged")]
+    out = {}
+    for i, point in enumerate(sweep.points()):
+        for r in rows:
+            if all(k in r and _same(r[k], v) for k, v in point.items()):
+                res = {k: (r[k] if k == "state" else float(r[k])) for k in CSV_OBSERVABLES}
+                res.update(status="recorded", wall=float(r.get("wall") or 0.0),
+                           t_min=float(r["t_min"]), cells=int(r["cells"]))
+                out[i] = res
+                break
+    return out
+
+
 def run(sweep: Sweep, scheduler: str | None = None, workers: int = 1,
         retry_failed: bool = False, log=print, plots: bool = True):
     """Run every point of ``sweep`` on Dask, combine and plot. Returns the combined
@@ -308,18 +341,28 @@ def run(sweep: Sweep, scheduler: str | None = None, workers: int = 1,
 
     sweep.out.mkdir(parents=True, exist_ok=True)
     points = sweep.points()
+    def gone(point):   # neither a finished nor an interrupted run file: another machine
+        path = sweep.run_path(point)
+        return not path.exists() and not path.with_name(path.stem + ".part.nc").exists()
+
+    results = {i: res for i, res in recorded(sweep).items() if gone(points[i])}
+    for i in sorted(results):
+        log(f"[recorded] {sweep.run_path(points[i]).name}: {results[i]['state']} "
+            f"(from {sweep.csv})")
     client, cluster = _client(scheduler, workers)
-    results = {}
     try:
         futures = {}
         token = uuid.uuid4().hex[:8]   # a rerun on a long-lived scheduler gets fresh keys
         for i, point in enumerate(points):
+            if i in results:
+                continue
             fut = client.submit(run_point, sweep.base_toml, {**sweep.set, **point},
                                 str(sweep.run_path(point)), sweep.t_min, sweep.analysis,
                                 retry_failed, key=f"{sweep.name}-{token}-{i}",
                                 pure=False)
             futures[fut] = i
-        for n, fut in enumerate(as_completed(futures), 1):
+        done = len(results)
+        for n, fut in enumerate(as_completed(futures), done + 1):
             i = futures[fut]
             res = fut.result()
             results[i] = res

@@ -78,6 +78,24 @@ def test_two_point_sweep_on_a_local_cluster_and_restart(sweep_file, tmp_path):
     assert not (out / "alpha=0.08_zeta=0.part.nc").exists()
     np.testing.assert_allclose(ds2.speed.values, ds.speed.values, rtol=1e-10)
 
+    # the results table: one row per run with the scene keys, the formulation and the
+    # observables; on a machine without the run files the sweep takes its rows and
+    # runs nothing
+    import csv
+    with open(out / "two.csv", newline="") as fh:
+        rows = list(csv.DictReader(fh))
+    assert [float(r["model.alpha"]) for r in rows] == [0.0, 0.08]
+    assert {"model.velocity", "seed", "cells", "duration", "t_min", "rearrangement_rate",
+            "deformation", "speed", "vicsek", "state"} <= set(rows[0])
+    assert float(rows[1]["speed"]) == pytest.approx(float(ds.speed.sel(zeta=0.0)[1]), rel=1e-5)
+    for f in out.glob("alpha=*.nc"):
+        f.unlink()
+    logs.clear()
+    ds3 = sweep_mod.run(sw, workers=1, log=logs.append, plots=False)
+    assert sum(m.startswith("[recorded]") for m in logs) == 2
+    assert not any("ran" in m for m in logs)
+    np.testing.assert_allclose(ds3.speed.values, ds.speed.values, rtol=1e-5)
+
 
 def test_sweep_file_errors_name_the_problem(tmp_path):
     p = tmp_path / "bad.toml"
