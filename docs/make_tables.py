@@ -446,7 +446,24 @@ def t_local_stability(results):
     return table(["case", "geometry", "sbdf1", "sbdf2"], out)
 
 
+def t_accuracy_guard(results):
+    """The accuracy guard's step-doubling estimate against the true error
+    (validation/accuracy_guard.py)."""
+    rows = read_csv(results, "accuracy_guard.csv")
+    out = []
+    for r in rows:
+        ok = r["status"] == "ok"
+        out.append([r["scene"], r["scheme"].upper(), dt_str(r["dt"]), sci(r["estimate"], 2),
+                    sci(r["estimate_max"], 2), sci(r["estimated"], 2),
+                    sci(r["true"], 2) if ok else f"stopped: {r['status']}",
+                    fixed(r["ratio"], 2) if ok else ""])
+    T = dt_str(rows[0]["T"]) if rows else ""
+    return table(["scene", "scheme", "dt", "estimate per unit time: mean", "max",
+                  f"estimated error over {T}", f"true error at t = {T}", "ratio"], out)
+
+
 TABLES = {
+    "accuracy-guard": t_accuracy_guard,
     "local-dt": t_local_dt,
     "local-stability": t_local_stability,
     "bench": t_bench,

@@ -59,16 +59,19 @@ class NetCDFWriter(Observer):
     are overwritten with the same values, not appended twice. Within a frame ``time``
     is written last, so a frame whose ``time`` is missing (the fill value) was cut
     short. ``guard`` (a :class:`DivergenceGuard`) checks a frame before it is written,
-    so that only good frames reach the file.
+    so that only good frames reach the file. ``accuracy`` (a
+    :class:`spectralcells.accuracy.AccuracyGuard`) measures the step error on its frames
+    before they are written; ``step_error(time)`` holds it there (NaN on the others).
     """
 
     def __init__(self, path, scene, every: int, mode: str = "w", guard=None,
-                 history: str | None = None):
+                 history: str | None = None, accuracy=None):
         self.path = Path(path)
         self.scene = scene
         self.every = every
         self.mode = mode
         self.guard = guard
+        self.accuracy = accuracy
         self.history = history
         self.ds = None
         self.frames = 0
@@ -96,6 +99,7 @@ class NetCDFWriter(Observer):
             if self.history:
                 old = getattr(self.ds, "history", "")
                 self.ds.history = (old + "\n" if old else "") + self.history
+            self._create_step_error(self.ds)   # an older file, or one run without it
             self.ds.sync()
             return
         self.start_step = state.step
@@ -140,6 +144,7 @@ class NetCDFWriter(Observer):
         fe.comment = SIM_UNITS
         if self.contacts is not None:
             self.contacts.create(ds)
+        self._create_step_error(ds)
         ds.title = f"spectralcells run of scene {self.scene.name!r}"
         ds.Conventions = "CF-1.8"
         ds.source = f"spectralcells {__version__}"
@@ -154,6 +159,16 @@ class NetCDFWriter(Observer):
         ds.start_step = np.int64(self.start_step)
         _write_params(ds, self.scene)
         ds.sync()
+
+    def _create_step_error(self, ds):
+        if self.accuracy is None or "step_error" in ds.variables:
+            return
+        v = ds.createVariable("step_error", "f8", ("time",), fill_value=np.nan)
+        v.long_name = ("time-stepping error estimate by step doubling, relative L2 of phi "
+                       "per simulation time")
+        v.units = "1"
+        v.comment = (f"measured every {self.accuracy.period} steps, NaN on the other frames; "
+                     "see spectralcells.accuracy")
 
     def frame_index(self, step: int) -> int:
         return (step - self.start_step) // max(1, self.every)
@@ -175,8 +190,12 @@ class NetCDFWriter(Observer):
     def __call__(self, frame: Frame):
         if self.guard is not None:
             self.guard.check(frame)
+        if self.accuracy is not None:
+            self.accuracy.check(frame)
         ds = self.ds
         k = self.frame_index(frame.step)
+        if self.accuracy is not None:
+            ds["step_error"][k] = self.accuracy.estimate_at(frame.step)
         for name, vals in frame.series().items():
             ds[name][k, :] = vals
         ds["free_energy"][k] = frame.free_energy()

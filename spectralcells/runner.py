@@ -152,6 +152,7 @@ def _history(command: str | None, scene) -> str:
 def _run_locked(scene, out: Path, force, progress, png, quiet, resume, checkpoint,
                 overrides, command):
     from . import checkpoint as ck
+    from .accuracy import AccuracyGuard
     from .guards import DivergenceGuard, SimulationDiverged
     from .observers import NetCDFWriter, ProgressBar
     from .simulation import Frame, Simulation, initial_state, start_relaxation
@@ -215,6 +216,8 @@ def _run_locked(scene, out: Path, force, progress, png, quiet, resume, checkpoin
                 raise
 
         guard = DivergenceGuard.from_scene(scene) if guards_on else None
+        accuracy = AccuracyGuard.from_scene(
+            scene, warn=lambda line: sys.stderr.write(f"spectralcells: warning: {line}\n"))
         ckpt = None
         if checkpoint:
             ckpt = ck.Checkpointer(ckpt_path, scene, scene.checkpoint_every, guard=guard,
@@ -223,8 +226,10 @@ def _run_locked(scene, out: Path, force, progress, png, quiet, resume, checkpoin
         stop.checkpointer = ckpt
         writer = NetCDFWriter(out, scene, every=scene.output_every,
                               mode="a" if resumed_run else "w", guard=guard,
-                              history=_history(command, scene))
-        observers = ([guard] if guard else []) + [writer] + ([ckpt] if ckpt else []) + [stop]
+                              history=_history(command, scene), accuracy=accuracy)
+        # the accuracy check before the writer: a frame it stops at is not written
+        observers = ([guard] if guard else []) + ([accuracy] if accuracy else []) + [writer] \
+            + ([ckpt] if ckpt else []) + [stop]
         if progress:
             observers.append(ProgressBar(desc="resume" if resumed_run else "run", every=10))
         try:

@@ -144,7 +144,9 @@ class Guards:
     step-to-step jitter of the cell velocities; ``spike``: largest change of one cell's
     velocity in one step, in units of the median cell speed (checked every step);
     ``window_edge``: with per-cell windows, largest fraction of a cell's ``int phi^2``
-    within two points of its window's edge."""
+    within two points of its window's edge; ``accuracy``: largest step error, relative
+    L2 of ``phi`` per unit time, measured by step doubling every ``accuracy_every``
+    steps (0 switches that check off; :mod:`spectralcells.accuracy`)."""
 
     every: int = 20
     phi_min: float = -0.5
@@ -156,6 +158,8 @@ class Guards:
     ringing: float = 0.25
     spike: float = 15.0
     window_edge: float = 0.01
+    accuracy: float = 0.06
+    accuracy_every: int = 200
 
 
 @dataclass(frozen=True)
@@ -505,6 +509,9 @@ def validate(s: Scene) -> None:
     _check(gd.spike > 0, f"guards.spike must be positive, got {gd.spike}")
     _check(0 < gd.window_edge <= 1,
            f"guards.window_edge must be in (0, 1], got {gd.window_edge}")
+    _check(gd.accuracy > 0, f"guards.accuracy must be positive, got {gd.accuracy}")
+    _check(gd.accuracy_every >= 0, f"guards.accuracy_every must be >= 0 (0 switches the "
+           f"accuracy check off), got {gd.accuracy_every}")
 
 
 # ---------------------------------------------------------------------------------------
