@@ -59,6 +59,10 @@ checks, in the order they run:
                  from firing. Unlike the other checks this one runs on every step (a
                  spike lasts a few steps); it sees only the ``2 x cell`` velocities, tens
                  of microseconds a step.
+
+These checks stop a run that breaks; the one that stops a run which is merely
+inaccurate (its time-stepping error, measured by step doubling, above
+``guards.accuracy``) is :mod:`spectralcells.accuracy`.
 """
 from __future__ import annotations
 

@@ -36,6 +36,7 @@ def output_path(scene, out: str | None) -> Path:
 # spectra, rates, scheme history, FFTW buffers, temporaries): only used to refuse a
 # scene that cannot fit in memory before anything is written.
 _ARRAYS_PER_STEP = 20
+_ARRAYS_ACCURACY = 12
 
 
 def preflight(scene, out: Path, force: bool, resume: bool) -> None:
@@ -86,7 +87,10 @@ def preflight_paths(scene, out: Path, force: bool, resume: bool) -> None:
     points = ny * nx
     if scene.numerics.window:   # each cell on its window, plus a few box-sized fields
         points = round(scene.numerics.window / scene.domain.spacing) ** 2
-    need = _ARRAYS_PER_STEP * 8 * (scene.cells.count * points + 16 * ny * nx)
+    arrays = _ARRAYS_PER_STEP
+    if scene.guards.accuracy_every > 0:   # the accuracy guard's two simulations
+        arrays += _ARRAYS_ACCURACY
+    need = arrays * 8 * (scene.cells.count * points + 16 * ny * nx)
     if phys and need > phys:
         where = f"windows of {scene.numerics.window:g}" if scene.numerics.window else \
             f"a {nx}x{ny} grid"
