@@ -1,9 +1,9 @@
 """The accuracy guard: the time-stepping error measured on the run itself.
 
 The stability guards (:mod:`spectralcells.guards`) stop a run that breaks; a run can
-also stay in range and be wrong. The quickstart scene at ``time.dt = 2`` ends with the
-mean area at 1.00 of ``pi R^2`` against 0.84 at ``dt = 0.5`` and ``max phi`` 1.40
-against 1.25, and no stability check fires until, later, areas collapse.
+also stay in range and be wrong. The quickstart scene at ``time.dt = 2``, where its
+relaxation passes the ringing check, ends with the mean area at 1.00 of ``pi R^2``
+against 0.84 at ``dt = 0.5`` and ``max phi`` 1.40 against 1.25, and exits 0.
 
 **Step doubling.** Every ``guards.accuracy_every`` steps (rounded up to a whole number
 of output intervals, so that each check lands on a frame and is written there) the
@@ -33,8 +33,7 @@ buffers of two more simulations (counted by the runner's memory check).
 keeps the frames before it. The first measurement, at the start of a run (after the
 first step for a two-level scheme), never stops it; it warns, with the measured error,
 when ``time.dt`` lies beyond :data:`ACCURATE_DT`, the largest step the stability
-study found accurate for the scheme and the velocity formulation
-(docs/reliability.md, Accuracy guard, has the table of estimates against true errors
+study found accurate for the scheme (docs/reliability.md, Accuracy guard, has the table of estimates against true errors
 that set both numbers).
 """
 from __future__ import annotations
@@ -185,7 +184,6 @@ class AccuracyGuard(Observer):
         self.warn = warn
         self.doubling = None
         self.estimates: dict[int, float] = {}
-        self.first_step = None
         self.started = False
 
     @classmethod
@@ -200,7 +198,6 @@ class AccuracyGuard(Observer):
 
     def start(self, sim, state, total_steps):
         self.doubling = None
-        self.first_step = state.step
         # the warning belongs to the start of a run, not to a resume of it
         self.started = state.step != 0
 
@@ -231,8 +228,8 @@ class AccuracyGuard(Observer):
         if first:
             self.started = True
             if self.accurate_dt is not None and dt > self.accurate_dt:
-                over = (f", above guards.accuracy = {self.threshold:g}: the run will stop at "
-                        "the next check" if self.threshold is not None and e > self.threshold
+                over = (f", above guards.accuracy = {self.threshold:g}: the next check "
+                        "stops the run unless it falls" if self.threshold is not None and e > self.threshold
                         else "")
                 if self.warn is not None:
                     self.warn(f"time.dt = {dt:g} is beyond the largest accurate step of "
