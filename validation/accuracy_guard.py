@@ -5,7 +5,7 @@
     python validation/accuracy_guard.py --calibrate  # the shipped scenes' largest estimates
 
 For each scene (``runs/quickstart.toml``; ``runs/paper.toml`` on windows of 32 with the
-relaxation shortened to 200) the layer is relaxed once at ``dt = 0.25``; from that
+relaxation shortened to 200; ``--schemes sbdf2`` adds SBDF2, as in the table) the layer is relaxed once at ``dt = 0.25``; from that
 state each ``dt`` of 0.25, 0.5, 1, 1.5, 2 runs ``T`` time units with the scene's scheme,
 the stability guards and the accuracy guard measuring every ``CHECK`` time units
 (its threshold off). The polarity noise is off, so that the runs at different ``dt``
@@ -13,10 +13,12 @@ follow one trajectory. The true error is the relative L2 of ``phi`` (all cells, 
 box) at ``T`` against SBDF2 at ``dt = 0.25 / 8`` from the same state; the estimated
 error over the stretch is the guard's mean estimate (per unit time) times ``T``.
 
-``--calibrate`` prints, for the shipped scenes at their ``dt`` and the sweeps' most
-active points (reduced, 300 time units after their relaxation, with noise), the
-median and largest estimate of the guard measuring every 5 time units: what
-``guards.accuracy`` must stay above (docs/reliability.md, Accuracy guard).
+``--calibrate`` prints, for the quickstart and the sweeps' most active points (reduced,
+and the full ``zeta_line`` at ``dt = 1``; 300 time units after their relaxation, with
+noise), the median and largest estimate of the guard measuring every 5 time units:
+what ``guards.accuracy`` must stay above (docs/reliability.md, Accuracy guard).
+``--scenes zeta_line`` adds ``zeta = 0.06`` of ``runs/sweeps/zeta_line.toml`` on the
+quarter box to the table's scenes.
 
 Columns: scene, scheme, dt, T, checks, estimate (mean, per unit time), estimate_max,
 estimated (over ``T``), true (over ``T``), ratio (estimated / true), status (``ok`` or
@@ -103,6 +105,7 @@ CALIBRATION = [
     ("runs/sweeps/fig2c_shape.toml", True, {"model.alpha": 0.09, "model.zeta": 0.06}),
     ("runs/sweeps/fig2d_velocity.toml", True, {"model.alpha": 0.12, "model.zeta": 0.06}),
     ("runs/sweeps/zeta_line.toml", True, {"model.zeta": 0.06}),
+    ("runs/sweeps/zeta_line.toml", False, {"model.zeta": 0.04, "seed": 1}),   # dt = 1
 ]
 
 
