@@ -36,6 +36,7 @@ def output_path(scene, out: str | None) -> Path:
 # spectra, rates, scheme history, FFTW buffers, temporaries): only used to refuse a
 # scene that cannot fit in memory before anything is written.
 _ARRAYS_PER_STEP = 20
+_ARRAYS_ACCURACY = 12
 
 
 def preflight(scene, out: Path, force: bool, resume: bool) -> None:
@@ -86,7 +87,10 @@ def preflight_paths(scene, out: Path, force: bool, resume: bool) -> None:
     points = ny * nx
     if scene.numerics.window:   # each cell on its window, plus a few box-sized fields
         points = round(scene.numerics.window / scene.domain.spacing) ** 2
-    need = _ARRAYS_PER_STEP * 8 * (scene.cells.count * points + 16 * ny * nx)
+    arrays = _ARRAYS_PER_STEP
+    if scene.guards.accuracy_every > 0:   # the accuracy guard's two simulations
+        arrays += _ARRAYS_ACCURACY
+    need = arrays * 8 * (scene.cells.count * points + 16 * ny * nx)
     if phys and need > phys:
         where = f"windows of {scene.numerics.window:g}" if scene.numerics.window else \
             f"a {nx}x{ny} grid"
@@ -152,6 +156,7 @@ def _history(command: str | None, scene) -> str:
 def _run_locked(scene, out: Path, force, progress, png, quiet, resume, checkpoint,
                 overrides, command):
     from . import checkpoint as ck
+    from .accuracy import AccuracyGuard
     from .guards import DivergenceGuard, SimulationDiverged
     from .observers import NetCDFWriter, ProgressBar
     from .simulation import Frame, Simulation, initial_state, start_relaxation
@@ -215,6 +220,8 @@ def _run_locked(scene, out: Path, force, progress, png, quiet, resume, checkpoin
                 raise
 
         guard = DivergenceGuard.from_scene(scene) if guards_on else None
+        accuracy = AccuracyGuard.from_scene(
+            scene, warn=lambda line: sys.stderr.write(f"spectralcells: warning: {line}\n"))
         ckpt = None
         if checkpoint:
             ckpt = ck.Checkpointer(ckpt_path, scene, scene.checkpoint_every, guard=guard,
@@ -223,8 +230,10 @@ def _run_locked(scene, out: Path, force, progress, png, quiet, resume, checkpoin
         stop.checkpointer = ckpt
         writer = NetCDFWriter(out, scene, every=scene.output_every,
                               mode="a" if resumed_run else "w", guard=guard,
-                              history=_history(command, scene))
-        observers = ([guard] if guard else []) + [writer] + ([ckpt] if ckpt else []) + [stop]
+                              history=_history(command, scene), accuracy=accuracy)
+        # the accuracy check before the writer: a frame it stops at is not written
+        observers = ([guard] if guard else []) + ([accuracy] if accuracy else []) + [writer] \
+            + ([ckpt] if ckpt else []) + [stop]
         if progress:
             observers.append(ProgressBar(desc="resume" if resumed_run else "run", every=10))
         try:
