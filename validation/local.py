@@ -73,6 +73,8 @@ def add_fd(base, phi0, theta0):
 def main(argv=None):
     p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     p.add_argument("--quick", action="store_true", help="windows only, fewer rungs")
+    p.add_argument("--stability-only", action="store_true",
+                   help="only the stability ladder (results/local_stability.csv)")
     p.add_argument("--fd", action="store_true",
                    help="only add the FD reference (h = 1, its stable dt) against the box "
                         "reference to results/local_dt.csv (after a full run)")
@@ -85,7 +87,7 @@ def main(argv=None):
     if a.fd:
         return add_fd(base, phi0, theta0)
     rows = []
-    for window in windows:
+    for window in windows if not a.stability_only else ():
         ref_s = base.with_overrides({"time.dt": 1 / 32, "time.scheme": "sbdf2",
                                      "numerics.window": window})
         ref = cached(CACHE / f"local-reference-W{window:g}.pkl",
@@ -105,13 +107,16 @@ def main(argv=None):
                 rows.append(row)
                 print(f"W = {window:g} {scheme} dt = {dt:<5g} error {e:.3e} CoM "
                       f"{row['com_error']:.3f} order {row['order']:.2f}", flush=True)
-    print(f"wrote {write_rows(RESULTS / ('local_dt_quick.csv' if a.quick else 'local_dt.csv'), rows)}")
+    if rows:
+        name = "local_dt_quick.csv" if a.quick else "local_dt.csv"
+        print(f"wrote {write_rows(RESULTS / name, rows)}")
 
     srows = []
     for case, over in CASES.items():
         for window in windows if case == "paper" else windows[:1]:
             for scheme in ("sbdf1", "sbdf2"):
-                for dt in (0.5, 1.0, 1.5, 2.0):
+                # the small rungs on windows only (the box costs 15 times more a step)
+                for dt in ((0.125, 0.25) if window else ()) + (0.5, 1.0, 1.5, 2.0):
                     s = base.with_overrides({**over, "time.dt": dt, "time.scheme": scheme,
                                              "numerics.window": window,
                                              "time.duration": 96.0,
