@@ -73,11 +73,12 @@ def states(rs):
 def t_line(rows, x, xlabel):
     body = []
     for (group, xv), rs in points(rows, x).items():
-        cells = [group[0], group[1], f"{xv:g}", str(len(rs))]
+        ran = [r for r in rs if r.get("state") != "diverged"]
+        cells = [group[0], group[1], f"{xv:g}", str(len(ran))]
         for o in OBS:
             cells.append(pm(*mean_se(r[o] for r in rs)[:2]))
         rate = mean_se(r["rearrangement_rate"] for r in rs)[0]
-        cells.append("jammed" if rate < 0.15 else "liquid")
+        cells.append("" if not math.isfinite(rate) else "jammed" if rate < 0.15 else "liquid")
         cells.append(states(rs))
         body.append(cells)
     return table(["velocity", "polarity", xlabel, "seeds", "rate (cells/time)", "D", "V",
@@ -85,7 +86,7 @@ def t_line(rows, x, xlabel):
 
 
 def t_zeta_line(_):
-    rows = read("zeta_line") + read("zeta_line_local")
+    rows = read("zeta_line") + read("zeta_line_local") + read("zeta_line_local_w48")
     return t_line(rows, "model.zeta", "zeta") if rows else "(no runs yet)\n"
 
 
@@ -153,7 +154,7 @@ def main(argv=None) -> int:
             return 1
         return 0
     md.write_text(new)
-    rows = read("zeta_line") + read("zeta_line_local")
+    rows = read("zeta_line") + read("zeta_line_local") + read("zeta_line_local_w48")
     if rows:
         print(figure_line(rows, "model.zeta", FIGURES / "zeta_line_full.png",
                           "233 cells, 108 x 108, relax 2000, t = 10000-30000; alpha = omega = "

@@ -229,7 +229,10 @@ def _run_point(scene_toml: str, overrides: dict, path: str, t_min, analysis: dic
                 run_scene(scene, part, force=True, progress=False, png=False, quiet=True)
         except SimulationDiverged as exc:
             failed.write_text(f"{exc}\n")
-            part.unlink(missing_ok=True)
+            # the good frames stay readable (OUT/NAME.failed.nc): a run stopped late
+            # still says what its layer did; the observables are not taken from it
+            if part.exists():
+                part.replace(path.with_name(path.stem + ".failed.nc"))
             ckpt.unlink(missing_ok=True)
             return {"status": "failed", "message": str(exc),
                     "wall": _time.perf_counter() - t0}
