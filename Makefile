@@ -15,8 +15,16 @@ $(PY):
 	$(PYTHON) -m venv $(VENV)
 	$(PY) -m pip install --quiet --upgrade pip
 
+# The CF checker of the tests needs the udunits2 C library: installed where we are root
+# with apt-get (Debian's libudunits2-0); elsewhere its test is skipped with the reason.
+UDUNITS := if ! ldconfig -p 2>/dev/null | grep -q libudunits2 && [ "$$(id -u)" = 0 ] \
+	&& command -v apt-get >/dev/null; then apt-get install -y -qq libudunits2-0 >/dev/null \
+	2>&1 || { apt-get update -qq >/dev/null 2>&1 && apt-get install -y -qq libudunits2-0 \
+	>/dev/null 2>&1; } || echo "libudunits2 not installed: the CF checker test will skip"; fi
+
 $(STAMP): $(PY) setup.cfg pyproject.toml
 	$(PY) -m pip install --quiet -e ".[test,all]"
+	@$(UDUNITS)
 	touch $(STAMP)
 
 install: $(STAMP)

@@ -1,9 +1,10 @@
-"""CF-1.8 on the run output, checked rule by rule. The CF checker (cfchecker) is not
-installable here (no package index entry, and it needs udunits2 and the standard-name
-table), so this test checks the rules the writer implements: CF names (section 2.3:
-letters, digits, underscores), units that UDUNITS-2 parses (only "1" and "rad" are
-used), a long_name on every variable, a history, no calendar-time axis on a
-dimensionless time. Files written before (dotted parameter names) stay readable."""
+"""CF-1.8 on the run output: the CF checker itself (cfchecker, with the tables it needs
+shipped in tests/data/cf, since the output uses no standard names and the checker
+would fetch the tables from the network), and the rules the writer implements one by
+one: CF names (section 2.3: letters, digits, underscores), units that UDUNITS-2 parses
+(only "1" and "rad" are used; cf-units parses them), a long_name on every variable, a
+history, no calendar-time axis on a dimensionless time. Files written before (dotted
+parameter names) stay readable."""
 import re
 
 import netCDF4
@@ -113,3 +114,47 @@ def test_resume_of_an_old_file_replaces_the_dotted_names(tmp_path):
                  "--set", "time.duration=3"]) == 0
     with netCDF4.Dataset(out) as ds:
         assert "time.duration" not in ds.ncattrs() and ds.time_duration == 3.0
+
+
+def _cfchecker():
+    try:
+        from cfchecker import cfchecks  # noqa: F401  (needs the udunits2 C library)
+    except (ImportError, OSError, FileNotFoundError) as exc:   # cfunits: no libudunits2
+        pytest.skip(f"cfchecker unusable here ({exc}); `make test` installs libudunits2-0 "
+                    "where apt-get is available")
+    return cfchecks
+
+
+def test_cf_checker_reports_no_errors_or_warnings(tmp_path):
+    """A windowed run with the neighbour record and thinned phi: 0 errors, 0 warnings."""
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    _cfchecker()
+    f = tmp_path / "cf.toml"
+    f.write_text(SCENE.replace("count = 3", "count = 6").replace("duration = 2",
+                                                                 "duration = 4"))
+    out = tmp_path / "cf.nc"
+    assert main(["run", str(f), "--out", str(out), "--no-progress", "--no-png",
+                 "--set", "output.field_every=2"]) == 0
+    tables = Path(__file__).parent / "data" / "cf"
+    r = subprocess.run([sys.executable, "-m", "cfchecker.cfchecks", "-v", "1.8",
+                        "-s", str(tables / "cf-standard-name-table.xml"),
+                        "-a", str(tables / "area-type-table.xml"),
+                        "-r", str(tables / "standardized-region-list.xml"), str(out)],
+                       capture_output=True, text=True, timeout=120)
+    assert "ERRORS detected: 0" in r.stdout, r.stdout[-3000:] + r.stderr[-2000:]
+    assert "WARNINGS given: 0" in r.stdout, r.stdout[-3000:]
+
+
+def test_units_parse_with_cf_units(tmp_path):
+    cf_units = pytest.importorskip("cf_units")
+    f = tmp_path / "u.toml"
+    f.write_text(SCENE)
+    out = tmp_path / "u.nc"
+    assert main(["run", str(f), "--out", str(out), "--no-progress", "--no-png"]) == 0
+    with netCDF4.Dataset(out) as ds:
+        for name, v in ds.variables.items():
+            if "units" in v.ncattrs():
+                cf_units.Unit(v.units)       # raises on a unit UDUNITS-2 does not know
