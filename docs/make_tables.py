@@ -462,7 +462,27 @@ def t_accuracy_guard(results):
                   f"estimated error over {T}", f"true error at t = {T}", "ratio"], out)
 
 
+def t_local_bench(results):
+    """The pointwise formulation's step against the cell formulation's on the same
+    geometry, from one bench run (bench_local_quick.csv)."""
+    rows = read_csv(results, "bench_local_quick.csv")
+    cell = {"box": pick(rows, scene="paper", dtype="float64"),
+            "32x32": pick(rows, scene="paper-window", dtype="float64")}
+    out = []
+    for r in rows:
+        if not r["scene"].startswith("paper-local"):
+            continue
+        ref = cell[r["window"]]
+        out.append([r["scene"], "whole box" if r["window"] == "box" else f"windows {r['window']}",
+                    r["scheme"].upper(), dt_str(r["dt"]), fixed(r["ms_per_step"], 1),
+                    fixed(r["ms_transforms"], 1), fixed(ref["ms_per_step"], 1),
+                    fixed(num(r["ms_per_step"]) / num(ref["ms_per_step"]), 2)])
+    return table(["scene", "geometry", "scheme", "dt", "ms/step", "ms transforms",
+                  "cell formulation ms/step (SBDF1)", "ratio"], out)
+
+
 TABLES = {
+    "local-bench": t_local_bench,
     "accuracy-guard": t_accuracy_guard,
     "local-dt": t_local_dt,
     "local-stability": t_local_stability,
