@@ -117,13 +117,16 @@ def figure_line(rows, x, path, title, paper_x=None):
         for (vel, mode), pts in groups.items():
             xs = [p[0] for p in pts]
             ms = [mean_se(r[o] for r in p[1]) for p in pts]
+            if o == "rearrangement_rate":
+                ms = [(max(m, 1e-4), se, n) for m, se, n in ms]
             ax.errorbar(xs, [m[0] for m in ms],
                         yerr=[m[1] if math.isfinite(m[1]) else 0.0 for m in ms],
                         marker="o" if vel == "local" else "s", ms=4, capsize=2,
                         ls="-" if vel == "local" else "--", label=f"{vel}, {mode}")
         if o == "rearrangement_rate":
             ax.axhline(0.15, color="0.5", ls=":", lw=1)
-            ax.set_yscale("symlog", linthresh=1e-3, linscale=0.5)
+            ax.set_yscale("log")    # a rate of 0 (no change at all) sits on the floor
+            ax.set_ylim(bottom=1e-4)
         if o == "speed":
             ax.set_yscale("log")
         if o == "vicsek":
