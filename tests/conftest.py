@@ -82,3 +82,39 @@ def grid():
 @pytest.fixture
 def rng():
     return np.random.default_rng(1234)
+
+
+def run_cli(args):
+    """``(exit status, stderr)`` of ``spectralcells ARGS`` run in this process
+    (argparse's own exits included)."""
+    import contextlib
+    import io
+
+    from spectralcells.cli import main
+
+    err = io.StringIO()
+    with contextlib.redirect_stderr(err), contextlib.redirect_stdout(io.StringIO()):
+        try:
+            rc = main(args)
+        except SystemExit as exc:       # argparse errors
+            rc = exc.code
+    return rc, err.getvalue()
+
+
+#: three cells on a 24 x 24 box, five frames (t = 0, 0.5, ..., 2), quick plans
+TINY = """
+name = "tiny"
+seed = 1
+[domain]
+size = [24, 24]
+[time]
+dt = 0.5
+duration = 2
+output_interval = 0.5
+[cells]
+count = 3
+relax = 0
+[numerics]
+planner = "estimate"
+wisdom = false
+"""

@@ -1,8 +1,6 @@
 """Bad input: every invalid scene or command line exits 2 with one line naming the
 problem, no traceback, and touches no existing file. Malformed scenes come from
 hypothesis: a small valid scene plus one mutation that is invalid by construction."""
-import contextlib
-import io
 import os
 import subprocess
 import sys
@@ -16,6 +14,7 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from spectralcells import scene as S
+from conftest import run_cli
 from spectralcells.cli import main
 
 BASE = {
@@ -198,15 +197,6 @@ def _snapshot(folder: Path):
             if p.is_file()}
 
 
-def _run_cli(args):
-    err = io.StringIO()
-    with contextlib.redirect_stderr(err), contextlib.redirect_stdout(io.StringIO()):
-        try:
-            rc = main(args)
-        except SystemExit as exc:       # argparse errors
-            rc = exc.code
-    return rc, err.getvalue()
-
 
 def test_malformed_scenes_exit_2_with_one_line_and_touch_nothing(bad_files):
     @settings(max_examples=80, deadline=None, derandomize=True,
@@ -224,7 +214,7 @@ def test_malformed_scenes_exit_2_with_one_line_and_touch_nothing(bad_files):
                 out.write_bytes(b"earlier results")
                 args.append("--force")
             before = _snapshot(tmp)
-            rc, err = _run_cli(args)
+            rc, err = run_cli(args)
             assert rc == 2, (kind, text, err)
             assert "Traceback" not in err
             lines = err.strip().splitlines()
@@ -272,7 +262,7 @@ def test_bad_command_lines(tmp_path, args, needle):
     cwd = os.getcwd()
     os.chdir(tmp_path)              # the default output out/bad.nc must not appear either
     try:
-        rc, err = _run_cli(args)
+        rc, err = run_cli(args)
     finally:
         os.chdir(cwd)
     assert rc == 2 and needle in err and "Traceback" not in err, err
@@ -285,7 +275,7 @@ def test_scene_too_large_for_the_machine_is_refused_before_anything_runs(tmp_pat
     scene = tmp_path / "s.toml"
     scene.write_text(_to_toml(BASE))
     monkeypatch.setattr(runner, "_ARRAYS_PER_STEP", 10 ** 9)
-    rc, err = _run_cli(["run", str(scene), "--out", str(tmp_path / "o.nc")])
+    rc, err = run_cli(["run", str(scene), "--out", str(tmp_path / "o.nc")])
     assert rc == 2 and "GiB" in err and "reduce cells.count" in err
     assert not (tmp_path / "o.nc").exists()
 

@@ -2,8 +2,6 @@
 ``analyze``, ``sweep`` and ``bench`` exit 2 with one line naming the problem, no
 traceback, and touch no file, for missing, foreign, truncated and empty datasets,
 out-of-range frame indices and bad options. Cases come from hypothesis."""
-import contextlib
-import io
 import os
 import shutil
 import tempfile
@@ -15,38 +13,15 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from spectralcells import scene as S
+from conftest import TINY, run_cli
 from spectralcells.cli import main
 from spectralcells.observers import NetCDFWriter
 from spectralcells.runner import run_scene
 from spectralcells.simulation import initial_state
 
-SCENE = """
-name = "verbs"
-seed = 1
-[domain]
-size = [24, 24]
-[time]
-dt = 0.5
-duration = 2
-output_interval = 0.5
-[cells]
-count = 3
-relax = 0
-[numerics]
-planner = "estimate"
-wisdom = false
-"""
+SCENE = TINY.replace('name = "tiny"', 'name = "verbs"')
 FRAMES = 5                      # t = 0, 0.5, ..., 2
 
-
-def _cli(args):
-    err = io.StringIO()
-    with contextlib.redirect_stderr(err), contextlib.redirect_stdout(io.StringIO()):
-        try:
-            rc = main(args)
-        except SystemExit as exc:       # argparse errors
-            rc = exc.code
-    return rc, err.getvalue()
 
 
 def _snapshot(folder: Path):
@@ -148,7 +123,7 @@ def test_bad_datasets_indices_and_options_exit_2_with_one_line(files):
             extra = [{"FOLDER": str(tmp), "NOWHERE/x.png": str(tmp / "no" / "x.png")}.get(a, a)
                      for a in extra]
             before = _snapshot(tmp)
-            rc, err = _cli([*verb[:1], str(src), *verb[1:], *extra])
+            rc, err = run_cli([*verb[:1], str(src), *verb[1:], *extra])
             assert rc == 2, (verb, kind, extra, err)
             assert "Traceback" not in err
             lines = err.strip().splitlines()
@@ -265,7 +240,7 @@ def test_bad_sweeps_exit_2_with_one_line_before_any_run(tmp_path_factory):
             elif kind == "dir":
                 sw.mkdir()
             before = _snapshot(tmp)
-            rc, err = _cli(["sweep", str(sw), "--out", str(tmp / "runs"), *extra])
+            rc, err = run_cli(["sweep", str(sw), "--out", str(tmp / "runs"), *extra])
             assert rc == 2, (kind, text, err)
             assert "Traceback" not in err and len(err.strip().splitlines()) == 1, (kind, err)
             assert _snapshot(tmp) == before and not (tmp / "runs").exists(), kind
@@ -306,7 +281,7 @@ def test_bench_refuses_bad_options_before_measuring(tmp_path, extra, needle):
     extra = [{"FOLDER": str(tmp_path), "NOWHERE/b.csv": str(tmp_path / "no" / "b.csv")}.get(a, a)
              for a in extra]
     before = _snapshot(tmp_path)
-    rc, err = _cli(["bench", "--quick", *extra])
+    rc, err = run_cli(["bench", "--quick", *extra])
     assert rc == 2 and needle in err and "Traceback" not in err, err
     assert len(err.strip().splitlines()) == 1, err
     assert _snapshot(tmp_path) == before

@@ -4,6 +4,7 @@ import numpy as np
 import pytest
 import xarray as xr
 
+from conftest import TINY
 from spectralcells import scene as S
 from spectralcells.analysis import state_label, summary
 from spectralcells.cli import main
@@ -107,24 +108,7 @@ def test_one_cell_run_says_1_cell(tmp_path, capsys):
     assert summary(out)["state"] == "unknown"
 
 
-THIN = """
-name = "thin"
-seed = 1
-[domain]
-size = [24, 24]
-[time]
-dt = 0.5
-duration = 2
-output_interval = 0.5
-[cells]
-count = 3
-relax = 0
-[numerics]
-planner = "estimate"
-wisdom = false
-[output]
-field_every = 3
-"""
+THIN = TINY.replace('name = "tiny"', 'name = "thin"') + "[output]\nfield_every = 3\n"
 
 
 def test_thinned_phi_has_its_own_time_and_no_nan_frames(tmp_path):
