@@ -224,8 +224,7 @@ class CellLayer:
             Ph = g.rfft2(b["P"])
             Gh = np.stack([-g.ikx[0] * Ph, -g.iky[:, 0, None] * Ph])
         if self.has_active_stress:
-            sxx, sxy = b["sxx"], b["sxy"]
-            fh = np.stack([g.ikx[0] * sxx + g.iky * sxy, g.ikx[0] * sxy - g.iky * sxx])
+            fh = self._stress_divergence_hat(b["sxx"], b["sxy"])
             Gh = fh if Gh is None else Gh + fh
         coupled = Gh is not None
         G = g.irfft2(Gh) if coupled else (b["zeros"], b["zeros"])
@@ -334,6 +333,12 @@ class CellLayer:
                                 for k in ("Q", "Q4", "S", "LS", "T", "SXX", "SXY")}
         return self._buf["box"]
 
+    def _stress_divergence_hat(self, sxx, sxy):
+        """The spectrum of ``div sigma_D`` (eq. 8's force density, ``(2, ny, nkx)``) from
+        the spectra of the traceless stress's ``xx`` and ``xy`` components on the box."""
+        g = self.box
+        return np.stack([g.ikx[0] * sxx + g.iky * sxy, g.ikx[0] * sxy - g.iky * sxx])
+
     def _forces_field(self, P, SXX, SXY):
         """``G = div sigma_D - grad P`` on the box from box fields (``sigma_D = -zeta
         (SXX, SXY)``, eq. 8); ``None`` when there is neither."""
@@ -344,7 +349,7 @@ class CellLayer:
             Gh = np.stack([-g.ikx[0] * Ph, -g.iky[:, 0, None] * Ph])
         if SXX is not None:
             sh = g.rfft2(np.stack([SXX, SXY])) * (-self.m.zeta)
-            fh = np.stack([g.ikx[0] * sh[0] + g.iky * sh[1], g.ikx[0] * sh[1] - g.iky * sh[0]])
+            fh = self._stress_divergence_hat(sh[0], sh[1])
             Gh = fh if Gh is None else Gh + fh
         return None if Gh is None else g.irfft2(Gh)
 
@@ -383,8 +388,7 @@ class CellLayer:
         if sum_stress:
             F = self._forces_field(None, box["SXX"], box["SXY"])
         elif stress:
-            sxx, sxy = b["sxx"], b["sxy"]
-            F = g.irfft2(np.stack([g.ikx[0] * sxx + g.iky * sxy, g.ikx[0] * sxy - g.iky * sxx]))
+            F = g.irfft2(self._stress_divergence_hat(b["sxx"], b["sxy"]))
         t = self._tick("scalar", t)
         px, py = physics.polar_unit(theta) if self.has_polar else (area, area)
         _kernels.local_rate_pointwise(

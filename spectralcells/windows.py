@@ -249,17 +249,9 @@ class WindowLayer(CellLayer):
         self.windows = Windows(grid, cell_grid)
         self.origin = np.zeros((self.n, 2), np.int64)
         self.windowed = True
-        self._gbuf = None
 
     def set_origin(self, origin):
         self.origin = origin
-
-    def _grid_buffers(self):
-        if self._gbuf is None:
-            shape = self.box.shape
-            self._gbuf = {k: np.zeros(shape, self.box.dtype)
-                          for k in ("Q", "Q4", "S", "LS", "T", "SXX", "SXY")}
-        return self._gbuf
 
     def _frames(self):
         oy = np.ascontiguousarray(self.origin[:, 0])
@@ -273,10 +265,8 @@ class WindowLayer(CellLayer):
         forces, the forward transform."""
         m, cg, n = self.m, self.grid, self.n
         b = self._buffers()
-        gb = self._grid_buffers()
-        oy = np.ascontiguousarray(self.origin[:, 0])
-        ox = np.ascontiguousarray(self.origin[:, 1])
-        order = spatial_order(self.origin)
+        gb = self._box_buffers()
+        oy, ox, order = self._frames()
         fwd = b["fwd"]
         # the active stress is summed on the grid, not from the spectra (module doc)
         phi, lap, area, Dxx, Dxy, t = self._fields(phih, b, 0.0, False)
