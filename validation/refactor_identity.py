@@ -1,0 +1,253 @@
+"""Same output before and after a refactor: the shipped and validation scenes, a few
+steps each, compared to round-off against a reference written at another commit.
+
+Every case runs one scene file (``runs/quickstart.toml``, ``runs/paper.toml`` and
+``validation/scenes/*.toml``) from its initial state (a short passive relaxation for the
+random layers) for a few steps in float64, on the whole box and on windows, with SBDF1
+and SBDF2, in both formulations (``model.velocity = "cell"`` and ``"local"``), plus a
+few variants on the quickstart that take the other branches of the step (CNAB2, the
+numerics options validation compares, the NumPy kernels, the accuracy guard's doubled
+step). It records the final fields on the box, the cell velocities and, on windows,
+the origins.
+
+    # on the tree before the change (e.g. a worktree of the old commit on PYTHONPATH)
+    PYTHONPATH=OLD python validation/refactor_identity.py --write-reference REF.npz
+    # on the tree after it
+    PYTHONPATH=NEW python validation/refactor_identity.py --check REF.npz --csv OUT.csv
+
+``--check`` prints, per case and array, the relative max difference
+``max|a - b| / max|b|`` and exits 1 when one exceeds ``--rtol`` (1e-12). The reference
+keeps the fields at 2048 fixed points per case (small enough to commit);
+``--full PATH`` writes a second reference with the whole fields, which ``--check``
+compares in full. Runs only the scene files and the public API (``Simulation``,
+``initial_state``, ``StepDoubling``), so the same script runs on both trees. About a
+minute on one core.
+
+``validation/results/refactor_identity_ref.npz`` is the reference of the tree before
+the IMEX step was made one (commit cc27c40); ``refactor_identity.csv`` beside it the
+comparison of the tree after.
+"""
+from __future__ import annotations
+
+import argparse
+import contextlib
+import csv
+import os
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parents[1]
+SAMPLES = 2048
+# steps per case: the paper scene a few dozen (the brief's shortened protocol), the rest a few
+STEPS = {"paper": 24, "quickstart": 24}
+STEPS_DEFAULT = 8
+WINDOW = 32.0
+
+
+def scene_files():
+    return [ROOT / "runs" / "quickstart.toml", ROOT / "runs" / "paper.toml"] + \
+        sorted((ROOT / "validation" / "scenes").glob("*.toml"))
+
+
+def cases():
+    """``(name, path, overrides, env, extra)`` of every case; ``extra``: ``"doubling"``
+    to record the accuracy guard's estimate too."""
+    out = []
+    for path in scene_files():
+        stem = path.stem
+        for velocity in ("cell", "local"):
+            for scheme in ("sbdf1", "sbdf2"):
+                for geom in ("box", "windows"):
+                    out.append((f"{stem}/{velocity}/{scheme}/{geom}", path,
+                                {"model.velocity": velocity, "time.scheme": scheme,
+                                 "geometry": geom}, {}, None))
+    q = ROOT / "runs" / "quickstart.toml"
+    variants = [
+        ("cnab2", {"time.scheme": "cnab2"}, {}),
+        ("advection-explicit", {"numerics.advection": "explicit"}, {}),
+        ("advection-explicit-sbdf2", {"numerics.advection": "explicit",
+                                      "time.scheme": "sbdf2"}, {}),
+        ("coupling-explicit", {"numerics.coupling": "explicit"}, {}),
+        ("adhesion-explicit", {"numerics.adhesion": "explicit"}, {}),
+        ("numpy-sbdf1", {}, {"SPECTRALCELLS_KERNELS": "numpy"}),
+        ("numpy-sbdf2", {"time.scheme": "sbdf2"}, {"SPECTRALCELLS_KERNELS": "numpy"}),
+        ("numpy-cnab2", {"time.scheme": "cnab2"}, {"SPECTRALCELLS_KERNELS": "numpy"}),
+        ("numpy-local-sbdf2", {"time.scheme": "sbdf2", "model.velocity": "local"},
+         {"SPECTRALCELLS_KERNELS": "numpy"}),
+    ]
+    for geom in ("box", "windows"):
+        for name, ov, env in variants:
+            if geom == "windows" and "numerics.adhesion" in ov:
+                continue   # windows always treat adhesion explicitly
+            out.append((f"quickstart/variant/{name}/{geom}", q, dict(ov, geometry=geom),
+                        env, None))
+        for scheme in ("sbdf1", "sbdf2"):
+            out.append((f"quickstart/doubling/{scheme}/{geom}", q,
+                        {"time.scheme": scheme, "geometry": geom}, {}, "doubling"))
+    return out
+
+
+@contextlib.contextmanager
+def environ(env):
+    old = {k: os.environ.get(k) for k in env}
+    os.environ.update(env)
+    try:
+        yield
+    finally:
+        for k, v in old.items():
+            if v is None:
+                os.environ.pop(k, None)
+            else:
+                os.environ[k] = v
+
+
+def build_scene(path, overrides):
+    from spectralcells import scene as scene_mod
+
+    base = scene_mod.load(path)
+    ov = {k: v for k, v in overrides.items() if k != "geometry"}
+    dt = base.time.dt
+    ov.update({"numerics.dtype": "float64", "numerics.threads": 1,
+               "numerics.planner": "estimate", "numerics.wisdom": False})
+    if base.cells.init == "random":
+        ov["cells.relax"] = 2 * dt          # the relaxation's passive steps, shortened
+    if overrides.get("geometry") == "windows":
+        L = min(base.domain.size)
+        ov["numerics.window"] = min(WINDOW, L)
+    return base.with_overrides(ov)
+
+
+def run_case(path, overrides, env, extra):
+    """``{array name: array}`` at the end of the case."""
+    from spectralcells.simulation import initial_state
+
+    with environ(env):
+        scene = build_scene(path, overrides)
+        steps = STEPS.get(Path(path).stem, STEPS_DEFAULT)
+        sim, state = initial_state(scene)
+        doubling = None
+        if extra == "doubling":
+            from spectralcells.accuracy import StepDoubling
+
+            doubling = StepDoubling(sim)
+            est = []
+        for _ in range(steps):
+            if doubling is not None and doubling.ready(state):
+                est.append(doubling.measure(state))
+            state = sim.run(state, 1)
+        rates = sim.evaluate(state)
+        out = {"phi": np.asarray(sim.phi_on_box(state), np.float64),
+               "vel_x": np.asarray(rates.vcx, np.float64),
+               "vel_y": np.asarray(rates.vcy, np.float64),
+               "theta": np.asarray(state.theta, np.float64)}
+        if state.origin is not None:
+            out["origin"] = np.asarray(state.origin, np.float64)
+        if doubling is not None:
+            out["step_error"] = np.asarray(est, np.float64)
+    return out
+
+
+def sample_index(shape, name):
+    """Fixed points of a field of ``shape`` (the same for both trees)."""
+    seed = sum(name.encode()) + 7919 * len(name)
+    size = int(np.prod(shape))
+    return np.random.default_rng(seed).choice(size, min(SAMPLES, size), replace=False)
+
+
+def reduce(name, arrays, full: bool):
+    """The arrays stored in a reference: ``phi`` at :func:`sample_index` (and whole with
+    ``full``), per-cell ``sum phi`` and ``sum phi^2``, the rest as they are."""
+    out = {}
+    for key, a in arrays.items():
+        if key == "phi":
+            idx = sample_index(a.shape, name)
+            out["phi_sample"] = a.reshape(-1)[idx]
+            out["phi_sum"] = a.sum(axis=(1, 2))
+            out["phi2_sum"] = (a * a).sum(axis=(1, 2))
+            if full:
+                out["phi"] = a
+        else:
+            out[key] = a
+    return out
+
+
+def rel_max(a, b):
+    a, b = np.asarray(a, np.float64), np.asarray(b, np.float64)
+    if a.shape != b.shape:
+        return np.inf
+    scale = np.abs(b).max(initial=0.0)
+    d = np.abs(a - b).max(initial=0.0)
+    return float(d / scale) if scale > 0 else float(d)
+
+
+def main(argv=None):
+    p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    g = p.add_mutually_exclusive_group(required=True)
+    g.add_argument("--write-reference", metavar="REF.npz")
+    g.add_argument("--check", metavar="REF.npz")
+    p.add_argument("--full", metavar="PATH", help="with --write-reference: also write the "
+                   "whole fields to PATH (not for committing)")
+    p.add_argument("--csv", metavar="PATH", help="with --check: the comparison as CSV")
+    p.add_argument("--rtol", type=float, default=1e-12)
+    p.add_argument("--only", help="run the cases whose name contains this string")
+    args = p.parse_args(argv)
+
+    import spectralcells
+
+    print(f"spectralcells from {Path(spectralcells.__file__).parent}", flush=True)
+    todo = [c for c in cases() if not args.only or args.only in c[0]]
+    results = {}
+    t0 = time.perf_counter()
+    for name, path, ov, env, extra in todo:
+        t = time.perf_counter()
+        results[name] = run_case(path, ov, env, extra)
+        print(f"{name}: {time.perf_counter() - t:.1f} s", flush=True)
+    print(f"{len(todo)} cases in {time.perf_counter() - t0:.0f} s", flush=True)
+
+    if args.write_reference:
+        flat = {f"{n}|{k}": v for n, arrs in results.items()
+                for k, v in reduce(n, arrs, False).items()}
+        np.savez_compressed(args.write_reference, **flat)
+        if args.full:
+            np.savez_compressed(args.full, **{f"{n}|{k}": v for n, arrs in results.items()
+                                              for k, v in reduce(n, arrs, True).items()})
+        print(f"wrote {args.write_reference}")
+        return 0
+
+    ref = np.load(args.check)
+    rows, worst = [], 0.0
+    for name, arrs in results.items():
+        red = reduce(name, arrs, True)
+        for key, a in red.items():
+            rk = f"{name}|{key}"
+            if rk not in ref:
+                continue
+            r = rel_max(a, ref[rk])
+            worst = max(worst, r)
+            rows.append({"case": name, "array": key, "rel_max_diff": f"{r:.3e}"})
+            flag = "" if r <= args.rtol else "  FAIL"
+            print(f"{name:50s} {key:11s} {r:.3e}{flag}")
+        missing = [k for k in ref.files if k.startswith(name + "|")
+                   and k.split("|", 1)[1] not in red]
+        for k in missing:
+            rows.append({"case": name, "array": k.split("|", 1)[1], "rel_max_diff": "missing"})
+            worst = np.inf
+            print(f"{name:50s} {k.split('|', 1)[1]:11s} missing  FAIL")
+    unseen = {k.split("|", 1)[0] for k in ref.files} - set(results)
+    if unseen and not args.only:
+        print(f"cases in the reference that did not run: {sorted(unseen)}")
+        worst = np.inf
+    if args.csv:
+        with open(args.csv, "w", newline="") as fh:
+            w = csv.DictWriter(fh, fieldnames=["case", "array", "rel_max_diff"])
+            w.writeheader()
+            w.writerows(rows)
+    print(f"worst relative max difference {worst:.3e} (tolerance {args.rtol:g})")
+    return 0 if worst <= args.rtol else 1
+
+
+if __name__ == "__main__":
+    sys.exit(main())
