@@ -76,24 +76,6 @@ def doubled(scheme: IMEXScheme, ratio: float = 2.0) -> IMEXScheme:
     raise ValueError(f"no variable-step form of scheme {scheme.name!r}")
 
 
-class DoubledIntegrator(Integrator):
-    """An integrator whose step is ``ratio`` times the step between its stored levels:
-    the translation of the cells over the step is extrapolated from the two velocities
-    at the step ratio (the midpoint of the new step)."""
-
-    def __init__(self, scheme, layer, dt, translate=False, ratio=2.0):
-        super().__init__(doubled(scheme, ratio), layer, dt, translate=translate)
-        self.ratio = float(ratio)
-
-    def _displacement(self, levels, order):
-        lv = levels[0]
-        if order >= 2 and len(levels) > 1 and levels[1].vx is not None:
-            p, w = levels[1], self.ratio
-            return (self.dt * ((1 + w / 2) * lv.vx - w / 2 * p.vx),
-                    self.dt * ((1 + w / 2) * lv.vy - w / 2 * p.vy))
-        return self.dt * lv.vx, self.dt * lv.vy
-
-
 def _copy(a):
     return None if a is None else np.array(a, copy=True)
 
@@ -130,7 +112,7 @@ class StepDoubling:
 
     Two simulations of the scene without polarity noise on the run's box grid (its FFT
     plans keep no state between calls), one at ``dt`` with the run's scheme and one at
-    ``2 dt`` (:class:`DoubledIntegrator`), built on the first measurement and kept:
+    ``2 dt`` (the :func:`doubled` scheme), built on the first measurement and kept:
     everything a step writes into is their own. Building them for every check instead
     would cost as much as six steps (quickstart: a check is then 9.5 steps, 3.5 kept)."""
 
@@ -143,10 +125,10 @@ class StepDoubling:
         self.order = sim.integrator.scheme.order
         self.one = Simulation(quiet, grid=sim.grid)
         self.two = Simulation(replace(quiet, time=replace(quiet.time, dt=2 * dt)), grid=sim.grid)
-        it = self.two.integrator
-        self.two.integrator = DoubledIntegrator(sim.integrator.scheme, self.two.layer, 2 * dt,
-                                                translate=it.translate)
-        self.two.integrator.in_place = it.in_place
+        # the step of 2 dt from levels dt apart: the variable-step scheme, and the
+        # cells' displacement extrapolated at that ratio (CellLayer.displacement)
+        self.two.integrator = Integrator(doubled(sim.integrator.scheme), self.two.layer,
+                                         2 * dt, ratio=2.0)
         self.box_shape = sim.grid.shape
 
     def ready(self, state: State) -> bool:

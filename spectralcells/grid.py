@@ -103,6 +103,17 @@ class Grid:
             w[-1] = 1.0
         self.parseval_w = (w[None, :] * self.dA / (self.nx * self.ny)).astype(dt)
         self._plans: dict = {}
+        self._backends: dict = {}
+
+    def backend(self, name: str = "numpy"):
+        """The array operations of the time step on this grid's arrays
+        (:mod:`spectralcells.backend`): ``"numpy"`` (the reference) or ``"numba"``
+        (fused kernels); one object per name, built on first use."""
+        if name not in self._backends:
+            from .backend import BACKENDS
+
+            self._backends[name] = BACKENDS[name](self)
+        return self._backends[name]
 
     @property
     def fshape(self) -> tuple[int, int]:

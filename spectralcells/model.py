@@ -8,7 +8,8 @@ holds the stiff ``2 gamma lam k^2`` Cahn-Hilliard term and, when
 ``numerics.adhesion = "implicit"``, the adhesion coupling
 ``+2 omega lam sum_{j!=i} lap phi_j`` (rank one across cells, so its solve is two
 divisions per wavenumber). Everything else is explicit: the double well, area and
-repulsion terms, and advection (unless the integrator translates cells exactly).
+repulsion terms, and advection (unless cells move by exact translation,
+:meth:`CellLayer.carry`).
 
 Terms whose coefficients are zero are skipped, and a one-cell scene computes no
 interactions.
@@ -59,20 +60,26 @@ class CellLayer:
     """The right-hand side of the multi-phase-field model for one scene.
 
     ``model`` is a :class:`spectralcells.scene.Model` (possibly with ``alpha = zeta = 0``
-    for passive relaxation), ``advect``: ``"translate"`` (the integrator moves cells; no
-    advection term here), ``"explicit"`` or ``"none"``. ``box``: the periodic box the
+    for passive relaxation), ``advect``: ``"translate"`` (cells move by an exact
+    translation of their spectra over each step, :meth:`carry`; no advection term in
+    the rates), ``"explicit"`` or ``"none"``. ``box``: the periodic box the
     cells live in, when ``grid`` is not it (per-cell windows, :mod:`spectralcells.windows`);
     the velocity coupling's point cover is of its points.
     """
 
     def __init__(self, model, grid, n_cells: int, R: float, adhesion: str = "implicit",
                  advect: str = "explicit", kernels: str | None = None,
-                 coupling: str = "explicit", dt: float | None = None, box=None):
+                 coupling: str = "explicit", dt: float | None = None, box=None,
+                 reuse_rate: bool = False):
         self.m = model
         self.grid = grid
         self.box = box if box is not None else grid
         self.n = int(n_cells)
         self.R = float(R)
+        if advect not in ("translate", "explicit", "none"):
+            raise ValueError(f"advect={advect!r}: use translate, explicit or none")
+        if advect == "translate" and model.velocity != "cell":
+            raise ValueError("advect='translate' needs model.velocity = 'cell'")
         self.advect = advect
         self.velocity = model.velocity
         self.interacting = self.n > 1
@@ -91,6 +98,8 @@ class CellLayer:
         if backend == "numba" and not _kernels.AVAILABLE:
             raise ValueError("kernels='numba' needs numba: pip install spectralcells[fast]")
         self.fused = backend != "numpy" and _kernels.AVAILABLE
+        # the array operations of the time step (spectralcells.backend)
+        self.ops = grid.backend("numba" if self.fused else "numpy")
         # cells on windows of their own (spectralcells.windows) rather than on the box
         self.windowed = False
         self.stab = 0.0
@@ -106,9 +115,9 @@ class CellLayer:
             self.coupling = RigidCoupling(self.n, model.kappa, model.lam, model.xi, b.dA,
                                           (b.h, b.h), dt, shape=b.shape)
         self._buf = None
-        # set by the integrator's owner when no step keeps an explicit rate (one-step
-        # schemes): the fused path then writes every rate into the same buffer
-        self.reuse_rate = False
+        # no step keeps an explicit rate past the next evaluation (one-step schemes):
+        # the fused path then writes every rate into the same buffer
+        self.reuse_rate = bool(reuse_rate)
         # seconds per phase of the fused path, accumulated when set to a dict
         # (``spectralcells bench``): spectra, transforms, pressure, scalar, local, fourier
         self.timings: dict | None = None
@@ -135,22 +144,45 @@ class CellLayer:
         total = rhs.sum(axis=0) / (d + self.n * e)
         return (rhs - e * total) / d
 
-    def solve_into(self, a0: float, c0dt: float, rhs, total=None):
-        """:meth:`solve` in place on ``rhs``, Nyquist modes zeroed (the integrator's
-        fast path). ``total``: ``sum_i rhs_i`` when the caller already has it."""
-        g = self.grid
+    @property
+    def rank_one(self) -> bool:
+        """Whether the implicit operator couples the cells (its solve needs ``sum_i``)."""
+        return self.lin_rank1 is not None
+
+    def solve_level(self, a0: float, c0dt: float, rhs, total=None):
+        """The new level of a step: :meth:`solve` on the layer's backend, Nyquist modes
+        zeroed; may overwrite ``rhs``. ``total``: ``sum_i rhs_i`` when the caller
+        already has it."""
         d = a0 + c0dt * self.lin_diag
-        rank1 = self.lin_rank1 is not None
-        if rank1:
-            e = c0dt * self.lin_rank1
-            if total is None:
-                total = rhs.sum(axis=0)
-        else:
-            e, total = d, rhs[0]   # placeholders, unused
-        _kernels.solve_rank1(rhs, d, e, total, rank1,
-                             g.ny // 2 if g.ny % 2 == 0 else -1,
-                             g.nx // 2 if g.nx % 2 == 0 else -1)
-        return rhs
+        e = c0dt * self.lin_rank1 if self.lin_rank1 is not None else None
+        return self.ops.solve(rhs, d, e, total)
+
+    # ---- advection by translation ---------------------------------------------------
+    def displacement(self, levels, order: int, dt: float, ratio: float = 1.0):
+        """``(dx, dy)``, each ``(cell,)``: how far each cell moves over a step of
+        ``dt`` from level ``levels[0]``: ``dt V^n`` at first order; at second order the
+        velocity extrapolated to the step's midpoint, ``dt ((1 + w/2) V^n - w/2
+        V^{n-1})``, ``w = ratio`` the new step over the one between the two levels."""
+        lv = levels[0]
+        if order >= 2 and len(levels) > 1 and levels[1].vx is not None:
+            p, w = levels[1], float(ratio)
+            return (dt * ((1 + w / 2) * lv.vx - w / 2 * p.vx),
+                    dt * ((1 + w / 2) * lv.vy - w / 2 * p.vy))
+        return dt * lv.vx, dt * lv.vy
+
+    def carry(self, levels, keep: int, order: int, dt: float, ratio: float = 1.0):
+        """The translation hook of the step: with ``advect = "translate"``, carries the
+        first ``keep`` of ``levels`` (the ones the history keeps; their spectra and
+        rates are replaced by new arrays) into the frame of the new level, moved by
+        :meth:`displacement`, and returns the shift (of :attr:`ops`) that carries the
+        others in the rhs; ``None``, and nothing moved, without translation."""
+        if self.advect != "translate":
+            return None
+        shift = self.ops.shift(*self.displacement(levels, order, dt, ratio))
+        for lev in levels[:keep]:
+            lev.uh = self.ops.translate(lev.uh, shift)
+            lev.Nh = self.ops.translate(lev.Nh, shift)
+        return shift
 
     # ---- explicit part ------------------------------------------------------------------
     def explicit(self, phih, theta, v_prev=None) -> Rates:

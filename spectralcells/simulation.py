@@ -118,27 +118,25 @@ class Simulation:
         self.passive = passive
         self.model = model
         self.n = scene.cells.count
-        advect = scene.advection
-        advect_layer = "none" if advect == "translate" else advect
+        scheme = get_scheme(scene.time.scheme)
+        # one-step schemes keep no rate past its step: the layer reuses one buffer
+        reuse = scheme.stored_levels == 0
         # per-cell windows (numerics.window > 0): cells on small grids that follow them
         self.windows = None
         if nu.window:
             from .windows import WindowLayer, window_grid
 
             self.layer = WindowLayer(model, self.grid, window_grid(self.grid, nu.window),
-                                     self.n, scene.cells.radius, advect=advect_layer,
-                                     coupling=nu.coupling, dt=scene.time.dt)
+                                     self.n, scene.cells.radius, advect=scene.advection,
+                                     coupling=nu.coupling, dt=scene.time.dt,
+                                     reuse_rate=reuse)
             self.windows = self.layer.windows
         else:
             self.layer = CellLayer(model, self.grid, self.n, scene.cells.radius,
-                                   adhesion=nu.adhesion, advect=advect_layer,
-                                   coupling=nu.coupling, dt=scene.time.dt)
+                                   adhesion=nu.adhesion, advect=scene.advection,
+                                   coupling=nu.coupling, dt=scene.time.dt, reuse_rate=reuse)
         self.cell_grid = self.layer.grid
-        self.integrator = Integrator(get_scheme(scene.time.scheme), self.layer, scene.time.dt,
-                                     translate=advect == "translate")
-        # one-step schemes keep no rate and no past level: buffers are reused in place
-        self.layer.reuse_rate = self.integrator.stored_levels == 0
-        self.integrator.in_place = self.integrator.stored_levels == 0
+        self.integrator = Integrator(scheme, self.layer, scene.time.dt)
 
     # ---- state -----------------------------------------------------------------------
     def state_from_fields(self, phi, theta, rng, time=0.0, step=0) -> State:

@@ -8,21 +8,24 @@ so the only solve is ``(a_0 - c_0 dt L) u^{n+1} = rhs``, diagonal per wavenumber
 the rank-one adhesion coupling, see :mod:`spectralcells.model`). Adding a scheme is
 adding a table. Multistep schemes start with the first-order member of their family.
 
-Cells can be advected by exact translation instead of an explicit ``V . grad phi``
-term (the integrating-factor form of the scheme): each stored level is carried to the
-frame of the new level by multiplying its spectrum by ``exp(-i k . d_i)`` before the
-rhs is formed, with the step's displacement ``d_i`` extrapolated from the recent cell
-velocities at the scheme's order.
+:class:`Integrator` writes the step once, for every scheme, layer and backend: the
+rhs ``sum_j (-a_{j+1} u^{n-j} + dt b_j N^{n-j} + dt c_{j+1} L u^{n-j})`` from the table
+(:meth:`IMEXScheme.coefficients`), then the solve. What it needs of the model is the
+layer's (:class:`spectralcells.model.CellLayer`): ``apply_L``, ``solve_level``, and the
+translation hook ``carry``; of the arrays, the layer's backend
+(:mod:`spectralcells.backend`: NumPy reference or numba-fused) sums the terms.
+
+Cells advected by exact translation (the integrating-factor form of the scheme) are
+the layer's business: ``carry`` moves the stored levels into the frame of the new level
+(each spectrum times ``exp(-i k . d_i)``, ``d_i`` the step's displacement the layer
+extrapolates from the recent cell velocities at the scheme's order) and returns the
+shift for the terms used once, which the backend applies on the fly.
 """
 from __future__ import annotations
 
 from dataclasses import dataclass, field
 
 import numpy as np
-
-from . import kernels as _kernels
-
-_ONE2 = np.ones((1, 1), complex)   # placeholder shift factors for unshifted levels
 
 
 @dataclass(frozen=True)
@@ -42,6 +45,19 @@ class IMEXScheme:
     @property
     def order(self) -> int:
         return len(self.b)
+
+    @property
+    def stored_levels(self) -> int:
+        """Levels kept between steps: the new one plus these make a full step."""
+        return max(self.levels, self.order) - 1
+
+    def coefficients(self, dt: float) -> list[tuple[float, float, float]]:
+        """``(cu, cN, cL)`` of each level ``u^{n-j}``, ``j = 0, 1, ...``: the rhs is
+        ``sum_j cu u^{n-j} + cN N^{n-j} + cL L u^{n-j}``."""
+        a, b, c = self.a, self.b, self.c
+        return [(-a[j + 1] if j + 1 < len(a) else 0.0, dt * b[j] if j < len(b) else 0.0,
+                 dt * c[j + 1] if j + 1 < len(c) else 0.0)
+                for j in range(max(len(a) - 1, len(b)))]
 
 
 SCHEMES = {
@@ -71,7 +87,6 @@ class Level:
     Nh: np.ndarray
     vx: np.ndarray | None = None
     vy: np.ndarray | None = None
-    shifted: bool = False   # already carried to the new level's frame (within a step)
 
 
 @dataclass
@@ -83,16 +98,22 @@ class History:
 
 
 class Integrator:
-    """Applies a scheme to a :class:`spectralcells.model.CellLayer`."""
+    """Applies a scheme to a :class:`spectralcells.model.CellLayer`.
 
-    def __init__(self, scheme: IMEXScheme, layer, dt: float, translate: bool = False):
+    ``ratio``: the new step over the step between the stored levels, when ``scheme``
+    is the variable-step form for that ratio (the accuracy guard's doubled step,
+    :func:`spectralcells.accuracy.doubled`); it sets the extrapolation of the cells'
+    displacement."""
+
+    def __init__(self, scheme: IMEXScheme, layer, dt: float, ratio: float = 1.0):
         self.scheme = scheme
         self.layer = layer
         self.dt = float(dt)
-        self.translate = translate
-        self.in_place = False   # see _step_fused; set by the owner of the state
-        # levels kept between steps: the new one plus these make a full step
-        self.stored_levels = max(scheme.levels, scheme.order) - 1
+        self.ratio = float(ratio)
+        self.stored_levels = scheme.stored_levels
+        # a one-step scheme keeps no level: the new level may overwrite the old one
+        # (each element of the rhs reads only the same element of u^n)
+        self.in_place = self.stored_levels == 0
         self.chain = [scheme]
         while self.chain[-1].startup:
             self.chain.append(get_scheme(self.chain[-1].startup))
@@ -104,86 +125,31 @@ class Integrator:
                 return s
         return self.chain[-1]
 
-    def step(self, history: History, uh, rates) -> np.ndarray:
+    def step(self, history: History, uh, rates):
         """Advance ``uh`` (level n, explicit rates already evaluated) to level n+1.
 
-        ``history`` is updated in place: level n is pushed, old levels dropped."""
+        ``history`` is updated in place: level n is pushed, old levels dropped, the
+        kept ones carried into the new level's frame. With a one-step scheme ``uh``
+        may be overwritten."""
+        layer, dt = self.layer, self.dt
         levels = [Level(uh, rates.Nh, rates.vx, rates.vy)] + history.levels
         s = self.scheme_for(len(levels))
-        if self._fused(s):
-            return self._step_fused(history, levels, s)
-        dt = self.dt
-        # Implicit terms of past levels, in the frame each level is stored in: L couples
-        # cells (rank-one adhesion), so it must act before the per-cell shift,
-        # E_i (L u)_i, not (L (E u))_i (the latter made CNAB2 first order).
-        Lu = {j: self.layer.apply_L(levels[j - 1].uh) for j in range(1, len(s.a)) if s.c[j]}
-        E = None
-        if self.translate:
-            dx, dy = self._displacement(levels, s.order)
-            E = self.layer.grid.shift_factors(dx, dy)
-            for lev in levels[: max(s.levels, s.order)]:
-                lev.uh = lev.uh * E
-                lev.Nh = lev.Nh * E
-        rhs = dt * s.b[0] * levels[0].Nh
-        for j in range(1, len(s.b)):
-            rhs += dt * s.b[j] * levels[j].Nh
-        for j in range(1, len(s.a)):
-            rhs -= s.a[j] * levels[j - 1].uh
-            if s.c[j]:
-                rhs += dt * s.c[j] * (Lu[j] * E if E is not None else Lu[j])
-        new = self.layer.grid.drop_nyquist(self.layer.solve(s.a[0], s.c[0] * dt, rhs))
-        history.levels = levels[: self.stored_levels]
-        return new
-
-    def _fused(self, s: IMEXScheme) -> bool:
-        """The fused path needs numba, a layer with the in-place solve, and no implicit
-        operator on past levels (SBDF; CNAB takes the generic path)."""
-        return (_kernels.AVAILABLE and getattr(self.layer, "fused", False)
-                and not any(s.c[1:]))
-
-    def _step_fused(self, history: History, levels, s: IMEXScheme) -> np.ndarray:
-        """:meth:`step` in two passes over the spectra: ``rhs = sum_j E (-a_{j+1} u_j +
-        dt b_j N_j)`` with the translation ``E`` built on the fly, then the in-place
-        solve. Only levels kept in the history are shifted into new arrays."""
-        dt = self.dt
-        grid = self.layer.grid
-        used = max(s.levels, s.order)
-        ex = ey = None
-        if self.translate:
-            ex, ey = grid.shift_axes(*self._displacement(levels, s.order))
-            for lev in levels[: min(used, self.stored_levels)]:
-                u, N = np.empty_like(lev.uh), np.empty_like(lev.Nh)
-                _kernels.shift_into(u, lev.uh, ex, ey)
-                _kernels.shift_into(N, lev.Nh, ex, ey)
-                lev.uh, lev.Nh = u, N
-                lev.shifted = True
-        # one-step schemes: the new level overwrites the old one (each element of the
-        # rhs reads only the same element of u^n), which nothing keeps
-        rhs = levels[0].uh if self.in_place and not levels[0].shifted else \
-            np.empty_like(levels[0].uh)
-        rank1 = getattr(self.layer, "lin_rank1", None) is not None
-        total = np.empty(rhs.shape[1:], rhs.dtype)
-        nterms = max(len(s.a) - 1, len(s.b))
-        for j in range(nterms):
+        coeffs = s.coefficients(dt)
+        keep = self.stored_levels
+        # L couples cells (rank-one adhesion), so it acts on each level in the frame
+        # it is stored in, before the per-cell translation: E_i (L u)_i, not
+        # (L (E u))_i (the latter made CNAB2 first order)
+        Lu = [layer.apply_L(levels[j].uh) if cL else None
+              for j, (_, _, cL) in enumerate(coeffs)]
+        shift = layer.carry(levels, keep, s.order, dt, self.ratio)
+        terms = []
+        for j, (cu, cN, cL) in enumerate(coeffs):
             lev = levels[j]
-            cu = -s.a[j + 1] if j + 1 < len(s.a) else 0.0
-            cN = dt * s.b[j] if j < len(s.b) else 0.0
-            shift = self.translate and not getattr(lev, "shifted", False)
-            args = (ex if shift else _ONE2, ey if shift else _ONE2, shift, total,
-                    rank1 and j == nterms - 1)
-            if rhs is lev.uh:
-                _kernels.shift_axpy_inplace(rhs, cu, lev.Nh, cN, *args)
-            else:
-                _kernels.shift_axpy(rhs, j == 0, lev.uh, cu, lev.Nh, cN, *args)
-        for lev in levels:
-            lev.shifted = False
-        new = self.layer.solve_into(s.a[0], s.c[0] * dt, rhs, total if rank1 else None)
-        history.levels = levels[: self.stored_levels]
+            terms.append((lev.uh, cu, lev.Nh, cN, j >= keep))   # kept: already carried
+            if cL:
+                terms.append((Lu[j], cL, None, 0.0, True))
+        rhs, total = layer.ops.combine(terms, shift, out=uh if self.in_place else None,
+                                       want_total=layer.rank_one)
+        new = layer.solve_level(s.a[0], s.c[0] * dt, rhs, total)
+        history.levels = levels[:keep]
         return new
-
-    def _displacement(self, levels, order):
-        lv = levels[0]
-        if order >= 2 and len(levels) > 1 and levels[1].vx is not None:
-            p = levels[1]
-            return (self.dt * (1.5 * lv.vx - 0.5 * p.vx), self.dt * (1.5 * lv.vy - 0.5 * p.vy))
-        return self.dt * lv.vx, self.dt * lv.vy

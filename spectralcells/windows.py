@@ -239,9 +239,10 @@ class WindowLayer(CellLayer):
     formulation only; adhesion explicit."""
 
     def __init__(self, model, grid, cell_grid, n_cells, R, advect="none", kernels=None,
-                 coupling="implicit", dt=None):
+                 coupling="implicit", dt=None, reuse_rate=False):
         super().__init__(model, cell_grid, n_cells, R, adhesion="explicit", advect=advect,
-                         kernels=kernels, coupling=coupling, dt=dt, box=grid)
+                         kernels=kernels, coupling=coupling, dt=dt, box=grid,
+                         reuse_rate=reuse_rate)
         self.stab = adhesion_stabiliser(model, self.n, cell_grid, grid) if \
             self.has_adhesion else 0.0
         # implicit 2 lam (gamma + s) k^2, explicit -2 lam s lap phi_i in the local rate

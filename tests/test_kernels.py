@@ -107,12 +107,16 @@ def test_shift_axpy_is_the_exact_translation(grid, fields, rng):
 
 
 @pytest.mark.parametrize("omega", [0.005, 0.0])
-def test_solve_rank1_matches_layer_solve(grid, fields, omega):
+@pytest.mark.parametrize("backend", ["numba", "numpy"])
+def test_solve_level_matches_layer_solve(grid, fields, omega, backend):
+    """The step's solve on either backend is the layer's reference solve with the
+    Nyquist modes zeroed (the fused one in place)."""
     _, phih = fields
-    layer = CellLayer(Model(omega=omega), grid, 5, 4.0)
+    layer = CellLayer(Model(omega=omega), grid, 5, 4.0, kernels=backend)
+    assert layer.ops.name == backend and layer.rank_one == (omega != 0.0)
     a0, c0dt = 1.5, 0.7
     expected = grid.drop_nyquist(layer.solve(a0, c0dt, phih))
-    got = layer.solve_into(a0, c0dt, phih.copy())
+    got = layer.solve_level(a0, c0dt, phih.copy())
     close(got, expected)
 
 
@@ -127,7 +131,7 @@ def test_advect_explicit_matches_gradient(grid, fields, rng):
 LAYERS = {  # the cell formulation in every combination the fused path handles
     "paper": ({}, {}),
     "explicit-adhesion": ({}, {"adhesion": "explicit"}),
-    "translate": ({}, {"advect": "none"}),
+    "translate": ({}, {"advect": "translate"}),
     "no-adhesion": ({"omega": 0.0}, {}),
     "no-repulsion": ({"kappa": 0.0}, {}),
     "passive": ({"zeta": 0.0, "alpha": 0.0}, {}),
@@ -157,28 +161,61 @@ def test_fused_layer_equals_numpy_layer(grid, fields, rng, case):
     assert np.abs(got.Dxy - ref.Dxy).max() < 1e-12 * Dref
 
 
-@pytest.mark.parametrize("scheme,translate,in_place", [
+@pytest.mark.parametrize("scheme,translate,reuse", [
     ("sbdf1", True, False), ("sbdf2", True, False), ("sbdf1", False, False),
-    ("sbdf2", False, False), ("sbdf1", True, True), ("sbdf1", False, True)])
-def test_fused_integrator_equals_generic_step(grid, fields, rng, scheme, translate, in_place):
-    """Several steps, so the multistep history (shifted into each new frame) is used;
-    ``in_place``: the one-step scheme's new level overwrites the old one, and the rate
-    buffer is reused (what Simulation sets up for SBDF1)."""
+    ("sbdf2", False, False), ("sbdf1", True, True), ("sbdf1", False, True),
+    ("cnab2", True, False), ("cnab2", False, False)])
+def test_fused_step_equals_numpy_step(grid, fields, rng, scheme, translate, reuse):
+    """One step routine, two backends: several steps, so the multistep history
+    (carried into each new frame) is used; SBDF1's new level overwrites the old one,
+    with (``reuse``) the rate buffer reused as Simulation sets it up; CNAB2 has the
+    implicit operator on a past level, which must act before the translation (with
+    implicit adhesion it couples the cells)."""
     _, phih = fields
     model = Model(zeta=0.03)
     theta = rng.uniform(-np.pi, np.pi, 5)
-    advect = "none" if translate else "explicit"
+    advect = "translate" if translate else "explicit"
     runs = []
     for backend in ("numba", "numpy"):
-        layer = CellLayer(model, grid, 5, 4.0, advect=advect, kernels=backend)
-        integ = Integrator(get_scheme(scheme), layer, 0.5, translate=translate)
-        integ.in_place = layer.reuse_rate = in_place
-        assert integ._fused(get_scheme(scheme)) == (backend == "numba")
+        layer = CellLayer(model, grid, 5, 4.0, advect=advect, kernels=backend,
+                          reuse_rate=reuse)
+        assert layer.ops.name == backend and layer.rank_one
+        integ = Integrator(get_scheme(scheme), layer, 0.5)
+        assert integ.in_place == (scheme == "sbdf1")
         u, hist = phih.copy(), History()
         for _ in range(4):
             u = integ.step(hist, u, layer.explicit(u, theta))
+        assert len(hist.levels) == get_scheme(scheme).stored_levels
         runs.append(u)
     close(runs[0], runs[1], rtol=1e-11)
+
+
+def test_carry_translates_the_kept_levels_exactly(grid, fields, rng):
+    """The translation hook moves the levels the history keeps by the step's
+    displacement (second order: the velocity extrapolated to the step's midpoint) and
+    hands back the same shift for the rest; without translation it moves nothing."""
+    from spectralcells.timestepping import Level
+
+    _, phih = fields
+    v0, v1 = rng.standard_normal((2, 5)), rng.standard_normal((2, 5))
+    dt = 0.5
+    for backend in ("numba", "numpy"):
+        layer = CellLayer(Model(), grid, 5, 4.0, advect="translate", kernels=backend)
+        levels = [Level(phih.copy(), 2 * phih, v0[0], v0[1]),
+                  Level(3 * phih, 4 * phih, v1[0], v1[1])]
+        shift = layer.carry(levels, 1, 2, dt)
+        dx, dy = dt * (1.5 * v0[0] - 0.5 * v1[0]), dt * (1.5 * v0[1] - 0.5 * v1[1])
+        E = grid.shift_factors(dx, dy)
+        close(levels[0].uh, E * phih)
+        close(levels[0].Nh, E * 2 * phih)
+        assert np.array_equal(levels[1].uh, 3 * phih)      # not kept: left to the rhs
+        close(layer.ops.translate(phih, shift), E * phih)
+        # the accuracy guard's step of 2 dt extrapolates at the step ratio 2
+        d2 = layer.displacement(levels, 2, 2 * dt, ratio=2.0)
+        close(d2[0], 2 * dt * (2.0 * v0[0] - 1.0 * v1[0]))
+        still = CellLayer(Model(), grid, 5, 4.0, advect="explicit", kernels=backend)
+        lv = [Level(phih.copy(), phih, v0[0], v0[1])]
+        assert still.carry(lv, 1, 1, dt) is None and np.array_equal(lv[0].uh, phih)
 
 
 def test_float32_fused_layer_agrees_with_float64_reference(fields, rng):

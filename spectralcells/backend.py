@@ -1,0 +1,138 @@
+"""The array operations of the time step behind one interface, owned by the grid.
+
+The integrator (:mod:`spectralcells.timestepping`) writes one IMEX step; what it needs
+of the arrays is three operations on half spectra ``(cell, ny, nkx)``:
+
+- ``shift(dx, dy)``: the exact translation of field ``i`` by ``(dx_i, dy_i)``, in the
+  form :meth:`translate` and :meth:`combine` take;
+- ``combine(terms, shift)``: the right-hand side ``sum_t c_t E_t a_t`` of a step, each
+  term a level's spectrum, explicit rate or implicit part with its coefficient, carried
+  to the new level's frame (``E_t`` the shift) on the way when it is not there yet;
+- ``solve(rhs, d, e, total)``: ``(d + e 1 1^T) x = rhs`` per wavenumber (the implicit
+  operator, diagonal plus the rank-one adhesion coupling across cells), the Nyquist
+  modes zeroed.
+
+:class:`NumpyBackend` is the reference: plain array expressions, new arrays.
+:class:`NumbaBackend` does the same in the fused kernels of :mod:`spectralcells.kernels`:
+the translation's factors built on the fly from their two separable axes, the rhs and
+its sum over cells in one pass, the solve in place (and, for one-step schemes, the rhs
+in place of the old level). Both give the same numbers to round-off
+(``tests/test_kernels.py``). A GPU backend (CuPy, cuFFT) would implement the same
+methods on its arrays; nothing above this module asks which backend it runs on.
+"""
+from __future__ import annotations
+
+import numpy as np
+
+from . import kernels as _kernels
+
+_ONE2 = np.ones((1, 1), complex)   # placeholder factors of terms already in the new frame
+
+
+class NumpyBackend:
+    """The reference implementation (NumPy expressions) for the arrays of ``grid``."""
+
+    name = "numpy"
+    xp = np
+
+    def __init__(self, grid):
+        self.grid = grid
+
+    def shift(self, dx, dy):
+        """The translation by ``(dx_i, dy_i)``: the multipliers ``exp(-i k . d_i)``
+        ``(cell, ny, nkx)``."""
+        return self.grid.shift_factors(dx, dy)
+
+    def translate(self, a, shift):
+        """``E a`` as a new array."""
+        return a * shift
+
+    def combine(self, terms, shift, out=None, want_total=False):
+        """``(rhs, total)``: ``rhs = sum_t c_t E_t a_t`` over ``terms``, tuples ``(a, c,
+        N, cN, move)`` that stand for ``c a + cN N`` (``N`` may be ``None``), shifted by
+        ``shift`` when ``move`` (and ``shift`` is not ``None``). The rates are summed
+        first, then the levels, in the order given. ``out`` and ``want_total`` are
+        hints this backend does not need (``total`` is ``None``)."""
+        def moved(a, move):
+            return a * shift if move and shift is not None else a
+
+        rhs = None
+        for a, c, N, cN, move in terms:
+            if N is not None and cN:
+                x = cN * moved(N, move)
+                if rhs is None:
+                    rhs = x
+                else:
+                    rhs += x
+        for a, c, N, cN, move in terms:
+            if c:
+                x = c * moved(a, move)
+                if rhs is None:
+                    rhs = x
+                else:
+                    rhs += x
+        return rhs, None
+
+    def solve(self, rhs, d, e=None, total=None):
+        """``x`` with ``(d + e 1 1^T) x = rhs`` per wavenumber (Sherman-Morrison across
+        cells; ``e`` ``None``: ``x = rhs/d``), the Nyquist modes zeroed. ``total``:
+        ``sum_i rhs_i`` when the caller has it."""
+        if e is None:
+            x = rhs / d
+        else:
+            t = (rhs.sum(axis=0) if total is None else total) / (d + rhs.shape[0] * e)
+            x = (rhs - e * t) / d
+        return self.grid.drop_nyquist(x)
+
+
+class NumbaBackend(NumpyBackend):
+    """:class:`NumpyBackend` on the fused kernels (module doc)."""
+
+    name = "numba"
+
+    def shift(self, dx, dy):
+        """The translation's separable factors ``(exp(-i kx dx_i), exp(-i ky dy_i))``."""
+        return self.grid.shift_axes(dx, dy)
+
+    def translate(self, a, shift):
+        out = np.empty_like(a)
+        _kernels.shift_into(out, a, shift[0], shift[1])
+        return out
+
+    def combine(self, terms, shift, out=None, want_total=False):
+        """One pass per term: ``rhs (=|+=) E (c a + cN N)``; ``out``: the first term's
+        ``a`` to overwrite with the rhs (one-step schemes, whose old level nothing
+        keeps); ``want_total``: ``sum_i rhs_i`` too, accumulated in the last pass."""
+        first = terms[0][0]
+        rhs = out if out is not None else np.empty_like(first)
+        total = np.empty(rhs.shape[1:], rhs.dtype)
+        ex, ey = shift if shift is not None else (_ONE2, _ONE2)
+        last = len(terms) - 1
+        for j, (a, c, N, cN, move) in enumerate(terms):
+            move = move and shift is not None
+            args = (ex if move else _ONE2, ey if move else _ONE2, move, total,
+                    want_total and j == last)
+            if N is None:
+                N, cN = a, 0.0
+            if rhs is a:
+                _kernels.shift_axpy_inplace(rhs, c, N, cN, *args)
+            else:
+                _kernels.shift_axpy(rhs, j == 0, a, c, N, cN, *args)
+        return rhs, total if want_total else None
+
+    def solve(self, rhs, d, e=None, total=None):
+        """:meth:`NumpyBackend.solve` in place on ``rhs``."""
+        g = self.grid
+        rank1 = e is not None
+        if rank1:
+            if total is None:
+                total = rhs.sum(axis=0)
+        else:
+            e, total = d, rhs[0]   # placeholders, unused
+        _kernels.solve_rank1(rhs, d, e, total, rank1,
+                             g.ny // 2 if g.ny % 2 == 0 else -1,
+                             g.nx // 2 if g.nx % 2 == 0 else -1)
+        return rhs
+
+
+BACKENDS = {"numpy": NumpyBackend, "numba": NumbaBackend}
