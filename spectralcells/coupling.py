@@ -118,9 +118,9 @@ class RigidCoupling:
         self.dropped = 0        # point entries beyond MAX_OVERLAP cells (ignored)
         self.iterations = 0     # conjugate-gradient iterations of the last solve
         self.cnt = self.occ = None
-        # where each cell's field starts on the grid of the cover: zeros for fields on
-        # the whole grid, the windows' origins (set before each solve) for windows
-        self.oy = self.ox = np.zeros(self.n, np.int64)
+        # where each cell's field starts on the grid of the cover when the caller does
+        # not say (fields on the whole grid)
+        self._zero_origin = np.zeros((self.n, 2), np.int64)
         if _kernels.AVAILABLE and shape is not None:
             self.cnt = np.zeros(shape, np.int32)
             self.occ = np.zeros(tuple(shape) + (MAX_OVERLAP,), np.int32)
@@ -130,21 +130,25 @@ class RigidCoupling:
             self._pb = np.zeros(cap, np.int64)
             self._T = np.zeros((cap, 3))
 
-    def stiffness(self, phi, covered: bool = False):
+    def stiffness(self, phi, covered: bool = False, origin=None):
         """``(a, b, Kxx, Kxy, Kyy)``: the overlapping pairs ``a < b`` and their PSD
         stiffness tensors ``K_ab``. ``covered``: ``cnt, occ`` already filled for
-        ``phi``."""
+        ``phi``; ``origin``: ``(cell, 2)`` grid points ``(y, x)`` where each field of
+        ``phi`` starts on the cover's grid (per-cell windows; ``None``: fields on the
+        whole grid)."""
         if self.cnt is not None:
             if not covered:
                 self.dropped = int(_kernels.cover_points(phi, THRESHOLD, self.cnt, self.occ))
+            o = self._zero_origin if origin is None else origin
             npair = _kernels.pair_stiffness(phi, self.cnt, self.occ, self.c, self.hx, self.hy,
                                             self._slot, self._pa, self._pb, self._T,
-                                            self.oy, self.ox)
+                                            np.ascontiguousarray(o[:, 0]),
+                                            np.ascontiguousarray(o[:, 1]))
             if npair < 0:          # more pairs than the buffers hold: grow and redo
                 cap = 2 * len(self._pa)
                 self._pa, self._pb = np.zeros(cap, np.int64), np.zeros(cap, np.int64)
                 self._T = np.zeros((cap, 3))
-                return self.stiffness(phi, covered=True)
+                return self.stiffness(phi, covered=True, origin=origin)
             a, b, t = self._pa[:npair], self._pb[:npair], self._T[:npair]
         else:
             T = pair_stiffness_reference(phi, self.c, self.hx, self.hy)
@@ -174,7 +178,7 @@ class RigidCoupling:
                                                          np.concatenate(cols))),
                                  shape=(n2, n2))
 
-    def velocities(self, phi, fx, fy, v_prev=None, covered: bool = False):
+    def velocities(self, phi, fx, fy, v_prev=None, covered: bool = False, origin=None):
         """The step's cell velocities. ``phi``: the real fields; ``F = (fx, fy)``: the
         total forces (interaction, active and polar) on each cell; ``v_prev``: the
         previous step's velocities ``(2, cell)``, or ``None`` at the first step.
@@ -187,7 +191,8 @@ class RigidCoupling:
         two amplification factors have sum 1 and product ``a/(1+a) < 1`` (real in
         ``(0, 1)`` for ``a <= 1/3``, complex of modulus ``sqrt(a/(1+a))`` beyond),
         against ``1 - a`` for the explicit coupling, unstable for ``a > 2``. Without
-        ``v_prev`` it solves ``(xi + dt L) V = F``."""
+        ``v_prev`` it solves ``(xi + dt L) V = F``. ``covered``, ``origin``: as for
+        :meth:`stiffness`."""
         rhs = np.empty(2 * self.n)
         rhs[0::2] = fx
         rhs[1::2] = fy
@@ -197,12 +202,12 @@ class RigidCoupling:
             prev[0::2] = v_prev[0]
             prev[1::2] = v_prev[1]
             rhs -= self.xi * prev
-        v = self.solve(phi, rhs, covered)
+        v = self.solve(phi, rhs, covered, origin)
         if prev is not None:
             v += prev
         return v[0::2].copy(), v[1::2].copy()
 
-    def solve(self, phi, rhs, covered: bool = False):
+    def solve(self, phi, rhs, covered: bool = False, origin=None):
         """``(xi + dt L)^{-1} rhs``: conjugate gradients on the pair list (numba; the
         system is symmetric positive definite with condition number below
         ``1 + dt max eig(L)/xi``: a few tens of iterations), else, and when CG has not
@@ -212,7 +217,7 @@ class RigidCoupling:
             from scipy.sparse.linalg import spsolve
 
             return spsolve(self.matrix(phi), rhs)
-        a, b, kxx, kxy, kyy = self.stiffness(phi, covered)
+        a, b, kxx, kxy, kyy = self.stiffness(phi, covered, origin)
         x = rhs / self.xi
         self.iterations = int(_kernels.rigid_cg(a, b, kxx, kxy, kyy, self.xi, self.dt, rhs, x,
                                                 CG_TOL, CG_MAXIT))

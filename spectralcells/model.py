@@ -185,9 +185,11 @@ class CellLayer:
         return shift
 
     # ---- explicit part ------------------------------------------------------------------
-    def explicit(self, phih, theta, v_prev=None) -> Rates:
+    def explicit(self, phih, theta, v_prev=None, origin=None) -> Rates:
         """The explicit rates at one time level (see :class:`Rates`). ``v_prev``: the
-        previous step's cell velocities ``(2, cell)``, used by the implicit coupling."""
+        previous step's cell velocities ``(2, cell)``, used by the implicit coupling;
+        ``origin``: where each cell's grid sits on the box (``None`` on the box itself;
+        per-cell windows, :class:`spectralcells.windows.WindowLayer`)."""
         if self.fused:
             if self.velocity == "local":
                 return self._explicit_fused_local(phih, theta)

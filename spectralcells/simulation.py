@@ -163,9 +163,7 @@ class Simulation:
         return self.windows.centres(state.phih, state.origin)
 
     def evaluate(self, state: State) -> Rates:
-        if self.windows is not None:
-            self.layer.set_origin(state.origin)
-        return self.layer.explicit(state.phih, state.theta, state.velocity)
+        return self.layer.explicit(state.phih, state.theta, state.velocity, state.origin)
 
     def advance(self, state: State, rates: Rates) -> State:
         """One time step from ``state`` whose explicit ``rates`` are already evaluated."""

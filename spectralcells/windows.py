@@ -234,9 +234,8 @@ def adhesion_stabiliser(model, n, cell_grid, grid) -> float:
 
 class WindowLayer(CellLayer):
     """:class:`spectralcells.model.CellLayer` with every cell on its own window (module
-    docstring). ``grid`` is the box, ``cell_grid`` the windows' grid; ``origin`` (set by
-    the owner of the state before each evaluation) the windows' origins. Cell
-    formulation only; adhesion explicit."""
+    docstring). ``grid`` is the box, ``cell_grid`` the windows' grid; the windows'
+    origins come with each evaluation (:meth:`explicit`). Adhesion explicit."""
 
     def __init__(self, model, grid, cell_grid, n_cells, R, advect="none", kernels=None,
                  coupling="implicit", dt=None, reuse_rate=False):
@@ -251,8 +250,13 @@ class WindowLayer(CellLayer):
         self.origin = np.zeros((self.n, 2), np.int64)
         self.windowed = True
 
-    def set_origin(self, origin):
+    def explicit(self, phih, theta, v_prev=None, origin=None) -> Rates:
+        """:meth:`CellLayer.explicit` of the window fields ``phih`` whose windows sit at
+        ``origin`` ``(cell, 2)`` on the box (kept for the step that follows)."""
+        if origin is None:
+            raise ValueError("WindowLayer.explicit needs the windows' origin")
         self.origin = origin
+        return super().explicit(phih, theta, v_prev)
 
     def _frames(self):
         oy = np.ascontiguousarray(self.origin[:, 0])
@@ -320,13 +324,10 @@ class WindowLayer(CellLayer):
         if self.coupling is None:
             return fx / m.xi, fy / m.xi
         c = self.coupling
-        c.oy = np.ascontiguousarray(self.origin[:, 0])
-        c.ox = np.ascontiguousarray(self.origin[:, 1])
         if cover[0]:
             c.dropped = int(dropped)
-            return c.velocities(phi, fx, fy, v_prev, covered=True)
+            return c.velocities(phi, fx, fy, v_prev, covered=True, origin=self.origin)
         # no cover from the pass (numpy path): the coupling's own, on whole-box fields
-        c.oy = c.ox = np.zeros(self.n, np.int64)
         return c.velocities(self.windows.to_grid(phi, self.origin), fx, fy, v_prev)
 
     def _fourier_terms(self, Nh, phih, vx, vy, b):

@@ -58,9 +58,8 @@ def test_box_sized_windows_reproduce_the_box_solver(kernels, advect, model, rng)
     W = win.windows
     origin = W.origins_for(cx, cy)
     assert np.any(origin != 0)
-    win.set_origin(origin)
     phih_w = cg.rfft2(W.cut(phi, origin))
-    got = win.explicit(phih_w, theta, v_prev)
+    got = win.explicit(phih_w, theta, v_prev, origin)
     close(W.to_grid(cg.irfft2(got.Nh), origin), grid.irfft2(ref.Nh))
     keys = ("vx", "vy") if model.velocity == "cell" else ("vcx", "vcy")
     for key in ("area", "Dxx", "Dxy") + keys:
@@ -84,8 +83,7 @@ def test_fused_window_layer_equals_numpy_reference(model, rng):
         layer = WindowLayer(model, grid, cg, 5, 4.0, kernels=kernels, coupling="implicit",
                             dt=0.5, advect="explicit" if model.velocity == "local" else "none")
         assert layer.fused == (kernels == "numba")
-        layer.set_origin(origin)
-        out.append(layer.explicit(phih.copy(), theta, v_prev))
+        out.append(layer.explicit(phih.copy(), theta, v_prev, origin))
     ref, got = out
     close(got.Nh, ref.Nh)
     keys = ("vx", "vy") if model.velocity == "cell" else ("vcx", "vcy")
