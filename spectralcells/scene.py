@@ -11,7 +11,7 @@ import dataclasses
 import math
 from dataclasses import dataclass, field, fields, is_dataclass, replace
 from pathlib import Path
-from typing import Any, get_type_hints
+from typing import Any, get_args, get_origin, get_type_hints
 
 from ._toml import tomllib
 
@@ -332,9 +332,8 @@ def _coerce(tp, value, key):
         if not isinstance(value, str):
             raise SceneError(f"{key} must be a string, got {value!r}")
         return value
-    origin = getattr(tp, "__origin__", None)
-    if origin is tuple:
-        args = tp.__args__
+    if get_origin(tp) is tuple:
+        args = get_args(tp)
         if key.endswith("size") and isinstance(value, (int, float)) and not isinstance(value, bool):
             value = [value, value]  # a square box may be given as one number
         if key.endswith("radii") and isinstance(value, (int, float)) and not isinstance(value, bool):
@@ -452,10 +451,10 @@ def validate(s: Scene) -> None:
     if c.init == "file":
         _check(bool(c.file), "cells.init = 'file' needs cells.file = 'PATH.nc'")
 
-    for key in ("lam", "gamma", "xi"):
-        _check(getattr(m, key) > 0, f"model.{key} must be positive, got {getattr(m, key)}")
-    for key in ("kappa", "mu", "omega", "alpha"):
-        _check(getattr(m, key) >= 0, f"model.{key} must be >= 0, got {getattr(m, key)}")
+    for key, value in (("lam", m.lam), ("gamma", m.gamma), ("xi", m.xi)):
+        _check(value > 0, f"model.{key} must be positive, got {value}")
+    for key, value in (("kappa", m.kappa), ("mu", m.mu), ("omega", m.omega), ("alpha", m.alpha)):
+        _check(value >= 0, f"model.{key} must be >= 0, got {value}")
     _check(m.omega < m.gamma,
            f"model.omega = {m.omega} must be smaller than model.gamma = {m.gamma}: otherwise the "
            "interface energy of two touching cells is negative and the model is ill-posed")
