@@ -85,10 +85,26 @@ def _first_line(exc) -> str:
     return text[0] if text else "no detail"
 
 
+def field_times(ds, t_min=None) -> np.ndarray:
+    """Indices into ``ds.time`` of the times at and after ``t_min`` that carry a
+    complete ``phi`` frame (``output.field_every`` thins them: ``phi`` is then on its
+    own time coordinate ``time_phi``; files written before that hold NaN frames)."""
+    if "phi" not in ds:
+        raise ValueError("dataset has no phi: run with output.fields = true to compute "
+                         "neighbours, rearrangements and velocity fields")
+    t = ds.time.values
+    if "time_phi" in ds.phi.dims:
+        tp = ds.time_phi.values
+        ok = np.isin(t, tp[np.isfinite(tp)])
+    else:
+        ok = np.isfinite(ds.phi.isel(cell=0, y=0, x=0).values)
+    if t_min is not None:
+        ok &= t >= t_min
+    return np.nonzero(ok)[0]
+
+
 def phi_frames(ds) -> np.ndarray:
     """Indices into ``ds.time`` of the frames that carry a complete ``phi``."""
-    from .analysis import field_times
-
     return field_times(ds)
 
 

@@ -23,7 +23,7 @@ try:
 except ImportError:  # pragma: no cover - pyFFTW is a hard dependency; this is for a clear error
     pyfftw = None
 
-_FLAGS = {"estimate": "FFTW_ESTIMATE", "measure": "FFTW_MEASURE", "patient": "FFTW_PATIENT"}
+_FLAGS = {"estimate": "FFTW_ESTIMATE", "measure": "FFTW_MEASURE"}
 _wisdom_lock = threading.Lock()
 _wisdom_loaded = False
 
@@ -77,6 +77,7 @@ class Grid:
         self.dtype = np.dtype(dtype)
         self.cdtype = np.result_type(self.dtype, np.complex64)
         self.threads = int(threads)
+        self.planner = planner
         self.flags = (_FLAGS[planner], "FFTW_DESTROY_INPUT")
         self.use_wisdom = wisdom
         self.dA = self.h * self.h

@@ -475,8 +475,8 @@ def validate(s: Scene) -> None:
     _check(not (nu.advection == "translate" and m.velocity == "local"),
            "numerics.advection = 'translate' needs model.velocity = 'cell' (local velocities "
            "are not rigid translations)")
-    _check(nu.planner in ("estimate", "measure", "patient"),
-           f"numerics.planner {nu.planner!r} is not one of estimate, measure, patient")
+    _check(nu.planner in ("estimate", "measure"),
+           f"numerics.planner {nu.planner!r} is not one of estimate, measure")
     _check(nu.dtype in ("float64", "float32"), f"numerics.dtype {nu.dtype!r} is not float64 or float32")
     if nu.window:
         _check(nu.window > 0, f"numerics.window must be > 0 (0: whole box), got {nu.window}")

@@ -69,9 +69,7 @@ def window_grid(grid: Grid, window: float) -> Grid:
     if n > min(grid.nx, grid.ny):
         raise ValueError(f"numerics.window = {window:g} is larger than the box "
                          f"{grid.Lx:g}x{grid.Ly:g}")
-    planner = {"FFTW_ESTIMATE": "estimate", "FFTW_MEASURE": "measure",
-               "FFTW_PATIENT": "patient"}[grid.flags[0]]
-    return Grid((n * grid.h, n * grid.h), grid.h, threads=grid.threads, planner=planner,
+    return Grid((n * grid.h, n * grid.h), grid.h, threads=grid.threads, planner=grid.planner,
                 wisdom=grid.use_wisdom, dtype=grid.dtype)
 
 

@@ -33,7 +33,7 @@ ENUMS = {"time.scheme": ["sbdf1", "sbdf2", "cnab2", "SBDF1", "SBDF2", "CNAB2", "
          "model.polarity.mode": ["velocity", "shape", "brownian"],
          "numerics.adhesion": ["implicit", "explicit"],
          "numerics.advection": ["auto", "translate", "explicit"],
-         "numerics.planner": ["estimate", "measure", "patient"],
+         "numerics.planner": ["estimate", "measure"],
          "numerics.dtype": ["float64", "float32"], "output.dtype": ["float32", "float64"]}
 POSITIVE = ["time.dt", "time.output_interval", "domain.spacing", "cells.radius", "model.lam",
             "model.gamma", "model.xi"]

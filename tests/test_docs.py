@@ -102,3 +102,41 @@ def test_results_tables_equal_the_committed_csvs():
     r = subprocess.run([sys.executable, str(ROOT / "runs" / "make_results.py"), "--check"],
                        capture_output=True, text=True)
     assert r.returncode == 0, r.stderr
+
+
+def _numerics_table():
+    """``{key: (default, purpose)}`` of docs/numerics.md's table of `numerics` options."""
+    text = (ROOT / "docs" / "numerics.md").read_text()
+    section = text.split("## `numerics` options", 1)[1].split("\n## ", 1)[0]
+    rows = {}
+    for line in section.splitlines():
+        m = re.match(r"\|\s*`(\w+)`\s*\|([^|]*)\|(.*)\|\s*$", line)
+        if m:
+            rows[m.group(1)] = (m.group(2).strip(), m.group(3).strip())
+    return rows
+
+
+def _shown(value):
+    if isinstance(value, bool):
+        return "true" if value else "false"
+    if isinstance(value, float):
+        return f"{value:g}"
+    return str(value)
+
+
+def test_every_numerics_option_has_one_line_with_its_default_and_purpose():
+    """A key added to scene.Numerics without a line in docs/numerics.md (or a line left
+    for a key that went) fails here; so does a default that drifted."""
+    from dataclasses import fields
+
+    from spectralcells.scene import Numerics
+
+    rows = _numerics_table()
+    keys = [f.name for f in fields(Numerics)]
+    assert sorted(rows) == sorted(keys), "docs/numerics.md's options table and " \
+        f"scene.Numerics differ: missing {sorted(set(keys) - set(rows))}, " \
+        f"stale {sorted(set(rows) - set(keys))}"
+    for f in fields(Numerics):
+        default, purpose = rows[f.name]
+        assert default == _shown(f.default), (f.name, default, f.default)
+        assert len(purpose) >= 10, f"numerics.{f.name}: no purpose given"
