@@ -1,0 +1,98 @@
+"""Alternated A/B timing of the paper scene's step between two source trees.
+
+Each run is a fresh process with one tree on ``PYTHONPATH``: the paper scene
+(``runs/paper.toml``, one FFTW thread, float64) from the relaxed state that
+``spectralcells bench`` caches (233 cells, 100 time units of relaxation; on the box or
+on windows of 32), three warm-up steps, then ``--steps`` timed steps (evaluation and
+advance, as :meth:`Simulation.run` does them); a run reports its median step. Runs
+alternate A, B, A, B, ... so that a change in the machine's load hits both alike; the
+result is the median of the run medians per tree.
+
+    python validation/ab_step.py OLD_TREE NEW_TREE --runs 5 --geometry box windows
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+HERE = Path(__file__).resolve()
+ROOT = HERE.parents[1]
+
+
+def cache_dir() -> Path:
+    base = os.environ.get("SPECTRALCELLS_CACHE") or os.path.join(
+        os.path.expanduser("~"), ".cache")
+    return Path(base) / "spectralcells"
+
+
+def one_run(geometry: str, steps: int) -> list[float]:
+    """Seconds per step of ``steps`` timed steps in this process."""
+    from spectralcells import scene as scene_mod
+    from spectralcells.simulation import Simulation, fields_to_state
+
+    ov = {"numerics.threads": 1, "numerics.dtype": "float64", "cells.relax": 0.0,
+          "guards.every": 0, "guards.accuracy_every": 0}
+    if geometry == "windows":
+        ov["numerics.window"] = 32.0
+    scene = scene_mod.load(ROOT / "runs" / "paper.toml", ov)
+    sim = Simulation(scene)
+    rng = np.random.default_rng(1)
+    if geometry == "windows":
+        with np.load(cache_dir() / "bench-233cells-108L-relax100-seed0-window32.npz") as f:
+            state = fields_to_state(sim.cell_grid, f["phi"], f["theta"], rng)
+            state.origin = f["origin"].copy()
+    else:
+        with np.load(cache_dir() / "bench-233cells-108L-relax100-seed0.npz") as f:
+            state = sim.state_from_fields(f["phi"], f["theta"], rng)
+    times = []
+    for k in range(3 + steps):
+        t0 = time.perf_counter()
+        state = sim.advance(state, sim.evaluate(state))
+        if k >= 3:
+            times.append(time.perf_counter() - t0)
+    if not np.all(np.isfinite(state.phih)):
+        raise RuntimeError("the timed run diverged")
+    return times
+
+
+def main(argv=None):
+    p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    p.add_argument("trees", nargs="*", help="two source trees, A then B")
+    p.add_argument("--runs", type=int, default=5, help="alternations (runs per tree)")
+    p.add_argument("--steps", type=int, default=20, help="timed steps per run")
+    p.add_argument("--geometry", nargs="+", default=["box", "windows"],
+                   choices=["box", "windows"])
+    p.add_argument("--one", choices=["box", "windows"], help=argparse.SUPPRESS)
+    args = p.parse_args(argv)
+    if args.one:
+        print(json.dumps(one_run(args.one, args.steps)))
+        return 0
+    if len(args.trees) != 2:
+        p.error("give two source trees")
+    for geometry in args.geometry:
+        medians = {t: [] for t in args.trees}
+        for r in range(args.runs):
+            for tree in args.trees:
+                env = dict(os.environ, PYTHONPATH=str(Path(tree).resolve()),
+                           OMP_NUM_THREADS="1", NUMBA_NUM_THREADS="1")
+                out = subprocess.run([sys.executable, str(HERE), "--one", geometry,
+                                      "--steps", str(args.steps)], env=env,
+                                     capture_output=True, text=True, check=True)
+                med = 1e3 * float(np.median(json.loads(out.stdout.splitlines()[-1])))
+                medians[tree].append(med)
+                print(f"{geometry} run {r + 1} {tree}: {med:.1f} ms/step", flush=True)
+        for tree, ms in medians.items():
+            print(f"{geometry} {tree}: median {np.median(ms):.1f} ms/step over "
+                  f"{len(ms)} runs ({', '.join(f'{m:.1f}' for m in ms)})")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
