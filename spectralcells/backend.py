@@ -1,4 +1,11 @@
-"""The array operations of the time step behind one interface, owned by the grid.
+"""Array module, FFT plans, fused kernels and the step's array operations behind one
+interface, owned by the grid (:meth:`spectralcells.grid.Grid.backend`).
+
+A backend has the array module ``xp``; ``plan(batch, inverse)``, the batched real
+transforms of a layer's hot loop (pyFFTW objects that own their arrays); ``kernels``,
+the fused kernels of the explicit pass (the module :mod:`spectralcells.kernels` on the
+numba backend, ``None`` on the NumPy reference, whose layer evaluates the NumPy
+expressions of :mod:`spectralcells.physics`).
 
 The integrator (:mod:`spectralcells.timestepping`) writes one IMEX step; what it needs
 of the arrays is three operations on half spectra ``(cell, ny, nkx)``:
@@ -34,9 +41,15 @@ class NumpyBackend:
 
     name = "numpy"
     xp = np
+    kernels = None
 
     def __init__(self, grid):
         self.grid = grid
+
+    def plan(self, batch: int, inverse: bool, real=None):
+        """A private batched transform of ``batch`` fields that owns its arrays
+        (:meth:`spectralcells.grid.Grid.new_plan`)."""
+        return self.grid.new_plan(batch, inverse=inverse, real=real)
 
     def shift(self, dx, dy):
         """The translation by ``(dx_i, dy_i)``: the multipliers ``exp(-i k . d_i)``
@@ -89,6 +102,12 @@ class NumbaBackend(NumpyBackend):
     """:class:`NumpyBackend` on the fused kernels (module doc)."""
 
     name = "numba"
+    kernels = _kernels
+
+    def __init__(self, grid):
+        if not _kernels.AVAILABLE:
+            raise ValueError("the numba backend needs numba: pip install spectralcells[fast]")
+        super().__init__(grid)
 
     def shift(self, dx, dy):
         """The translation's separable factors ``(exp(-i kx dx_i), exp(-i ky dy_i))``."""

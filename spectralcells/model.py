@@ -97,9 +97,11 @@ class CellLayer:
             raise ValueError(f"kernels={backend!r}: use auto, numba or numpy")
         if backend == "numba" and not _kernels.AVAILABLE:
             raise ValueError("kernels='numba' needs numba: pip install spectralcells[fast]")
-        self.fused = backend != "numpy" and _kernels.AVAILABLE
-        # the array operations of the time step (spectralcells.backend)
-        self.ops = grid.backend("numba" if self.fused else "numpy")
+        # arrays, transforms, fused kernels and the step's operations
+        # (spectralcells.backend): the numba backend's explicit pass is the fused one
+        self.ops = grid.backend("numba" if backend != "numpy" and _kernels.AVAILABLE
+                                else "numpy")
+        self.fused = self.ops.kernels is not None
         # cells on windows of their own (spectralcells.windows) rather than on the box
         self.windowed = False
         self.stab = 0.0
@@ -200,17 +202,18 @@ class CellLayer:
         """Transform plans and work arrays of the fused path, built on first use."""
         if self._buf is None:
             g, n = self.grid, self.n
-            b = {"inv_phi": g.new_plan(n, inverse=True)}
+            plan = self.ops.plan
+            b = {"inv_phi": plan(n, inverse=True)}
             if self.velocity == "local":
                 # dF/dphi_i needs lap phi_i, the pointwise velocity grad phi_i
-                b["inv_gx"] = g.new_plan(n, inverse=True)
-                b["inv_gy"] = g.new_plan(n, inverse=True)
+                b["inv_gx"] = plan(n, inverse=True)
+                b["inv_gy"] = plan(n, inverse=True)
             if self.has_adhesion or self.velocity == "local":
                 # lap phi is dead once the pressure is summed: the local rate reuses it
-                b["inv_lap"] = g.new_plan(n, inverse=True)
-                b["fwd"] = g.new_plan(n, inverse=False, real=b["inv_lap"].output_array)
+                b["inv_lap"] = plan(n, inverse=True)
+                b["fwd"] = plan(n, inverse=False, real=b["inv_lap"].output_array)
             else:
-                b["fwd"] = g.new_plan(n, inverse=False)
+                b["fwd"] = plan(n, inverse=False)
             w = g.parseval_w
             scale = 1.0 / (g.nx * g.ny)
             b["w"] = _kernels.interleave(np.broadcast_to(w, g.fshape))
