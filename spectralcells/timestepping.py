@@ -117,6 +117,7 @@ class Integrator:
         self.chain = [scheme]
         while self.chain[-1].startup:
             self.chain.append(get_scheme(self.chain[-1].startup))
+        self._coefficients = {s.name: s.coefficients(self.dt) for s in self.chain}
 
     def scheme_for(self, available: int) -> IMEXScheme:
         """The highest-order member of the chain the stored levels allow."""
@@ -134,7 +135,7 @@ class Integrator:
         layer, dt = self.layer, self.dt
         levels = [Level(uh, rates.Nh, rates.vx, rates.vy)] + history.levels
         s = self.scheme_for(len(levels))
-        coeffs = s.coefficients(dt)
+        coeffs = self._coefficients[s.name]
         keep = self.stored_levels
         # L couples cells (rank-one adhesion), so it acts on each level in the frame
         # it is stored in, before the per-cell translation: E_i (L u)_i, not
