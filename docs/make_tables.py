@@ -481,7 +481,56 @@ def t_local_bench(results):
                   "cell formulation ms/step (SBDF1)", "ratio"], out)
 
 
+def t_stabiliser(results):
+    """Error against dt for each stabiliser S, up to the first rung that failed
+    (validation/stabiliser.py), and the largest dt whose error is below the FD
+    reference's (local_dt.csv's and throughput.csv's FD rows)."""
+    rows = read_csv(results, "stabiliser.csv")
+    fd = {"local": num(pick(read_csv(results, "local_dt.csv"), window="fd")["error"]),
+          "cell": num(pick(read_csv(results, "throughput.csv"), method="fd", dtype="float64",
+                           coupling="implicit")["error"])}
+    dts = sorted({num(r["dt"]) for r in rows})
+    keys = []
+    for r in rows:
+        k = (r["velocity"], r["scheme"], num(r["stabiliser"]))
+        if k not in keys:
+            keys.append(k)
+    out = []
+    for vel, scheme, S in keys:
+        runs = {num(r["dt"]): r for r in rows
+                if (r["velocity"], r["scheme"], num(r["stabiliser"])) == (vel, scheme, S)}
+        line = [vel, scheme.upper(), f"{S:g}"]
+        for dt in dts:
+            r = runs.get(dt)
+            if r is None:
+                line.append("-")
+            elif r["held"] == "True":
+                line.append(sci(r["error"]))
+            else:
+                line.append(f"fails ({r['guard'].split(':')[0].replace('check ', '')})")
+        good = [dt for dt, r in runs.items() if r["held"] == "True" and num(r["error"]) < fd[vel]]
+        line.append(f"{max(good):g}" if good else "-")
+        out.append(line)
+    return table(["formulation", "scheme", "S"] + [f"dt = {d:g}" for d in dts]
+                 + ["largest dt below the FD error"], out)
+
+
+def t_stabiliser_statistics(results):
+    """Long-run statistics against scheme, stabiliser and dt
+    (validation/local_statistics.py)."""
+    rows = read_csv(results, "local_statistics.csv")
+    rows.sort(key=lambda r: (r["velocity"], num(r["zeta"]), r["scheme"], num(r["stabiliser"]),
+                             num(r["dt"])))
+    out = [[r["velocity"], r["zeta"], r["scheme"].upper(), r["stabiliser"], dt_str(r["dt"]),
+            sig(r["rearrangement_rate"]), sig(r["deformation"]), sig(r["speed"]),
+            sig(r["vicsek"], 2), fixed(r["wall_s"], 0), r["status"]] for r in rows]
+    return table(["formulation", "zeta", "scheme", "S", "dt", "rate", "D", "V", "V_a",
+                  "wall s", "status"], out)
+
+
 TABLES = {
+    "stabiliser": t_stabiliser,
+    "stabiliser-statistics": t_stabiliser_statistics,
     "local-bench": t_local_bench,
     "accuracy-guard": t_accuracy_guard,
     "local-dt": t_local_dt,

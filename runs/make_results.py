@@ -30,6 +30,8 @@ OBS = ("rearrangement_rate", "deformation", "speed", "vicsek")
 LABELS = {"rearrangement_rate": "rearrangement rate", "deformation": "deformation D",
           "speed": "speed V", "vicsek": "Vicsek order V_a"}
 PAPER_CELLS = 233
+# the sweeps of the zeta line (Figs. 4c, 5a, 6b, 6d): both formulations, all polarity rules
+ZETA_SWEEPS = ("zeta_line", "zeta_line_rules", "zeta_line_local", "zeta_line_local_w48")
 
 
 def read(name: str) -> list[dict]:
@@ -85,8 +87,12 @@ def t_line(rows, x, xlabel):
                   "V_a", "by the rate", "state label"], body)
 
 
+def zeta_rows():
+    return [r for name in ZETA_SWEEPS for r in read(name)]
+
+
 def t_zeta_line(_):
-    rows = read("zeta_line") + read("zeta_line_local") + read("zeta_line_local_w48")
+    rows = zeta_rows()
     return t_line(rows, "model.zeta", "zeta") if rows else "(no runs yet)\n"
 
 
@@ -157,7 +163,7 @@ def main(argv=None) -> int:
             return 1
         return 0
     md.write_text(new)
-    rows = read("zeta_line") + read("zeta_line_local") + read("zeta_line_local_w48")
+    rows = zeta_rows()
     if rows:
         print(figure_line(rows, "model.zeta", FIGURES / "zeta_line_full.png",
                           "233 cells, 108 x 108, relax 2000, t = 10000-30000; alpha = omega = "

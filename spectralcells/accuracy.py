@@ -55,6 +55,20 @@ from .timestepping import History, IMEXScheme, Integrator, Level
 # to 0.75. The pointwise formulation has not been measured apart; its shipped sweep
 # (runs/sweeps/zeta_line_local.toml) runs SBDF2 at 1, so it takes the same limits.
 ACCURATE_DT = {"sbdf1": 1.0, "sbdf2": 1.0, "cnab2": 0.75}
+# SBDF2 with numerics.stabiliser >= 0.5: the largest dt whose error stays below the FD
+# reference's, by formulation (validation/stabiliser.py, docs/numerics.md).
+ACCURATE_DT_STABILISED = {("sbdf2", "local"): 2.0, ("sbdf2", "cell"): 3.0}
+
+
+def accurate_dt(scene) -> float | None:
+    """The largest accurate ``time.dt`` for the scene's scheme, formulation and
+    stabiliser (``None``: not measured)."""
+    scheme = scene.time.scheme
+    if scene.numerics.stabiliser >= 0.5:
+        found = ACCURATE_DT_STABILISED.get((scheme, scene.model.velocity))
+        if found is not None:
+            return found
+    return ACCURATE_DT.get(scheme)
 
 
 def doubled(scheme: IMEXScheme, ratio: float = 2.0) -> IMEXScheme:
@@ -81,8 +95,9 @@ class DoubledIntegrator(Integrator):
     the translation of the cells over the step is extrapolated from the two velocities
     at the step ratio (the midpoint of the new step)."""
 
-    def __init__(self, scheme, layer, dt, translate=False, ratio=2.0):
-        super().__init__(doubled(scheme, ratio), layer, dt, translate=translate)
+    def __init__(self, scheme, layer, dt, translate=False, ratio=2.0, stabiliser=0.0):
+        super().__init__(doubled(scheme, ratio), layer, dt, translate=translate,
+                         stabiliser=stabiliser)
         self.ratio = float(ratio)
 
     def _displacement(self, levels, order):
@@ -145,7 +160,8 @@ class StepDoubling:
         self.two = Simulation(replace(quiet, time=replace(quiet.time, dt=2 * dt)), grid=sim.grid)
         it = self.two.integrator
         self.two.integrator = DoubledIntegrator(sim.integrator.scheme, self.two.layer, 2 * dt,
-                                                translate=it.translate)
+                                                translate=it.translate,
+                                                stabiliser=it.stabiliser)
         self.two.integrator.in_place = it.in_place
         self.box_shape = sim.grid.shape
 
@@ -194,7 +210,7 @@ class AccuracyGuard(Observer):
             return None
         out = max(1, scene.output_every)
         period = out * max(1, math.ceil(g.accuracy_every / out))
-        return cls(period, g.accuracy, ACCURATE_DT.get(scene.time.scheme), warn)
+        return cls(period, g.accuracy, accurate_dt(scene), warn)
 
     def start(self, sim, state, total_steps):
         self.doubling = None

@@ -104,6 +104,10 @@ class Numerics:
     step costs cells x ``W^2`` instead of cells x box, linear in the cells at fixed
     packing; adhesion is then explicit. ``W`` must hold a cell with room for its
     interface tails to decay: 32 at the paper's parameters (docs/performance.md).
+    ``stabiliser``: ``S >= 0`` (per time unit) moved from the explicit to the implicit
+    side of the scheme (:mod:`spectralcells.timestepping`), which lifts the step limit of
+    the stiff explicit terms (area constraint, repulsion) at the price of an error ``S``
+    times the scheme's extrapolation error; 0 (default) is the plain scheme.
     """
 
     threads: int = 1
@@ -114,6 +118,7 @@ class Numerics:
     wisdom: bool = True
     dtype: str = "float64"
     window: float = 0.0
+    stabiliser: float = 0.0
 
 
 @dataclass(frozen=True)
@@ -476,6 +481,8 @@ def validate(s: Scene) -> None:
     _check(not (nu.advection == "translate" and m.velocity == "local"),
            "numerics.advection = 'translate' needs model.velocity = 'cell' (local velocities "
            "are not rigid translations)")
+    _check(math.isfinite(nu.stabiliser) and nu.stabiliser >= 0,
+           f"numerics.stabiliser must be a finite number >= 0, got {nu.stabiliser}")
     _check(nu.planner in ("estimate", "measure", "patient"),
            f"numerics.planner {nu.planner!r} is not one of estimate, measure, patient")
     _check(nu.dtype in ("float64", "float32"), f"numerics.dtype {nu.dtype!r} is not float64 or float32")

@@ -135,7 +135,8 @@ class Simulation:
                                    coupling=nu.coupling, dt=scene.time.dt)
         self.cell_grid = self.layer.grid
         self.integrator = Integrator(get_scheme(scene.time.scheme), self.layer, scene.time.dt,
-                                     translate=advect == "translate")
+                                     translate=advect == "translate",
+                                     stabiliser=nu.stabiliser)
         # one-step schemes keep no rate and no past level: buffers are reused in place
         self.layer.reuse_rate = self.integrator.stored_levels == 0
         self.integrator.in_place = self.integrator.stored_levels == 0

@@ -13,6 +13,16 @@ term (the integrating-factor form of the scheme): each stored level is carried t
 frame of the new level by multiplying its spectrum by ``exp(-i k . d_i)`` before the
 rhs is formed, with the step's displacement ``d_i`` extrapolated from the recent cell
 velocities at the scheme's order.
+
+A *stabiliser* ``S >= 0`` (``numerics.stabiliser``) splits ``du/dt = (L - S) u + (N(u)
++ S u)``: the implicit side damps every mode by ``S`` more and the explicit side adds it
+back at the scheme's extrapolation, so the scheme stays consistent and keeps its order
+(the added error is ``S`` times the extrapolation error of ``u``: ``S dt u'`` for SBDF1,
+``S dt^2 u''`` for SBDF2). For an explicit term with a stiff real eigenvalue ``-K``,
+backward/forward Euler is stable when ``dt K < 2 (1 + dt S)``: the area constraint and
+the repulsion (``K`` about 1 per cell at the paper's parameters) no longer bound the
+step once ``S`` is of order ``K/2`` (Shen & Yang 2010, *Discrete Contin. Dyn. Syst.* 28,
+1669, stabilised semi-implicit schemes for Allen-Cahn-type equations).
 """
 from __future__ import annotations
 
@@ -85,11 +95,14 @@ class History:
 class Integrator:
     """Applies a scheme to a :class:`spectralcells.model.CellLayer`."""
 
-    def __init__(self, scheme: IMEXScheme, layer, dt: float, translate: bool = False):
+    def __init__(self, scheme: IMEXScheme, layer, dt: float, translate: bool = False,
+                 stabiliser: float = 0.0):
         self.scheme = scheme
         self.layer = layer
         self.dt = float(dt)
         self.translate = translate
+        # S: S u moved from the explicit to the implicit side (module docstring)
+        self.stabiliser = float(stabiliser)
         self.in_place = False   # see _step_fused; set by the owner of the state
         # levels kept between steps: the new one plus these make a full step
         self.stored_levels = max(scheme.levels, scheme.order) - 1
@@ -124,6 +137,7 @@ class Integrator:
             for lev in levels[: max(s.levels, s.order)]:
                 lev.uh = lev.uh * E
                 lev.Nh = lev.Nh * E
+        S = self.stabiliser
         rhs = dt * s.b[0] * levels[0].Nh
         for j in range(1, len(s.b)):
             rhs += dt * s.b[j] * levels[j].Nh
@@ -131,7 +145,15 @@ class Integrator:
             rhs -= s.a[j] * levels[j - 1].uh
             if s.c[j]:
                 rhs += dt * s.c[j] * (Lu[j] * E if E is not None else Lu[j])
-        new = self.layer.grid.drop_nyquist(self.layer.solve(s.a[0], s.c[0] * dt, rhs))
+        if S:
+            # explicit + S u at the scheme's extrapolation, implicit - S u at its weights
+            for j in range(len(s.b)):
+                rhs += dt * s.b[j] * S * levels[j].uh
+            for j in range(1, len(s.c)):
+                if s.c[j]:
+                    rhs -= dt * s.c[j] * S * levels[j - 1].uh
+        new = self.layer.grid.drop_nyquist(self.layer.solve(s.a[0] + s.c[0] * dt * S,
+                                                            s.c[0] * dt, rhs))
         history.levels = levels[: self.stored_levels]
         return new
 
@@ -168,6 +190,8 @@ class Integrator:
             lev = levels[j]
             cu = -s.a[j + 1] if j + 1 < len(s.a) else 0.0
             cN = dt * s.b[j] if j < len(s.b) else 0.0
+            if self.stabiliser and j < len(s.b):
+                cu += cN * self.stabiliser      # the explicit + S u_j (see step)
             shift = self.translate and not getattr(lev, "shifted", False)
             args = (ex if shift else _ONE2, ey if shift else _ONE2, shift, total,
                     rank1 and j == nterms - 1)
@@ -177,7 +201,8 @@ class Integrator:
                 _kernels.shift_axpy(rhs, j == 0, lev.uh, cu, lev.Nh, cN, *args)
         for lev in levels:
             lev.shifted = False
-        new = self.layer.solve_into(s.a[0], s.c[0] * dt, rhs, total if rank1 else None)
+        new = self.layer.solve_into(s.a[0] + s.c[0] * dt * self.stabiliser, s.c[0] * dt, rhs,
+                                    total if rank1 else None)
         history.levels = levels[: self.stored_levels]
         return new
 

@@ -1,0 +1,73 @@
+"""What the scheme's stabiliser (``numerics.stabiliser = S``) buys: the largest stable
+and the largest accurate ``dt`` against ``S``, in both formulations, on windows of 32.
+
+    python validation/stabiliser.py            # results/stabiliser.csv
+    python validation/stabiliser.py --quick    # the local formulation, SBDF2 only
+
+The stabiliser moves ``S u`` from the explicit to the implicit side of the IMEX scheme
+(:mod:`spectralcells.timestepping`). Without it the step is bounded by the stiff
+explicit field terms (area constraint, repulsion: validation/STABILITY.md); with it the
+bound moves out and the price is an error ``S`` times the scheme's extrapolation error.
+
+For each formulation, scheme and ``S`` the same two measures as validation/local.py,
+from the same cached relaxed layer:
+
+* accuracy: the validation monolayer over 24 time units (a multiple of every rung), relative L2 error of ``phi``
+  against SBDF2 at ``dt = 1/32`` without stabiliser on the same geometry;
+* stability: 96 time units at the paper's parameters (``zeta = 0.02, alpha = 0.05``)
+  under the solver's guards. The ``dt`` ladder stops at the first rung that fails.
+"""
+from __future__ import annotations
+
+import argparse
+import math
+import sys
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+
+from _common import (CACHE, RESULTS, cached, initial_fields, load_scene,  # noqa: E402
+                     phi_error, run_spectral, write_rows)
+from local import holds  # noqa: E402
+
+DTS = (1.0, 1.5, 2.0, 3.0, 4.0)
+STABILISERS = (0.0, 0.5, 1.0, 2.0)
+
+
+def main(argv=None):
+    p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    p.add_argument("--quick", action="store_true", help="local formulation, SBDF2 only")
+    a = p.parse_args(argv)
+    formulations = ("local",) if a.quick else ("local", "cell")
+    schemes = ("sbdf2",) if a.quick else ("sbdf1", "sbdf2")
+    rows = []
+    for velocity in formulations:
+        base = load_scene("monolayer", {"model.velocity": velocity, "time.duration": 24.0,
+                                        "time.output_interval": 24.0,
+                                        "numerics.window": 32.0})
+        phi0, theta0 = initial_fields(base)
+        ref_s = base.with_overrides({"time.dt": 1 / 32, "time.scheme": "sbdf2"})
+        ref = cached(CACHE / f"{velocity}-reference-W32-T24.pkl",
+                     lambda: run_spectral(ref_s, phi0, theta0, frames=1))
+        for scheme in schemes:
+            for S in STABILISERS:
+                for dt in DTS:
+                    over = {"time.dt": dt, "time.scheme": scheme, "numerics.stabiliser": S}
+                    r = run_spectral(base.with_overrides(over), phi0, theta0, frames=1)
+                    e = phi_error(r, ref) if r.stable else math.nan
+                    ok, note, _ = holds(base.with_overrides(
+                        {**over, "time.duration": 96.0, "time.output_interval": 96.0}),
+                        phi0, theta0)
+                    rows.append(dict(velocity=velocity, scheme=scheme, stabiliser=S, dt=dt,
+                                     error=e, held=ok, guard=note,
+                                     wall_s_per_time=r.wall_per_time))
+                    print(f"{velocity:5s} {scheme} S = {S:<4g} dt = {dt:<4g} error {e:.3e} "
+                          f"{'holds' if ok else 'fails: ' + note}", flush=True)
+                    if not ok:
+                        break
+    name = "stabiliser_quick.csv" if a.quick else "stabiliser.csv"
+    print(f"wrote {write_rows(RESULTS / name, rows)}")
+
+
+if __name__ == "__main__":
+    main()
