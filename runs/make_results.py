@@ -31,7 +31,8 @@ LABELS = {"rearrangement_rate": "rearrangement rate", "deformation": "deformatio
           "speed": "speed V", "vicsek": "Vicsek order V_a"}
 PAPER_CELLS = 233
 # the sweeps of the zeta line (Figs. 4c, 5a, 6b, 6d): both formulations, all polarity rules
-ZETA_SWEEPS = ("zeta_line", "zeta_line_rules", "zeta_line_local", "zeta_line_local_w48")
+ZETA_SWEEPS = ("zeta_line", "zeta_line_rules", "zeta_line_local", "zeta_line_local_w48",
+               "zeta_line_local_strong")
 
 
 def read(name: str) -> list[dict]:
