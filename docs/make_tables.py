@@ -464,21 +464,27 @@ def t_accuracy_guard(results):
 
 def t_local_bench(results):
     """The pointwise formulation's step against the cell formulation's on the same
-    geometry, from one bench run (bench_local_quick.csv)."""
+    geometry, from one bench run (bench_local_quick.csv), with the error of each setting
+    where a study measured it (the ``error_measure`` column names the study)."""
     rows = read_csv(results, "bench_local_quick.csv")
-    cell = {"box": pick(rows, scene="paper", dtype="float64"),
-            "32x32": pick(rows, scene="paper-window", dtype="float64")}
+    cell = {"box": pick(rows, scene="paper", dtype="float64", threads=1),
+            "32x32": pick(rows, scene="paper-window", dtype="float64", threads=1)}
     out = []
     for r in rows:
         if not r["scene"].startswith("paper-local"):
             continue
         ref = cell[r["window"]]
+        S = num(r.get("stabiliser", 0))
         out.append([r["scene"], "whole box" if r["window"] == "box" else f"windows {r['window']}",
-                    r["scheme"].upper(), dt_str(r["dt"]), fixed(r["ms_per_step"], 1),
-                    fixed(r["ms_transforms"], 1), fixed(ref["ms_per_step"], 1),
-                    fixed(num(r["ms_per_step"]) / num(ref["ms_per_step"]), 2)])
+                    r["scheme"].upper() + (f", S = {S:g}" if S else ""), dt_str(r["dt"]),
+                    fixed(r["ms_per_step"], 1), fixed(r["ms_transforms"], 1),
+                    fixed(ref["ms_per_step"], 1),
+                    fixed(num(r["ms_per_step"]) / num(ref["ms_per_step"]), 2),
+                    fixed(r["time_units_per_s"], 0),
+                    sci(r.get("error")) + (f" ({r['error_measure']})" if r.get("error_measure")
+                                          else "")])
     return table(["scene", "geometry", "scheme", "dt", "ms/step", "ms transforms",
-                  "cell formulation ms/step (SBDF1)", "ratio"], out)
+                  "cell formulation ms/step (SBDF1)", "ratio", "time units/s", "error"], out)
 
 
 def t_stabiliser(results):

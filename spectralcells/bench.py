@@ -40,11 +40,67 @@ COLUMNS = ["scene", "cells", "grid", "threads", "dtype", "scheme", "dt", "ms_per
            "time_units_per_s", "fft_ratio", "ms_fft_pair", "peak_mb", "ns_per_cell_point",
            "kernels", "ms_spectra",
            "ms_transforms", "ms_real", "ms_step", "ms_polarity", "ms_observers", "reps",
-           "coupling", "ms_coupling", "window"]
+           "coupling", "ms_coupling", "window", "stabiliser", "error", "error_measure"]
 # per-cell windows (numerics.window) for the scaling at fixed packing (docs/performance.md)
 WINDOW = 32.0
 # the recommended step with the implicit velocity coupling (docs/performance.md)
 IMPLICIT_DT = 1.0
+
+
+# the committed studies that measured the error of a setting (a source checkout has them)
+STUDIES = Path(__file__).resolve().parents[1] / "validation" / "results"
+
+
+def _rows(name):
+    path = STUDIES / name
+    if not path.is_file():
+        return []
+    with open(path, newline="") as fh:
+        return list(csv.DictReader(fh))
+
+
+def _same(a, b) -> bool:
+    try:
+        return float(a) == float(b)
+    except (TypeError, ValueError):
+        return a == b
+
+
+def known_error(scene) -> tuple[float, str]:
+    """``(error, measure)``: the relative L2 error of ``phi`` that a committed study
+    measured for the scene's setting on the paper's monolayer (233 cells, 108 x 108),
+    and which study: ``throughput`` (validation/throughput.py: 20 time units against a
+    converged run at h = 1/2, so the spatial error is in it), ``local_dt``
+    (validation/local.py: 20 time units against SBDF2 at dt = 1/32 on the same geometry)
+    or ``stabiliser`` (validation/stabiliser.py: the same over 24 time units, windows of
+    32). ``(nan, "")`` where none did."""
+    nan = (float("nan"), "")
+    if scene.cells.count != 233 or tuple(scene.domain.size) != (108.0, 108.0):
+        return nan
+    t, nu = scene.time, scene.numerics
+    want = {"scheme": t.scheme, "dt": t.dt}
+    if scene.model.velocity == "local":
+        if nu.stabiliser:
+            found, measure = [r for r in _rows("stabiliser.csv")
+                              if r["velocity"] == "local" and _same(r["stabiliser"],
+                                                                     nu.stabiliser)
+                              and nu.window == 32.0], "stabiliser"
+        elif nu.dtype == "float64":
+            found, measure = [r for r in _rows("local_dt.csv") if _same(r["window"], nu.window)],\
+                "local_dt"
+        else:
+            return nan
+    elif nu.stabiliser:
+        return nan
+    else:
+        name = "throughput_windows.csv" if nu.window else "throughput.csv"
+        want.update(method="spectral", h=scene.domain.spacing, coupling=nu.coupling,
+                    dtype=nu.dtype)
+        if nu.window:
+            want["window"] = nu.window
+        found, measure = _rows(name), "throughput"
+    found = [r for r in found if all(_same(r[k], v) for k, v in want.items())]
+    return (float(found[0]["error"]), measure) if len(found) == 1 else nan
 
 
 def cache_dir() -> Path:
@@ -294,7 +350,9 @@ def measure_case(case) -> dict:
         "reps": reps, "coupling": scene.numerics.coupling,
         "ms_coupling": t.get("coupling", 0.0) if fused else float("nan"),
         "window": f"{cell_grid.nx}x{cell_grid.ny}" if window else "box",
+        "stabiliser": scene.numerics.stabiliser,
     }
+    row["error"], row["error_measure"] = known_error(scene)
     return row
 
 
@@ -397,6 +455,9 @@ def suite(quick: bool, threads=(1, 2), relax_paper=PAPER_RELAX):
     for dtype in ("float64", "float32"):
         cases.append(paper_case(scene="paper-window", dtype=dtype, dt=IMPLICIT_DT,
                                 relax=SCALING_RELAX, window=WINDOW, reps=20))
+    for th in threads[1:]:
+        cases.append(paper_case(scene="paper-window", threads=th, dt=IMPLICIT_DT,
+                                relax=SCALING_RELAX, window=WINDOW, reps=20))
     # the pointwise formulation (model.velocity = "local") at the settings of its cell
     # counterparts above (the ratio of the steps), and at its recommended step (SBDF2)
     local = {"model.velocity": "local"}
@@ -405,6 +466,10 @@ def suite(quick: bool, threads=(1, 2), relax_paper=PAPER_RELAX):
                             window=WINDOW, reps=20, overrides=local))
     cases.append(paper_case(scene="paper-local-window", dt=IMPLICIT_DT, scheme="sbdf2",
                             relax=SCALING_RELAX, window=WINDOW, reps=20, overrides=local))
+    # its fastest setting below the FD reference's error: the stabilised SBDF2 at dt = 2
+    cases.append(paper_case(scene="paper-local-window", dt=2.0, scheme="sbdf2",
+                            relax=SCALING_RELAX, window=WINDOW, reps=20,
+                            overrides={**local, "numerics.stabiliser": 0.5}))
     if quick:
         return cases
     for th in threads:
@@ -452,7 +517,8 @@ def format_table(rows) -> str:
             ("time_units_per_s", "{:.1f}"), ("fft_ratio", "{:.2f}"), ("peak_mb", "{:.0f}"),
             ("ms_spectra", "{:.1f}"), ("ms_transforms", "{:.1f}"), ("ms_real", "{:.1f}"),
             ("ms_step", "{:.1f}"), ("ms_polarity", "{:.2f}"), ("ms_observers", "{:.2f}"),
-            ("coupling", "{}"), ("ms_coupling", "{:.1f}"), ("window", "{}")]
+            ("coupling", "{}"), ("ms_coupling", "{:.1f}"), ("window", "{}"),
+            ("error", "{:.2e}")]
     head = [c for c, _ in cols]
     body = [[f.format(r[c]) for c, f in cols] for r in rows]
     widths = [max(len(h), *(len(b[i]) for b in body)) for i, h in enumerate(head)]

@@ -86,3 +86,27 @@ def test_windowed_case_times_the_windows(tmp_path, monkeypatch):
     assert row["ns_per_cell_point"] == pytest.approx(1e6 * row["ms_per_step"] / (6 * 400))
     phi, origin, theta = bench.relaxed_windows(6, 40.0, 2.0, 20.0, quiet=True)
     assert phi.shape == (6, 20, 20) and origin.shape == (6, 2) and theta.shape == (6,)
+
+
+def test_error_column_reads_the_study_that_measured_the_setting():
+    """The bench's error column is the committed study's number for exactly that
+    setting, and blank where no study measured it."""
+    import csv
+    import math
+
+    from spectralcells import bench
+
+    def err(**over):
+        return bench.known_error(bench.bench_scene(233, 108.0, overrides=over))
+
+    with open(bench.STUDIES / "throughput.csv", newline="") as fh:
+        want = next(float(r["error"]) for r in csv.DictReader(fh)
+                    if r["method"] == "spectral" and r["scheme"] == "sbdf1"
+                    and float(r["dt"]) == 1.0 and r["coupling"] == "implicit"
+                    and r["dtype"] == "float64")
+    assert err(**{"time.dt": 1.0}) == (want, "throughput")
+    e, measure = err(**{"model.velocity": "local", "time.dt": 2.0, "time.scheme": "sbdf2",
+                        "numerics.window": 32, "numerics.stabiliser": 0.5})
+    assert measure == "stabiliser" and 1e-3 < e < 0.0439   # below the FD reference's
+    assert math.isnan(err(**{"time.dt": 0.1})[0])            # never measured
+    assert math.isnan(bench.known_error(bench.bench_scene(58, 54.0))[0])   # not the paper's
