@@ -318,22 +318,43 @@ def recorded(sweep: Sweep) -> dict[int, dict]:
     instead of running the points again; a point whose run file (finished or
     interrupted) exists is analysed or continued from the file as usual. Rows of runs that diverged are not taken (they are retried
     like any missing run)."""
+    out = {}
+    for i, r in committed_rows(sweep).items():
+        if r.get("state") in ("", "diverged"):
+            continue
+        res = {k: (r[k] if k == "state" else float(r[k])) for k in CSV_OBSERVABLES}
+        res.update(status="recorded", wall=float(r.get("wall") or 0.0),
+                   t_min=float(r["t_min"]), cells=int(r["cells"]))
+        out[i] = res
+    return out
+
+
+def committed_rows(sweep: Sweep) -> dict[int, dict]:
+    """The rows of the sweep's results table by point index (the first row of each
+    point), whatever their state."""
     import csv
 
     if sweep.csv is None or not Path(sweep.csv).is_file():
         return {}
     with open(sweep.csv, newline="") as fh:
-        rows = [r for r in csv.DictReader(fh) if r.get("state") not in ("", "diverged")]
+        rows = list(csv.DictReader(fh))
     out = {}
     for i, point in enumerate(sweep.points()):
         for r in rows:
             if all(k in r and _same(r[k], v) for k, v in point.items()):
-                res = {k: (r[k] if k == "state" else float(r[k])) for k in CSV_OBSERVABLES}
-                res.update(status="recorded", wall=float(r.get("wall") or 0.0),
-                           t_min=float(r["t_min"]), cells=int(r["cells"]))
-                out[i] = res
+                out[i] = r
                 break
     return out
+
+
+def _keep_history(res: dict, row: dict | None) -> dict:
+    """A run found complete (or found failed) on this machine is analysed again, which
+    takes seconds: keep the compute and status its committed row records."""
+    if row is None or res["status"] not in ("done", "failed") or not row.get("wall"):
+        return res
+    if res["status"] == "failed" and row.get("status") != "failed":
+        return res
+    return {**res, "wall": float(row["wall"]), "status": row.get("status") or res["status"]}
 
 
 def run(sweep: Sweep, scheduler: str | None = None, workers: int = 1,
@@ -348,6 +369,7 @@ def run(sweep: Sweep, scheduler: str | None = None, workers: int = 1,
         path = sweep.run_path(point)
         return not path.exists() and not path.with_name(path.stem + ".part.nc").exists()
 
+    committed = committed_rows(sweep)
     results = {i: res for i, res in recorded(sweep).items() if gone(points[i])}
     for i in sorted(results):
         log(f"[recorded] {sweep.run_path(points[i]).name}: {results[i]['state']} "
@@ -368,7 +390,7 @@ def run(sweep: Sweep, scheduler: str | None = None, workers: int = 1,
         for n, fut in enumerate(as_completed(futures), done + 1):
             i = futures[fut]
             res = fut.result()
-            results[i] = res
+            results[i] = _keep_history(res, committed.get(i))
             write_csv(sweep, results)
             log(f"[{n}/{len(points)}] {sweep.run_path(points[i]).name}: {res['status']}"
                 + (f" {res.get('state', '')} ({res['wall']:.1f} s)"

@@ -68,6 +68,10 @@ def test_two_point_sweep_on_a_local_cluster_and_restart(sweep_file, tmp_path):
     assert set(np.unique(on_disk.state.values)) <= {0, 1, 2}
     on_disk.close()
 
+    import csv
+    with open(out / "two.csv", newline="") as fh:
+        first = list(csv.DictReader(fh))
+
     # an interrupted run leaves only a .part file: the restart reruns just that one,
     # on the default LocalCluster (worker processes)
     (out / "alpha=0.08_zeta=0.nc").rename(out / "alpha=0.08_zeta=0.part.nc")
@@ -81,10 +85,12 @@ def test_two_point_sweep_on_a_local_cluster_and_restart(sweep_file, tmp_path):
     # the results table: one row per run with the scene keys, the formulation and the
     # observables; on a machine without the run files the sweep takes its rows and
     # runs nothing
-    import csv
     with open(out / "two.csv", newline="") as fh:
         rows = list(csv.DictReader(fh))
     assert [float(r["model.alpha"]) for r in rows] == [0.0, 0.08]
+    # the run found complete keeps the compute and status of the pass that ran it
+    assert (rows[0]["status"], rows[0]["wall"]) == ("ran", first[0]["wall"])
+    assert float(first[0]["wall"]) > 0 and rows[1]["status"] == "ran"
     assert {"model.velocity", "seed", "cells", "duration", "t_min", "rearrangement_rate",
             "deformation", "speed", "vicsek", "state"} <= set(rows[0])
     assert float(rows[1]["speed"]) == pytest.approx(float(ds.speed.sel(zeta=0.0)[1]), rel=1e-5)
