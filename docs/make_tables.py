@@ -464,24 +464,79 @@ def t_accuracy_guard(results):
 
 def t_local_bench(results):
     """The pointwise formulation's step against the cell formulation's on the same
-    geometry, from one bench run (bench_local_quick.csv)."""
+    geometry, from one bench run (bench_local_quick.csv), with the error of each setting
+    where a study measured it (the ``error_measure`` column names the study)."""
     rows = read_csv(results, "bench_local_quick.csv")
-    cell = {"box": pick(rows, scene="paper", dtype="float64"),
-            "32x32": pick(rows, scene="paper-window", dtype="float64")}
+    cell = {"box": pick(rows, scene="paper", dtype="float64", threads=1),
+            "32x32": pick(rows, scene="paper-window", dtype="float64", threads=1)}
     out = []
     for r in rows:
         if not r["scene"].startswith("paper-local"):
             continue
         ref = cell[r["window"]]
+        S = num(r.get("stabiliser", 0))
         out.append([r["scene"], "whole box" if r["window"] == "box" else f"windows {r['window']}",
-                    r["scheme"].upper(), dt_str(r["dt"]), fixed(r["ms_per_step"], 1),
-                    fixed(r["ms_transforms"], 1), fixed(ref["ms_per_step"], 1),
-                    fixed(num(r["ms_per_step"]) / num(ref["ms_per_step"]), 2)])
+                    r["scheme"].upper() + (f", S = {S:g}" if S else ""), dt_str(r["dt"]),
+                    fixed(r["ms_per_step"], 1), fixed(r["ms_transforms"], 1),
+                    fixed(ref["ms_per_step"], 1),
+                    fixed(num(r["ms_per_step"]) / num(ref["ms_per_step"]), 2),
+                    fixed(r["time_units_per_s"], 0),
+                    sci(r.get("error")) + (f" ({r['error_measure']})" if r.get("error_measure")
+                                          else "")])
     return table(["scene", "geometry", "scheme", "dt", "ms/step", "ms transforms",
-                  "cell formulation ms/step (SBDF1)", "ratio"], out)
+                  "cell formulation ms/step (SBDF1)", "ratio", "time units/s", "error"], out)
+
+
+def t_stabiliser(results):
+    """Error against dt for each stabiliser S, up to the first rung that failed
+    (validation/stabiliser.py), and the largest dt whose error is below the FD
+    reference's (local_dt.csv's and throughput.csv's FD rows)."""
+    rows = read_csv(results, "stabiliser.csv")
+    fd = {"local": num(pick(read_csv(results, "local_dt.csv"), window="fd")["error"]),
+          "cell": num(pick(read_csv(results, "throughput.csv"), method="fd", dtype="float64",
+                           coupling="implicit")["error"])}
+    dts = sorted({num(r["dt"]) for r in rows})
+    keys = []
+    for r in rows:
+        k = (r["velocity"], r["scheme"], num(r["stabiliser"]))
+        if k not in keys:
+            keys.append(k)
+    out = []
+    for vel, scheme, S in keys:
+        runs = {num(r["dt"]): r for r in rows
+                if (r["velocity"], r["scheme"], num(r["stabiliser"])) == (vel, scheme, S)}
+        line = [vel, scheme.upper(), f"{S:g}"]
+        for dt in dts:
+            r = runs.get(dt)
+            if r is None:
+                line.append("-")
+            elif r["held"] == "True":
+                line.append(sci(r["error"]))
+            else:
+                line.append(f"fails ({r['guard'].split(':')[0].replace('check ', '')})")
+        good = [dt for dt, r in runs.items() if r["held"] == "True" and num(r["error"]) < fd[vel]]
+        line.append(f"{max(good):g}" if good else "-")
+        out.append(line)
+    return table(["formulation", "scheme", "S"] + [f"dt = {d:g}" for d in dts]
+                 + ["largest dt below the FD error"], out)
+
+
+def t_stabiliser_statistics(results):
+    """Long-run statistics against scheme, stabiliser and dt
+    (validation/local_statistics.py)."""
+    rows = read_csv(results, "local_statistics.csv")
+    rows.sort(key=lambda r: (r["velocity"], num(r["zeta"]), r["scheme"], num(r["stabiliser"]),
+                             num(r["dt"])))
+    out = [[r["velocity"], r["zeta"], r["scheme"].upper(), r["stabiliser"], dt_str(r["dt"]),
+            sig(r["rearrangement_rate"]), sig(r["deformation"]), sig(r["speed"]),
+            sig(r["vicsek"], 2), fixed(r["wall_s"], 0), r["status"]] for r in rows]
+    return table(["formulation", "zeta", "scheme", "S", "dt", "rate", "D", "V", "V_a",
+                  "wall s", "status"], out)
 
 
 TABLES = {
+    "stabiliser": t_stabiliser,
+    "stabiliser-statistics": t_stabiliser_statistics,
     "local-bench": t_local_bench,
     "accuracy-guard": t_accuracy_guard,
     "local-dt": t_local_dt,

@@ -55,6 +55,20 @@ from .timestepping import History, IMEXScheme, Integrator, Level
 # to 0.75. The pointwise formulation has not been measured apart; its shipped sweep
 # (runs/sweeps/zeta_line_local.toml) runs SBDF2 at 1, so it takes the same limits.
 ACCURATE_DT = {"sbdf1": 1.0, "sbdf2": 1.0, "cnab2": 0.75}
+# SBDF2 with numerics.stabiliser >= 0.5: the largest dt whose error stays below the FD
+# reference's, by formulation (validation/stabiliser.py, docs/numerics.md).
+ACCURATE_DT_STABILISED = {("sbdf2", "local"): 2.0, ("sbdf2", "cell"): 3.0}
+
+
+def accurate_dt(scene) -> float | None:
+    """The largest accurate ``time.dt`` for the scene's scheme, formulation and
+    stabiliser (``None``: not measured)."""
+    scheme = scene.time.scheme
+    if scene.numerics.stabiliser >= 0.5:
+        found = ACCURATE_DT_STABILISED.get((scheme, scene.model.velocity))
+        if found is not None:
+            return found
+    return ACCURATE_DT.get(scheme)
 
 
 def doubled(scheme: IMEXScheme, ratio: float = 2.0) -> IMEXScheme:
@@ -128,7 +142,8 @@ class StepDoubling:
         # the step of 2 dt from levels dt apart: the variable-step scheme, and the
         # cells' displacement extrapolated at that ratio (CellLayer.displacement)
         self.two.integrator = Integrator(doubled(sim.integrator.scheme), self.two.layer,
-                                         2 * dt, ratio=2.0)
+                                         2 * dt, ratio=2.0,
+                                         stabiliser=sim.integrator.stabiliser)
         self.box_shape = sim.grid.shape
 
     def ready(self, state: State) -> bool:
@@ -176,7 +191,7 @@ class AccuracyGuard(Observer):
             return None
         out = max(1, scene.output_every)
         period = out * max(1, math.ceil(g.accuracy_every / out))
-        return cls(period, g.accuracy, ACCURATE_DT.get(scene.time.scheme), warn)
+        return cls(period, g.accuracy, accurate_dt(scene), warn)
 
     def start(self, sim, state, total_steps):
         self.doubling = None

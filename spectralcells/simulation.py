@@ -136,7 +136,8 @@ class Simulation:
                                    adhesion=nu.adhesion, advect=scene.advection,
                                    coupling=nu.coupling, dt=scene.time.dt, reuse_rate=reuse)
         self.cell_grid = self.layer.grid
-        self.integrator = Integrator(scheme, self.layer, scene.time.dt)
+        self.integrator = Integrator(scheme, self.layer, scene.time.dt,
+                                     stabiliser=nu.stabiliser)
 
     # ---- state -----------------------------------------------------------------------
     def state_from_fields(self, phi, theta, rng, time=0.0, step=0) -> State:

@@ -8,6 +8,18 @@ so the only solve is ``(a_0 - c_0 dt L) u^{n+1} = rhs``, diagonal per wavenumber
 the rank-one adhesion coupling, see :mod:`spectralcells.model`). Adding a scheme is
 adding a table. Multistep schemes start with the first-order member of their family.
 
+A *stabiliser* ``S >= 0`` (``numerics.stabiliser``) splits ``du/dt = (L - S) u + (N(u)
++ S u)``: the implicit side damps every mode by ``S`` more and the explicit side adds it
+back at the scheme's extrapolation, so the scheme stays consistent and keeps its order
+(the added error is ``S`` times the extrapolation error of ``u``: ``S dt u'`` for SBDF1,
+``S dt^2 u''`` for SBDF2). For an explicit term with a stiff real eigenvalue ``-K``,
+backward/forward Euler is stable when ``dt K < 2 (1 + dt S)``: the area constraint and
+the repulsion (``K`` about 1 per cell at the paper's parameters) no longer bound the
+step once ``S`` is of order ``K/2`` (Shen & Yang 2010, *Discrete Contin. Dyn. Syst.* 28,
+1669, stabilised semi-implicit schemes for Allen-Cahn-type equations). It is part of
+the table too: ``-S`` joins ``L`` in the solve's ``a_0``, ``+S`` the levels'
+coefficients (:meth:`IMEXScheme.coefficients`).
+
 :class:`Integrator` writes the step once, for every scheme, layer and backend: the
 rhs ``sum_j (-a_{j+1} u^{n-j} + dt b_j N^{n-j} + dt c_{j+1} L u^{n-j})`` from the table
 (:meth:`IMEXScheme.coefficients`), then the solve. What it needs of the model is the
@@ -51,13 +63,25 @@ class IMEXScheme:
         """Levels kept between steps: the new one plus these make a full step."""
         return max(self.levels, self.order) - 1
 
-    def coefficients(self, dt: float) -> list[tuple[float, float, float]]:
+    def coefficients(self, dt: float,
+                     stabiliser: float = 0.0) -> list[tuple[float, float, float]]:
         """``(cu, cN, cL)`` of each level ``u^{n-j}``, ``j = 0, 1, ...``: the rhs is
-        ``sum_j cu u^{n-j} + cN N^{n-j} + cL L u^{n-j}``."""
-        a, b, c = self.a, self.b, self.c
-        return [(-a[j + 1] if j + 1 < len(a) else 0.0, dt * b[j] if j < len(b) else 0.0,
-                 dt * c[j + 1] if j + 1 < len(c) else 0.0)
-                for j in range(max(len(a) - 1, len(b)))]
+        ``sum_j cu u^{n-j} + cN N^{n-j} + cL L u^{n-j}``. With a stabiliser ``S``
+        (module docstring) ``cu`` gains ``+S`` at the explicit weights (``cN S``) and
+        ``-S`` at the implicit ones (``-cL S``); the solve's ``a_0`` gains
+        ``c_0 dt S``."""
+        a, b, c, S = self.a, self.b, self.c, float(stabiliser)
+        out = []
+        for j in range(max(len(a) - 1, len(b))):
+            cu = -a[j + 1] if j + 1 < len(a) else 0.0
+            cN = dt * b[j] if j < len(b) else 0.0
+            cL = dt * c[j + 1] if j + 1 < len(c) else 0.0
+            if S and j < len(b):
+                cu += cN * S
+            if S and cL:
+                cu -= cL * S
+            out.append((cu, cN, cL))
+        return out
 
 
 SCHEMES = {
@@ -103,13 +127,15 @@ class Integrator:
     ``ratio``: the new step over the step between the stored levels, when ``scheme``
     is the variable-step form for that ratio (the accuracy guard's doubled step,
     :func:`spectralcells.accuracy.doubled`); it sets the extrapolation of the cells'
-    displacement."""
+    displacement. ``stabiliser``: ``S`` (module docstring)."""
 
-    def __init__(self, scheme: IMEXScheme, layer, dt: float, ratio: float = 1.0):
+    def __init__(self, scheme: IMEXScheme, layer, dt: float, ratio: float = 1.0,
+                 stabiliser: float = 0.0):
         self.scheme = scheme
         self.layer = layer
         self.dt = float(dt)
         self.ratio = float(ratio)
+        self.stabiliser = float(stabiliser)
         self.stored_levels = scheme.stored_levels
         # a one-step scheme keeps no level: the new level may overwrite the old one
         # (each element of the rhs reads only the same element of u^n)
@@ -117,7 +143,8 @@ class Integrator:
         self.chain = [scheme]
         while self.chain[-1].startup:
             self.chain.append(get_scheme(self.chain[-1].startup))
-        self._coefficients = {s.name: s.coefficients(self.dt) for s in self.chain}
+        self._coefficients = {s.name: s.coefficients(self.dt, self.stabiliser)
+                              for s in self.chain}
 
     def scheme_for(self, available: int) -> IMEXScheme:
         """The highest-order member of the chain the stored levels allow."""
@@ -151,6 +178,7 @@ class Integrator:
                 terms.append((Lu[j], cL, None, 0.0, True))
         rhs, total = layer.ops.combine(terms, shift, out=uh if self.in_place else None,
                                        want_total=layer.rank_one)
-        new = layer.solve_level(s.a[0], s.c[0] * dt, rhs, total)
+        new = layer.solve_level(s.a[0] + s.c[0] * dt * self.stabiliser, s.c[0] * dt, rhs,
+                                total)
         history.levels = levels[:keep]
         return new

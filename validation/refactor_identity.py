@@ -24,8 +24,11 @@ compares in full. Runs only the scene files and the public API (``Simulation``,
 minute on one core.
 
 ``validation/results/refactor_identity_ref.npz`` is the reference of the tree before
-the IMEX step was made one (commit cc27c40); ``refactor_identity.csv`` beside it the
-comparison of the tree after.
+the IMEX step was made one (commit cc27c40, before ``numerics.stabiliser``);
+``refactor_identity_ref_stabiliser.npz`` that of the stabiliser cases on the two step
+paths that first had it (commit 0248527, ``--only stabiliser``);
+``refactor_identity.csv`` and ``refactor_identity_stabiliser.csv`` beside them the
+comparisons of the tree after.
 """
 from __future__ import annotations
 
@@ -78,6 +81,19 @@ def cases():
         ("numpy-local-sbdf2", {"time.scheme": "sbdf2", "model.velocity": "local"},
          {"SPECTRALCELLS_KERNELS": "numpy"}),
     ]
+    if has_stabiliser():
+        S = {"numerics.stabiliser": 0.5}
+        variants += [
+            ("stabiliser-sbdf1", dict(S), {}),
+            ("stabiliser-sbdf2", dict(S, **{"time.scheme": "sbdf2"}), {}),
+            ("stabiliser-cnab2", dict(S, **{"time.scheme": "cnab2"}), {}),
+            ("stabiliser-local-sbdf2", dict(S, **{"time.scheme": "sbdf2",
+                                                  "model.velocity": "local"}), {}),
+            ("stabiliser-numpy-sbdf2", dict(S, **{"time.scheme": "sbdf2"}),
+             {"SPECTRALCELLS_KERNELS": "numpy"}),
+            ("stabiliser-numpy-cnab2", dict(S, **{"time.scheme": "cnab2"}),
+             {"SPECTRALCELLS_KERNELS": "numpy"}),
+        ]
     for geom in ("box", "windows"):
         for name, ov, env in variants:
             if geom == "windows" and "numerics.adhesion" in ov:
@@ -88,6 +104,16 @@ def cases():
             out.append((f"quickstart/doubling/{scheme}/{geom}", q,
                         {"time.scheme": scheme, "geometry": geom}, {}, "doubling"))
     return out
+
+
+def has_stabiliser() -> bool:
+    """Whether the tree on the path has ``numerics.stabiliser`` (trees before it run
+    the other cases)."""
+    from dataclasses import fields
+
+    from spectralcells.scene import Numerics
+
+    return "stabiliser" in {f.name for f in fields(Numerics)}
 
 
 @contextlib.contextmanager
