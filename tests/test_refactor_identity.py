@@ -1,8 +1,9 @@
 """The one IMEX step gives the numbers of the two step paths it replaced: a few cases of
 ``validation/refactor_identity.py`` (the quickstart, box and windows, SBDF1 and SBDF2,
 both formulations, the NumPy backend, the accuracy guard's doubled step) against the
-committed reference written by the tree before the change (commit cc27c40). The script
-runs all scenes; this is its quick subset."""
+committed reference written by the tree before the change (commit cc27c40), and the
+stabiliser's cases against the reference of the two paths that first had it (0248527).
+The script runs all scenes; this is its quick subset."""
 import sys
 from pathlib import Path
 
@@ -16,16 +17,21 @@ sys.path.insert(0, str(ROOT / "validation"))
 
 import refactor_identity as ri  # noqa: E402
 
-REF = ROOT / "validation" / "results" / "refactor_identity_ref.npz"
+RESULTS = ROOT / "validation" / "results"
 CASES = ["quickstart/cell/sbdf1/box", "quickstart/cell/sbdf2/windows",
          "quickstart/local/sbdf2/box", "quickstart/local/sbdf1/windows",
-         "quickstart/variant/numpy-sbdf2/box", "quickstart/doubling/sbdf2/box"]
+         "quickstart/variant/numpy-sbdf2/box", "quickstart/doubling/sbdf2/box",
+         "quickstart/variant/stabiliser-sbdf2/windows",
+         "quickstart/variant/stabiliser-numpy-cnab2/box"]
 
 
 @pytest.fixture(scope="module")
 def reference():
-    with np.load(REF) as f:
-        return {k: f[k] for k in f.files}
+    out = {}
+    for name in ("refactor_identity_ref.npz", "refactor_identity_ref_stabiliser.npz"):
+        with np.load(RESULTS / name) as f:
+            out.update({k: f[k] for k in f.files})
+    return out
 
 
 @pytest.mark.parametrize("name", CASES)
