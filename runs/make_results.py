@@ -106,7 +106,59 @@ def t_discrepancy(_):
                          else sig(r[k], 3) for k in cols] for r in rows])
 
 
-TABLES = {"zeta_line": t_zeta_line, "discrepancy": t_discrepancy}
+def t_fig4ab(_):
+    rows = read("fig4ab")
+    if not rows:
+        return "(not run yet)\n"
+    return table(["velocity", "caption's state", "alpha", "zeta", "rate", "D", "V", "V_a",
+                  "by the rate", "mean net displacement (diameters)", "largest"],
+                 [[r["model.velocity"], r["case"], r["model.alpha"], r["model.zeta"],
+                   sig(r["rearrangement_rate"]), sig(r["deformation"]), sig(r["speed"]),
+                   sig(r["vicsek"], 2),
+                   "jammed" if num(r["rearrangement_rate"]) < 0.15 else "liquid",
+                   sig(r["net_displacement_diameters"]),
+                   sig(r["max_net_displacement_diameters"])] for r in rows])
+
+
+def t_box_check(_):
+    """Whole-box runs against the windows' seeds at the same point."""
+    box = read("zeta_line_box")
+    if not box:
+        return "(not run yet)\n"
+    win = points(read("zeta_line"), "model.zeta")
+    body = []
+    for r in box:
+        if r.get("state") == "diverged":
+            continue
+        key = ((r["model.velocity"], r["model.polarity.mode"]), num(r["model.zeta"]))
+        ws = win.get(key, [])
+        line = [r["model.zeta"], str(len(ws))]
+        for o in OBS:
+            m, se, _ = mean_se(w[o] for w in ws)
+            seed1 = [w for w in ws if w["seed"] == r["seed"]]
+            line += [sig(r[o]), pm(m, se), sig(seed1[0][o]) if seed1 else ""]
+        body.append(line)
+    head = ["zeta", "window seeds"]
+    for o in ("rate", "D", "V", "V_a"):
+        head += [f"{o}: box", f"{o}: windows, mean ± se", f"{o}: windows, same seed"]
+    return table(head, body)
+
+
+def t_dpol(_):
+    rows = read("zeta_line_local_dpol")
+    if not rows:
+        return "(not run yet)\n"
+    body = []
+    for (group, zeta), rs in points(rows, "model.zeta", by=("model.polarity.D_pol",)).items():
+        r = rs[0]
+        body.append([group[0], f"{zeta:g}"] + [sig(r[o]) for o in OBS] +
+                    ["" if r.get("state") == "diverged" else
+                     "jammed" if num(r["rearrangement_rate"]) < 0.15 else "liquid"])
+    return table(["D_pol", "zeta", "rate", "D", "V", "V_a", "by the rate"], body)
+
+
+TABLES = {"zeta_line": t_zeta_line, "discrepancy": t_discrepancy, "fig4ab": t_fig4ab,
+          "box_check": t_box_check, "dpol": t_dpol}
 
 
 def figure_line(rows, x, path, title, paper_x=None):
