@@ -419,9 +419,12 @@ def validate(s: Scene) -> None:
                f"domain.size {axis} = {L} is not a multiple of domain.spacing = {d.spacing}")
     ny, nx = d.shape
     _check(nx >= 8 and ny >= 8, f"domain grid {nx}x{ny} is too small: need at least 8 points per axis")
-    _check(c.count * nx * ny <= MAX_FIELD_POINTS,
-           f"cells.count = {c.count} fields of {nx}x{ny} points are more than "
-           f"{MAX_FIELD_POINTS} values: reduce cells.count or the grid")
+    # each cell's field lives on the box, or on its window (numerics.window > 0)
+    fy, fx = (ny, nx) if not nu.window > 0 else (round(nu.window / d.spacing),) * 2
+    _check(c.count * fx * fy <= MAX_FIELD_POINTS,
+           f"cells.count = {c.count} fields of {fx}x{fy} points are more than "
+           f"{MAX_FIELD_POINTS} values: reduce cells.count or the grid"
+           + ("" if nu.window > 0 else ", or put each cell on a window (numerics.window)"))
 
     _check(t.dt > 0, f"time.dt must be positive, got {t.dt}")
     for key, value in (("time.duration", t.duration), ("cells.relax", c.relax)):

@@ -57,3 +57,16 @@ def test_checkpoint_interval_that_does_not_divide_still_checkpoints_the_end(tmp_
     assert main(["run", str(scene), "--out", str(out), "--no-progress", "--no-png"]) == 0
     with np.load(ck.checkpoint_path(out)) as z:
         assert int(z["step"]) == 10 and float(z["time"]) == 5.0
+
+
+def test_field_size_bound_counts_the_windows_not_the_box():
+    """10^4 cells on a 710 x 710 box are 5e9 values on the box (refused, with the way
+    out in the message) but 1e7 on windows of 32 (accepted)."""
+    from conftest import make_scene
+    from spectralcells.scene import SceneError
+
+    big = {"domain.size": [710.0, 710.0], "cells.count": 10000}
+    with pytest.raises(SceneError, match="710x710 points.*numerics.window"):
+        make_scene("", **big)
+    s = make_scene("", **big, **{"numerics.window": 32.0})
+    assert s.cells.count == 10000
