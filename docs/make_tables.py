@@ -534,7 +534,17 @@ def t_stabiliser_statistics(results):
                   "wall s", "status"], out)
 
 
+def t_cells_1e4(results):
+    """A layer of 10^4 cells on windows against the paper's 233, from one sitting
+    (bench_cells_1e4.csv)."""
+    rows = read_csv(results, "bench_cells_1e4.csv")
+    return table(["cells", "box", "window", "ms/step", "ns per cell point", "peak MB"],
+                 [[r["cells"], r["grid"], r["window"], fixed(r["ms_per_step"], 1),
+                   fixed(r["ns_per_cell_point"], 0), fixed(r["peak_mb"], 0)] for r in rows])
+
+
 TABLES = {
+    "cells-1e4": t_cells_1e4,
     "stabiliser": t_stabiliser,
     "stabiliser-statistics": t_stabiliser_statistics,
     "local-bench": t_local_bench,
