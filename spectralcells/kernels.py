@@ -1,10 +1,14 @@
-"""Fused real- and Fourier-space kernels behind the cell formulation's time step.
+"""Fused real- and Fourier-space kernels behind the time step.
 
-Each kernel does in one pass over memory what :mod:`spectralcells.physics` writes as
-several NumPy expressions (which allocate a temporary per operator). ``physics.py``
-stays the readable reference; ``tests/test_kernels.py`` checks every kernel against it
-to round-off. The loops run cell by cell: one cell's field (``ny x nx`` values, about
-90 kB on the paper's grid) stays in cache while it is read several times.
+Each kernel does in one pass over memory what the NumPy references of
+:mod:`spectralcells.terms` and :mod:`spectralcells.physics` write as several
+expressions (which allocate a temporary per operator); ``tests/test_kernels.py`` checks
+every kernel against them to round-off. The kernels restate no term of the model: the
+explicit passes evaluate the pointwise form of :mod:`spectralcells.terms` with the
+coefficients the terms declare, and one kernel per pass serves the whole box and the
+per-cell windows (the box being windows at origin 0). The loops run cell by cell: one
+cell's field (``ny x nx`` values, about 90 kB on the paper's grid) stays in cache while
+it is read several times.
 
 The kernels are compiled by numba (``cache=True``, so a process pays the compile cost
 only the first time a signature is seen on a machine). Without numba, ``AVAILABLE`` is
@@ -41,7 +45,7 @@ def _jit(fn):
 
 @_jit
 def prepare_spectra(a, scale, k2, wxx, wxy, w, phi_in, lap_in, want_lap,
-                    Dxx, Dxy, area, sxx, sxy, zeta, want_stress):
+                    Dxx, Dxy, area, sxx, sxy, c_stress, want_stress):
     """One pass over the spectra that fills the inverse transforms' inputs and the
     per-cell integrals that Parseval gives for free.
 
@@ -53,8 +57,9 @@ def prepare_spectra(a, scale, k2, wxx, wxy, w, phi_in, lap_in, want_lap,
     a pass over the real output. By Parseval (``w`` the half-spectrum weights times
     ``dA/(nx ny)``): ``area_i = int phi_i^2``, ``Dxx_i = -1/2 int (phi_x^2 - phi_y^2)``,
     ``Dxy_i = -int phi_x phi_y`` (eq. 7; ``wxx = w (kx^2 - ky^2)``, ``wxy = w kx ky``).
-    With ``want_stress``: ``sxx = -zeta sum_i Dxx_i phih_i``, likewise ``sxy``, the
-    spectra of the active stress ``sigma_D = -zeta sum_i phi_i D_i`` (eq. 8), summed
+    With ``want_stress``: ``sxx = c_stress sum_i Dxx_i phih_i``, likewise ``sxy``, the
+    spectra of the active stress ``sigma_D = c_stress sum_i phi_i D_i`` (eq. 8,
+    ``c_stress = -zeta``: :class:`spectralcells.terms.ActiveStress`), summed
     while cell ``i``'s spectrum is still in cache.
     """
     n, ny, nk = a.shape
@@ -87,8 +92,8 @@ def prepare_spectra(a, scale, k2, wxx, wxy, w, phi_in, lap_in, want_lap,
         Dxx[i] = -0.5 * axx
         Dxy[i] = -axy
         if want_stress:
-            cxx = -zeta * Dxx[i]
-            cxy = -zeta * Dxy[i]
+            cxx = c_stress * Dxx[i]
+            cxy = c_stress * Dxy[i]
             for j in range(ny):
                 for k in range(nk):
                     p = a[i, j, k]
@@ -101,95 +106,6 @@ def interleave(table):
     parts of a complex array viewed as real, ``(ny, 2 nkx)``."""
     return np.ascontiguousarray(np.repeat(table, 2, axis=-1))
 
-
-# ----------------------------------------------------------------------------------------
-# real space
-
-@_jit
-def interaction_pressure(phi, lap, kappa, lam, omega, P):
-    """``P = sum_j phi_j dF_int/dphi_j`` (see :func:`physics.interaction_pressure`) and
-    ``Q = sum_j phi_j^2``, in one pass over ``phi`` (and ``lap``, when ``omega != 0``).
-
-    Returns ``Q``; ``P`` is written in place. Scratch sums ``S = sum phi``,
-    ``lap S``, ``sum phi lap phi`` and ``sum phi^4`` live only inside the kernel."""
-    n, ny, nx = phi.shape
-    Q = np.zeros((ny, nx), dtype=phi.dtype)
-    Q4 = np.zeros((ny, nx), dtype=phi.dtype)
-    adh = omega != 0.0
-    if adh:
-        S = np.zeros((ny, nx), dtype=phi.dtype)
-        LS = np.zeros((ny, nx), dtype=phi.dtype)
-        T = np.zeros((ny, nx), dtype=phi.dtype)
-    else:
-        S = LS = T = Q
-    for i in range(n):
-        for j in range(ny):
-            for k in range(nx):
-                f = phi[i, j, k]
-                f2 = f * f
-                Q[j, k] += f2
-                Q4[j, k] += f2 * f2
-                if adh:
-                    lp = lap[i, j, k]
-                    S[j, k] += f
-                    LS[j, k] += lp
-                    T[j, k] += f * lp
-    c_rep = 2.0 * kappa / lam
-    c_adh = 2.0 * omega * lam
-    for j in range(ny):
-        for k in range(nx):
-            q = Q[j, k]
-            p = c_rep * (q * q - Q4[j, k])
-            if adh:
-                p -= c_adh * (S[j, k] * LS[j, k] - T[j, k])
-            P[j, k] = p
-    return Q
-
-
-@_jit
-def local_rate(phi, area, Q, Gx, Gy, coupled, gamma, lam, mu, kappa, R, dA,
-               rate, fx, fy, cover, thr, cnt, occ):
-    """Minus the explicit pointwise part of dF/dphi_i, and the cell forces.
-
-    ``rate_i = -[8 gamma/lam phi_i (1-phi_i)(1-2phi_i)                 (bulk_ch)
-                 - 4 mu/(pi R^2) (1 - A_i/(pi R^2)) phi_i            (area_term)
-                 + 2 kappa/lam phi_i (Q - phi_i^2)]                  (repulsion_term)``
-
-    and, with ``coupled``, in the same pass ``fx_i = int phi_i Gx``,
-    ``fy_i = int phi_i Gy``: the force field ``G = div sigma_D - grad P`` projected on
-    the cell. ``coupled`` false (one cell, no active stress) skips repulsion and
-    forces and leaves ``fx, fy`` untouched; otherwise ``Q`` may be zeros
-    (``kappa = 0``) and ``G`` zeros. With ``cover`` (and ``coupled``), also
-    :func:`cover_points` in the same pass (returns its count of ignored entries)."""
-    n, ny, nx = phi.shape
-    dropped = 0
-    if cover:
-        cnt[:, :] = 0
-    a0 = np.pi * R * R
-    c_bulk = 8.0 * gamma / lam
-    c_rep = 2.0 * kappa / lam
-    for i in range(n):
-        c_area = -(4.0 * mu / a0) * (1.0 - area[i] / a0)
-        if coupled:
-            sx = 0.0
-            sy = 0.0
-            for j in range(ny):
-                for k in range(nx):
-                    f = phi[i, j, k]
-                    rate[i, j, k] = -(c_bulk * f * (1.0 - f) * (1.0 - 2.0 * f) + c_area * f
-                                      + c_rep * f * (Q[j, k] - f * f))
-                    sx += f * Gx[j, k]
-                    sy += f * Gy[j, k]
-                if cover:
-                    dropped += _cover_row(phi, i, j, thr, cnt, occ)
-            fx[i] = sx * dA
-            fy[i] = sy * dA
-        else:
-            for j in range(ny):
-                for k in range(nx):
-                    f = phi[i, j, k]
-                    rate[i, j, k] = -(c_bulk * f * (1.0 - f) * (1.0 - 2.0 * f) + c_area * f)
-    return dropped
 
 
 # ----------------------------------------------------------------------------------------
@@ -500,9 +416,12 @@ def free_energy_terms(phi, a, wk2):
     return 4.0 * well, grad2, gS, rep
 
 
+
 # ----------------------------------------------------------------------------------------
-# per-cell windows (:mod:`spectralcells.windows`): cell i's window point (j, k) is the
-# grid point (oy[i] + j, ox[i] + k), periodically wrapped
+# the explicit pass on any geometry: cell i's field point (j, k) is the box point
+# (oy[i] + j, ox[i] + k), periodically wrapped; the whole box is the geometry whose
+# windows are the box at origin 0. The pointwise coefficients come from
+# :mod:`spectralcells.terms` (``poly`` per cell, ``q, ls, l``): no term is written here.
 
 @_jit
 def _wrap(o, j, n):
@@ -511,158 +430,223 @@ def _wrap(o, j, n):
 
 
 @_jit
-def window_sums(phi, lap, oy, ox, order, Dxx, Dxy, adh, stress, Q, Q4, S, LS, T, SXX,
-                SXY):
-    """The sums over cells that the interactions need, scattered from the windows onto
-    the grid (arrays ``(NY, NX)``, zeroed here): ``Q = sum phi^2``, ``Q4 = sum phi^4``;
-    with ``adh``: ``S = sum phi``, ``LS = sum lap phi``, ``T = sum phi lap phi``; with
-    ``stress``: ``SXX = sum D_xx,i phi_i``, ``SXY = sum D_xy,i phi_i`` (the active stress
-    is ``-zeta`` times them). The windowed form of :func:`interaction_pressure`'s pass.
-    Cells are visited in ``order`` (a permutation; neighbours in space one after the
-    other keep the grid arrays' lines in cache on large boxes)."""
-    n, wy, wx = phi.shape
-    NY, NX = Q.shape
-    Q[:, :] = 0.0
-    Q4[:, :] = 0.0
-    if adh:
-        S[:, :] = 0.0
-        LS[:, :] = 0.0
-        T[:, :] = 0.0
-    if stress:
-        SXX[:, :] = 0.0
-        SXY[:, :] = 0.0
-    for ii in range(n):
-        i = order[ii]
-        dxx = Dxx[i]
-        dxy = Dxy[i]
-        for j in range(wy):
-            gj = _wrap(oy[i], j, NY)
-            for k in range(wx):
-                gk = _wrap(ox[i], k, NX)
-                f = phi[i, j, k]
-                f2 = f * f
-                Q[gj, gk] += f2
-                Q4[gj, gk] += f2 * f2
-                if adh:
-                    lp = lap[i, j, k]
-                    S[gj, gk] += f
-                    LS[gj, gk] += lp
-                    T[gj, gk] += f * lp
-                if stress:
-                    SXX[gj, gk] += dxx * f
-                    SXY[gj, gk] += dxy * f
+def _pieces(o, w, n):
+    """A window row of ``w`` points from box column ``o`` as at most two contiguous
+    pieces of the box row: window columns ``[0, s)`` are box columns ``o + k``, ``[s,
+    w)`` are ``o + k - n``. Returns ``s``. Loops over a piece index the box with the
+    affine ``np.uintp(k + off)``, which the compiler vectorises: a wrap per point, or a
+    signed index (which numba checks for negative values), does not; on the paper's
+    box the scatter took 2.3 times as long with either."""
+    return min(w, n - o)
 
 
 @_jit
-def local_rate_windows(phi, lap, oy, ox, order, area, Q, LS, Gx, Gy, coupled, adh, gamma,
-                       lam, mu, kappa, omega, stab, R, dA, rate, fx, fy, cover, thr, cnt,
-                       occ):
-    """:func:`local_rate` on windows, reading the grid sums at each window point, plus
-    the explicit adhesion ``+2 omega lam (LS - lap phi_i) - 2 lam stab lap phi_i``
-    (``adh``; windows in different frames cannot share the implicit rank-one solve,
-    and ``stab`` is the part of the stabiliser of
-    :func:`spectralcells.windows.adhesion_stabiliser` taken explicitly). ``rate`` may be the
-    array ``lap`` (each point is read before it is written). The cover (``cnt, occ``)
-    is of grid points. Cells are visited in ``order`` (see :func:`window_sums`). Returns
-    the cover's count of ignored entries."""
+def cell_sums(phi, lap, oy, ox, order, Dxx, Dxy, adh, stress, NY, NX):
+    """The sums over cells that the interactions need, scattered onto the ``NY x NX``
+    box: returns ``(Q, Q4, S, LS, T, SXX, SXY)``, ``Q = sum phi^2``, ``Q4 = sum phi^4``;
+    with ``adh``: ``S = sum phi``, ``LS = sum lap phi``, ``T = sum phi lap phi``; with
+    ``stress``: ``SXX = sum D_xx,i phi_i``, ``SXY = sum D_xy,i phi_i`` (the arrays not
+    asked for are ``Q``). Cells are visited in ``order`` (a permutation; on windows
+    neighbours in space one after the other keep the box arrays' lines in cache on large
+    boxes). The sums are allocated here: arrays the compiler knows to overlap nothing
+    make the box's scatter a sixth faster than arrays passed in."""
+    n, wy, wx = phi.shape
+    Q = np.zeros((NY, NX), dtype=phi.dtype)
+    Q4 = np.zeros((NY, NX), dtype=phi.dtype)
+    S = LS = T = SXX = SXY = Q
+    if adh:
+        S = np.zeros((NY, NX), dtype=phi.dtype)
+        LS = np.zeros((NY, NX), dtype=phi.dtype)
+        T = np.zeros((NY, NX), dtype=phi.dtype)
+    if stress:
+        SXX = np.zeros((NY, NX), dtype=phi.dtype)
+        SXY = np.zeros((NY, NX), dtype=phi.dtype)
+    for ii in range(n):
+        i = np.uintp(order[ii])
+        dxx = Dxx[i]
+        dxy = Dxy[i]
+        split = _pieces(ox[i], wx, NX)
+        for j in range(wy):
+            gj = np.uintp(_wrap(oy[i], j, NY))
+            for piece in range(2):
+                k0, k1 = (0, split) if piece == 0 else (split, wx)
+                off = ox[i] if piece == 0 else ox[i] - NX
+                for k in range(k0, k1):
+                    gk = np.uintp(k + off)
+                    f = phi[i, j, k]
+                    f2 = f * f
+                    Q[gj, gk] += f2
+                    Q4[gj, gk] += f2 * f2
+                    if adh:
+                        lp = lap[i, j, k]
+                        S[gj, gk] += f
+                        LS[gj, gk] += lp
+                        T[gj, gk] += f * lp
+                if stress:
+                    # a loop of its own: in the one above it costs the box's scatter
+                    # a sixth more, although never taken there
+                    for k in range(k0, k1):
+                        gk = np.uintp(k + off)
+                        f = phi[i, j, k]
+                        SXX[gj, gk] += dxx * f
+                        SXY[gj, gk] += dxy * f
+    return Q, Q4, S, LS, T, SXX, SXY
+
+
+@_jit
+def pressure(Q, Q4, S, LS, T, c_qq, c_q4, c_sls, c_t, adh, P):
+    """``P = c_qq Q^2 + c_q4 Q4 (+ c_sls S LS + c_t T, with adh)`` on the box, the
+    interaction pressure ``sum_j phi_j dF_int/dphi_j`` of
+    :meth:`spectralcells.terms.Terms.pressure` from the sums of :func:`cell_sums`."""
+    NY, NX = Q.shape
+    for j in range(NY):
+        for k in range(NX):
+            q = Q[j, k]
+            p = c_qq * q * q + c_q4 * Q4[j, k]
+            if adh:
+                p += c_sls * S[j, k] * LS[j, k] + c_t * T[j, k]
+            P[j, k] = p
+
+
+@_jit
+def _cover_window_row(phi, i, j, gj, o, NX, thr, cnt, occ):
+    """Adds cell ``i``'s window row ``j`` (box row ``gj``, first box column ``o``) to the
+    cover of :func:`cover_points`; returns the entries it had to ignore."""
+    maxk = occ.shape[2]
+    dropped = 0
+    for k in range(phi.shape[2]):
+        if phi[i, j, k] > thr:
+            gk = _wrap(o, k, NX)
+            m = cnt[gj, gk]
+            if m < maxk:
+                occ[gj, gk, m] = i
+                cnt[gj, gk] = m + 1
+            else:
+                dropped += 1
+    return dropped
+
+
+@_jit
+def local_rate(phi, lap, oy, ox, order, poly, q, ls, l, Q, LS, Gx, Gy, coupled, dA,
+               rate, fx, fy, cover, thr, cnt, occ):
+    """The explicit pointwise rate and the rigid cells' forces (``velocity = "cell"``).
+
+    ``rate_i = -(c0_i + c1_i f + c2_i f^2 + c3_i f^3 + q f Q + ls LS + l lap phi_i)``,
+    ``f = phi_i``, the pointwise form of :mod:`spectralcells.terms` (``poly`` ``(cell,
+    4)``; ``Q``, ``LS`` box fields read at the cell's points, read only when ``q`` (with
+    ``coupled``), ``ls`` are nonzero; ``lap`` only when ``l`` is). With ``coupled``, in
+    the same pass ``fx_i = int phi_i Gx``, ``fy_i = int phi_i Gy``: the force field
+    ``G = div sigma_D - grad P`` on the box projected on the cell; without, ``fx, fy``
+    are untouched. With ``cover`` (and ``coupled``), also the coupling's cover of box
+    points (:func:`cover_points`; returns its count of ignored entries). ``rate`` may
+    be the array ``lap`` (each point is read before it is written)."""
     n, wy, wx = phi.shape
     NY, NX = Q.shape
-    maxk = occ.shape[2]
     dropped = 0
     if cover:
         cnt[:, :] = 0
-    a0 = np.pi * R * R
-    c_bulk = 8.0 * gamma / lam
-    c_rep = 2.0 * kappa / lam
-    c_adh = 2.0 * omega * lam
-    c_self = c_adh + 2.0 * lam * stab
+    use_q = coupled and q != 0.0
+    use_ls = ls != 0.0
+    use_lap = l != 0.0
     for ii in range(n):
-        i = order[ii]
-        c_area = -(4.0 * mu / a0) * (1.0 - area[i] / a0)
+        i = np.uintp(order[ii])
+        c0 = poly[i, 0]
+        c1 = poly[i, 1]
+        c2 = poly[i, 2]
+        c3 = poly[i, 3]
+        split = _pieces(ox[i], wx, NX)
         sx = 0.0
         sy = 0.0
         for j in range(wy):
-            gj = _wrap(oy[i], j, NY)
-            for k in range(wx):
-                gk = _wrap(ox[i], k, NX)
-                f = phi[i, j, k]
-                r = -(c_bulk * f * (1.0 - f) * (1.0 - 2.0 * f) + c_area * f)
+            gj = np.uintp(_wrap(oy[i], j, NY))
+            for piece in range(2):
+                k0, k1 = (0, split) if piece == 0 else (split, wx)
+                off = ox[i] if piece == 0 else ox[i] - NX
                 if coupled:
-                    r -= c_rep * f * (Q[gj, gk] - f * f)
-                    sx += f * Gx[gj, gk]
-                    sy += f * Gy[gj, gk]
-                    if cover and f > thr:
-                        m = cnt[gj, gk]
-                        if m < maxk:
-                            occ[gj, gk, m] = i
-                            cnt[gj, gk] = m + 1
-                        else:
-                            dropped += 1
-                if adh:
-                    r += c_adh * LS[gj, gk] - c_self * lap[i, j, k]
-                rate[i, j, k] = r
+                    for k in range(k0, k1):
+                        gk = np.uintp(k + off)
+                        f = phi[i, j, k]
+                        d = c0 + f * (c1 + f * (c2 + f * c3))
+                        if use_q:
+                            d += q * f * Q[gj, gk]
+                        if use_ls:
+                            d += ls * LS[gj, gk]
+                        if use_lap:
+                            d += l * lap[i, j, k]
+                        rate[i, j, k] = -d
+                        sx += f * Gx[gj, gk]
+                        sy += f * Gy[gj, gk]
+                else:
+                    for k in range(k0, k1):
+                        gk = np.uintp(k + off)
+                        f = phi[i, j, k]
+                        d = c0 + f * (c1 + f * (c2 + f * c3))
+                        if use_ls:
+                            d += ls * LS[gj, gk]
+                        if use_lap:
+                            d += l * lap[i, j, k]
+                        rate[i, j, k] = -d
+            if cover and coupled:
+                dropped += _cover_window_row(phi, i, j, gj, ox[i], NX, thr, cnt, occ)
         if coupled:
             fx[i] = sx * dA
             fy[i] = sy * dA
     return dropped
 
 
-# ----------------------------------------------------------------------------------------
-# the pointwise formulation (model.velocity = "local"), on the box or on windows
-
 @_jit
-def local_rate_pointwise(phi, lap, gx, gy, oy, ox, order, area, Q, LS, Fx, Fy, px, py,
-                         rep, adh, adh_rate, stress, polar, gamma, lam, mu, kappa, omega,
-                         stab, alpha, xi, R, rate):
-    """The explicit rate of eq. 1 with the paper's pointwise velocity (eq. 2):
+def local_rate_pointwise(phi, lap, gx, gy, oy, ox, order, poly, q, ls, l, dls, dl, Q, LS,
+                         Fx, Fy, ax, ay, stress, polar, mob, rate):
+    """The explicit rate of eq. 1 with the paper's pointwise velocity (eq. 2,
+    ``velocity = "local"``):
 
-    ``rate_i = -dF_loc - v_i . grad phi_i``, ``xi v_i = dF_i grad phi_i + alpha phi_i
-    p_i + div sigma_D``, where ``dF_loc`` is the pointwise part of ``dF/dphi_i`` (double
-    well, area, repulsion with ``Q = sum phi^2``) and ``dF_i = dF_loc - 2 gamma lam
-    lap phi_i - 2 omega lam (LS - lap phi_i)`` the whole functional derivative
-    (``LS = sum lap phi``). With ``adh_rate`` (windows: adhesion is explicit in real
-    space) the rate also gets ``+2 omega lam (LS - lap phi_i) - 2 lam stab lap phi_i``
-    (see :func:`local_rate_windows`). ``Fx, Fy``: ``div sigma_D`` on the grid; ``px, py``
-    the polarity. Cell ``i``'s window point ``(j, k)`` is grid point ``(oy_i + j, ox_i +
-    k)`` (the whole box: origins 0). ``rate`` may be the array ``lap``."""
+    ``rate_i = -dF_exp - mob v_i . grad phi_i``, ``v_i = dF_i grad phi_i + a_i phi_i +
+    div sigma_D``, where ``dF_exp = loc + ls LS + l lap phi_i`` is the explicit terms'
+    ``dF/dphi_i`` and ``dF_i = loc + dls LS + dl lap phi_i`` the whole one, ``loc = c0_i
+    + c1_i f + c2_i f^2 + c3_i f^3 + q f Q`` (the pointwise form of
+    :mod:`spectralcells.terms`; ``Q``, ``LS`` read only when ``q``, resp. ``ls`` or
+    ``dls``, are nonzero). ``Fx, Fy``: ``div sigma_D`` on the box (``stress``); ``ax,
+    ay`` the polar force per cell (``polar``); ``mob`` the mobility ``1/xi``. ``rate``
+    may be the array ``lap``."""
     n, wy, wx = phi.shape
     NY, NX = Q.shape
-    a0 = np.pi * R * R
-    c_bulk = 8.0 * gamma / lam
-    c_rep = 2.0 * kappa / lam
-    c_lap = 2.0 * gamma * lam
-    c_adh = 2.0 * omega * lam
-    c_stab = 2.0 * lam * stab
-    inv_xi = 1.0 / xi
+    use_q = q != 0.0
+    use_ls = ls != 0.0 or dls != 0.0
     for ii in range(n):
-        i = order[ii]
-        c_area = -(4.0 * mu / a0) * (1.0 - area[i] / a0)
-        ax = alpha * px[i] if polar else 0.0
-        ay = alpha * py[i] if polar else 0.0
+        i = np.uintp(order[ii])
+        c0 = poly[i, 0]
+        c1 = poly[i, 1]
+        c2 = poly[i, 2]
+        c3 = poly[i, 3]
+        axi = ax[i] if polar else 0.0
+        ayi = ay[i] if polar else 0.0
+        split = _pieces(ox[i], wx, NX)
         for j in range(wy):
-            gj = _wrap(oy[i], j, NY)
-            for k in range(wx):
-                gk = _wrap(ox[i], k, NX)
-                f = phi[i, j, k]
-                lp = lap[i, j, k]
-                ux = gx[i, j, k]
-                uy = gy[i, j, k]
-                loc = c_bulk * f * (1.0 - f) * (1.0 - 2.0 * f) + c_area * f
-                if rep:
-                    loc += c_rep * f * (Q[gj, gk] - f * f)
-                r = -loc
-                dF = loc - c_lap * lp
-                if adh:
-                    a = c_adh * (LS[gj, gk] - lp)
-                    dF -= a
-                    if adh_rate:
-                        r += a - c_stab * lp
-                vx = dF * ux
-                vy = dF * uy
-                if polar:
-                    vx += ax * f
-                    vy += ay * f
-                if stress:
-                    vx += Fx[gj, gk]
-                    vy += Fy[gj, gk]
-                rate[i, j, k] = r - inv_xi * (vx * ux + vy * uy)
+            gj = np.uintp(_wrap(oy[i], j, NY))
+            for piece in range(2):
+                k0, k1 = (0, split) if piece == 0 else (split, wx)
+                off = ox[i] if piece == 0 else ox[i] - NX
+                for k in range(k0, k1):
+                    gk = np.uintp(k + off)
+                    f = phi[i, j, k]
+                    lp = lap[i, j, k]
+                    ux = gx[i, j, k]
+                    uy = gy[i, j, k]
+                    loc = c0 + f * (c1 + f * (c2 + f * c3))
+                    if use_q:
+                        loc += q * f * Q[gj, gk]
+                    r = -(loc + l * lp)
+                    dF = loc + dl * lp
+                    if use_ls:
+                        s = LS[gj, gk]
+                        r -= ls * s
+                        dF += dls * s
+                    vx = dF * ux
+                    vy = dF * uy
+                    if polar:
+                        vx += axi * f
+                        vy += ayi * f
+                    if stress:
+                        vx += Fx[gj, gk]
+                        vy += Fy[gj, gk]
+                    rate[i, j, k] = r - mob * (vx * ux + vy * uy)

@@ -2,25 +2,27 @@
 
 ``d phih_i/dt = L phih + N(phih, theta)`` in Fourier space, where the implicit part
 
-    -L phih_i = 2 lam k^2 [(gamma - omega) phih_i + omega sum_j phih_j]
+    -L phih_i = k^2 (d phih_i + r sum_j phih_j)
 
-holds the stiff ``2 gamma lam k^2`` Cahn-Hilliard term and, when
-``numerics.adhesion = "implicit"``, the adhesion coupling
-``+2 omega lam sum_{j!=i} lap phi_j`` (rank one across cells, so its solve is two
-divisions per wavenumber). Everything else is explicit: the double well, area and
-repulsion terms, and advection (unless cells move by exact translation,
+is the sum of the implicit terms' multipliers (:mod:`spectralcells.terms`): the stiff
+Cahn-Hilliard gradient term ``d = 2 gamma lam`` and, when ``numerics.adhesion =
+"implicit"`` on the box, the adhesion coupling (``d -= 2 omega lam``, ``r = 2 omega
+lam``: rank one across cells, so its solve is two divisions per wavenumber).
+Everything else is explicit: the double well, area and repulsion terms (and adhesion on
+windows), the forces, and advection (unless cells move by exact translation,
 :meth:`CellLayer.carry`).
 
 Terms whose coefficients are zero are skipped, and a one-cell scene computes no
 interactions.
 
 Two implementations of :meth:`CellLayer.explicit` give the same numbers to round-off
-(``tests/test_kernels.py``): the NumPy expressions of :mod:`spectralcells.physics`
-(the reference, and the only one for ``velocity = "local"``), and, for the cell
-formulation when numba is installed, the fused kernels of :mod:`spectralcells.kernels`
-with buffers and FFTW plans allocated once, which cost little more than the step's
-three batched transforms. ``SPECTRALCELLS_KERNELS=numpy`` (or ``kernels="numpy"``)
-forces the reference.
+(``tests/test_kernels.py``, ``tests/test_windows.py``): the terms' NumPy references
+(:meth:`spectralcells.terms.Terms.reference`), and, when numba is installed, the fused
+kernels of :mod:`spectralcells.kernels`, which take the terms' pointwise coefficients,
+with buffers and FFTW plans allocated once; they cost little more than the step's
+batched transforms. Both run on either geometry (:mod:`spectralcells.geometry`: the
+whole box, or per-cell windows). ``SPECTRALCELLS_KERNELS=numpy`` (or
+``kernels="numpy"``) forces the reference.
 """
 from __future__ import annotations
 
@@ -31,8 +33,9 @@ from dataclasses import dataclass
 import numpy as np
 import pyfftw
 
-from . import kernels as _kernels, physics
+from . import kernels as _kernels, physics, terms as _terms
 from .coupling import COUPLINGS, THRESHOLD, RigidCoupling
+from .geometry import BoxGeometry
 
 
 @dataclass
@@ -62,19 +65,25 @@ class CellLayer:
     ``model`` is a :class:`spectralcells.scene.Model` (possibly with ``alpha = zeta = 0``
     for passive relaxation), ``advect``: ``"translate"`` (cells move by an exact
     translation of their spectra over each step, :meth:`carry`; no advection term in
-    the rates), ``"explicit"`` or ``"none"``. ``box``: the periodic box the
-    cells live in, when ``grid`` is not it (per-cell windows, :mod:`spectralcells.windows`);
-    the velocity coupling's point cover is of its points.
+    the rates), ``"explicit"`` or ``"none"``. ``grid`` is the grid of each cell's field;
+    ``geometry`` where those fields sit on the box (:mod:`spectralcells.geometry`;
+    default: the whole box ``grid``, per-cell windows in
+    :class:`spectralcells.windows.WindowLayer`); the velocity coupling's point cover is
+    of the box's points. ``stabiliser``: a diffusivity ``s`` split between the implicit
+    and the explicit side (the windows' adhesion stabiliser, :class:`terms.Terms`).
+    ``extra_terms``: further free-energy terms (:mod:`spectralcells.terms`).
     """
 
     def __init__(self, model, grid, n_cells: int, R: float, adhesion: str = "implicit",
                  advect: str = "explicit", kernels: str | None = None,
-                 coupling: str = "explicit", dt: float | None = None, box=None,
-                 reuse_rate: bool = False):
+                 coupling: str = "explicit", dt: float | None = None, geometry=None,
+                 reuse_rate: bool = False, stabiliser: float = 0.0, extra_terms=()):
         self.m = model
         self.grid = grid
-        self.box = box if box is not None else grid
         self.n = int(n_cells)
+        self.geometry = geometry if geometry is not None else BoxGeometry(grid, self.n)
+        self.box = self.geometry.grid
+        self.windowed = self.geometry.windowed
         self.R = float(R)
         if advect not in ("translate", "explicit", "none"):
             raise ValueError(f"advect={advect!r}: use translate, explicit or none")
@@ -82,16 +91,22 @@ class CellLayer:
             raise ValueError("advect='translate' needs model.velocity = 'cell'")
         self.advect = advect
         self.velocity = model.velocity
-        self.interacting = self.n > 1
-        self.has_adhesion = self.interacting and model.omega != 0.0
-        self.implicit_adhesion = self.has_adhesion and adhesion == "implicit"
-        self.has_repulsion = self.interacting and model.kappa != 0.0
-        self.has_active_stress = model.zeta != 0.0
-        self.has_polar = model.alpha != 0.0
-        w_imp = model.omega if self.implicit_adhesion else 0.0
-        two_lam_k2 = 2.0 * model.lam * grid.k2
-        self.lin_diag = two_lam_k2 * (model.gamma - w_imp)   # (ny, nkx)
-        self.lin_rank1 = two_lam_k2 * w_imp if w_imp else None
+        implicit = ("ch-gradient", "adhesion") if adhesion == "implicit" else ("ch-gradient",)
+        # the box has every cell on one set of wavenumbers: explicit adhesion there is
+        # evaluated in Fourier space
+        fourier = () if self.windowed else ("adhesion",)
+        self.terms = _terms.Terms(model, R, self.n, implicit=implicit, fourier=fourier,
+                                  stabiliser=stabiliser, extra=extra_terms)
+        T = self.terms
+        self.interacting = T.interacting
+        self.has_adhesion = T.has("adhesion")
+        self.implicit_adhesion = "adhesion" in T.implicit_names
+        self.has_repulsion = T.has("repulsion")
+        self.has_active_stress = T.stress is not None
+        self.has_polar = T.polar is not None
+        d, r = T.implicit_multipliers()
+        self.lin_diag = d * grid.k2   # (ny, nkx)
+        self.lin_rank1 = r * grid.k2 if r else None
         backend = kernels or os.environ.get("SPECTRALCELLS_KERNELS", "auto")
         if backend not in ("auto", "numba", "numpy"):
             raise ValueError(f"kernels={backend!r}: use auto, numba or numpy")
@@ -102,9 +117,10 @@ class CellLayer:
         self.ops = grid.backend("numba" if backend != "numpy" and _kernels.AVAILABLE
                                 else "numpy")
         self.fused = self.ops.kernels is not None
-        # cells on windows of their own (spectralcells.windows) rather than on the box
-        self.windowed = False
-        self.stab = 0.0
+        # lap phi_i: for the pressure and explicit adhesion, the pointwise velocity, or
+        # a term that reads it
+        self.needs_lap = (self.has_adhesion or self.velocity == "local"
+                          or "lap" in T.needs("explicit"))
         if coupling not in COUPLINGS:
             raise ValueError(f"coupling={coupling!r}: use explicit or implicit")
         # the implicit rigid-body coupling (spectralcells.coupling) needs the step and
@@ -123,6 +139,11 @@ class CellLayer:
         # seconds per phase of the fused path, accumulated when set to a dict
         # (``spectralcells bench``): spectra, transforms, pressure, scalar, local, fourier
         self.timings: dict | None = None
+
+    @property
+    def stab(self) -> float:
+        """The stabiliser's diffusivity ``s`` (0 on the box)."""
+        return self.terms.stabiliser
 
     def _tick(self, key, t0):
         t = time.perf_counter()
@@ -190,13 +211,15 @@ class CellLayer:
     def explicit(self, phih, theta, v_prev=None, origin=None) -> Rates:
         """The explicit rates at one time level (see :class:`Rates`). ``v_prev``: the
         previous step's cell velocities ``(2, cell)``, used by the implicit coupling;
-        ``origin``: where each cell's grid sits on the box (``None`` on the box itself;
-        per-cell windows, :class:`spectralcells.windows.WindowLayer`)."""
+        ``origin``: where each cell's field sits on the box ``(cell, 2)`` (per-cell
+        windows; unused on the box)."""
+        if self.windowed and origin is None:
+            raise ValueError("the explicit rates on windows need the windows' origin")
         if self.fused:
             if self.velocity == "local":
-                return self._explicit_fused_local(phih, theta)
-            return self._explicit_fused(phih, theta, v_prev)
-        return self._explicit_numpy(phih, theta, v_prev)
+                return self._explicit_fused_local(phih, theta, origin)
+            return self._explicit_fused(phih, theta, v_prev, origin)
+        return self._explicit_numpy(phih, theta, v_prev, origin)
 
     def _buffers(self):
         """Transform plans and work arrays of the fused path, built on first use."""
@@ -205,11 +228,11 @@ class CellLayer:
             plan = self.ops.plan
             b = {"inv_phi": plan(n, inverse=True)}
             if self.velocity == "local":
-                # dF/dphi_i needs lap phi_i, the pointwise velocity grad phi_i
+                # the pointwise velocity reads grad phi_i
                 b["inv_gx"] = plan(n, inverse=True)
                 b["inv_gy"] = plan(n, inverse=True)
-            if self.has_adhesion or self.velocity == "local":
-                # lap phi is dead once the pressure is summed: the local rate reuses it
+            if self.needs_lap:
+                # lap phi is dead once the sums are scattered: the local rate reuses it
                 b["inv_lap"] = plan(n, inverse=True)
                 b["fwd"] = plan(n, inverse=False, real=b["inv_lap"].output_array)
             else:
@@ -221,95 +244,40 @@ class CellLayer:
             b["wxy"] = _kernels.interleave(w * (g.kx * g.ky))
             b["k2s"] = _kernels.interleave(-scale * g.k2)
             b["scale"] = g.dtype.type(scale)
-            b["zeros"] = np.zeros(g.shape, g.dtype)
             b["ikx"] = np.ascontiguousarray(g.ikx[0])
             b["iky"] = np.ascontiguousarray(g.iky[:, 0])
             b["sxx"] = np.zeros(g.fshape, g.cdtype)
             b["sxy"] = np.zeros(g.fshape, g.cdtype)
-            b["P"] = np.zeros(g.shape, g.dtype)
-            b["dummy3"] = np.zeros((1, 1, 1), g.cdtype)
-            b["dummy2"] = np.zeros((1, 1), g.dtype)
+            b["no_lap"] = np.zeros((1, 1, 1), g.cdtype)   # prepare_spectra without lap
             if self.velocity == "local":
                 # i k / (nx ny): the inverse transforms' normalisation folded in
                 b["ikx_s"] = (g.ikx[0] * scale).astype(g.cdtype)
                 b["iky_s"] = (g.iky[:, 0] * scale).astype(g.cdtype)[:, None]
+            # the pressure on the box, zeros for unread box fields
+            shape, dt = self.box.shape, self.box.dtype
+            b["box"] = {k: np.zeros(shape, dt)
+                        for k in ("P", "zeros")}
+            b["nocover"] = (False, 0.0, np.zeros((1, 1), np.int32),
+                            np.zeros((1, 1, 1), np.int32))
             self._buf = b
         return self._buf
 
-    def _explicit_fused(self, phih, theta, v_prev=None) -> Rates:
-        """:meth:`_explicit_numpy` for the cell formulation, fused (see module doc).
-
-        Passes over the cell fields: one over the spectra (inverse-transform inputs,
-        areas, deformation tensors, active stress), the inverse transforms of ``phi``
-        (and ``lap phi`` with adhesion), one over ``phi`` (and ``lap phi``) for the
-        pressure, one over ``phi`` for the local rate and the cell forces, the forward
-        transform. Scalar fields (``P``, ``grad P``, ``div sigma_D``) cost 1/N of that."""
-        m, g, n = self.m, self.grid, self.n
-        b = self._buffers()
-        fwd = b["fwd"]
-        phi, lap, area, Dxx, Dxy, t = self._fields(phih, b, float(m.zeta),
-                                                   self.has_active_stress)
-
-        Q = None
-        Gh = None
-        if self.has_repulsion or self.has_adhesion:
-            Q = _kernels.interaction_pressure(phi, lap if lap is not None else phi,
-                                              float(m.kappa if self.has_repulsion else 0.0),
-                                              float(m.lam),
-                                              float(m.omega if self.has_adhesion else 0.0), b["P"])
-            t = self._tick("pressure", t)
-            Ph = g.rfft2(b["P"])
-            Gh = np.stack([-g.ikx[0] * Ph, -g.iky[:, 0, None] * Ph])
-        if self.has_active_stress:
-            fh = self._stress_divergence_hat(b["sxx"], b["sxy"])
-            Gh = fh if Gh is None else Gh + fh
-        coupled = Gh is not None
-        G = g.irfft2(Gh) if coupled else (b["zeros"], b["zeros"])
-        t = self._tick("scalar", t)
-        fx = np.zeros(n)
-        fy = np.zeros(n)
-        # without repulsion Q is zeros and its coefficient zero
-        cover = self._cover_args(coupled)
-        dropped = _kernels.local_rate(phi, area, Q if self.has_repulsion else b["zeros"],
-                                      G[0], G[1], coupled, float(m.gamma), float(m.lam),
-                                      float(m.mu),
-                                      float(m.kappa) if self.has_repulsion else 0.0, self.R,
-                                      g.dA, fwd.input_array, fx, fy, *cover)
-        t = self._tick("local", t)
-        Nh = self._forward(b, fwd)
-        t = self._tick("forward", t)
-
-        vx = vy = None
-        if self.velocity == "cell":
-            if self.has_polar:
-                px, py = physics.polar_unit(theta)
-                fx += m.alpha * px
-                fy += m.alpha * py
-            if self.coupling is not None:
-                if cover[0]:
-                    self.coupling.dropped = int(dropped)
-                vx, vy = self.coupling.velocities(phi, fx, fy, v_prev, covered=cover[0])
-                t = self._tick("coupling", t)
-            else:
-                vx, vy = fx / m.xi, fy / m.xi
-        self._fourier_terms(Nh, phih, vx, vy, b)
-        self._tick("fourier", t)
-        return Rates(Nh=Nh, phi=phi, area=area, Dxx=Dxx, Dxy=Dxy, vcx=vx, vcy=vy, vx=vx, vy=vy)
-
-    def _fields(self, phih, b, zeta, want_stress):
+    def _fields(self, phih, b, want_stress):
         """The spectra pass and the inverse transforms of the fused path: ``(phi, lap,
-        area, Dxx, Dxy, t)`` with ``lap`` ``None`` without adhesion, ``t`` the clock after
-        them; with ``want_stress`` the active-stress spectra go to ``b["sxx"], b["sxy"]``."""
+        area, Dxx, Dxy, t)`` with ``lap`` ``None`` when nothing reads it, ``t`` the clock
+        after them; with ``want_stress`` the active-stress spectra go to ``b["sxx"],
+        b["sxy"]``."""
         n, rv = self.n, self.grid.dtype   # complex arrays enter as interleaved real views
         inv_phi, inv_lap = b["inv_phi"], b.get("inv_lap")
         area, Dxx, Dxy = np.empty(n), np.empty(n), np.empty(n)
+        c_stress = self.terms.stress.c if want_stress else 0.0
         t = time.perf_counter()
         _kernels.prepare_spectra(
             phih.view(rv), b["scale"], b["k2s"], b["wxx"], b["wxy"], b["w"],
             inv_phi.input_array.view(rv),
-            (inv_lap.input_array if inv_lap is not None else b["dummy3"]).view(rv),
+            (inv_lap.input_array if inv_lap is not None else b["no_lap"]).view(rv),
             inv_lap is not None, Dxx, Dxy, area, b["sxx"].view(rv), b["sxy"].view(rv),
-            zeta, want_stress)
+            c_stress, want_stress)
         t = self._tick("spectra", t)
         inv_phi.execute()
         lap = None
@@ -318,6 +286,97 @@ class CellLayer:
             lap = inv_lap.output_array
         t = self._tick("transforms", t)
         return inv_phi.output_array, lap, area, Dxx, Dxy, t
+
+    def _sums(self, phi, lap, Dxx, Dxy, frames, b):
+        """The fused scatter of the sums over cells onto the box (:func:`kernels.
+        cell_sums`) and the pressure from them; returns ``(P, stress_hat, sums, t)``:
+        ``P`` (``None`` without pair terms), the spectra of the active stress (summed on
+        the box from windows; from the spectra pass on the box; ``None`` without),
+        ``sums["Q"], sums["LS"]`` for the local pass (zeros where unread)."""
+        T, box = self.terms, b["box"]
+        adh = self.has_adhesion
+        stress = self.has_active_stress and self.windowed
+        t = time.perf_counter()
+        P = None
+        sums = {"Q": box["zeros"], "LS": box["zeros"]}    # unread without pair terms
+        if self.interacting or stress:
+            NY, NX = self.box.shape
+            Q, Q4, S, LS, Tt, SXX, SXY = _kernels.cell_sums(
+                phi, lap if lap is not None else phi, *frames, Dxx, Dxy, adh, stress, NY, NX)
+            sums = {"Q": Q, "LS": LS if adh else box["zeros"], "SXX": SXX, "SXY": SXY}
+            if self.interacting:
+                _kernels.pressure(Q, Q4, S, LS, Tt, *T.pressure(), adh, box["P"])
+                P = box["P"]
+        t = self._tick("pressure", t)
+        sh = None
+        if stress:
+            sh = self.box.rfft2(np.stack([sums["SXX"], sums["SXY"]])) * T.stress.c
+        elif self.has_active_stress:
+            sh = (b["sxx"], b["sxy"])
+        return P, sh, sums, t
+
+    def _explicit_fused(self, phih, theta, v_prev=None, origin=None) -> Rates:
+        """:meth:`_explicit_numpy` for the cell formulation, fused (see module doc), on
+        either geometry.
+
+        Passes over the cell fields: one over the spectra (inverse-transform inputs,
+        areas, deformation tensors, the box's active stress), the inverse transforms of
+        ``phi`` (and ``lap phi`` with adhesion), one scatter of the sums over cells onto
+        the box, one pass for the local rate and the cell forces, the forward transform.
+        Box fields (``P``, ``G``, ``div sigma_D``) cost 1/N of that."""
+        m, n = self.m, self.n
+        b = self._buffers()
+        box = b["box"]
+        frames = self.geometry.frames(origin)
+        fwd = b["fwd"]
+        phi, lap, area, Dxx, Dxy, t = self._fields(
+            phih, b, self.has_active_stress and not self.windowed)
+        P, sh, sums, t = self._sums(phi, lap, Dxx, Dxy, frames, b)
+        G = self._forces_field(P, sh)
+        coupled = G is not None
+        if not coupled:
+            G = (box["zeros"], box["zeros"])    # unread
+        t = self._tick("scalar", t)
+        fx, fy = np.zeros(n), np.zeros(n)
+        cover = self._cover_args(coupled)
+        poly, q, ls, lc = self.terms.rate_coefficients(area)
+        # the rate overwrites lap phi (one buffer): pass lap only where it is read, or
+        # the compiler's overlap check between them fails and the pass runs 1.7 times
+        # as long
+        lap_in = lap if lap is not None and lc != 0.0 else phi
+        dropped = _kernels.local_rate(
+            phi, lap_in, *frames, poly, q, ls, lc, sums["Q"], sums["LS"], G[0], G[1],
+            coupled, self.grid.dA, fwd.input_array, fx, fy, *cover)
+        t = self._tick("local", t)
+        Nh = self._forward(b, fwd)
+        t = self._tick("forward", t)
+        vx, vy = self._velocities(phi, fx, fy, theta, v_prev, origin, cover[0], dropped)
+        t = self._tick("coupling", t)
+        self.terms.add_fourier_rate(Nh, phih, self.grid.k2)
+        if self.advect == "explicit":
+            _kernels.advect_explicit(Nh, phih, b["ikx"], b["iky"], vx, vy)
+        self._tick("fourier", t)
+        return Rates(Nh=Nh, phi=phi, area=area, Dxx=Dxx, Dxy=Dxy, vcx=vx, vcy=vy, vx=vx, vy=vy)
+
+    def _velocities(self, phi, fx, fy, theta, v_prev, origin, covered=False, dropped=0):
+        """Rigid cells: ``xi V_i = F_i + alpha p_i`` (the forces ``F`` projected in the
+        pass), through the implicit coupling when there is one (``covered``: its cover
+        filled in the pass)."""
+        T = self.terms
+        if T.polar is not None:
+            px, py = T.polar.coefficients(theta)
+            fx += px
+            fy += py
+        c = self.coupling
+        if c is None:
+            xi = T.friction.xi
+            return fx / xi, fy / xi
+        if covered:
+            c.dropped = int(dropped)
+            return c.velocities(phi, fx, fy, v_prev, covered=True,
+                                origin=origin if self.windowed else None)
+        # no cover from the pass (numpy path): the coupling's own, on whole-box fields
+        return c.velocities(self.geometry.to_box(phi, origin), fx, fy, v_prev)
 
     def _forward(self, b, fwd):
         """The forward transform of the rate in ``fwd.input_array``, into a new array or,
@@ -338,37 +397,7 @@ class CellLayer:
         c = self.coupling
         if c is not None and coupled and c.cnt is not None:
             return True, THRESHOLD, c.cnt, c.occ
-        b = self._buffers()
-        if "nocover" not in b:
-            b["nocover"] = (False, 0.0, np.zeros((1, 1), np.int32),
-                            np.zeros((1, 1, 1), np.int32))
-        return b["nocover"]
-
-    def _fourier_terms(self, Nh, phih, vx, vy, b):
-        """Explicit terms added to ``Nh`` in Fourier space (fused path)."""
-        m, g = self.m, self.grid
-        if self.has_adhesion and not self.implicit_adhesion:
-            Sh = phih.sum(axis=0)
-            Nh -= 2.0 * m.omega * m.lam * g.k2 * (Sh - phih)
-        if self.advect == "explicit" and vx is not None:
-            _kernels.advect_explicit(Nh, phih, b["ikx"], b["iky"], vx, vy)
-
-    # ---- the pointwise formulation (model.velocity = "local"), fused ---------------------
-    def _frames(self):
-        """``(oy, ox, order)``: where each cell's grid sits on the box and the order the
-        passes visit the cells in (the box: origins 0, cells in index order)."""
-        if "frames" not in self._buf:
-            z = np.zeros(self.n, np.int64)
-            self._buf["frames"] = (z, z, np.arange(self.n, dtype=np.int64))
-        return self._buf["frames"]
-
-    def _box_buffers(self):
-        """The box fields of the sums over cells and of the active force."""
-        if "box" not in self._buf:
-            shape, dt = self.box.shape, self.box.dtype
-            self._buf["box"] = {k: np.zeros(shape, dt)
-                                for k in ("Q", "Q4", "S", "LS", "T", "SXX", "SXY")}
-        return self._buf["box"]
+        return self._buffers()["nocover"]
 
     def _stress_divergence_hat(self, sxx, sxy):
         """The spectrum of ``div sigma_D`` (eq. 8's force density, ``(2, ny, nkx)``) from
@@ -376,68 +405,62 @@ class CellLayer:
         g = self.box
         return np.stack([g.ikx[0] * sxx + g.iky * sxy, g.ikx[0] * sxy - g.iky * sxx])
 
-    def _forces_field(self, P, SXX, SXY):
-        """``G = div sigma_D - grad P`` on the box from box fields (``sigma_D = -zeta
-        (SXX, SXY)``, eq. 8); ``None`` when there is neither."""
+    def _forces_field(self, P, stress_hat):
+        """``G = div sigma_D - grad P`` on the box from ``P`` and the stress spectra
+        ``(sxx, sxy)``; ``None`` when there is neither."""
         g = self.box
         Gh = None
         if P is not None:
             Ph = g.rfft2(P)
             Gh = np.stack([-g.ikx[0] * Ph, -g.iky[:, 0, None] * Ph])
-        if SXX is not None:
-            sh = g.rfft2(np.stack([SXX, SXY])) * (-self.m.zeta)
-            fh = self._stress_divergence_hat(sh[0], sh[1])
+        if stress_hat is not None:
+            fh = self._stress_divergence_hat(*stress_hat)
             Gh = fh if Gh is None else Gh + fh
         return None if Gh is None else g.irfft2(Gh)
 
-    def _explicit_fused_local(self, phih, theta) -> Rates:
-        """The pointwise formulation (eq. 2 read literally) on the fused kernels, on the
-        box or on windows: the spectra pass, four inverse transforms (``phi``, ``lap
+    # ---- the pointwise formulation (model.velocity = "local"), fused ---------------------
+    def _explicit_fused_local(self, phih, theta, origin=None) -> Rates:
+        """The pointwise formulation (eq. 2 read literally) on the fused kernels, on
+        either geometry: the spectra pass, four inverse transforms (``phi``, ``lap
         phi``, ``grad phi``), one scatter of the sums over cells onto the box (``sum
         phi^2`` for repulsion, ``sum lap phi`` for adhesion's part of ``dF/dphi``, the
         active stress on windows), ``div sigma_D`` on the box, one pass
         (:func:`kernels.local_rate_pointwise`) for the rate, the forward transform. The
         centre-of-mass velocity is the rate of change of the circular-mean centre (two
         Fourier modes per cell)."""
-        m, g, n = self.m, self.grid, self.n
+        T, n = self.terms, self.n
         b = self._buffers()
+        box = b["box"]
         fwd = b["fwd"]
         stress = self.has_active_stress
-        # the box has the active stress from the spectra pass; windows sum it on the box
-        phi, lap, area, Dxx, Dxy, t = self._fields(phih, b, float(m.zeta),
-                                                   stress and not self.windowed)
+        frames = self.geometry.frames(origin)
+        phi, lap, area, Dxx, Dxy, t = self._fields(phih, b, stress and not self.windowed)
         gx_plan, gy_plan = b["inv_gx"], b["inv_gy"]
         np.multiply(phih, b["ikx_s"], out=gx_plan.input_array)
         np.multiply(phih, b["iky_s"], out=gy_plan.input_array)
         gx_plan.execute()
         gy_plan.execute()
         t = self._tick("transforms", t)
-        oy, ox, order = self._frames()
-        box = self._box_buffers()
-        rep, adh = self.has_repulsion, self.has_adhesion
-        sum_stress = stress and self.windowed
-        if rep or adh or sum_stress:
-            _kernels.window_sums(phi, lap, oy, ox, order, Dxx, Dxy, adh, sum_stress,
-                                 box["Q"], box["Q4"], box["S"], box["LS"], box["T"],
-                                 box["SXX"], box["SXY"])
-        t = self._tick("pressure", t)
-        F = (box["SXX"], box["SXY"])     # unread without active stress
-        if sum_stress:
-            F = self._forces_field(None, box["SXX"], box["SXY"])
-        elif stress:
-            F = g.irfft2(self._stress_divergence_hat(b["sxx"], b["sxy"]))
+        # the pressure is not used here, only the sums
+        _, sh, sums, t = self._sums(phi, lap, Dxx, Dxy, frames, b)
+        F = (box["zeros"], box["zeros"])     # unread without active stress
+        if sh is not None:
+            F = self.box.irfft2(self._stress_divergence_hat(*sh))
         t = self._tick("scalar", t)
-        px, py = physics.polar_unit(theta) if self.has_polar else (area, area)
+        if T.polar is not None:
+            ax, ay = T.polar.coefficients(theta)
+        else:
+            ax = ay = area    # unread
+        poly, q, ls, lc = T.rate_coefficients(area)
+        _, _, dls, dl = T.derivative_coefficients(area)
         _kernels.local_rate_pointwise(
-            phi, lap, gx_plan.output_array, gy_plan.output_array, oy, ox, order, area,
-            box["Q"], box["LS"], F[0], F[1], px, py, rep, adh, adh and self.windowed, stress,
-            self.has_polar, float(m.gamma), float(m.lam), float(m.mu), float(m.kappa),
-            float(m.omega), float(self.stab), float(m.alpha), float(m.xi), self.R,
-            fwd.input_array)
+            phi, lap, gx_plan.output_array, gy_plan.output_array, *frames, poly, q, ls, lc,
+            dls, dl, sums["Q"], sums["LS"], F[0], F[1], ax, ay, stress, T.polar is not None,
+            T.friction.mobility, fwd.input_array)
         t = self._tick("local", t)
         Nh = self._forward(b, fwd)
         t = self._tick("forward", t)
-        self._fourier_terms(Nh, phih, None, None, b)
+        self.terms.add_fourier_rate(Nh, phih, self.grid.k2)
         vcx, vcy = self._com_velocity(phih, Nh)
         self._tick("fourier", t)
         return Rates(Nh=Nh, phi=phi, area=area, Dxx=Dxx, Dxy=Dxy, vcx=vcx, vcy=vcy)
@@ -456,88 +479,53 @@ class CellLayer:
         rh[:, rows, cols] = rate
         return physics.centre_of_mass_velocity(ph, rh, self.grid)
 
-    def _explicit_numpy(self, phih, theta, v_prev=None) -> Rates:
-        m, g = self.m, self.grid
+    # ---- the reference ------------------------------------------------------------------
+    def _explicit_numpy(self, phih, theta, v_prev=None, origin=None) -> Rates:
+        """The reference: the terms' NumPy expressions (:mod:`spectralcells.terms`), the
+        sums over cells by the geometry's scatter and gather."""
+        T, g, geo, o = self.terms, self.grid, self.geometry, origin
         phi = g.irfft2(phih)
         area = physics.areas(phi, g.dA)
         # Cheap (Parseval on the spectra) and always written out, so always computed.
         Dxx, Dxy = physics.deformation_tensor(phih, g)
-        local = physics.bulk_ch(phi, m.gamma, m.lam)
-        local += physics.area_term(phi, area, m.mu, self.R)
-        sum_phi2 = None
-        if self.has_repulsion:
-            sum_phi2 = np.einsum("ijk,ijk->jk", phi, phi)
-            local += physics.repulsion_term(phi, sum_phi2, m.kappa, m.lam)
-        # ``local`` now holds the explicit pointwise part of dF/dphi; the rate is minus it.
-        lap_phi = g.irfft2(-g.k2 * phih) if self.has_adhesion else None
-
-        fh = physics.active_force_hat(phih, Dxx, Dxy, m.zeta, g) if self.has_active_stress else None
-        px, py = physics.polar_unit(theta) if self.has_polar else (None, None)
-
-        vx = vy = None
-        fourier_extra = None
-        if self.velocity == "cell":
-            vx, vy = self._cell_velocity(phi, lap_phi, sum_phi2, fh, px, py, v_prev)
-            rate_real = -local
-            if self.advect == "explicit":
-                fourier_extra = -(g.ikx * vx[:, None, None] + g.iky * vy[:, None, None]) * phih
-        else:
-            rate_real = -local
+        lap = g.irfft2(-g.k2 * phih) if self.needs_lap else None
+        Qb = LSb = None
+        if self.interacting:
+            Qb = geo.scatter(phi * phi, o)
+            LSb = geo.scatter(lap, o) if lap is not None else None
+        f = _terms.Fields(phi=phi, area=area, lap=lap,
+                          Q=None if Qb is None else geo.gather(Qb, o),
+                          LS=None if LSb is None else geo.gather(LSb, o))
+        rate = -T.reference(f, "explicit")
+        sh = None
+        if self.has_active_stress:
+            sh = self.box.rfft2(np.stack([geo.scatter(Dxx[:, None, None] * phi, o),
+                                          geo.scatter(Dxy[:, None, None] * phi, o)]))
+            sh = sh * T.stress.c
+        if self.velocity == "local":
+            F = None
+            if sh is not None:
+                F = self.box.irfft2(self._stress_divergence_hat(*sh))
+                F = (geo.gather(F[0], o), geo.gather(F[1], o))
+            px, py = T.polar.coefficients(theta) if T.polar is not None else (None, None)
             if self.advect != "none":
-                rate_real = rate_real - self._local_advection(phi, phih, local, lap_phi, fh, px, py)
-
-        Nh = g.rfft2(rate_real)
-        if self.has_adhesion and not self.implicit_adhesion:
-            Sh = phih.sum(axis=0)
-            Nh -= 2.0 * m.omega * m.lam * g.k2 * (Sh - phih)
-        if fourier_extra is not None:
-            Nh += fourier_extra
-
-        if self.velocity == "cell":
-            vcx, vcy = vx, vy
-        else:
-            rate_h = Nh + self.apply_L(phih)
-            vcx, vcy = physics.centre_of_mass_velocity(phih, rate_h, g)
-        return Rates(Nh=Nh, phi=phi, area=area, Dxx=Dxx, Dxy=Dxy, vcx=vcx, vcy=vcy, vx=vx, vy=vy)
-
-    def _cell_velocity(self, phi, lap_phi, sum_phi2, fh, px, py, v_prev=None):
-        """``xi V_i = int P grad phi_i + int phi_i div sigma_D + alpha p_i``.
-
-        ``int P grad phi_i = -int phi_i grad P`` (periodic box), so one gradient of the
-        scalar ``P`` replaces a gradient of every cell."""
-        m, g = self.m, self.grid
-        fx = np.zeros(self.n)
-        fy = np.zeros(self.n)
-        if self.has_repulsion or self.has_adhesion:
-            sum_phi = phi.sum(axis=0) if self.has_adhesion else None
-            s2 = sum_phi2 if sum_phi2 is not None else np.einsum("ijk,ijk->jk", phi, phi)
-            kappa = m.kappa if self.has_repulsion else 0.0
-            P = physics.interaction_pressure(phi, lap_phi, sum_phi, s2, kappa, m.lam,
-                                             m.omega if self.has_adhesion else 0.0)
-            Ph = g.rfft2(P)
-            dP = g.irfft2(np.stack([g.ikx[0] * Ph, g.iky * Ph]))
-            fx -= np.einsum("ijk,jk->i", phi, dP[0]) * g.dA
-            fy -= np.einsum("ijk,jk->i", phi, dP[1]) * g.dA
-        if fh is not None:
-            f = g.irfft2(np.stack(fh))
-            fx += np.einsum("ijk,jk->i", phi, f[0]) * g.dA
-            fy += np.einsum("ijk,jk->i", phi, f[1]) * g.dA
-        if px is not None:
-            fx += m.alpha * px
-            fy += m.alpha * py
-        if self.coupling is not None:
-            return self.coupling.velocities(phi, fx, fy, v_prev)
-        return fx / m.xi, fy / m.xi
-
-    def _local_advection(self, phi, phih, local, lap_phi, fh, px, py):
-        """``v_i(x) . grad phi_i`` with ``xi v_i = dF/dphi_i grad phi_i + alpha phi_i p_i
-        + div sigma_D`` (eq. 2 read literally)."""
-        m, g = self.m, self.grid
-        grads = g.irfft2(np.concatenate([g.ikx * phih, g.iky * phih]))
-        gx, gy = grads[: self.n], grads[self.n:]
-        lap = lap_phi if lap_phi is not None else g.irfft2(-g.k2 * phih)
-        dF = local - 2.0 * m.gamma * m.lam * lap
-        if self.has_adhesion:
-            dF -= 2.0 * m.omega * m.lam * (lap.sum(axis=0) - lap)
-        f = g.irfft2(np.stack(fh)) if fh is not None else None
-        return physics.pointwise_advection(dF, gx, gy, phi, px, py, m.alpha, f, m.xi)
+                rate = rate - physics.pointwise_advection(
+                    T.reference(f, "all"), g.irfft2(g.ikx * phih), g.irfft2(g.iky * phih),
+                    phi, px, py, F, T.friction.xi)
+            Nh = g.rfft2(rate)
+            T.add_fourier_rate(Nh, phih, g.k2)
+            vcx, vcy = self._com_velocity(phih, Nh)
+            return Rates(Nh=Nh, phi=phi, area=area, Dxx=Dxx, Dxy=Dxy, vcx=vcx, vcy=vcy)
+        # P = sum_j phi_j dF_int/dphi_j, by its definition
+        P = geo.scatter(phi * T.reference(f, "interaction"), o) if self.interacting else None
+        G = self._forces_field(P, sh)
+        fx, fy = np.zeros(self.n), np.zeros(self.n)
+        if G is not None:
+            fx = np.sum(phi * geo.gather(G[0], o), axis=(1, 2)) * g.dA
+            fy = np.sum(phi * geo.gather(G[1], o), axis=(1, 2)) * g.dA
+        Nh = g.rfft2(rate)
+        T.add_fourier_rate(Nh, phih, g.k2)
+        vx, vy = self._velocities(phi, fx, fy, theta, v_prev, origin)
+        if self.advect == "explicit":
+            Nh -= (g.ikx * vx[:, None, None] + g.iky * vy[:, None, None]) * phih
+        return Rates(Nh=Nh, phi=phi, area=area, Dxx=Dxx, Dxy=Dxy, vcx=vx, vcy=vy, vx=vx, vy=vy)

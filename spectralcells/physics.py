@@ -23,26 +23,30 @@ paper's double sum (``2 omega lam`` per pair). Both are what the published code 
 """
 from __future__ import annotations
 
+from types import SimpleNamespace
+
 import numpy as np
+
+from . import terms as _terms
 
 
 # ----------------------------------------------------------------------------------------
-# local (pointwise) parts of dF/dphi_i
+# local (pointwise) parts of dF/dphi_i: the references of :mod:`spectralcells.terms`
 
 def bulk_ch(phi, gamma, lam):
     """Double-well part of dF_CH/dphi: ``8 gamma/lam phi (1-phi)(1-2phi)``."""
-    return (8.0 * gamma / lam) * phi * (1.0 - phi) * (1.0 - 2.0 * phi)
+    return _terms.CahnHilliardBulk(gamma, lam).reference(_terms.Fields(phi=phi, area=None))
 
 
 def area_term(phi, area, mu, R):
     """dF_area/dphi_i: ``-(4 mu/(pi R^2)) (1 - A_i/(pi R^2)) phi_i``; ``area`` is ``(cell,)``."""
-    a0 = np.pi * R * R
-    return (-(4.0 * mu / a0) * (1.0 - area / a0))[:, None, None] * phi
+    return _terms.Area(mu, R).reference(_terms.Fields(phi=phi, area=area))
 
 
 def repulsion_term(phi, sum_phi2, kappa, lam):
     """dF_rep/dphi_i: ``(2 kappa/lam) phi_i sum_{j!=i} phi_j^2``; ``sum_phi2`` is ``sum_j phi_j^2``."""
-    return (2.0 * kappa / lam) * phi * (sum_phi2 - phi * phi)
+    return _terms.Repulsion(kappa, lam).reference(_terms.Fields(phi=phi, area=None,
+                                                                Q=sum_phi2))
 
 
 def areas(phi, dA):
@@ -50,63 +54,66 @@ def areas(phi, dA):
     return np.einsum("ijk,ijk->i", phi, phi) * dA
 
 
+def _model_terms(n, lam, gamma, kappa, mu, omega, R):
+    """The free-energy terms of :mod:`spectralcells.terms` for ``n`` cells."""
+    m = SimpleNamespace(lam=lam, gamma=gamma, kappa=kappa, mu=mu, omega=omega, zeta=0.0,
+                        alpha=0.0, xi=1.0)
+    return _terms.Terms(m, R, n)
+
+
 # ----------------------------------------------------------------------------------------
 # free energy and its full functional derivative (tests, diagnostics, local velocity)
+
+def energy_integrals(phi, phih, area, grid):
+    """The :class:`spectralcells.terms.Integrals` of box fields ``phi`` with spectra
+    ``phih`` (gradients spectral, the Nyquist modes included)."""
+    dA = grid.dA
+    grad2 = float(np.sum(grid.parseval_w * grid.k2 * (phih.real ** 2 + phih.imag ** 2)))
+    well = 4.0 * float(np.sum((phi * (1 - phi)) ** 2)) * dA
+    pairs = gS = 0.0
+    if phi.shape[0] > 1:
+        s2 = np.sum(phi * phi, axis=0)
+        s4 = np.sum(phi ** 4, axis=0)
+        pairs = float(np.sum(s2 * s2 - s4)) * dA
+        Sh = phih.sum(axis=0)
+        gS = float(np.sum(grid.parseval_w * grid.k2 * (Sh.real ** 2 + Sh.imag ** 2)))
+    return _terms.Integrals(well=well, grad2=grad2, area=area, pairs=pairs, grad_sum=gS)
+
 
 def free_energy(phi, grid, lam, gamma, kappa, mu, omega, R):
     """Total free energy ``F`` (see module docstring) of ``(cell, ny, nx)`` fields, with
     gradients evaluated spectrally so that :func:`dF_dphi` is its exact discrete
     derivative."""
-    dA = grid.dA
-    phih = grid.rfft2(phi)
-    # |k|^2 with the Nyquist modes included, as in the Laplacian of dF_dphi.
-    grad2 = np.sum(grid.parseval_w * grid.k2 * (phih.real ** 2 + phih.imag ** 2), axis=(-2, -1))
-    well = 4.0 * np.sum((phi * (1 - phi)) ** 2, axis=(-2, -1)) * dA
-    F = np.sum(gamma / lam * (well + lam * lam * grad2))
-    A = areas(phi, dA)
-    F += np.sum(mu * (1.0 - A / (np.pi * R * R)) ** 2)
-    if phi.shape[0] > 1:
-        s2 = np.sum(phi * phi, axis=0)
-        s4 = np.sum(phi ** 4, axis=0)
-        F += kappa / lam * 0.5 * np.sum(s2 * s2 - s4) * dA
-        Sh = phih.sum(axis=0)
-        # sum_{i<j} grad phi_i . grad phi_j = (|grad S|^2 - sum_i |grad phi_i|^2) / 2
-        gS = np.sum(grid.parseval_w * grid.k2 * (Sh.real ** 2 + Sh.imag ** 2))
-        F += 2.0 * omega * lam * 0.5 * (gS - np.sum(grad2))
-    return float(F)
+    s = energy_integrals(phi, grid.rfft2(phi), areas(phi, grid.dA), grid)
+    return _model_terms(phi.shape[0], lam, gamma, kappa, mu, omega, R).free_energy(s)
 
 
-def free_energy_fused(phi, phih, area, grid, lam, gamma, kappa, mu, omega, R):
+def free_energy_fused(phi, phih, area, grid, terms):
     """:func:`free_energy` from fields whose spectra ``phih`` (Nyquist modes zero, as the
-    solver keeps them) and areas are already known, by the fused kernel
+    solver keeps them) and areas are already known, with the layer's ``terms``
+    (:class:`spectralcells.terms.Terms`), by the fused kernel
     :func:`spectralcells.kernels.free_energy_terms` (one pass over the fields, no
-    field-sized temporaries); falls back to :func:`free_energy` without numba."""
+    field-sized temporaries); NumPy without numba."""
     from . import kernels
 
     if not kernels.AVAILABLE:
-        return free_energy(phi, grid, lam, gamma, kappa, mu, omega, R)
+        return terms.free_energy(energy_integrals(phi, phih, area, grid))
     wk2 = kernels.interleave((grid.parseval_w * grid.k2).astype(np.float64))
     a = np.ascontiguousarray(phih).view(grid.dtype)
     well, grad2, gS, rep = kernels.free_energy_terms(phi, a, wk2)
-    F = gamma / lam * (well * grid.dA + lam * lam * grad2)
-    F += float(np.sum(mu * (1.0 - np.asarray(area) / (np.pi * R * R)) ** 2))
-    if phi.shape[0] > 1:
-        F += kappa / lam * 0.5 * rep * grid.dA
-        F += 2.0 * omega * lam * 0.5 * (gS - grad2)
-    return float(F)
+    many = phi.shape[0] > 1
+    return terms.free_energy(_terms.Integrals(
+        well=well * grid.dA, grad2=grad2, area=area, pairs=rep * grid.dA if many else 0.0,
+        grad_sum=gS if many else 0.0))
 
 
 def dF_dphi(phi, grid, lam, gamma, kappa, mu, omega, R, lap_phi=None):
     """Full ``dF/dphi_i`` of the module docstring, shape ``(cell, ny, nx)``."""
     if lap_phi is None:
         lap_phi = grid.irfft2(-grid.k2 * grid.rfft2(phi))
-    out = bulk_ch(phi, gamma, lam) - 2.0 * gamma * lam * lap_phi
-    out += area_term(phi, areas(phi, grid.dA), mu, R)
-    if phi.shape[0] > 1:
-        out += repulsion_term(phi, np.sum(phi * phi, axis=0), kappa, lam)
-        lap_S = lap_phi.sum(axis=0)
-        out -= 2.0 * omega * lam * (lap_S - lap_phi)
-    return out
+    f = _terms.Fields(phi=phi, area=areas(phi, grid.dA), lap=lap_phi,
+                      Q=np.sum(phi * phi, axis=0)[None], LS=lap_phi.sum(axis=0)[None])
+    return _model_terms(phi.shape[0], lam, gamma, kappa, mu, omega, R).reference(f, "all")
 
 
 # ----------------------------------------------------------------------------------------
@@ -130,24 +137,22 @@ def active_force_hat(phih, Dxx, Dxy, zeta, grid):
     ``sigma`` is traceless and symmetric (``s_yy = -s_xx``), so
     ``f_x = d_x s_xx + d_y s_xy``, ``f_y = d_x s_xy - d_y s_xx``. The sum over cells is
     done on the spectra: no per-cell transform is needed."""
-    sxx = -zeta * np.einsum("i,ijk->jk", Dxx.astype(phih.real.dtype), phih)
-    sxy = -zeta * np.einsum("i,ijk->jk", Dxy.astype(phih.real.dtype), phih)
+    c = _terms.ActiveStress(zeta).c
+    sxx = c * np.einsum("i,ijk->jk", Dxx.astype(phih.real.dtype), phih)
+    sxy = c * np.einsum("i,ijk->jk", Dxy.astype(phih.real.dtype), phih)
     fx = grid.ikx[0] * sxx + grid.iky * sxy
     fy = grid.ikx[0] * sxy - grid.iky * sxx
     return fx, fy
 
 
-def interaction_pressure(phi, lap_phi, sum_phi, sum_phi2, kappa, lam, omega):
-    """``P = sum_j phi_j dF_int/dphi_j``, ``F_int`` = repulsion + adhesion.
-
-    ``sum_j phi_j (2 kappa/lam) phi_j (Q - phi_j^2) = (2 kappa/lam)(Q^2 - sum phi^4)`` and
-    ``-2 omega lam sum_j phi_j (lap S - lap phi_j)``, with ``S = sum phi``, ``Q = sum phi^2``.
+def interaction_pressure(phi, lap_phi, kappa, lam, omega):
+    """``P = sum_j phi_j dF_int/dphi_j``, ``F_int`` = repulsion + adhesion, by its
+    definition from the pair terms' references (:mod:`spectralcells.terms`).
     ``lap_phi`` may be ``None`` when ``omega == 0``."""
-    P = (2.0 * kappa / lam) * (sum_phi2 * sum_phi2 - np.sum(phi ** 4, axis=0))
-    if omega != 0.0:
-        lap_S = lap_phi.sum(axis=0)
-        P -= 2.0 * omega * lam * (sum_phi * lap_S - np.einsum("ijk,ijk->jk", phi, lap_phi))
-    return P
+    t = _model_terms(phi.shape[0], lam, 0.0, kappa, 0.0, omega, 1.0)
+    f = _terms.Fields(phi=phi, area=None, lap=lap_phi, Q=np.sum(phi * phi, axis=0)[None],
+                      LS=None if lap_phi is None else lap_phi.sum(axis=0)[None])
+    return np.sum(phi * t.reference(f, "interaction"), axis=0)
 
 
 def polar_unit(theta):
@@ -158,18 +163,19 @@ def polar_unit(theta):
 # ----------------------------------------------------------------------------------------
 # kinematics
 
-def pointwise_advection(dF, gx, gy, phi, px, py, alpha, f_int, xi):
+def pointwise_advection(dF, gx, gy, phi, ax, ay, f_int, xi):
     """``v_i . grad phi_i`` with the paper's pointwise velocity (eq. 2),
     ``xi v_i = dF/dphi_i grad phi_i + alpha phi_i p_i + f_int``: ``dF`` the functional
-    derivative ``(cell, ny, nx)``, ``gx, gy`` the gradient of ``phi``, ``px, py`` the
-    polarity ``(cell,)`` (``None``: no polar force), ``f_int`` the active force density
+    derivative ``(cell, ny, nx)``, ``gx, gy`` the gradient of ``phi``, ``ax, ay`` the
+    polar force ``alpha p_i`` ``(cell,)`` (:class:`spectralcells.terms.PolarForce`;
+    ``None``: none), ``f_int`` the active force density
     ``div sigma_D`` as two fields ``(ny, nx)`` (or ``(cell, ny, nx)``, already read at
     each cell's points; ``None``: none)."""
     vx = dF * gx
     vy = dF * gy
-    if px is not None:
-        vx += alpha * px[:, None, None] * phi
-        vy += alpha * py[:, None, None] * phi
+    if ax is not None:
+        vx += ax[:, None, None] * phi
+        vy += ay[:, None, None] * phi
     if f_int is not None:
         vx += f_int[0]
         vy += f_int[1]

@@ -77,14 +77,9 @@ class Frame:
 
     def free_energy(self) -> float:
         """``F`` of this frame (fused: one pass over ``phi`` and one over its spectra)."""
-        m = self.sim.scene.model
-        if self.sim.windows is not None:
-            return self.sim.windows.free_energy(self.rates.phi, self.state.phih,
-                                                self.rates.area, self.state.origin, m,
-                                                self.sim.scene.cells.radius)
-        return physics.free_energy_fused(self.rates.phi, self.state.phih, self.rates.area,
-                                         self.sim.grid, m.lam, m.gamma, m.kappa, m.mu,
-                                         m.omega, self.sim.scene.cells.radius)
+        layer = self.sim.layer
+        return layer.geometry.free_energy(self.rates.phi, self.state.phih, self.rates.area,
+                                          self.state.origin, layer.terms)
 
 
 class Observer:

@@ -13,8 +13,9 @@ The window ``i`` covers the grid points ``origin_i + (0..wy-1, 0..wx-1)`` (wrapp
 couples cells is exchanged through the grid: the sums over cells (``sum phi^2``, the
 pressure ``P``, the active stress) are scattered from the windows onto the grid, their
 gradients taken there by one transform of a single scalar field, and read back at the
-window points (:func:`spectralcells.kernels.window_sums`,
-:func:`spectralcells.kernels.local_rate_windows`). Adhesion is explicit here: the
+window points (:func:`spectralcells.kernels.cell_sums`,
+:func:`spectralcells.kernels.local_rate`, the kernels of the whole box with the
+windows' origins). Adhesion is explicit here: the
 implicit rank-one solve needs all cells on one set of wavenumbers.
 
 After each step a cell whose centre has drifted more than a grid spacing from its
@@ -40,9 +41,9 @@ from __future__ import annotations
 
 import numpy as np
 
-from . import kernels as _kernels, physics
+from . import kernels as _kernels, physics, terms as _terms
 from .grid import Grid
-from .model import CellLayer, Rates
+from .model import CellLayer
 
 RECENTRE = 1.0   # re-centre a window when its cell is more than this many points off
 OVERLAP_MARGIN = 2.0   # largest windows over a point, in units of their mean (stabiliser)
@@ -75,12 +76,27 @@ def window_grid(grid: Grid, window: float) -> Grid:
 
 class Windows:
     """Maps between the windows ``(cell, wy, wx)`` of :attr:`cell_grid` and the box
-    ``grid``; ``origin`` arrays are ``(cell, 2)`` integers ``(y, x)`` in grid points."""
+    ``grid``; ``origin`` arrays are ``(cell, 2)`` integers ``(y, x)`` in grid points.
+    The geometry of a :class:`WindowLayer` (the methods of
+    :class:`spectralcells.geometry.BoxGeometry`)."""
+
+    windowed = True
 
     def __init__(self, grid: Grid, cell_grid: Grid):
         self.grid = grid
         self.cell_grid = cell_grid
         self.shape = cell_grid.shape
+
+    # ---- the geometry of the explicit pass ----------------------------------------------
+    def frames(self, origin):
+        """``(oy, ox, order)``: the windows' origins and the order the passes visit the
+        cells in (:func:`spatial_order`)."""
+        return (np.ascontiguousarray(origin[:, 0]), np.ascontiguousarray(origin[:, 1]),
+                spatial_order(origin))
+
+    def to_box(self, f, origin, dtype=None):
+        """:meth:`to_grid`."""
+        return self.to_grid(f, origin, dtype)
 
     # ---- index maps ---------------------------------------------------------------------
     def _index(self, origin):
@@ -107,7 +123,7 @@ class Windows:
         rows, cols = self._index(origin)
         return field[rows, cols]
 
-    def sum_to_grid(self, f, origin):
+    def scatter(self, f, origin):
         """``sum_i f_i`` of window fields, on the grid ``(NY, NX)``."""
         rows, cols = self._index(origin)
         out = np.zeros(self.grid.shape, np.result_type(f.dtype, np.float64))
@@ -174,36 +190,33 @@ class Windows:
         return int(moved.size)
 
     # ---- diagnostics --------------------------------------------------------------------
-    def free_energy(self, phi, phih, area, origin, m, R):
+    def free_energy(self, phi, phih, area, origin, terms):
         """:func:`spectralcells.physics.free_energy` of window fields at ``origin``
-        (``m``: the model): the one-cell terms on each window, the pair terms through
-        sums on the grid."""
+        (``terms``: the layer's :class:`spectralcells.terms.Terms`): the one-cell
+        integrals on each window, the pair integrals through sums on the grid."""
         cg = self.cell_grid
-        grad2 = np.sum(cg.parseval_w * cg.k2 * (phih.real ** 2 + phih.imag ** 2))
-        well = 4.0 * np.sum((phi * (1 - phi)) ** 2) * cg.dA
-        F = m.gamma / m.lam * (well + m.lam * m.lam * grad2)
-        F += float(np.sum(m.mu * (1.0 - np.asarray(area) / (np.pi * R * R)) ** 2))
+        grad2 = float(np.sum(cg.parseval_w * cg.k2 * (phih.real ** 2 + phih.imag ** 2)))
+        well = 4.0 * float(np.sum((phi * (1 - phi)) ** 2)) * cg.dA
+        pairs = gS = 0.0
         if phi.shape[0] > 1:
             Q, Q4, S = self._sums(phi, origin)
-            F += m.kappa / m.lam * 0.5 * np.sum(Q * Q - Q4) * cg.dA
+            pairs = float(np.sum(Q * Q - Q4)) * cg.dA
             g = self.grid
             Sh = g.drop_nyquist(g.rfft2(S))
-            gS = np.sum(g.parseval_w * g.k2 * (Sh.real ** 2 + Sh.imag ** 2))
-            F += 2.0 * m.omega * m.lam * 0.5 * (gS - grad2)
-        return float(F)
+            gS = float(np.sum(g.parseval_w * g.k2 * (Sh.real ** 2 + Sh.imag ** 2)))
+        return terms.free_energy(_terms.Integrals(well=well, grad2=grad2, area=area,
+                                                  pairs=pairs, grad_sum=gS))
 
     def _sums(self, phi, origin):
         """``sum phi^2``, ``sum phi^4``, ``sum phi`` on the grid (the fused scatter when
         numba is there)."""
         if not _kernels.AVAILABLE:
-            return (self.sum_to_grid(phi * phi, origin), self.sum_to_grid(phi ** 4, origin),
-                    self.sum_to_grid(phi, origin))
-        b = [np.zeros(self.grid.shape, phi.dtype) for _ in range(5)]
+            return (self.scatter(phi * phi, origin), self.scatter(phi ** 4, origin),
+                    self.scatter(phi, origin))
         d = np.zeros(phi.shape[0])
-        _kernels.window_sums(phi, phi, np.ascontiguousarray(origin[:, 0]),
-                             np.ascontiguousarray(origin[:, 1]), spatial_order(origin), d, d,
-                             True, False, b[0], b[1], b[2], b[3], b[4], b[0], b[0])
-        return b[0], b[1], b[2]
+        Q, Q4, S = _kernels.cell_sums(phi, phi, *self.frames(origin), d, d, True, False,
+                                      *self.grid.shape)[:3]
+        return Q, Q4, S
 
 
 def adhesion_stabiliser(model, n, cell_grid, grid) -> float:
@@ -232,153 +245,20 @@ def adhesion_stabiliser(model, n, cell_grid, grid) -> float:
 
 class WindowLayer(CellLayer):
     """:class:`spectralcells.model.CellLayer` with every cell on its own window (module
-    docstring). ``grid`` is the box, ``cell_grid`` the windows' grid; the windows'
-    origins come with each evaluation (:meth:`explicit`). Adhesion explicit."""
+    docstring): its geometry is :class:`Windows`, ``grid`` the box, ``cell_grid`` the
+    windows' grid; the windows' origins come with each evaluation
+    (:meth:`CellLayer.explicit`). Adhesion explicit, with the stabiliser ``s`` of
+    :func:`adhesion_stabiliser` (``stabiliser``: another ``s``, 0 to switch it off)."""
 
     def __init__(self, model, grid, cell_grid, n_cells, R, advect="none", kernels=None,
-                 coupling="implicit", dt=None, reuse_rate=False):
-        super().__init__(model, cell_grid, n_cells, R, adhesion="explicit", advect=advect,
-                         kernels=kernels, coupling=coupling, dt=dt, box=grid,
-                         reuse_rate=reuse_rate)
-        self.stab = adhesion_stabiliser(model, self.n, cell_grid, grid) if \
-            self.has_adhesion else 0.0
-        # implicit 2 lam (gamma + s) k^2, explicit -2 lam s lap phi_i in the local rate
-        self.lin_diag = 2.0 * model.lam * cell_grid.k2 * (model.gamma + self.stab)
+                 coupling="implicit", dt=None, reuse_rate=False, stabiliser=None,
+                 extra_terms=()):
+        n = int(n_cells)
+        if stabiliser is None:
+            stabiliser = adhesion_stabiliser(model, n, cell_grid, grid) \
+                if n > 1 and model.omega != 0.0 else 0.0
         self.windows = Windows(grid, cell_grid)
-        self.origin = np.zeros((self.n, 2), np.int64)
-        self.windowed = True
-
-    def explicit(self, phih, theta, v_prev=None, origin=None) -> Rates:
-        """:meth:`CellLayer.explicit` of the window fields ``phih`` whose windows sit at
-        ``origin`` ``(cell, 2)`` on the box (kept for the step that follows)."""
-        if origin is None:
-            raise ValueError("WindowLayer.explicit needs the windows' origin")
-        self.origin = origin
-        return super().explicit(phih, theta, v_prev)
-
-    def _frames(self):
-        oy = np.ascontiguousarray(self.origin[:, 0])
-        ox = np.ascontiguousarray(self.origin[:, 1])
-        return oy, ox, spatial_order(self.origin)
-
-    def _explicit_fused(self, phih, theta, v_prev=None) -> Rates:
-        """The fused pass of :class:`CellLayer` on windows: spectra, inverse transforms,
-        one scatter of the window fields onto the grid (:func:`kernels.window_sums`),
-        the scalar fields there, one pass over the windows for the local rate and the
-        forces, the forward transform."""
-        m, cg, n = self.m, self.grid, self.n
-        b = self._buffers()
-        gb = self._box_buffers()
-        oy, ox, order = self._frames()
-        fwd = b["fwd"]
-        # the active stress is summed on the grid, not from the spectra (module doc)
-        phi, lap, area, Dxx, Dxy, t = self._fields(phih, b, 0.0, False)
-        if lap is None:
-            lap = phi    # unread without adhesion
-
-        adh, stress = self.has_adhesion, self.has_active_stress
-        interacting = self.has_repulsion or adh
-        P = None
-        if interacting or stress:
-            _kernels.window_sums(phi, lap, oy, ox, order, Dxx, Dxy, adh, stress, gb["Q"],
-                                 gb["Q4"], gb["S"], gb["LS"], gb["T"], gb["SXX"], gb["SXY"])
-            if interacting:
-                Q = gb["Q"]
-                kappa = m.kappa if self.has_repulsion else 0.0
-                P = (2.0 * kappa / m.lam) * (Q * Q - gb["Q4"])
-                if adh:
-                    P -= 2.0 * m.omega * m.lam * (gb["S"] * gb["LS"] - gb["T"])
-            t = self._tick("pressure", t)
-        G = self._forces_field(P, gb["SXX"] if stress else None, gb["SXY"] if stress else None)
-        coupled = G is not None
-        if G is None:
-            G = (gb["Q"], gb["Q"])    # unread
-        t = self._tick("scalar", t)
-        fx, fy = np.zeros(n), np.zeros(n)
-        cover = self._cover_args(coupled)
-        if "zeros_box" not in b:
-            b["zeros_box"] = np.zeros(self.box.shape, cg.dtype)
-        Q = gb["Q"] if self.has_repulsion else b["zeros_box"]   # kappa = 0: unread
-        dropped = _kernels.local_rate_windows(
-            phi, lap, oy, ox, order, area, Q, gb["LS"], G[0], G[1], coupled, adh,
-            float(m.gamma), float(m.lam), float(m.mu),
-            float(m.kappa) if self.has_repulsion else 0.0, float(m.omega) if adh else 0.0,
-            self.stab, self.R, cg.dA, fwd.input_array, fx, fy, *cover)
-        t = self._tick("local", t)
-        Nh = self._forward(b, fwd)
-        t = self._tick("forward", t)
-        vx, vy = self._velocities(phi, fx, fy, theta, v_prev, cover, dropped)
-        t = self._tick("coupling", t)
-        self._fourier_terms(Nh, phih, vx, vy, b)
-        self._tick("fourier", t)
-        return Rates(Nh=Nh, phi=phi, area=area, Dxx=Dxx, Dxy=Dxy, vcx=vx, vcy=vy, vx=vx, vy=vy)
-
-    def _velocities(self, phi, fx, fy, theta, v_prev, cover, dropped):
-        m = self.m
-        if self.has_polar:
-            px, py = physics.polar_unit(theta)
-            fx += m.alpha * px
-            fy += m.alpha * py
-        if self.coupling is None:
-            return fx / m.xi, fy / m.xi
-        c = self.coupling
-        if cover[0]:
-            c.dropped = int(dropped)
-            return c.velocities(phi, fx, fy, v_prev, covered=True, origin=self.origin)
-        # no cover from the pass (numpy path): the coupling's own, on whole-box fields
-        return c.velocities(self.windows.to_grid(phi, self.origin), fx, fy, v_prev)
-
-    def _fourier_terms(self, Nh, phih, vx, vy, b):
-        # adhesion is in the real-space rate; only advection is left
-        if self.advect == "explicit" and vx is not None:
-            _kernels.advect_explicit(Nh, phih, b["ikx"], b["iky"], vx, vy)
-
-    def _explicit_numpy(self, phih, theta, v_prev=None) -> Rates:
-        """The reference: the NumPy expressions of :mod:`spectralcells.physics` with
-        gathers and scatters by fancy indexing."""
-        m, cg, W, o = self.m, self.grid, self.windows, self.origin
-        phi = cg.irfft2(phih)
-        area = physics.areas(phi, cg.dA)
-        Dxx, Dxy = physics.deformation_tensor(phih, cg)
-        dF = physics.bulk_ch(phi, m.gamma, m.lam) + physics.area_term(phi, area, m.mu, self.R)
-        lap = cg.irfft2(-cg.k2 * phih) if self.has_adhesion or self.velocity == "local" \
-            else None
-        P = None
-        if self.has_repulsion or self.has_adhesion:
-            Q = W.sum_to_grid(phi * phi, o)
-            kappa = m.kappa if self.has_repulsion else 0.0
-            P = (2.0 * kappa / m.lam) * (Q * Q - W.sum_to_grid(phi ** 4, o))
-            if self.has_repulsion:
-                dF += physics.repulsion_term(phi, W.gather(Q, o), m.kappa, m.lam)
-        rate = -dF
-        if self.has_adhesion:
-            LS = W.sum_to_grid(lap, o)
-            P -= 2.0 * m.omega * m.lam * (W.sum_to_grid(phi, o) * LS
-                                          - W.sum_to_grid(phi * lap, o))
-            adhesion = 2.0 * m.omega * m.lam * (W.gather(LS, o) - lap)
-            rate += adhesion - 2.0 * m.lam * self.stab * lap
-            dF -= adhesion
-        stress = None
-        if self.has_active_stress:
-            stress = (W.sum_to_grid(Dxx[:, None, None] * phi, o),
-                      W.sum_to_grid(Dxy[:, None, None] * phi, o))
-        if self.velocity == "local":
-            F = self._forces_field(None, *stress) if stress else None
-            px, py = physics.polar_unit(theta) if self.has_polar else (None, None)
-            rate -= physics.pointwise_advection(
-                dF - 2.0 * m.gamma * m.lam * lap, cg.irfft2(cg.ikx * phih),
-                cg.irfft2(cg.iky * phih), phi, px, py, m.alpha,
-                None if F is None else (W.gather(F[0], o), W.gather(F[1], o)), m.xi)
-            Nh = cg.rfft2(rate)
-            vcx, vcy = self._com_velocity(phih, Nh)
-            return Rates(Nh=Nh, phi=phi, area=area, Dxx=Dxx, Dxy=Dxy, vcx=vcx, vcy=vcy)
-        G = self._forces_field(P, *(stress or (None, None)))
-        fx, fy = np.zeros(self.n), np.zeros(self.n)
-        if G is not None:
-            fx = np.einsum("ijk,ijk->i", phi, W.gather(G[0], o)) * cg.dA
-            fy = np.einsum("ijk,ijk->i", phi, W.gather(G[1], o)) * cg.dA
-        Nh = cg.rfft2(rate)
-        vx, vy = self._velocities(phi, fx, fy, theta, v_prev, (False,), 0)
-        if self.advect == "explicit":
-            Nh -= (cg.ikx * vx[:, None, None] + cg.iky * vy[:, None, None]) * phih
-        return Rates(Nh=Nh, phi=phi, area=area, Dxx=Dxx, Dxy=Dxy, vcx=vx, vcy=vy, vx=vx, vy=vy)
+        super().__init__(model, cell_grid, n, R, adhesion="explicit", advect=advect,
+                         kernels=kernels, coupling=coupling, dt=dt, geometry=self.windows,
+                         reuse_rate=reuse_rate, stabiliser=stabiliser,
+                         extra_terms=extra_terms)

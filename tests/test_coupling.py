@@ -98,8 +98,10 @@ def test_stiffness_kernels_match_numpy_reference():
     n, ny, nx = phi.shape
     rate, fx, fy = np.empty_like(phi), np.zeros(n), np.zeros(n)
     zeros = np.zeros((ny, nx))
-    kernels.local_rate(phi, np.ones(n), zeros, zeros, zeros, True, 0.055, 1.5, 6.0, 0.4, 4.0,
-                       1.0, rate, fx, fy, True, cp.THRESHOLD, c.cnt, c.occ)
+    z = np.zeros(n, np.int64)
+    kernels.local_rate(phi, phi, z, z, np.arange(n), np.zeros((n, 4)), 0.0, 0.0, 0.0, zeros,
+                       zeros, zeros, zeros, True, 1.0, rate, fx, fy, True, cp.THRESHOLD,
+                       c.cnt, c.occ)
     assert np.array_equal(cnt, c.cnt)
     for j, k in zip(*np.nonzero(cnt)):
         assert np.array_equal(occ[j, k, :cnt[j, k]], c.occ[j, k, :cnt[j, k]])

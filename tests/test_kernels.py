@@ -45,7 +45,7 @@ def test_prepare_spectra_matches_parseval_and_stress_sums(grid, fields):
                             kernels.interleave(w * grid.kx * grid.ky),
                             kernels.interleave(np.broadcast_to(w, grid.fshape)),
                             phi_in.view(float), lap_in.view(float), True, Dxx, Dxy, area,
-                            sxx.view(float), sxy.view(float), zeta, True)
+                            sxx.view(float), sxy.view(float), -zeta, True)
     close(phi_in * grid.nx * grid.ny, phih)
     close(lap_in * grid.nx * grid.ny, -grid.k2 * phih)
     close(area, physics.areas(phi, grid.dA))
@@ -56,28 +56,46 @@ def test_prepare_spectra_matches_parseval_and_stress_sums(grid, fields):
     close(sxy, -zeta * np.einsum("i,ijk->jk", ref_xy, phih))
 
 
+def _terms(kappa=0.4, omega=0.005, n=5, **kw):
+    from spectralcells.terms import Terms
+
+    return Terms(Model(kappa=kappa, omega=omega), 4.0, n, **kw)
+
+
 @pytest.mark.parametrize("omega", [0.005, 0.0])
-def test_interaction_pressure_matches_physics(grid, fields, omega):
+def test_cell_sums_and_pressure_match_physics(grid, fields, omega):
+    """The box is windows at origin 0: the scatter of the sums and the pressure from the
+    pair terms' coefficients give physics.interaction_pressure (P by its definition)."""
     phi, _ = fields
+    n = phi.shape[0]
     lap = grid.laplacian(phi)
     P = np.empty(grid.shape)
-    Q = kernels.interaction_pressure(phi, lap, 0.4, 1.5, omega, P)
+    z = np.zeros(n, np.int64)
+    Dxx, Dxy = np.linspace(-1, 1, n), np.linspace(2, 3, n)
+    Q, Q4, S, LS, T, SXX, SXY = kernels.cell_sums(phi, lap, z, z, np.arange(n), Dxx, Dxy,
+                                                  True, True, *grid.shape)
     close(Q, np.sum(phi * phi, axis=0))
-    close(P, physics.interaction_pressure(phi, lap, phi.sum(axis=0), np.sum(phi * phi, axis=0),
-                                          0.4, 1.5, omega))
+    close(LS, lap.sum(axis=0))
+    close(SXX, np.einsum("i,ijk->jk", Dxx, phi))
+    kernels.pressure(Q, Q4, S, LS, T, *_terms(omega=omega).pressure(), omega != 0.0, P)
+    close(P, physics.interaction_pressure(phi, lap, 0.4, 1.5, omega))
 
 
 @pytest.mark.parametrize("coupled", [True, False])
 def test_local_rate_matches_physics(grid, fields, rng, coupled):
     phi, _ = fields
+    n = phi.shape[0]
     g, lam, mu, kappa, R = 0.055, 1.5, 6.0, 0.4 if coupled else 0.0, 4.0
     area = physics.areas(phi, grid.dA)
     Q = np.sum(phi * phi, axis=0) if coupled else np.zeros(grid.shape)
     Gx, Gy = rng.standard_normal((2,) + grid.shape)
     rate = np.empty_like(phi)
     fx, fy = np.zeros(5), np.zeros(5)
-    kernels.local_rate(phi, area, Q, Gx, Gy, coupled, g, lam, mu, kappa, R, grid.dA, rate, fx, fy,
-                       False, 0.0, np.zeros((1, 1), np.int32), np.zeros((1, 1, 1), np.int32))
+    z = np.zeros(n, np.int64)
+    terms = _terms(kappa=kappa, omega=0.0, implicit=("ch-gradient",))
+    kernels.local_rate(phi, phi, z, z, np.arange(n), *terms.rate_coefficients(area), Q, Q,
+                       Gx, Gy, coupled, grid.dA, rate, fx, fy, False, 0.0,
+                       np.zeros((1, 1), np.int32), np.zeros((1, 1, 1), np.int32))
     expected = physics.bulk_ch(phi, g, lam) + physics.area_term(phi, area, mu, R)
     if coupled:
         expected += physics.repulsion_term(phi, Q, kappa, lam)

@@ -25,7 +25,7 @@ def close(a, b, rtol=1e-11):
     assert_close(a, b, rtol)
 
 
-def _box_and_windows(L, W, kernels, rng, advect="none", model=MODEL):
+def _box_and_windows(L, W, kernels, rng, advect="none", model=MODEL, stabiliser=None):
     grid = Grid((L, L), 1.0, planner="estimate", wisdom=False)
     cg = window_grid(grid, W)
     phi = disc_fields(grid, CENTRES, RADII, 1.5) + 0.005 * rng.standard_normal((5, L, L))
@@ -34,7 +34,7 @@ def _box_and_windows(L, W, kernels, rng, advect="none", model=MODEL):
     box = CellLayer(model, grid, 5, 4.0, adhesion="explicit", kernels=kernels, advect=advect,
                     coupling="implicit", dt=0.5)
     win = WindowLayer(model, grid, cg, 5, 4.0, kernels=kernels, coupling="implicit", dt=0.5,
-                      advect=advect)
+                      advect=advect, stabiliser=stabiliser)
     return grid, cg, phi, box, win
 
 
@@ -48,9 +48,9 @@ def test_box_sized_windows_reproduce_the_box_solver(kernels, advect, model, rng)
     pointwise formulation (``velocity = "local"``: centre-of-mass velocities)."""
     if kernels == "numba":
         pytest.importorskip("numba")
-    grid, cg, phi, box, win = _box_and_windows(30, 30.0, kernels, rng, advect, model)
-    win.stab = 0.0
-    win.lin_diag = box.lin_diag
+    grid, cg, phi, box, win = _box_and_windows(30, 30.0, kernels, rng, advect, model,
+                                               stabiliser=0.0)
+    assert np.array_equal(win.lin_diag, box.lin_diag) and win.stab == 0.0
     theta = rng.uniform(-np.pi, np.pi, 5)
     v_prev = 0.01 * rng.standard_normal((2, 5))
     ref = box.explicit(grid.rfft2(phi), theta, v_prev)
@@ -150,7 +150,7 @@ def test_windowed_run_tracks_the_box_solver():
     assert np.abs(d0).max() > 4 * np.abs(d).max()
 
 
-def test_stabiliser_keeps_crowded_windows_stable():
+def test_stabiliser_keeps_crowded_windows_stable(monkeypatch):
     """Windows as large as the box put every cell over every point (M = 58): explicit
     adhesion without the stabiliser blows the tails up at dt = 0.5 (as on the whole box,
     where it is treated implicitly); with it the layer relaxes cleanly."""
@@ -160,9 +160,13 @@ def test_stabiliser_keeps_crowded_windows_stable():
     assert sim.layer.stab > 0
     lo = sim.evaluate(st).phi.min()
     assert lo > -0.02
+    from spectralcells import windows
+
+    monkeypatch.setattr(windows, "adhesion_stabiliser", lambda *args: 0.0)
     sim_off = Simulation(sc, passive=True)
-    sim_off.layer.stab = 0.0
-    sim_off.layer.lin_diag = 2.0 * sc.model.lam * sim_off.cell_grid.k2 * sc.model.gamma
+    assert sim_off.layer.stab == 0.0
+    assert np.allclose(sim_off.layer.lin_diag,
+                       2.0 * sc.model.lam * sim_off.cell_grid.k2 * sc.model.gamma)
     st = sim_off.state_from_fields(sim.phi_on_box(st), st.theta, np.random.default_rng(0))
     st = sim_off.run(st, 80)
     assert sim_off.evaluate(st).phi.min() < 5 * lo

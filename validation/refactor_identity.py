@@ -16,7 +16,12 @@ the origins.
     PYTHONPATH=NEW python validation/refactor_identity.py --check REF.npz --csv OUT.csv
 
 ``--check`` prints, per case and array, the relative max difference
-``max|a - b| / max|b|`` and exits 1 when one exceeds ``--rtol`` (1e-12). The reference
+``max|a - b| / max|b|`` and exits 1 when one exceeds ``--rtol`` (1e-12). With
+``--envelope`` a case beyond it is run again from its initial state times ``1 + p``
+(``p`` = 1e-15, -1e-15, 3e-15) on the same tree, and passes when its difference is
+within ten times the largest change that gives (its round-off envelope): the cases that amplify round-off (the box's explicit adhesion at
+the quickstart's step, an unstable mode there; the velocity of a lone cell at rest,
+zero to round-off) can be held to 1e-12 only bit for bit. The reference
 keeps the fields at 2048 fixed points per case (small enough to commit);
 ``--full PATH`` writes a second reference with the whole fields, which ``--check``
 compares in full. Runs only the scene files and the public API (``Simulation``,
@@ -146,14 +151,17 @@ def build_scene(path, overrides):
     return base.with_overrides(ov)
 
 
-def run_case(path, overrides, env, extra):
-    """``{array name: array}`` at the end of the case."""
+def run_case(path, overrides, env, extra, perturb=0.0):
+    """``{array name: array}`` at the end of the case; ``perturb``: the initial spectra
+    multiplied by ``1 + perturb`` (:func:`envelope`)."""
     from spectralcells.simulation import initial_state
 
     with environ(env):
         scene = build_scene(path, overrides)
         steps = STEPS.get(Path(path).stem, STEPS_DEFAULT)
         sim, state = initial_state(scene)
+        if perturb:
+            state.phih *= 1.0 + perturb
         doubling = None
         if extra == "doubling":
             from spectralcells.accuracy import StepDoubling
@@ -200,6 +208,25 @@ def reduce(name, arrays, full: bool):
     return out
 
 
+PERTURBATIONS = (1e-15, -1e-15, 3e-15)
+
+
+def envelope(case, arrays):
+    """The case's own round-off envelope on the tree that runs it: ``{array: max over
+    the PERTURBATIONS p of rel_max(perturbed, arrays)}`` with the initial state
+    multiplied by ``1 + p`` (round-off changes of the input). A well-conditioned case stays at ~1e-15; a case
+    that amplifies round-off (an unstable mode, a quantity that is zero to round-off,
+    such as the velocity of a cell at rest) shows how far any round-off change of the
+    step carries, which is then the meaningful tolerance (``--envelope``)."""
+    name, path, ov, env, extra = case
+    red = reduce(name, arrays, False)
+    out = {k: 0.0 for k in red}
+    for p in PERTURBATIONS:
+        got = reduce(name, run_case(path, ov, env, extra, perturb=p), False)
+        out = {k: max(out[k], rel_max(got[k], red[k])) for k in red}
+    return out
+
+
 def rel_max(a, b):
     a, b = np.asarray(a, np.float64), np.asarray(b, np.float64)
     if a.shape != b.shape:
@@ -219,6 +246,9 @@ def main(argv=None):
     p.add_argument("--csv", metavar="PATH", help="with --check: the comparison as CSV")
     p.add_argument("--rtol", type=float, default=1e-12)
     p.add_argument("--only", help="run the cases whose name contains this string")
+    p.add_argument("--envelope", action="store_true",
+                   help="with --check: a case beyond --rtol passes when within ten times "
+                   "its own round-off envelope (:func:`envelope`), reported beside it")
     args = p.parse_args(argv)
 
     import spectralcells
@@ -244,34 +274,47 @@ def main(argv=None):
         return 0
 
     ref = np.load(args.check)
-    rows, worst = [], 0.0
+    rows, worst, worst_beyond = [], 0.0, 0.0
+    by_name = {c[0]: c for c in todo}
     for name, arrs in results.items():
         red = reduce(name, arrs, True)
-        for key, a in red.items():
-            rk = f"{name}|{key}"
-            if rk not in ref:
-                continue
-            r = rel_max(a, ref[rk])
+        diffs = {key: rel_max(a, ref[f"{name}|{key}"]) for key, a in red.items()
+                 if f"{name}|{key}" in ref}
+        env = {}
+        if args.envelope and max(diffs.values(), default=0.0) > args.rtol:
+            env = envelope(by_name[name], arrs)
+        for key, r in diffs.items():
             worst = max(worst, r)
-            rows.append({"case": name, "array": key, "rel_max_diff": f"{r:.3e}"})
-            flag = "" if r <= args.rtol else "  FAIL"
-            print(f"{name:50s} {key:11s} {r:.3e}{flag}")
+            e = env.get(key)
+            ok = r <= args.rtol or (e is not None and r <= 10 * e)
+            if not ok:
+                worst_beyond = max(worst_beyond, r)
+            rows.append({"case": name, "array": key, "rel_max_diff": f"{r:.3e}",
+                         "envelope": "" if e is None else f"{e:.3e}"})
+            flag = "" if ok else "  FAIL"
+            note = "" if e is None else f"  (envelope {e:.3e})"
+            print(f"{name:50s} {key:11s} {r:.3e}{note}{flag}")
         missing = [k for k in ref.files if k.startswith(name + "|")
                    and k.split("|", 1)[1] not in red]
         for k in missing:
-            rows.append({"case": name, "array": k.split("|", 1)[1], "rel_max_diff": "missing"})
-            worst = np.inf
+            rows.append({"case": name, "array": k.split("|", 1)[1], "rel_max_diff": "missing",
+                         "envelope": ""})
+            worst = worst_beyond = np.inf
             print(f"{name:50s} {k.split('|', 1)[1]:11s} missing  FAIL")
     unseen = {k.split("|", 1)[0] for k in ref.files} - set(results)
     if unseen and not args.only:
         print(f"cases in the reference that did not run: {sorted(unseen)}")
-        worst = np.inf
+        worst = worst_beyond = np.inf
     if args.csv:
         with open(args.csv, "w", newline="") as fh:
-            w = csv.DictWriter(fh, fieldnames=["case", "array", "rel_max_diff"])
+            w = csv.DictWriter(fh, fieldnames=["case", "array", "rel_max_diff", "envelope"])
             w.writeheader()
             w.writerows(rows)
     print(f"worst relative max difference {worst:.3e} (tolerance {args.rtol:g})")
+    if args.envelope:
+        print(f"worst beyond both the tolerance and ten times its case's envelope: "
+              f"{worst_beyond:.3e}")
+        return 0 if worst_beyond == 0.0 else 1
     return 0 if worst <= args.rtol else 1
 
 

@@ -1,0 +1,53 @@
+"""Where each cell's field lives: the whole box, or windows that follow the cells.
+
+A geometry answers one question for the layer's explicit pass: on which box points does
+cell ``i``'s field live, and how do the sums over cells travel between the cells' frames
+and the box. Cell ``i``'s field point ``(j, k)`` is the box point ``(oy_i + j, ox_i +
+k)``, wrapped; the whole box (:class:`BoxGeometry`) is the geometry whose windows are
+the box at origin 0, so the fused kernels and the NumPy reference are written once for
+both. Per-cell windows are :class:`spectralcells.windows.Windows`, with the same
+methods.
+
+What only one geometry can do is a property of it: the box has every cell on one set
+of wavenumbers, so its active stress comes from the spectra and adhesion can be implicit
+(the rank-one solve); windows sum the stress on the box and keep adhesion explicit with
+a stabiliser (:func:`spectralcells.windows.adhesion_stabiliser`).
+"""
+from __future__ import annotations
+
+import numpy as np
+
+from . import physics
+
+
+class BoxGeometry:
+    """Every cell on the whole box ``grid``: origins 0, cells visited in index order."""
+
+    windowed = False
+
+    def __init__(self, grid, n_cells: int):
+        self.grid = grid          # the box
+        self.cell_grid = grid     # where each cell's field lives
+        z = np.zeros(int(n_cells), np.int64)
+        self._frames = (z, z, np.arange(int(n_cells), dtype=np.int64))
+
+    def frames(self, origin=None):
+        """``(oy, ox, order)``: where each cell's field starts on the box and the order
+        the passes visit the cells in."""
+        return self._frames
+
+    def scatter(self, f, origin=None):
+        """``sum_i f_i`` on the box, ``(NY, NX)``."""
+        return f.sum(axis=0)
+
+    def gather(self, field, origin=None):
+        """A box field read at every cell's points (a broadcast view here)."""
+        return field[None]
+
+    def to_box(self, f, origin=None, dtype=None):
+        """Cell fields on the whole box ``(cell, NY, NX)``."""
+        return f if dtype is None else f.astype(dtype, copy=False)
+
+    def free_energy(self, phi, phih, area, origin, terms):
+        """``F`` of the fields (:func:`spectralcells.physics.free_energy_fused`)."""
+        return physics.free_energy_fused(phi, phih, area, self.grid, terms)
