@@ -45,8 +45,22 @@ class BoxGeometry:
         return field[None]
 
     def to_box(self, f, origin=None, dtype=None):
-        """Cell fields on the whole box ``(cell, NY, NX)``."""
-        return f if dtype is None else f.astype(dtype, copy=False)
+        """Cell fields on the whole box ``(cell, NY, NX)``: ``f`` itself (``dtype``: that
+        of a new array, when one is made)."""
+        return f
+
+    def place(self, phi):
+        """``(fields, origin)``: whole-box fields ``phi`` on this geometry (here as they
+        are, no origin)."""
+        return phi, None
+
+    def centres(self, phih, origin=None):
+        """Centres of mass ``(x, y)`` on the box (:func:`physics.centre_of_mass`)."""
+        return physics.centre_of_mass(phih, self.grid)
+
+    def recentre(self, phih, origin=None, levels=()):
+        """Fields on the box never move: nothing to re-centre (returns 0 cells moved)."""
+        return 0
 
     def free_energy(self, phi, phih, area, origin, terms):
         """``F`` of the fields (:func:`spectralcells.physics.free_energy_fused`)."""

@@ -177,15 +177,13 @@ class NetCDFWriter(Observer):
         """``phi`` of frame ``k`` on the whole box. With per-cell windows the box fields
         are built a block of cells at a time (at most about 64 MB), so that the output
         of a large layer never holds cells x box values in memory."""
-        if frame.sim.windows is None:
-            var[k] = frame.phi
-            return
-        w, phi, origin = frame.sim.windows, frame.phi, frame.state.origin
+        geo, phi, origin = frame.sim.geometry, frame.phi, frame.state.origin
         n = phi.shape[0]
-        block = max(1, (64 << 20) // (var.dtype.itemsize * w.grid.nx * w.grid.ny))
+        block = max(1, (64 << 20) // (var.dtype.itemsize * geo.grid.nx * geo.grid.ny))
         for i in range(0, n, block):
             j = min(n, i + block)
-            var[k, i:j] = w.to_grid(phi[i:j], origin[i:j], var.dtype)
+            var[k, i:j] = geo.to_box(phi[i:j], None if origin is None else origin[i:j],
+                                     var.dtype)
 
     def __call__(self, frame: Frame):
         if self.guard is not None:

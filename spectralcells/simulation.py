@@ -63,10 +63,7 @@ class Frame:
 
     def phi_on_box(self, dtype=None) -> np.ndarray:
         """The real fields on the whole box ``(cell, ny, nx)`` (output)."""
-        w = self.sim.windows
-        if w is None:
-            return self.rates.phi
-        return w.to_grid(self.rates.phi, self.state.origin, dtype)
+        return self.sim.geometry.to_box(self.rates.phi, self.state.origin, dtype)
 
     def series(self) -> dict[str, np.ndarray]:
         """The per-cell time series written to the output, each ``(cell,)``."""
@@ -131,32 +128,26 @@ class Simulation:
                                    adhesion=nu.adhesion, advect=scene.advection,
                                    coupling=nu.coupling, dt=scene.time.dt, reuse_rate=reuse)
         self.cell_grid = self.layer.grid
+        # where each cell's field lives (spectralcells.geometry): the box, or windows
+        self.geometry = self.layer.geometry
         self.integrator = Integrator(scheme, self.layer, scene.time.dt,
                                      stabiliser=nu.stabiliser)
 
     # ---- state -----------------------------------------------------------------------
     def state_from_fields(self, phi, theta, rng, time=0.0, step=0) -> State:
         """A state from whole-box fields ``phi`` (cut into windows when there are)."""
-        if self.windows is None:
-            return fields_to_state(self.grid, phi, theta, rng, time, step)
-        phi = np.asarray(phi, dtype=self.grid.dtype)
-        cx, cy = physics.centre_of_mass(self.grid.rfft2(phi), self.grid)
-        origin = self.windows.origins_for(cx, cy)
-        state = fields_to_state(self.cell_grid, self.windows.cut(phi, origin), theta, rng,
-                                time, step)
+        phi, origin = self.geometry.place(phi)
+        state = fields_to_state(self.cell_grid, phi, theta, rng, time, step)
         state.origin = origin
         return state
 
     def phi_on_box(self, state: State) -> np.ndarray:
         """The real fields of ``state`` on the whole box ``(cell, ny, nx)``."""
-        phi = self.cell_grid.irfft2(state.phih)
-        return phi if self.windows is None else self.windows.to_grid(phi, state.origin)
+        return self.geometry.to_box(self.cell_grid.irfft2(state.phih), state.origin)
 
     def centres(self, state: State):
         """Centres of mass ``(x, y)`` of the cells of ``state``, each ``(cell,)``."""
-        if self.windows is None:
-            return physics.centre_of_mass(state.phih, self.grid)
-        return self.windows.centres(state.phih, state.origin)
+        return self.geometry.centres(state.phih, state.origin)
 
     def evaluate(self, state: State) -> Rates:
         return self.layer.explicit(state.phih, state.theta, state.velocity, state.origin)
@@ -166,8 +157,7 @@ class Simulation:
         p = self.model.polarity
         dt = self.scene.time.dt
         phih = self.integrator.step(state.history, state.phih, rates)
-        if self.windows is not None:
-            self.windows.recentre(phih, state.origin, state.history.levels)
+        self.geometry.recentre(phih, state.origin, state.history.levels)
         theta = state.theta
         if not self.passive and self.model.alpha != 0.0:
             f = polarity.drift(p.mode, theta, p.J_pol, rates.vcx, rates.vcy, rates.Dxx, rates.Dxy)

@@ -98,6 +98,15 @@ class Windows:
         """:meth:`to_grid`."""
         return self.to_grid(f, origin, dtype)
 
+    def place(self, phi):
+        """``(fields, origin)``: whole-box fields ``phi`` cut into windows centred on
+        their cells."""
+        g = self.grid
+        phi = np.asarray(phi, dtype=g.dtype)
+        cx, cy = physics.centre_of_mass(g.rfft2(phi), g)
+        origin = self.origins_for(cx, cy)
+        return self.cut(phi, origin), origin
+
     # ---- index maps ---------------------------------------------------------------------
     def _index(self, origin):
         g = self.grid
