@@ -22,7 +22,7 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT / "docs"))
 
-from make_tables import num, render, sig, table  # noqa: E402
+from make_tables import dt_str, num, render, sig, table  # noqa: E402
 
 RESULTS = ROOT / "runs" / "results"
 FIGURES = ROOT / "runs" / "figures"
@@ -157,8 +157,20 @@ def t_dpol(_):
     return table(["D_pol", "zeta", "rate", "D", "V", "V_a", "by the rate"], body)
 
 
+def t_window_check(_):
+    rows = read("window_check")
+    box = [r for r in read("zeta_line_box") if num(r["model.zeta"]) == 0.005]
+    win = [r for r in read("zeta_line") if num(r["model.zeta"]) == 0.005 and r["seed"] == "1"]
+    body = [["whole box (float32)", "SBDF1", "1"] + [sig(box[0][o]) for o in OBS]] if box else []
+    body += [["windows of 32", "SBDF1", "1"] + [sig(win[0][o]) for o in OBS]] if win else []
+    body += [[r["geometry"].replace("windows 32", "windows of 32"), r["time.scheme"].upper(),
+              dt_str(r["time.dt"])] + [sig(r[o]) for o in OBS] for r in rows]
+    return table(["geometry", "scheme", "dt", "rate", "D", "V", "V_a"], body) if body else \
+        "(not run yet)\n"
+
+
 TABLES = {"zeta_line": t_zeta_line, "discrepancy": t_discrepancy, "fig4ab": t_fig4ab,
-          "box_check": t_box_check, "dpol": t_dpol}
+          "box_check": t_box_check, "dpol": t_dpol, "window_check": t_window_check}
 
 
 def figure_line(rows, x, path, title, paper_x=None):
