@@ -160,13 +160,20 @@ def t_dpol(_):
 def t_window_check(_):
     rows = read("window_check")
     box = [r for r in read("zeta_line_box") if num(r["model.zeta"]) == 0.005]
-    win = [r for r in read("zeta_line") if num(r["model.zeta"]) == 0.005 and r["seed"] == "1"]
-    body = [["whole box (float32)", "SBDF1", "1"] + [sig(box[0][o]) for o in OBS]] if box else []
-    body += [["windows of 32", "SBDF1", "1"] + [sig(win[0][o]) for o in OBS]] if win else []
+    win = [r for r in read("zeta_line") if num(r["model.zeta"]) == 0.005]
+    body = [["whole box (float32)", "SBDF1", "1", "1"] + [sig(box[0][o]) for o in OBS]] \
+        if box else []
+    body += [["windows of 32", "SBDF1", "1", "1"] + [sig(w[o]) for o in OBS]
+             for w in win if w["seed"] == "1"]
     body += [[r["geometry"].replace("windows 32", "windows of 32"), r["time.scheme"].upper(),
-              dt_str(r["time.dt"])] + [sig(r[o]) for o in OBS] for r in rows]
-    return table(["geometry", "scheme", "dt", "rate", "D", "V", "V_a"], body) if body else \
-        "(not run yet)\n"
+              dt_str(r["time.dt"]), r["seed"]] + [sig(r[o]) for o in OBS] for r in rows]
+    for scheme, dt, runs in (("SBDF1", "1", win),
+                             ("SBDF2", "1", [r for r in rows if r["time.scheme"] == "sbdf2"])):
+        if len(runs) > 1:
+            body.append([f"windows of 32, mean ± se of {len(runs)} seeds", scheme, dt, ""]
+                        + [pm(*mean_se(r[o] for r in runs)[:2]) for o in OBS])
+    return table(["geometry", "scheme", "dt", "seed", "rate", "D", "V", "V_a"], body) \
+        if body else "(not run yet)\n"
 
 
 TABLES = {"zeta_line": t_zeta_line, "discrepancy": t_discrepancy, "fig4ab": t_fig4ab,
