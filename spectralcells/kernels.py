@@ -204,17 +204,19 @@ def solve_rank1(x, d, e, total, rank1, nyq_row, nyq_col):
 # the implicit rigid-body velocity coupling (:mod:`spectralcells.coupling`)
 
 @_jit
-def _cover_row(phi, i, j, thr, cnt, occ):
-    """Adds cell ``i`` to the cover of row ``j`` (see :func:`cover_points`); returns the
-    number of entries beyond ``occ.shape[2]`` it had to ignore."""
+def _cover_row(phi, i, j, gj, o, NX, thr, cnt, occ):
+    """Adds row ``j`` of cell ``i``'s field (box row ``gj``, first box column ``o``; the
+    whole box: ``gj = j``, ``o = 0``) to the cover of :func:`cover_points`; returns the
+    entries it had to ignore."""
     maxk = occ.shape[2]
     dropped = 0
     for k in range(phi.shape[2]):
         if phi[i, j, k] > thr:
-            m = cnt[j, k]
+            gk = _wrap(o, k, NX)
+            m = cnt[gj, gk]
             if m < maxk:
-                occ[j, k, m] = i
-                cnt[j, k] = m + 1
+                occ[gj, gk, m] = i
+                cnt[gj, gk] = m + 1
             else:
                 dropped += 1
     return dropped
@@ -230,7 +232,7 @@ def cover_points(phi, thr, cnt, occ):
     dropped = 0
     for i in range(n):
         for j in range(ny):
-            dropped += _cover_row(phi, i, j, thr, cnt, occ)
+            dropped += _cover_row(phi, i, j, j, 0, nx, thr, cnt, occ)
     return dropped
 
 
@@ -509,24 +511,6 @@ def pressure(Q, Q4, S, LS, T, c_qq, c_q4, c_sls, c_t, adh, P):
 
 
 @_jit
-def _cover_window_row(phi, i, j, gj, o, NX, thr, cnt, occ):
-    """Adds cell ``i``'s window row ``j`` (box row ``gj``, first box column ``o``) to the
-    cover of :func:`cover_points`; returns the entries it had to ignore."""
-    maxk = occ.shape[2]
-    dropped = 0
-    for k in range(phi.shape[2]):
-        if phi[i, j, k] > thr:
-            gk = _wrap(o, k, NX)
-            m = cnt[gj, gk]
-            if m < maxk:
-                occ[gj, gk, m] = i
-                cnt[gj, gk] = m + 1
-            else:
-                dropped += 1
-    return dropped
-
-
-@_jit
 def local_rate(phi, lap, oy, ox, order, poly, q, ls, l, Q, LS, Gx, Gy, coupled, dA,
                rate, fx, fy, cover, thr, cnt, occ):
     """The explicit pointwise rate and the rigid cells' forces (``velocity = "cell"``).
@@ -587,7 +571,7 @@ def local_rate(phi, lap, oy, ox, order, poly, q, ls, l, Q, LS, Gx, Gy, coupled, 
                             d += l * lap[i, j, k]
                         rate[i, j, k] = -d
             if cover and coupled:
-                dropped += _cover_window_row(phi, i, j, gj, ox[i], NX, thr, cnt, occ)
+                dropped += _cover_row(phi, i, j, gj, ox[i], NX, thr, cnt, occ)
         if coupled:
             fx[i] = sx * dA
             fy[i] = sy * dA
