@@ -59,13 +59,6 @@ def _rows(name):
         return list(csv.DictReader(fh))
 
 
-def _same(a, b) -> bool:
-    try:
-        return float(a) == float(b)
-    except (TypeError, ValueError):
-        return a == b
-
-
 def known_error(scene) -> tuple[float, str]:
     """``(error, measure)``: the relative L2 error of ``phi`` that a committed study
     measured for the scene's setting on the paper's monolayer (233 cells, 108 x 108),
@@ -74,6 +67,8 @@ def known_error(scene) -> tuple[float, str]:
     (validation/local.py: 20 time units against SBDF2 at dt = 1/32 on the same geometry)
     or ``stabiliser`` (validation/stabiliser.py: the same over 24 time units, windows of
     32). ``(nan, "")`` where none did."""
+    from .sweep import same_value as _same
+
     nan = (float("nan"), "")
     if scene.cells.count != 233 or tuple(scene.domain.size) != (108.0, 108.0):
         return nan

@@ -303,7 +303,8 @@ def write_csv(sweep: Sweep, results: dict[int, dict], path=None) -> Path:
     return path
 
 
-def _same(text, value) -> bool:
+def same_value(text, value) -> bool:
+    """Whether a results-table cell ``text`` holds ``value`` (numbers as numbers)."""
     try:
         return float(text) == float(value)
     except (TypeError, ValueError):
@@ -341,7 +342,7 @@ def committed_rows(sweep: Sweep) -> dict[int, dict]:
     out = {}
     for i, point in enumerate(sweep.points()):
         for r in rows:
-            if all(k in r and _same(r[k], v) for k, v in point.items()):
+            if all(k in r and same_value(r[k], v) for k, v in point.items()):
                 out[i] = r
                 break
     return out
