@@ -311,16 +311,16 @@ def same_value(text, value) -> bool:
         return str(text) == str(value)
 
 
-def recorded(sweep: Sweep) -> dict[int, dict]:
+def recorded(sweep: Sweep, rows: dict[int, dict] | None = None) -> dict[int, dict]:
     """The finished runs in the sweep's results table, as results by point index.
 
     The table is small and committed; the runs' netCDF files are large and are not. A
     sweep restarted where its run files are gone (another machine) takes these rows
     instead of running the points again; a point whose run file (finished or
     interrupted) exists is analysed or continued from the file as usual. Rows of runs that diverged are not taken (they are retried
-    like any missing run)."""
+    like any missing run). ``rows``: :func:`committed_rows` when the caller has them."""
     out = {}
-    for i, r in committed_rows(sweep).items():
+    for i, r in (committed_rows(sweep) if rows is None else rows).items():
         if r.get("state") in ("", "diverged"):
             continue
         res = {k: (r[k] if k == "state" else float(r[k])) for k in CSV_OBSERVABLES}
@@ -371,7 +371,7 @@ def run(sweep: Sweep, scheduler: str | None = None, workers: int = 1,
         return not path.exists() and not path.with_name(path.stem + ".part.nc").exists()
 
     committed = committed_rows(sweep)
-    results = {i: res for i, res in recorded(sweep).items() if gone(points[i])}
+    results = {i: res for i, res in recorded(sweep, committed).items() if gone(points[i])}
     for i in sorted(results):
         log(f"[recorded] {sweep.run_path(points[i]).name}: {results[i]['state']} "
             f"(from {sweep.csv})")
