@@ -39,7 +39,13 @@ checks, in the order they run:
                  cells is then unstable: it grows for tens of time units at a plausible
                  ``phi`` before the range check sees it. Heavily overlapping discs
                  jitter as they push apart in the first steps but settle within about
-                 ten steps, hence the second look.
+                 ten steps, hence the second look. Cells slower than ``0.001 lam/dt``
+                 (a displacement of 0.1 % of the interface width per step) count as
+                 steady: a jammed layer's velocities are that small and their direction
+                 wanders from step to step without growing (the local formulation's
+                 58-cell layer at ``zeta = 0``: ``|V|`` ~ 4e-5, ``|dV|`` ~ 1.5e-5, the
+                 median ratio 0.12-0.31 for hundreds of steps), while a ringing
+                 instability grows through that speed within a few steps.
 ``window``       (per-cell windows only, ``numerics.window``) more than 1 % of a cell's
                  ``int phi^2`` lies within two grid points of its window's edge: the cell
                  has outgrown its window (an elongated cell under strong activity), and
@@ -81,6 +87,7 @@ SPIKE = 15.0
 WINDOW_EDGE = 0.01          # largest fraction of int phi^2 near a window's edge
 WINDOW_EDGE_WIDTH = 2       # grid points
 SPIKE_FLOOR = 0.01          # of lam / dt: the smallest speed a spike is measured against
+RINGING_FLOOR = 0.001       # of lam / dt: slower cells count as steady in the ringing check
 
 
 class SimulationDiverged(RuntimeError):
@@ -345,8 +352,7 @@ class DivergenceGuard(Observer):
                 or r.vcx is None:
             return
         s = frame.sim.scene
-        # a cell that moves less than 1e-6 grid spacings per step is at rest
-        floor = 1e-6 * s.domain.spacing / s.time.dt
+        floor = RINGING_FLOOR * s.model.lam / s.time.dt
         q = velocity_jitter(r.vcx, r.vcy, self.prev[1], self.prev[2], floor)
         med = float(np.median(q))
         self.rang = self.rang + 1 if med > self.ringing else 0

@@ -228,13 +228,17 @@ def _run_point(scene_toml: str, overrides: dict, path: str, t_min, analysis: dic
             else:
                 run_scene(scene, part, force=True, progress=False, png=False, quiet=True)
         except SimulationDiverged as exc:
-            failed.write_text(f"{exc}\n")
-            # the good frames stay readable (OUT/NAME.failed.nc): a run stopped late
-            # still says what its layer did; the observables are not taken from it
-            if part.exists():
-                part.replace(path.with_name(path.stem + ".failed.nc"))
-            ckpt.unlink(missing_ok=True)
-            return {"status": "failed", "message": str(exc),
+            # the good frames stay readable (OUT/NAME.failed.nc) and the last good state
+            # with them (OUT/NAME.failed.ckpt.npz): a run stopped late still says what
+            # its layer did; the observables are not taken from it
+            message = str(exc)
+            for src, dst in ((part, path.with_name(path.stem + ".failed.nc")),
+                             (ckpt, checkpoint_path(path.with_name(path.stem + ".failed.nc")))):
+                if src.exists():
+                    src.replace(dst)
+                    message = message.replace(str(src), str(dst))
+            failed.write_text(f"{message}\n")
+            return {"status": "failed", "message": message,
                     "wall": _time.perf_counter() - t0}
         part.rename(path)
         ckpt.unlink(missing_ok=True)   # the run is complete: nothing left to resume
@@ -284,13 +288,23 @@ def csv_rows(sweep: Sweep, results: dict[int, dict]) -> list[dict]:
     return rows
 
 
-def write_csv(sweep: Sweep, results: dict[int, dict], path=None) -> Path:
+def write_csv(sweep: Sweep, results: dict[int, dict], path=None,
+              kept: list[dict] | None = None) -> Path:
     """:func:`csv_rows` to ``path`` (default the sweep's ``csv``), replaced atomically
-    so that a stopped sweep leaves a complete file of the runs that finished."""
+    so that a stopped sweep leaves a complete file of the runs that finished.
+
+    ``kept``: rows of the table as it was (:func:`table_rows`); those of points not in
+    ``results`` (not finished yet in this pass, or no longer in the grid) are written
+    as they were, so that the table never loses a row while a sweep runs."""
     import csv
 
     path = Path(path or sweep.csv)
     rows = csv_rows(sweep, results)
+    if kept:
+        points = sweep.points()
+        rows += [r for r in kept if _point_index(r, points) not in results]
+        # in point order; rows of no point last, in their old order (the sort is stable)
+        rows.sort(key=lambda r: _point_index(r, points))
     path.parent.mkdir(parents=True, exist_ok=True)
     tmp = path.with_name(path.name + ".part")
     cols = list(dict.fromkeys(k for r in rows for k in r))
@@ -301,6 +315,25 @@ def write_csv(sweep: Sweep, results: dict[int, dict], path=None) -> Path:
             w.writerow({k: (f"{v:.6g}" if isinstance(v, float) else v) for k, v in r.items()})
     tmp.replace(path)
     return path
+
+
+def _row_is(row: dict, point: dict) -> bool:
+    return all(k in row and same_value(row[k], v) for k, v in point.items())
+
+
+def _point_index(row: dict, points: list[dict]) -> int:
+    """The index of the grid point ``row`` belongs to; rows of no point sort last."""
+    return next((i for i, p in enumerate(points) if _row_is(row, p)), len(points))
+
+
+def table_rows(sweep: Sweep) -> list[dict]:
+    """Every row of the sweep's results table as read (empty if there is none)."""
+    import csv
+
+    if sweep.csv is None or not Path(sweep.csv).is_file():
+        return []
+    with open(sweep.csv, newline="") as fh:
+        return list(csv.DictReader(fh))
 
 
 def same_value(text, value) -> bool:
@@ -330,19 +363,14 @@ def recorded(sweep: Sweep, rows: dict[int, dict] | None = None) -> dict[int, dic
     return out
 
 
-def committed_rows(sweep: Sweep) -> dict[int, dict]:
+def committed_rows(sweep: Sweep, rows: list[dict] | None = None) -> dict[int, dict]:
     """The rows of the sweep's results table by point index (the first row of each
-    point), whatever their state."""
-    import csv
-
-    if sweep.csv is None or not Path(sweep.csv).is_file():
-        return {}
-    with open(sweep.csv, newline="") as fh:
-        rows = list(csv.DictReader(fh))
+    point), whatever their state. ``rows``: :func:`table_rows` when the caller has them."""
+    rows = table_rows(sweep) if rows is None else rows
     out = {}
     for i, point in enumerate(sweep.points()):
         for r in rows:
-            if all(k in r and same_value(r[k], v) for k, v in point.items()):
+            if _row_is(r, point):
                 out[i] = r
                 break
     return out
@@ -370,7 +398,8 @@ def run(sweep: Sweep, scheduler: str | None = None, workers: int = 1,
         path = sweep.run_path(point)
         return not path.exists() and not path.with_name(path.stem + ".part.nc").exists()
 
-    committed = committed_rows(sweep)
+    table = table_rows(sweep)
+    committed = committed_rows(sweep, table)
     results = {i: res for i, res in recorded(sweep, committed).items() if gone(points[i])}
     for i in sorted(results):
         log(f"[recorded] {sweep.run_path(points[i]).name}: {results[i]['state']} "
@@ -392,7 +421,7 @@ def run(sweep: Sweep, scheduler: str | None = None, workers: int = 1,
             i = futures[fut]
             res = fut.result()
             results[i] = _keep_history(res, committed.get(i))
-            write_csv(sweep, results)
+            write_csv(sweep, results, kept=table)
             log(f"[{n}/{len(points)}] {sweep.run_path(points[i]).name}: {res['status']}"
                 + (f" {res.get('state', '')} ({res['wall']:.1f} s)"
                    if res["status"] != "failed" else f": {res.get('message', '')}"))

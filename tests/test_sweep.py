@@ -126,3 +126,41 @@ def test_shipped_sweep_files_are_valid():
         for reduced in (False, True):
             sw = sweep_mod.load(f, reduced=reduced)
             assert len(sw.points()) >= 2 and sw.plots
+
+
+def test_results_table_keeps_every_row_while_a_sweep_runs(sweep_file, tmp_path):
+    """The table is rewritten as each run finishes: rows of points not finished yet in
+    this pass, and rows of points no longer in the grid, stay as they were."""
+    import csv
+
+    sw = sweep_mod.load(sweep_file, out=str(tmp_path / "runs"))
+    path = tmp_path / "table.csv"
+    old = [{"model.alpha": "0.08", "model.zeta": "0", "speed": "0.07", "state": "liquid"},
+           {"model.alpha": "0.5", "model.zeta": "0", "speed": "0.4", "state": "liquid"},
+           {"model.alpha": "0", "model.zeta": "0", "speed": "9", "state": "jammed"}]
+    first = {0: {"speed": 0.001, "state": "jammed", "status": "ran", "wall": 1.0}}
+    sweep_mod.write_csv(sw, first, path, kept=old)
+    with open(path, newline="") as fh:
+        rows = list(csv.DictReader(fh))
+    # point 0 from this pass, point 1 as it was, the row of no point last
+    assert [(r["model.alpha"], r["speed"]) for r in rows] == [
+        ("0", "0.001"), ("0.08", "0.07"), ("0.5", "0.4")]
+    assert sweep_mod.committed_rows(sw, rows)[1]["speed"] == "0.07"
+
+
+def test_a_failed_run_keeps_its_frames_and_state_where_its_note_says(tmp_path):
+    """A run a guard stops keeps its good frames and its last checkpoint under
+    ``.failed`` names, and its note names those files (not the removed ``.part`` ones)."""
+    text = SWEEP.split("[grid]")[0].replace('"time.duration" = 12', '"time.duration" = 40') \
+        + '"numerics.coupling" = "explicit"\n"output.checkpoint_interval" = 2\n' \
+        + '[grid]\n"model.zeta" = [2.0]\n'
+    (tmp_path / "f.toml").write_text(text)
+    sw = sweep_mod.load(tmp_path / "f.toml", out=str(tmp_path / "runs"))
+    pt = sw.points()[0]
+    res = sweep_mod._run_point(sw.base_toml, {**sw.set, **pt}, str(sw.run_path(pt)),
+                               sw.t_min, {})
+    assert res["status"] == "failed" and "ringing" in res["message"]
+    names = sorted(p.name for p in (tmp_path / "runs").iterdir())
+    assert names == ["zeta=2.failed", "zeta=2.failed.ckpt.npz", "zeta=2.failed.nc"]
+    note = (tmp_path / "runs" / "zeta=2.failed").read_text()
+    assert ".part" not in note and "zeta=2.failed.nc" in note and "failed.ckpt.npz" in note
