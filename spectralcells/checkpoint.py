@@ -271,10 +271,10 @@ def check_state(ckpt: Checkpoint, sim, path) -> None:
     real("theta", st.theta, (n,))
     real("theta_drift", st.theta_drift, (n,))
     real("velocity", st.velocity, None)
-    if sim.windows is not None:
-        if st.origin is None:
-            bad("origin (the windows' positions) is missing")
-        real("origin", st.origin, (n, 2), kind="i")
+    try:
+        sim.geometry.check_origin(st.origin, n)
+    except ValueError as exc:
+        bad(str(exc))
     limit = sim.integrator.stored_levels
     if len(st.history.levels) > limit:
         bad(f"it holds {len(st.history.levels)} past levels, time.scheme keeps {limit}")

@@ -176,8 +176,7 @@ class ContactRecord:
         ds.contact_tail = TAIL
 
     def write(self, ds, k, frame):
-        origin = frame.state.origin if frame.sim.windows is not None else None
-        i, j, l, dropped = contact_pairs(frame.phi, origin, self.box_shape, self.dA,
+        i, j, l, dropped = contact_pairs(frame.phi, frame.state.origin, self.box_shape, self.dA,
                                          self.lam, self.contact_min)
         self.dropped += dropped
         start = 0

@@ -17,7 +17,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from . import physics
+from . import initial, physics
 
 
 class BoxGeometry:
@@ -44,15 +44,40 @@ class BoxGeometry:
         """A box field read at every cell's points (a broadcast view here)."""
         return field[None]
 
-    def to_box(self, f, origin=None, dtype=None):
-        """Cell fields on the whole box ``(cell, NY, NX)``: ``f`` itself (``dtype``: that
-        of a new array, when one is made)."""
-        return f
+    def to_box(self, f, origin=None, dtype=None, cells=slice(None)):
+        """The fields ``f[cells]`` on the whole box ``(cell, NY, NX)``: a view of ``f``
+        here (``dtype``: that of a new array, when one is made; ``origin``: of all the
+        cells of ``f``)."""
+        return f[cells]
 
     def place(self, phi):
         """``(fields, origin)``: whole-box fields ``phi`` on this geometry (here as they
         are, no origin)."""
         return phi, None
+
+    def discs(self, centres, radii, lam, profile="tanh"):
+        """``(phi, origin)``: :func:`spectralcells.initial.disc_fields` on the box (no
+        origin)."""
+        g = self.grid
+        return initial.disc_fields(g, centres, radii, lam, profile, g.dtype), None
+
+    def from_relaxation(self, phih, origin=None):
+        """``(phih, origin)`` a run starts from after the passive relaxation ended at
+        ``phih``: on the box the relaxed fields pass through real space once (the
+        relaxation hands whole-box fields to the run, as :func:`spectralcells.simulation.
+        relax` does, so that a run's trajectory does not depend on which route set it
+        up)."""
+        g = self.grid
+        return g.drop_nyquist(g.rfft2(g.irfft2(phih))), None
+
+    def check_origin(self, origin, n):
+        """Raises :class:`ValueError` when ``origin`` cannot be this geometry's origins of
+        ``n`` cells; every origin is 0 on the box, whatever a state holds."""
+
+    def edge_fraction(self, phi, total=None):
+        """Fraction of each cell's ``int phi^2`` near the edge of its frame, ``(cell,)``:
+        0, the box has no edge (its fields are periodic)."""
+        return np.zeros(phi.shape[0])
 
     def centres(self, phih, origin=None):
         """Centres of mass ``(x, y)`` on the box (:func:`physics.centre_of_mass`)."""

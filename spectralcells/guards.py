@@ -71,6 +71,7 @@ import math
 import numpy as np
 
 from .simulation import Observer
+from .windows import WINDOW_EDGE_WIDTH
 
 PHI_RANGE = (-0.5, 1.5)
 AREA_RANGE = (-0.8, 0.2)    # allowed A_i / (pi R^2) - 1
@@ -79,7 +80,6 @@ GRID_SCALE_RATIO = 1.5
 RINGING = 0.25
 SPIKE = 15.0
 WINDOW_EDGE = 0.01          # largest fraction of int phi^2 near a window's edge
-WINDOW_EDGE_WIDTH = 2       # grid points
 SPIKE_FLOOR = 0.01          # of lam / dt: the smallest speed a spike is measured against
 
 
@@ -101,15 +101,6 @@ class SimulationDiverged(RuntimeError):
 def phi_extremes(phi):
     """Per-cell ``(min, max)`` of ``(cell, ny, nx)`` fields; NaN propagates into both."""
     return phi.min(axis=(1, 2)), phi.max(axis=(1, 2))
-
-
-def window_edge_fraction(phi, total=None, width=WINDOW_EDGE_WIDTH):
-    """Fraction of each cell's ``int phi^2`` within ``width`` points of the edge of its
-    window (``phi``: window fields), ``(cell,)``. ``total``: ``sum phi^2`` per cell."""
-    if total is None:
-        total = np.einsum("ijk,ijk->i", phi, phi)
-    core = phi[:, width:-width, width:-width]
-    return (total - np.einsum("ijk,ijk->i", core, core)) / np.maximum(total, 1e-300)
 
 
 def leak_fraction(phi, total=None):
@@ -287,8 +278,9 @@ class DivergenceGuard(Observer):
                            f"{100 * self.leak:.0f} %) {where}: it has dissolved into the "
                            "background, which strong activity (model.zeta, model.alpha) or "
                            f"a coarse domain.spacing can cause; {halve}")
-        if self.window_edge is not None and frame.sim.windows is not None:
-            f = window_edge_fraction(phi, frame.rates.area / frame.sim.grid.dA)
+        if self.window_edge is not None:
+            # near the edge of each cell's frame: 0 on the box (periodic fields)
+            f = frame.sim.geometry.edge_fraction(phi, frame.rates.area / frame.sim.grid.dA)
             if f.max() > self.window_edge:
                 i = int(np.argmax(f))
                 w = scene.numerics.window

@@ -182,8 +182,7 @@ class NetCDFWriter(Observer):
         block = max(1, (64 << 20) // (var.dtype.itemsize * geo.grid.nx * geo.grid.ny))
         for i in range(0, n, block):
             j = min(n, i + block)
-            var[k, i:j] = geo.to_box(phi[i:j], None if origin is None else origin[i:j],
-                                     var.dtype)
+            var[k, i:j] = geo.to_box(phi, origin, var.dtype, cells=slice(i, j))
 
     def __call__(self, frame: Frame):
         if self.guard is not None:

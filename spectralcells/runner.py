@@ -190,7 +190,7 @@ def _run_locked(scene, out: Path, force, progress, png, quiet, resume, checkpoin
             if ckpt_path.exists():
                 ckpt_path.unlink()        # it belongs to the output being replaced
             sim = Simulation(scene)
-            relaxation = start_relaxation(scene, sim.grid, sim.windows)
+            relaxation = start_relaxation(scene, sim.geometry)
         # a run resumed after its relaxation appends to its output; any other starts it
         resumed_run = resume and relaxation is None
         if relaxation is not None:

@@ -114,7 +114,6 @@ class Simulation:
         # one-step schemes keep no rate past its step: the layer reuses one buffer
         reuse = scheme.stored_levels == 0
         # per-cell windows (numerics.window > 0): cells on small grids that follow them
-        self.windows = None
         if nu.window:
             from .windows import WindowLayer, window_grid
 
@@ -122,7 +121,6 @@ class Simulation:
                                      self.n, scene.cells.radius, advect=scene.advection,
                                      coupling=nu.coupling, dt=scene.time.dt,
                                      reuse_rate=reuse)
-            self.windows = self.layer.windows
         else:
             self.layer = CellLayer(model, self.grid, self.n, scene.cells.radius,
                                    adhesion=nu.adhesion, advect=scene.advection,
@@ -200,10 +198,16 @@ class Simulation:
         return state
 
 
+def spectra(grid: Grid, phi) -> np.ndarray:
+    """The half spectra the solver keeps of real fields ``phi`` ``(cell, ny, nx)`` on
+    ``grid`` (Nyquist modes zero)."""
+    return grid.drop_nyquist(grid.rfft2(np.asarray(phi, dtype=grid.dtype)))
+
+
 def fields_to_state(grid: Grid, phi, theta, rng, time=0.0, step=0) -> State:
     """A :class:`State` at ``step`` from real fields ``phi`` ``(cell, ny, nx)``."""
-    phih = grid.drop_nyquist(grid.rfft2(np.asarray(phi, dtype=grid.dtype)))
-    return State(step=step, time=time, phih=phih, theta=np.asarray(theta, float), rng=rng)
+    return State(step=step, time=time, phih=spectra(grid, phi),
+                 theta=np.asarray(theta, float), rng=rng)
 
 
 @dataclass
@@ -239,38 +243,21 @@ def initial_discs(scene, rng):
     return None
 
 
-def initial_fields(scene, grid: Grid, rng) -> tuple[np.ndarray, np.ndarray | None]:
-    """``(phi, theta)`` before relaxation: the configuration of ``[cells]``; ``theta``
-    only for ``init = "file"`` (else ``None``). Draws the placement from ``rng``."""
-    c = scene.cells
+def start_relaxation(scene, geometry) -> Relaxation:
+    """Place the cells (generator seeded with ``scene.seed``) and set up the relaxation
+    at its step 0, on ``geometry`` (a :class:`Simulation`'s: discs are drawn on each
+    cell's own grid, never on the whole box; a saved frame is placed on it)."""
+    rng = np.random.default_rng(scene.seed)
     discs = initial_discs(scene, rng)
     if discs is not None:
-        return initial.disc_fields(grid, discs[0], discs[1], scene.model.lam, c.profile,
-                                   grid.dtype), None
-    phi, theta, _ = initial.from_file(c.file, grid, c.count)
-    return phi, theta
-
-
-def start_relaxation(scene, grid: Grid, windows=None) -> Relaxation:
-    """Place the cells (generator seeded with ``scene.seed``) and set up the relaxation
-    at its step 0. ``windows``: a :class:`spectralcells.windows.Windows` to put the
-    cells on (discs are drawn on the windows directly, never on the whole box)."""
-    rng = np.random.default_rng(scene.seed)
-    origin = None
-    discs = initial_discs(scene, rng) if windows is not None else None
-    if discs is not None:
-        phi, origin = windows.discs(discs[0], discs[1], scene.model.lam, scene.cells.profile)
+        phi, origin = geometry.discs(discs[0], discs[1], scene.model.lam, scene.cells.profile)
         theta = None
     else:
-        phi, theta = initial_fields(scene, grid, rng)
-        if windows is not None:   # a saved frame: cut the windows around its cells
-            cx, cy = physics.centre_of_mass(grid.rfft2(phi), grid)
-            origin = windows.origins_for(cx, cy)
-            phi = windows.cut(phi, origin)
+        phi, theta, _ = initial.from_file(scene.cells.file, geometry.grid, scene.cells.count)
+        phi, origin = geometry.place(phi)
     if scene.relax_steps <= 0:
         return Relaxation(None, rng, theta, phi, origin)
-    cell_grid = windows.cell_grid if windows is not None else grid
-    state = fields_to_state(cell_grid, phi, np.zeros(scene.cells.count),
+    state = fields_to_state(geometry.cell_grid, phi, np.zeros(scene.cells.count),
                             np.random.default_rng(0))
     state.origin = origin
     return Relaxation(state, rng, theta)
@@ -300,24 +287,16 @@ def initial_state(scene, sim: Simulation | None = None, relax_observers=(),
     relaxation to continue (from a checkpoint, or set up by :func:`start_relaxation`
     so that observers can see it); the result is the same bit for bit."""
     sim = sim or Simulation(scene)
-    rel = relaxation if relaxation is not None else start_relaxation(scene, sim.grid,
-                                                                     sim.windows)
-    if sim.windows is not None:
-        # stay on the windows: no field ever goes onto the whole box
-        if rel.state is None:
-            phih = sim.cell_grid.drop_nyquist(sim.cell_grid.rfft2(rel.phi))
-            origin = rel.origin
-        else:
-            passive = Simulation(scene, grid=sim.grid, passive=True)
-            st = passive.run(rel.state, scene.relax_steps - rel.state.step, relax_observers)
-            phih, origin = st.phih, st.origin
+    geo = sim.geometry
+    rel = relaxation if relaxation is not None else start_relaxation(scene, geo)
+    if rel.state is None:
+        phih, origin = spectra(sim.cell_grid, rel.phi), rel.origin
     else:
-        phi = relax(scene, rel.phi, sim.grid, scene.relax_steps, relax_observers,
-                    state=rel.state)
+        passive = Simulation(scene, grid=sim.grid, passive=True)
+        st = passive.run(rel.state, scene.relax_steps - rel.state.step, relax_observers)
+        phih, origin = geo.from_relaxation(st.phih, st.origin)
     theta = rel.theta
     if theta is None:
         theta = polarity.wrap(rel.rng.uniform(-np.pi, np.pi, scene.cells.count))
-    if sim.windows is not None:
-        return sim, State(step=0, time=0.0, phih=phih, theta=np.asarray(theta, float),
-                          rng=rel.rng, origin=origin)
-    return sim, sim.state_from_fields(phi, theta, rel.rng)
+    return sim, State(step=0, time=0.0, phih=phih, theta=np.asarray(theta, float),
+                      rng=rel.rng, origin=origin)

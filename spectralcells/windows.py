@@ -47,6 +47,7 @@ from .model import CellLayer
 
 RECENTRE = 1.0   # re-centre a window when its cell is more than this many points off
 OVERLAP_MARGIN = 2.0   # largest windows over a point, in units of their mean (stabiliser)
+WINDOW_EDGE_WIDTH = 2  # grid points: the edge of a window (the ``window`` guard)
 
 
 def spatial_order(origin, block: int = 16):
@@ -61,6 +62,15 @@ def spatial_order(origin, block: int = 16):
     for b in range(int(max(y.max(initial=0), x.max(initial=0))).bit_length()):
         code |= ((x >> b) & 1) << (2 * b) | ((y >> b) & 1) << (2 * b + 1)
     return np.argsort(code, kind="stable")
+
+
+def window_edge_fraction(phi, total=None, width=WINDOW_EDGE_WIDTH):
+    """Fraction of each cell's ``int phi^2`` within ``width`` points of the edge of its
+    window (``phi``: window fields), ``(cell,)``. ``total``: ``sum phi^2`` per cell."""
+    if total is None:
+        total = np.einsum("ijk,ijk->i", phi, phi)
+    core = phi[:, width:-width, width:-width]
+    return (total - np.einsum("ijk,ijk->i", core, core)) / np.maximum(total, 1e-300)
 
 
 def window_grid(grid: Grid, window: float) -> Grid:
@@ -94,9 +104,10 @@ class Windows:
         return (np.ascontiguousarray(origin[:, 0]), np.ascontiguousarray(origin[:, 1]),
                 spatial_order(origin))
 
-    def to_box(self, f, origin, dtype=None):
-        """:meth:`to_grid`."""
-        return self.to_grid(f, origin, dtype)
+    def to_box(self, f, origin, dtype=None, cells=slice(None)):
+        """:meth:`to_grid` of the cells ``cells`` of ``f`` (``origin``: of all the cells
+        of ``f``)."""
+        return self.to_grid(f[cells], origin[cells], dtype)
 
     def place(self, phi):
         """``(fields, origin)``: whole-box fields ``phi`` cut into windows centred on
@@ -106,6 +117,26 @@ class Windows:
         cx, cy = physics.centre_of_mass(g.rfft2(phi), g)
         origin = self.origins_for(cx, cy)
         return self.cut(phi, origin), origin
+
+    def from_relaxation(self, phih, origin):
+        """``(phih, origin)`` a run starts from after the passive relaxation ended at
+        ``phih``: the relaxed windows as they are (no field goes onto the box)."""
+        return phih, origin
+
+    def check_origin(self, origin, n):
+        """Raises :class:`ValueError` when ``origin`` cannot be the windows' origins of
+        ``n`` cells: ``(n, 2)`` integers."""
+        if origin is None:
+            raise ValueError("origin (the windows' positions) is missing")
+        origin = np.asarray(origin)
+        if origin.shape != (n, 2):
+            raise ValueError(f"origin has shape {origin.shape}, the scene needs {(n, 2)}")
+        if origin.dtype.kind != "i":
+            raise ValueError(f"origin has dtype {origin.dtype}, expected integer")
+
+    def edge_fraction(self, phi, total=None):
+        """:func:`window_edge_fraction` of window fields ``phi``."""
+        return window_edge_fraction(phi, total)
 
     # ---- index maps ---------------------------------------------------------------------
     def _index(self, origin):

@@ -221,7 +221,7 @@ def test_relaxation_checkpoint_round_trip_continues_exactly():
     from spectralcells.simulation import start_relaxation
     _, whole = initial_state(s)
     sim = Simulation(s)
-    rel = start_relaxation(s, sim.grid)
+    rel = start_relaxation(s, sim.geometry)
 
     class Stop(Exception):
         pass

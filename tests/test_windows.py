@@ -244,7 +244,8 @@ def test_window_guard_names_a_cell_that_outgrew_its_window():
     """Strong activity in windows of 16 (4 R) elongates cells to the windows' edges:
     the 'window' guard stops the run and asks for a larger window, while windows of 24
     carry the same layer without complaint (measured edge fractions 2e-2 and 7e-4)."""
-    from spectralcells.guards import DivergenceGuard, SimulationDiverged, window_edge_fraction
+    from spectralcells.guards import DivergenceGuard, SimulationDiverged
+    from spectralcells.windows import window_edge_fraction
 
     over = {"cells.relax": 50.0, "model.zeta": 0.1, "model.alpha": 0.2,
             "numerics.window": 16.0, "guards.every": 5}
