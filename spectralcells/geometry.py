@@ -8,28 +8,54 @@ the box at origin 0, so the fused kernels and the NumPy reference are written on
 both. Per-cell windows are :class:`spectralcells.windows.Windows`, with the same
 methods.
 
-What only one geometry can do is a property of it: the box has every cell on one set
-of wavenumbers, so its active stress comes from the spectra and adhesion can be implicit
-(the rank-one solve); windows sum the stress on the box and keep adhesion explicit with
-a stabiliser (:func:`spectralcells.windows.adhesion_stabiliser`).
+What only one geometry can do is a method or a property of it: the box has every cell
+in one frame, on one set of wavenumbers (:attr:`BoxGeometry.one_frame`), so its active
+stress comes from the spectra and adhesion can be implicit, the rank-one solve
+(:meth:`BoxGeometry.adhesion`); windows sum the stress on the box and keep adhesion
+explicit with a stabiliser (:meth:`spectralcells.windows.Windows.adhesion`).
 """
 from __future__ import annotations
+
+from typing import NamedTuple
 
 import numpy as np
 
 from . import initial, physics
 
 
+class Adhesion(NamedTuple):
+    """How a geometry treats the adhesion term (:class:`spectralcells.terms.Terms`'
+    arguments): ``implicit``, the names of the terms taken implicitly; ``fourier``, of the
+    explicit ones, those evaluated in Fourier space; ``stabiliser``, the diffusivity
+    ``s`` moved from the explicit to the implicit side."""
+
+    implicit: tuple[str, ...]
+    fourier: tuple[str, ...]
+    stabiliser: float
+
+
 class BoxGeometry:
     """Every cell on the whole box ``grid``: origins 0, cells visited in index order."""
 
-    windowed = False
+    # every cell in one frame, on the box's wavenumbers: sums over cells can be taken on
+    # the spectra (the active stress, the rank-one adhesion solve)
+    one_frame = True
 
     def __init__(self, grid, n_cells: int):
         self.grid = grid          # the box
         self.cell_grid = grid     # where each cell's field lives
         z = np.zeros(int(n_cells), np.int64)
         self._frames = (z, z, np.arange(int(n_cells), dtype=np.int64))
+
+    def adhesion(self, model, n, option="implicit") -> Adhesion:
+        """The box's adhesion (``option``: ``numerics.adhesion``): with every cell on one
+        set of wavenumbers, ``-2 omega lam sum_{j!=i} lap phi_j`` is rank one across the
+        cells, so ``"implicit"`` takes it into the solve (Sherman-Morrison, two divisions
+        per wavenumber: stable at any step); ``"explicit"`` evaluates it in Fourier space.
+        No stabiliser."""
+        if option == "implicit":
+            return Adhesion(("ch-gradient", "adhesion"), (), 0.0)
+        return Adhesion(("ch-gradient",), ("adhesion",), 0.0)
 
     def frames(self, origin=None):
         """``(oy, ox, order)``: where each cell's field starts on the box and the order

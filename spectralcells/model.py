@@ -69,21 +69,21 @@ class CellLayer:
     ``geometry`` where those fields sit on the box (:mod:`spectralcells.geometry`;
     default: the whole box ``grid``, per-cell windows in
     :class:`spectralcells.windows.WindowLayer`); the velocity coupling's point cover is
-    of the box's points. ``stabiliser``: a diffusivity ``s`` split between the implicit
-    and the explicit side (the windows' adhesion stabiliser, :class:`terms.Terms`).
+    of the box's points. ``adhesion``: ``numerics.adhesion``, as far as the geometry
+    can take it (:meth:`spectralcells.geometry.BoxGeometry.adhesion`: implicit by the
+    rank-one solve on the box; explicit with the stabiliser on windows).
     ``extra_terms``: further free-energy terms (:mod:`spectralcells.terms`).
     """
 
     def __init__(self, model, grid, n_cells: int, R: float, adhesion: str = "implicit",
                  advect: str = "explicit", kernels: str | None = None,
                  coupling: str = "explicit", dt: float | None = None, geometry=None,
-                 reuse_rate: bool = False, stabiliser: float = 0.0, extra_terms=()):
+                 reuse_rate: bool = False, extra_terms=()):
         self.m = model
         self.grid = grid
         self.n = int(n_cells)
         self.geometry = geometry if geometry is not None else BoxGeometry(grid, self.n)
         self.box = self.geometry.grid
-        self.windowed = self.geometry.windowed
         self.R = float(R)
         if advect not in ("translate", "explicit", "none"):
             raise ValueError(f"advect={advect!r}: use translate, explicit or none")
@@ -91,16 +91,17 @@ class CellLayer:
             raise ValueError("advect='translate' needs model.velocity = 'cell'")
         self.advect = advect
         self.velocity = model.velocity
-        implicit = ("ch-gradient", "adhesion") if adhesion == "implicit" else ("ch-gradient",)
-        # the box has every cell on one set of wavenumbers: explicit adhesion there is
-        # evaluated in Fourier space
-        fourier = () if self.windowed else ("adhesion",)
-        self.terms = _terms.Terms(model, R, self.n, implicit=implicit, fourier=fourier,
-                                  stabiliser=stabiliser, extra=extra_terms)
+        # the geometry says where adhesion goes: into the rank-one solve, or explicit (in
+        # Fourier space on the box, with a stabiliser on windows)
+        adh = self.geometry.adhesion(model, self.n, adhesion)
+        self.terms = _terms.Terms(model, R, self.n, implicit=adh.implicit, fourier=adh.fourier,
+                                  stabiliser=adh.stabiliser, extra=extra_terms)
         T = self.terms
         self.interacting = T.interacting
         self.has_adhesion = T.has("adhesion")
-        self.implicit_adhesion = "adhesion" in T.implicit_names
+        # the active stress from the spectra pass when every cell is on the box's
+        # wavenumbers, else summed on the box from the cells' fields
+        self.stress_from_spectra = T.stress is not None and self.geometry.one_frame
         self.has_repulsion = T.has("repulsion")
         self.has_active_stress = T.stress is not None
         self.has_polar = T.polar is not None
@@ -213,8 +214,7 @@ class CellLayer:
         previous step's cell velocities ``(2, cell)``, used by the implicit coupling;
         ``origin``: where each cell's field sits on the box ``(cell, 2)`` (per-cell
         windows; unused on the box)."""
-        if self.windowed and origin is None:
-            raise ValueError("the explicit rates on windows need the windows' origin")
+        self.geometry.check_origin(origin, self.n)
         if self.fused:
             if self.velocity == "local":
                 return self._explicit_fused_local(phih, theta, origin)
@@ -295,7 +295,7 @@ class CellLayer:
         ``sums["Q"], sums["LS"]`` for the local pass (zeros where unread)."""
         T, box = self.terms, b["box"]
         adh = self.has_adhesion
-        stress = self.has_active_stress and self.windowed
+        stress = self.has_active_stress and not self.stress_from_spectra
         t = time.perf_counter()
         P = None
         sums = {"Q": box["zeros"], "LS": box["zeros"]}    # unread without pair terms
@@ -329,8 +329,7 @@ class CellLayer:
         box = b["box"]
         frames = self.geometry.frames(origin)
         fwd = b["fwd"]
-        phi, lap, area, Dxx, Dxy, t = self._fields(
-            phih, b, self.has_active_stress and not self.windowed)
+        phi, lap, area, Dxx, Dxy, t = self._fields(phih, b, self.stress_from_spectra)
         P, sh, sums, t = self._sums(phi, lap, Dxx, Dxy, frames, b)
         G = self._forces_field(P, sh)
         coupled = G is not None
@@ -373,8 +372,7 @@ class CellLayer:
             return fx / xi, fy / xi
         if covered:
             c.dropped = int(dropped)
-            return c.velocities(phi, fx, fy, v_prev, covered=True,
-                                origin=origin if self.windowed else None)
+            return c.velocities(phi, fx, fy, v_prev, covered=True, origin=origin)
         # no cover from the pass (numpy path): the coupling's own, on whole-box fields
         return c.velocities(self.geometry.to_box(phi, origin), fx, fy, v_prev)
 
@@ -434,7 +432,7 @@ class CellLayer:
         fwd = b["fwd"]
         stress = self.has_active_stress
         frames = self.geometry.frames(origin)
-        phi, lap, area, Dxx, Dxy, t = self._fields(phih, b, stress and not self.windowed)
+        phi, lap, area, Dxx, Dxy, t = self._fields(phih, b, self.stress_from_spectra)
         gx_plan, gy_plan = b["inv_gx"], b["inv_gy"]
         np.multiply(phih, b["ikx_s"], out=gx_plan.input_array)
         np.multiply(phih, b["iky_s"], out=gy_plan.input_array)

@@ -42,6 +42,7 @@ from __future__ import annotations
 import numpy as np
 
 from . import kernels as _kernels, physics, terms as _terms
+from .geometry import Adhesion
 from .grid import Grid
 from .model import CellLayer
 
@@ -90,12 +91,24 @@ class Windows:
     The geometry of a :class:`WindowLayer` (the methods of
     :class:`spectralcells.geometry.BoxGeometry`)."""
 
-    windowed = True
+    one_frame = False   # each cell on its own window's wavenumbers
 
-    def __init__(self, grid: Grid, cell_grid: Grid):
+    def __init__(self, grid: Grid, cell_grid: Grid, stabiliser: float | None = None):
         self.grid = grid
         self.cell_grid = cell_grid
         self.shape = cell_grid.shape
+        self.stabiliser = stabiliser
+
+    def adhesion(self, model, n, option="implicit") -> Adhesion:
+        """Adhesion stays explicit on windows (the rank-one implicit solve needs every
+        cell on one set of wavenumbers; ``option`` is not read), with the stabiliser
+        ``s`` of :func:`adhesion_stabiliser` or the constructor's ``stabiliser`` (0
+        switches it off)."""
+        s = self.stabiliser
+        if s is None:
+            s = adhesion_stabiliser(model, n, self.cell_grid, self.grid) \
+                if n > 1 and model.omega != 0.0 else 0.0
+        return Adhesion(("ch-gradient",), (), float(s))
 
     # ---- the geometry of the explicit pass ----------------------------------------------
     def frames(self, origin):
@@ -288,17 +301,13 @@ class WindowLayer(CellLayer):
     docstring): its geometry is :class:`Windows`, ``grid`` the box, ``cell_grid`` the
     windows' grid; the windows' origins come with each evaluation
     (:meth:`CellLayer.explicit`). Adhesion explicit, with the stabiliser ``s`` of
-    :func:`adhesion_stabiliser` (``stabiliser``: another ``s``, 0 to switch it off)."""
+    :func:`adhesion_stabiliser` (``stabiliser``: another ``s``, 0 to switch it off;
+    :meth:`Windows.adhesion`)."""
 
     def __init__(self, model, grid, cell_grid, n_cells, R, advect="none", kernels=None,
                  coupling="implicit", dt=None, reuse_rate=False, stabiliser=None,
                  extra_terms=()):
-        n = int(n_cells)
-        if stabiliser is None:
-            stabiliser = adhesion_stabiliser(model, n, cell_grid, grid) \
-                if n > 1 and model.omega != 0.0 else 0.0
-        self.windows = Windows(grid, cell_grid)
-        super().__init__(model, cell_grid, n, R, adhesion="explicit", advect=advect,
-                         kernels=kernels, coupling=coupling, dt=dt, geometry=self.windows,
-                         reuse_rate=reuse_rate, stabiliser=stabiliser,
-                         extra_terms=extra_terms)
+        self.windows = Windows(grid, cell_grid, stabiliser)
+        super().__init__(model, cell_grid, n_cells, R, advect=advect, kernels=kernels,
+                         coupling=coupling, dt=dt, geometry=self.windows,
+                         reuse_rate=reuse_rate, extra_terms=extra_terms)
