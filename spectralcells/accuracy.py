@@ -46,7 +46,7 @@ import numpy as np
 from . import physics
 from .guards import SimulationDiverged
 from .simulation import Observer, Simulation, State
-from .timestepping import History, IMEXScheme, Integrator, Level
+from .timestepping import History, IMEXScheme, Level
 
 # The largest time.dt found accurate, by scheme, in the cell formulation: SBDF1's
 # error against a converged run grows past dt = 1 (validation/STABILITY.md, Equal
@@ -138,12 +138,10 @@ class StepDoubling:
         self.dt = dt
         self.order = sim.integrator.scheme.order
         self.one = Simulation(quiet, grid=sim.grid)
-        self.two = Simulation(replace(quiet, time=replace(quiet.time, dt=2 * dt)), grid=sim.grid)
         # the step of 2 dt from levels dt apart: the variable-step scheme, and the
         # cells' displacement extrapolated at that ratio (CellLayer.displacement)
-        self.two.integrator = Integrator(doubled(sim.integrator.scheme), self.two.layer,
-                                         2 * dt, ratio=2.0,
-                                         stabiliser=sim.integrator.stabiliser)
+        self.two = Simulation(replace(quiet, time=replace(quiet.time, dt=2 * dt)),
+                              grid=sim.grid, scheme=doubled(sim.integrator.scheme), ratio=2.0)
         self.box_shape = sim.grid.shape
 
     def ready(self, state: State) -> bool:

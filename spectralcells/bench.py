@@ -188,20 +188,6 @@ def _source_fields(case):
     return phi, theta
 
 
-class _Timed:
-    """Wraps a callable and accumulates its wall time."""
-
-    def __init__(self, fn):
-        self.fn, self.seconds = fn, 0.0
-
-    def __call__(self, *args, **kwargs):
-        t0 = time.perf_counter()
-        try:
-            return self.fn(*args, **kwargs)
-        finally:
-            self.seconds += time.perf_counter() - t0
-
-
 def timed_steps(sim, state, reps: int, warmup: int = 3):
     """Advance ``warmup + reps`` steps, timing each of the last ``reps`` and, just
     before each, one batched forward plus one batched inverse transform of all cells
@@ -218,8 +204,6 @@ def timed_steps(sim, state, reps: int, warmup: int = 3):
                           fwd.output_array)
         inv.update_arrays(pyfftw.empty_aligned(inv.input_array.shape, inv.input_array.dtype),
                           pyfftw.empty_aligned(inv.output_array.shape, inv.output_array.dtype))
-    step_timer = _Timed(sim.integrator.step)
-    sim.integrator.step = step_timer
     if layer.fused and "inv_lap" in buf:   # dead between steps: no extra memory
         scratch = buf["inv_lap"].input_array
     else:
@@ -227,8 +211,8 @@ def timed_steps(sim, state, reps: int, warmup: int = 3):
     pair, steps, phases = [], [], []
     try:
         for r in range(warmup + reps):
-            layer.timings = {}
-            step_timer.seconds = 0.0
+            timings = {}
+            sim.time_phases(timings)
             # The fused forward plan writes into the last Nh (kept by multistep
             # schemes): point it at scratch before running it alone. The inverse
             # overwrites the last phi, which the step no longer needs.
@@ -243,11 +227,9 @@ def timed_steps(sim, state, reps: int, warmup: int = 3):
             if r >= warmup:
                 steps.append(t2 - t1)
                 pair.append(t1 - t0)
-                phases.append(dict(layer.timings, integrator=step_timer.seconds,
-                                   total=t2 - t1))
+                phases.append(dict(timings, total=t2 - t1))
     finally:
-        del sim.integrator.step
-        layer.timings = None
+        sim.time_phases(None)
     return state, steps, pair, phases
 
 

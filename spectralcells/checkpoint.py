@@ -366,6 +366,11 @@ class StopOnSignal(Observer):
         self._old = {}
         self._owned = False
 
+    def save_with(self, checkpointer: Checkpointer | None) -> None:
+        """The checkpointer a signal saves through from now on (a run's relaxation and
+        its stepping have one each; ``None``: none)."""
+        self.checkpointer = checkpointer
+
     # Usable as a context manager around a whole run (relaxation, set-up and stepping),
     # or installed by start/finish around one ``Simulation.run``.
     def __enter__(self):

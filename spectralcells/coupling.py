@@ -178,7 +178,8 @@ class RigidCoupling:
                                                          np.concatenate(cols))),
                                  shape=(n2, n2))
 
-    def velocities(self, phi, fx, fy, v_prev=None, covered: bool = False, origin=None):
+    def velocities(self, phi, fx, fy, v_prev=None, covered: bool = False, origin=None,
+                   dropped: int = 0):
         """The step's cell velocities. ``phi``: the real fields; ``F = (fx, fy)``: the
         total forces (interaction, active and polar) on each cell; ``v_prev``: the
         previous step's velocities ``(2, cell)``, or ``None`` at the first step.
@@ -192,7 +193,10 @@ class RigidCoupling:
         ``(0, 1)`` for ``a <= 1/3``, complex of modulus ``sqrt(a/(1+a))`` beyond),
         against ``1 - a`` for the explicit coupling, unstable for ``a > 2``. Without
         ``v_prev`` it solves ``(xi + dt L) V = F``. ``covered``, ``origin``: as for
-        :meth:`stiffness`."""
+        :meth:`stiffness`; ``dropped``: with ``covered``, the entries that the pass which
+        filled the cover left out (:attr:`dropped`)."""
+        if covered:
+            self.dropped = int(dropped)
         rhs = np.empty(2 * self.n)
         rhs[0::2] = fx
         rhs[1::2] = fy

@@ -137,19 +137,23 @@ class CellLayer:
         # no step keeps an explicit rate past the next evaluation (one-step schemes):
         # the fused path then writes every rate into the same buffer
         self.reuse_rate = bool(reuse_rate)
-        # seconds per phase of the fused path, accumulated when set to a dict
-        # (``spectralcells bench``): spectra, transforms, pressure, scalar, local, fourier
-        self.timings: dict | None = None
+        self._timings: dict | None = None   # :meth:`time_phases`
 
     @property
     def stab(self) -> float:
         """The stabiliser's diffusivity ``s`` (0 on the box)."""
         return self.terms.stabiliser
 
+    def time_phases(self, into: dict | None) -> None:
+        """Accumulate the seconds of each phase of the fused path (spectra, transforms,
+        pressure, scalar, local, forward, coupling, fourier) into the dict ``into`` from
+        now on (``spectralcells bench``); ``None`` stops."""
+        self._timings = into
+
     def _tick(self, key, t0):
         t = time.perf_counter()
-        if self.timings is not None:
-            self.timings[key] = self.timings.get(key, 0.0) + (t - t0)
+        if self._timings is not None:
+            self._timings[key] = self._timings.get(key, 0.0) + (t - t0)
         return t
 
     # ---- implicit part ------------------------------------------------------------------
@@ -371,8 +375,8 @@ class CellLayer:
             xi = T.friction.xi
             return fx / xi, fy / xi
         if covered:
-            c.dropped = int(dropped)
-            return c.velocities(phi, fx, fy, v_prev, covered=True, origin=origin)
+            return c.velocities(phi, fx, fy, v_prev, covered=True, origin=origin,
+                                dropped=dropped)
         # no cover from the pass (numpy path): the coupling's own, on whole-box fields
         return c.velocities(self.geometry.to_box(phi, origin), fx, fy, v_prev)
 

@@ -202,7 +202,7 @@ def _run_locked(scene, out: Path, force, progress, png, quiet, resume, checkpoin
                     ckpt_path, scene, scene.checkpoint_every, guard=relax_guard,
                     skip_step=relaxation.state.step if resume else None, relaxation=relaxation,
                     overrides=overrides)
-            stop.checkpointer = relax_ckpt
+            stop.save_with(relax_ckpt)
             relax_obs = ([relax_guard] if relax_guard else []) + (
                 [relax_ckpt] if relax_ckpt else []) + [stop]
             if progress:
@@ -227,7 +227,7 @@ def _run_locked(scene, out: Path, force, progress, png, quiet, resume, checkpoin
             ckpt = ck.Checkpointer(ckpt_path, scene, scene.checkpoint_every, guard=guard,
                                    skip_step=state.step if resumed_run else None,
                                    overrides=overrides)
-        stop.checkpointer = ckpt
+        stop.save_with(ckpt)
         writer = NetCDFWriter(out, scene, every=scene.output_every,
                               mode="a" if resumed_run else "w", guard=guard,
                               history=_history(command, scene), accuracy=accuracy)

@@ -12,7 +12,7 @@ import numpy as np
 from . import initial, physics, polarity
 from .grid import Grid
 from .model import CellLayer, Rates
-from .timestepping import History, Integrator, get_scheme
+from .timestepping import History, IMEXScheme, Integrator, get_scheme
 
 
 @dataclass
@@ -97,9 +97,13 @@ class Observer:
 class Simulation:
     """One scene: grid, right-hand side, integrator and polarity rule.
 
-    ``passive=True`` builds the relaxation dynamics (``alpha = zeta = 0``, no polarity)."""
+    ``passive=True`` builds the relaxation dynamics (``alpha = zeta = 0``, no polarity).
+    ``scheme``, ``ratio``: a scheme other than ``time.scheme`` and the ratio of its step
+    to the one between the stored levels (the accuracy guard's doubled step,
+    :class:`spectralcells.timestepping.Integrator`)."""
 
-    def __init__(self, scene, grid: Grid | None = None, passive: bool = False):
+    def __init__(self, scene, grid: Grid | None = None, passive: bool = False,
+                 scheme: IMEXScheme | None = None, ratio: float = 1.0):
         self.scene = scene
         nu = scene.numerics
         self.grid = grid or Grid(scene.domain.size, scene.domain.spacing, threads=nu.threads,
@@ -110,7 +114,7 @@ class Simulation:
         self.passive = passive
         self.model = model
         self.n = scene.cells.count
-        scheme = get_scheme(scene.time.scheme)
+        scheme = scheme or get_scheme(scene.time.scheme)
         # one-step schemes keep no rate past its step: the layer reuses one buffer
         reuse = scheme.stored_levels == 0
         # per-cell windows (numerics.window > 0): cells on small grids that follow them
@@ -128,8 +132,15 @@ class Simulation:
         self.cell_grid = self.layer.grid
         # where each cell's field lives (spectralcells.geometry): the box, or windows
         self.geometry = self.layer.geometry
-        self.integrator = Integrator(scheme, self.layer, scene.time.dt,
+        self.integrator = Integrator(scheme, self.layer, scene.time.dt, ratio=ratio,
                                      stabiliser=nu.stabiliser)
+
+    def time_phases(self, into: dict | None) -> None:
+        """Accumulate the seconds of the layer's phases and of the integrator's step into
+        the dict ``into`` from now on (:meth:`CellLayer.time_phases`,
+        :meth:`Integrator.time_phases`); ``None`` stops."""
+        self.layer.time_phases(into)
+        self.integrator.time_phases(into)
 
     # ---- state -----------------------------------------------------------------------
     def state_from_fields(self, phi, theta, rng, time=0.0, step=0) -> State:

@@ -35,6 +35,7 @@ shift for the terms used once, which the backend applies on the fly.
 """
 from __future__ import annotations
 
+import time
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -145,6 +146,12 @@ class Integrator:
             self.chain.append(get_scheme(self.chain[-1].startup))
         self._coefficients = {s.name: s.coefficients(self.dt, self.stabiliser)
                               for s in self.chain}
+        self._timings: dict | None = None   # :meth:`time_phases`
+
+    def time_phases(self, into: dict | None) -> None:
+        """Accumulate the seconds of each step into ``into["integrator"]`` from now on
+        (``spectralcells bench``); ``None`` stops."""
+        self._timings = into
 
     def scheme_for(self, available: int) -> IMEXScheme:
         """The highest-order member of the chain the stored levels allow."""
@@ -159,6 +166,7 @@ class Integrator:
         ``history`` is updated in place: level n is pushed, old levels dropped, the
         kept ones carried into the new level's frame. With a one-step scheme ``uh``
         may be overwritten."""
+        t0 = time.perf_counter()
         layer, dt = self.layer, self.dt
         levels = [Level(uh, rates.Nh, rates.vx, rates.vy)] + history.levels
         s = self.scheme_for(len(levels))
@@ -181,4 +189,7 @@ class Integrator:
         new = layer.solve_level(s.a[0] + s.c[0] * dt * self.stabiliser, s.c[0] * dt, rhs,
                                 total)
         history.levels = levels[:keep]
+        if self._timings is not None:
+            self._timings["integrator"] = (self._timings.get("integrator", 0.0)
+                                           + time.perf_counter() - t0)
         return new
