@@ -401,12 +401,6 @@ class CellLayer:
             return True, THRESHOLD, c.cnt, c.occ
         return self._buffers()["nocover"]
 
-    def _stress_divergence_hat(self, sxx, sxy):
-        """The spectrum of ``div sigma_D`` (eq. 8's force density, ``(2, ny, nkx)``) from
-        the spectra of the traceless stress's ``xx`` and ``xy`` components on the box."""
-        g = self.box
-        return np.stack([g.ikx[0] * sxx + g.iky * sxy, g.ikx[0] * sxy - g.iky * sxx])
-
     def _forces_field(self, P, stress_hat):
         """``G = div sigma_D - grad P`` on the box from ``P`` and the stress spectra
         ``(sxx, sxy)``; ``None`` when there is neither."""
@@ -416,7 +410,7 @@ class CellLayer:
             Ph = g.rfft2(P)
             Gh = np.stack([-g.ikx[0] * Ph, -g.iky[:, 0, None] * Ph])
         if stress_hat is not None:
-            fh = self._stress_divergence_hat(*stress_hat)
+            fh = self.terms.stress.divergence_hat(*stress_hat, g)
             Gh = fh if Gh is None else Gh + fh
         return None if Gh is None else g.irfft2(Gh)
 
@@ -447,7 +441,7 @@ class CellLayer:
         _, sh, sums, t = self._sums(phi, lap, Dxx, Dxy, frames, b)
         F = (box["zeros"], box["zeros"])     # unread without active stress
         if sh is not None:
-            F = self.box.irfft2(self._stress_divergence_hat(*sh))
+            F = self.box.irfft2(T.stress.divergence_hat(*sh, self.box))
         t = self._tick("scalar", t)
         if T.polar is not None:
             ax, ay = T.polar.coefficients(theta)
@@ -501,19 +495,19 @@ class CellLayer:
         rate = -T.reference(f, "explicit")
         sh = None
         if self.has_active_stress:
-            sh = self.box.rfft2(np.stack([geo.scatter(Dxx[:, None, None] * phi, o),
-                                          geo.scatter(Dxy[:, None, None] * phi, o)]))
-            sh = sh * T.stress.c
+            sh = T.stress.reference_hat(phi, Dxx, Dxy, lambda a: geo.scatter(a, o), self.box)
         if self.velocity == "local":
             F = None
             if sh is not None:
-                F = self.box.irfft2(self._stress_divergence_hat(*sh))
+                F = self.box.irfft2(T.stress.divergence_hat(*sh, self.box))
                 F = (geo.gather(F[0], o), geo.gather(F[1], o))
-            px, py = T.polar.coefficients(theta) if T.polar is not None else (None, None)
             if self.advect != "none":
-                rate = rate - physics.pointwise_advection(
+                polar = None
+                if T.polar is not None:
+                    polar = T.polar.reference(phi, *T.polar.coefficients(theta))
+                rate = rate - T.advection.pointwise(
                     T.reference(f, "all"), g.irfft2(g.ikx * phih), g.irfft2(g.iky * phih),
-                    phi, px, py, F, T.friction.xi)
+                    phi, polar, F)
             Nh = g.rfft2(rate)
             T.add_fourier_rate(Nh, phih, g.k2)
             vcx, vcy = self._com_velocity(phih, Nh)
@@ -529,5 +523,5 @@ class CellLayer:
         T.add_fourier_rate(Nh, phih, g.k2)
         vx, vy = self._velocities(phi, fx, fy, theta, v_prev, origin)
         if self.advect == "explicit":
-            Nh -= (g.ikx * vx[:, None, None] + g.iky * vy[:, None, None]) * phih
+            Nh -= T.advection.rigid(phih, vx, vy, g)
         return Rates(Nh=Nh, phi=phi, area=area, Dxx=Dxx, Dxy=Dxy, vcx=vx, vcy=vy, vx=vx, vy=vy)

@@ -136,12 +136,10 @@ def active_force_hat(phih, Dxx, Dxy, zeta, grid):
 
     ``sigma`` is traceless and symmetric (``s_yy = -s_xx``), so
     ``f_x = d_x s_xx + d_y s_xy``, ``f_y = d_x s_xy - d_y s_xx``. The sum over cells is
-    done on the spectra: no per-cell transform is needed."""
-    c = _terms.ActiveStress(zeta).c
-    sxx = c * np.einsum("i,ijk->jk", Dxx.astype(phih.real.dtype), phih)
-    sxy = c * np.einsum("i,ijk->jk", Dxy.astype(phih.real.dtype), phih)
-    fx = grid.ikx[0] * sxx + grid.iky * sxy
-    fy = grid.ikx[0] * sxy - grid.iky * sxx
+    done on the spectra: no per-cell transform is needed (the reference of
+    :class:`spectralcells.terms.ActiveStress`)."""
+    s = _terms.ActiveStress(zeta)
+    fx, fy = s.divergence_hat(*s.spectra(phih, Dxx, Dxy), grid)
     return fx, fy
 
 
@@ -162,25 +160,6 @@ def polar_unit(theta):
 
 # ----------------------------------------------------------------------------------------
 # kinematics
-
-def pointwise_advection(dF, gx, gy, phi, ax, ay, f_int, xi):
-    """``v_i . grad phi_i`` with the paper's pointwise velocity (eq. 2),
-    ``xi v_i = dF/dphi_i grad phi_i + alpha phi_i p_i + f_int``: ``dF`` the functional
-    derivative ``(cell, ny, nx)``, ``gx, gy`` the gradient of ``phi``, ``ax, ay`` the
-    polar force ``alpha p_i`` ``(cell,)`` (:class:`spectralcells.terms.PolarForce`;
-    ``None``: none), ``f_int`` the active force density
-    ``div sigma_D`` as two fields ``(ny, nx)`` (or ``(cell, ny, nx)``, already read at
-    each cell's points; ``None``: none)."""
-    vx = dF * gx
-    vy = dF * gy
-    if ax is not None:
-        vx += ax[:, None, None] * phi
-        vy += ay[:, None, None] * phi
-    if f_int is not None:
-        vx += f_int[0]
-        vy += f_int[1]
-    return (vx * gx + vy * gy) / xi
-
 
 def centre_of_mass(phih, grid):
     """Periodic-aware centres of mass ``(x, y)`` of ``phi_i``: the circular mean, which is

@@ -1,5 +1,6 @@
 """The terms of the model, each declared once: its coefficients, its implicit
-multiplier, its pointwise coefficients, its energy and its NumPy reference.
+multiplier, its pointwise coefficients, its energy and its NumPy reference; the forces
+and the advection with theirs.
 
 Free energy (Zhang et al. 2020, eqs. 3-6, in the convention of the published code; see
 :mod:`spectralcells.physics`) and forces, term by term:
@@ -14,6 +15,8 @@ Free energy (Zhang et al. 2020, eqs. 3-6, in the convention of the published cod
 :class:`ActiveStress`         ``sigma_D = -zeta sum_i phi_i D_i``, force ``div sigma_D``
 :class:`PolarForce`           ``alpha p_i`` per cell (rigid), ``alpha phi_i p_i`` (pointwise)
 :class:`Friction`             ``xi V = F``: the mobility ``1/xi`` of both advections
+:class:`Advection`            ``V_i . grad phi_i`` (rigid cells, ``model.velocity = "cell"``)
+                              or ``v_i . grad phi_i`` (pointwise, ``"local"``, eq. 2)
 ============================  =========================================================
 
 **The pointwise form.** The fused passes of :mod:`spectralcells.kernels` evaluate, at
@@ -33,7 +36,12 @@ terms marked :attr:`Term.interaction` follows from the same coefficients,
 
 A term's :meth:`Term.reference` is its part of ``dF/dphi_i`` as a plain NumPy expression
 (the reference path and the tests), and :meth:`Term.energy` its part of ``F`` from the
-integrals that the three free-energy evaluations (box, fused box, windows) compute.
+integrals that the three free-energy evaluations (box, fused box, windows) compute. The
+forces and the advection are not free-energy terms; their NumPy references are
+:meth:`ActiveStress.reference_hat` and :meth:`ActiveStress.divergence_hat`,
+:meth:`PolarForce.reference`, :meth:`Advection.rigid` and :meth:`Advection.pointwise`
+(the fused kernels take :attr:`ActiveStress.c`, :meth:`PolarForce.coefficients` and
+:attr:`Friction.mobility`).
 
 **Implicit multipliers.** ``-L phih_i = k^2 (d phih_i + r sum_j phih_j)`` with ``(d, r)``
 the sum over the implicit terms of :meth:`Term.implicit`; a term taken implicitly is left
@@ -246,13 +254,36 @@ class Adhesion(Term):
 @dataclass(frozen=True)
 class ActiveStress:
     """Eq. 8: ``sigma_D = c sum_i phi_i D_i`` with ``c = -zeta``; its force density
-    ``div sigma_D``."""
+    ``div sigma_D`` (eq. 9). ``sigma_D`` is traceless and symmetric (``s_yy = -s_xx``),
+    so its ``xx`` and ``xy`` components say all."""
 
     zeta: float
 
     @property
     def c(self) -> float:
         return -self.zeta
+
+    def reference_hat(self, phi, Dxx, Dxy, scatter, box):
+        """The spectra ``(2, NY, nkx)`` of ``sigma_xx, sigma_xy`` on the box ``box`` from
+        the cells' fields ``phi`` and deformation tensors ``Dxx, Dxy`` ``(cell,)``;
+        ``scatter``: the geometry's ``sum_i`` of cell fields onto the box."""
+        return box.rfft2(np.stack([scatter(Dxx[:, None, None] * phi),
+                                   scatter(Dxy[:, None, None] * phi)])) * self.c
+
+    def spectra(self, phih, Dxx, Dxy):
+        """``(sigma_xx, sigma_xy)`` spectra from the cells' spectra ``phih`` on the box
+        (every cell on one set of wavenumbers: the sum over cells on the spectra)."""
+        sxx = self.c * np.einsum("i,ijk->jk", Dxx.astype(phih.real.dtype), phih)
+        sxy = self.c * np.einsum("i,ijk->jk", Dxy.astype(phih.real.dtype), phih)
+        return sxx, sxy
+
+    @staticmethod
+    def divergence_hat(sxx, sxy, grid):
+        """The spectrum ``(2, ny, nkx)`` of ``div sigma_D`` from the spectra of its ``xx``
+        and ``xy`` components: ``f_x = d_x s_xx + d_y s_xy``, ``f_y = d_x s_xy - d_y
+        s_xx``."""
+        return np.stack([grid.ikx[0] * sxx + grid.iky * sxy,
+                         grid.ikx[0] * sxy - grid.iky * sxx])
 
 
 @dataclass(frozen=True)
@@ -265,6 +296,12 @@ class PolarForce:
     def coefficients(self, theta):
         return self.alpha * np.cos(theta), self.alpha * np.sin(theta)
 
+    @staticmethod
+    def reference(phi, ax, ay):
+        """The pointwise force density ``alpha phi_i p_i`` ``(cell, ny, nx)`` each, from
+        the per-cell ``(ax, ay) =`` :meth:`coefficients`."""
+        return ax[:, None, None] * phi, ay[:, None, None] * phi
+
 
 @dataclass(frozen=True)
 class Friction:
@@ -276,6 +313,40 @@ class Friction:
     @property
     def mobility(self) -> float:
         return 1.0 / self.xi
+
+
+@dataclass(frozen=True)
+class Advection:
+    """The advection of each cell's field by its velocity, in both formulations
+    (``model.velocity``): rigid cells move with one velocity ``V_i`` each (``"cell"``,
+    :meth:`rigid`; or by exact translation, :meth:`spectralcells.model.CellLayer.carry`),
+    the pointwise velocity is eq. 2's ``xi v_i = dF/dphi_i grad phi_i + alpha phi_i p_i
+    + div sigma_D`` (``"local"``, :meth:`pointwise`)."""
+
+    friction: Friction
+
+    @staticmethod
+    def rigid(phih, vx, vy, grid):
+        """The spectrum of ``V_i . grad phi_i`` ``(cell, ny, nkx)``: ``phih`` times
+        ``i k . V_i``, ``vx, vy`` ``(cell,)``."""
+        return (grid.ikx * vx[:, None, None] + grid.iky * vy[:, None, None]) * phih
+
+    def pointwise(self, dF, gx, gy, phi, polar=None, f_active=None):
+        """``v_i . grad phi_i`` ``(cell, ny, nx)`` with eq. 2's pointwise velocity:
+        ``dF`` the functional derivative ``(cell, ny, nx)``, ``gx, gy`` the gradient of
+        ``phi``, ``polar`` the polar force density ``(fx, fy)``
+        (:meth:`PolarForce.reference`; ``None``: none), ``f_active`` the active force
+        density ``div sigma_D`` as two fields read at each cell's points (``None``:
+        none)."""
+        vx = dF * gx
+        vy = dF * gy
+        if polar is not None:
+            vx += polar[0]
+            vy += polar[1]
+        if f_active is not None:
+            vx += f_active[0]
+            vy += f_active[1]
+        return (vx * gx + vy * gy) / self.friction.xi
 
 
 class Terms:
@@ -309,6 +380,7 @@ class Terms:
         self.stress = ActiveStress(float(m.zeta)) if m.zeta != 0.0 else None
         self.polar = PolarForce(float(m.alpha)) if m.alpha != 0.0 else None
         self.friction = Friction(float(m.xi))
+        self.advection = Advection(self.friction)
         self.n = int(n)
         self._pressure = None
         for t in self.energy_terms:

@@ -143,3 +143,26 @@ def test_the_explicit_kernels_name_no_model_parameter():
             names |= {n.id for n in ast.walk(node) if isinstance(n, ast.Name)}
             assert not names & params, (node.name, names & params)
     assert seen == passes
+
+
+def test_the_active_stress_reference_on_real_fields_equals_its_sum_on_the_spectra():
+    """The NumPy reference of the active stress scatters ``D_i phi_i`` onto the box; on
+    the box, where every cell is on one set of wavenumbers, the same sum is taken on the
+    spectra (physics.active_force_hat): the two agree to round-off, and the advection's
+    references reduce to their definitions."""
+    rng = np.random.default_rng(3)
+    model, grid, _, phih, _ = _fields("cell", False, rng)
+    phi = grid.irfft2(phih)
+    Dxx, Dxy = physics.deformation_tensor(phih, grid)
+    s = terms.ActiveStress(model.zeta)
+    sh = s.reference_hat(phi, Dxx, Dxy, lambda a: a.sum(axis=0), grid)
+    assert_close(sh, np.stack(s.spectra(phih, Dxx, Dxy)))
+    vx, vy = rng.standard_normal(5), rng.standard_normal(5)
+    rigid = grid.irfft2(terms.Advection.rigid(phih, vx, vy, grid))
+    gx, gy = grid.irfft2(grid.ikx * phih), grid.irfft2(grid.iky * phih)
+    assert_close(rigid, vx[:, None, None] * gx + vy[:, None, None] * gy)
+    adv = terms.Advection(terms.Friction(2.0))
+    polar = terms.PolarForce(0.1).reference(phi, vx, vy)
+    dF = rng.standard_normal(phi.shape)
+    v = ((dF * gx + polar[0]) * gx + (dF * gy + polar[1]) * gy) / 2.0
+    assert_close(adv.pointwise(dF, gx, gy, phi, polar), v)
