@@ -25,13 +25,11 @@ values at one edge of the window to the other; the window must be large enough t
 the field there is negligible (the ``window`` guard of :mod:`spectralcells.guards`).
 
 What windows drop: with adhesion, a whole-box field ``phi_i`` carries a faint imprint
-(``|phi_i|`` up to 6e-3) of every other cell's interfaces, anywhere in the box, since
-``-2 omega lam sum_j lap phi_j`` acts on ``phi_i`` where it is zero. Windows keep it
-only within ``W/2`` of the cell, as the published code's per-cell patches do. Against
-the whole box this is a 1.5e-2 relative L2 difference in ``phi`` after 20 time units on
-the paper's monolayer, for any ``W`` from 24 to 64 (2e-3 to 4e-3 without adhesion):
-``validation/throughput.py --windows``; time averages of a long run are compared by
-``validation/windows.py`` (docs/performance.md).
+of every other cell's interfaces, anywhere in the box, since ``-2 omega lam sum_j lap
+phi_j`` acts on ``phi_i`` where it is zero. Windows keep it only within ``W/2`` of the
+cell, as the published code's per-cell patches do; how far that moves ``phi`` against
+the whole box is measured by ``validation/throughput.py --windows``, time averages of a
+long run by ``validation/windows.py`` (docs/numerics.md, docs/performance.md).
 
 With ``W`` equal to the box the windows are the whole box, shifted: the results equal
 those of the whole-box solver with explicit adhesion to round-off
@@ -55,8 +53,8 @@ def spatial_order(origin, block: int = 16):
     """A permutation of the cells that visits them along a Z-order (Morton) curve of
     their windows' origins in ``block``-point tiles: cells near each other in space
     come one after the other, so the passes that scatter onto and gather from the grid
-    find its lines in cache (on 3728 cells: 14 % off the step). Depends on the origins
-    alone, so a resumed run visits the cells in the same order."""
+    find its lines in cache. Depends on the origins alone, so a resumed run visits the
+    cells in the same order."""
     y = (origin[:, 0] // block).astype(np.int64)
     x = (origin[:, 1] // block).astype(np.int64)
     code = np.zeros(len(origin), np.int64)
@@ -287,10 +285,10 @@ def adhesion_stabiliser(model, n, cell_grid, grid) -> float:
     only ``omega < gamma``, which the scene checks), so
     ``s = (omega (M_max - 1) - gamma)/2``, with ``M_max`` :data:`OVERLAP_MARGIN` times
     the mean number of windows over a point (at most the cells), from the scene alone so
-    that a resumed run is bit-identical. Relaxed layers reach 1.3-1.4 times the mean;
-    SBDF2 at ``dt = 1`` on the paper's monolayer broke down with a margin of 1 and held
-    with 1.5 and 2 (``validation/throughput.py`` runs), so 2. The stabiliser costs
-    SBDF1 accuracy, the more the larger ``W`` (docs/performance.md)."""
+    that a resumed run is bit-identical: relaxed layers stay below twice the mean, and
+    SBDF2 at ``dt = 1`` on the paper's monolayer needs more than the mean itself
+    (``validation/throughput.py``; docs/numerics.md, per-cell windows). The stabiliser costs SBDF1 accuracy, the more
+    the larger ``W`` (docs/performance.md)."""
     mean = n * cell_grid.Lx * cell_grid.Ly / (grid.Lx * grid.Ly)
     m_max = min(n, int(np.ceil(OVERLAP_MARGIN * mean)) + 1)
     return max(0.0, 0.5 * (model.omega * (m_max - 1) - model.gamma))
