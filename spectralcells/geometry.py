@@ -23,7 +23,7 @@ import numpy as np
 from . import initial, physics
 
 
-class Adhesion(NamedTuple):
+class AdhesionSplit(NamedTuple):
     """How a geometry treats the adhesion term (:class:`spectralcells.terms.Terms`'
     arguments): ``implicit``, the names of the terms taken implicitly; ``fourier``, of the
     explicit ones, those evaluated in Fourier space; ``stabiliser``, the diffusivity
@@ -47,15 +47,15 @@ class BoxGeometry:
         z = np.zeros(int(n_cells), np.int64)
         self._frames = (z, z, np.arange(int(n_cells), dtype=np.int64))
 
-    def adhesion(self, model, n, option="implicit") -> Adhesion:
+    def adhesion(self, model, n, option="implicit") -> AdhesionSplit:
         """The box's adhesion (``option``: ``numerics.adhesion``): with every cell on one
         set of wavenumbers, ``-2 omega lam sum_{j!=i} lap phi_j`` is rank one across the
         cells, so ``"implicit"`` takes it into the solve (Sherman-Morrison, two divisions
         per wavenumber: stable at any step); ``"explicit"`` evaluates it in Fourier space.
         No stabiliser."""
         if option == "implicit":
-            return Adhesion(("ch-gradient", "adhesion"), (), 0.0)
-        return Adhesion(("ch-gradient",), ("adhesion",), 0.0)
+            return AdhesionSplit(("ch-gradient", "adhesion"), (), 0.0)
+        return AdhesionSplit(("ch-gradient",), ("adhesion",), 0.0)
 
     def frames(self, origin=None):
         """``(oy, ox, order)``: where each cell's field starts on the box and the order

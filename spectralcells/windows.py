@@ -40,7 +40,7 @@ from __future__ import annotations
 import numpy as np
 
 from . import kernels as _kernels, physics, terms as _terms
-from .geometry import Adhesion
+from .geometry import AdhesionSplit
 from .grid import Grid
 from .model import CellLayer
 
@@ -97,7 +97,7 @@ class Windows:
         self.shape = cell_grid.shape
         self.stabiliser = stabiliser
 
-    def adhesion(self, model, n, option="implicit") -> Adhesion:
+    def adhesion(self, model, n, option="implicit") -> AdhesionSplit:
         """Adhesion stays explicit on windows (the rank-one implicit solve needs every
         cell on one set of wavenumbers; ``option`` is not read), with the stabiliser
         ``s`` of :func:`adhesion_stabiliser` or the constructor's ``stabiliser`` (0
@@ -106,7 +106,7 @@ class Windows:
         if s is None:
             s = adhesion_stabiliser(model, n, self.cell_grid, self.grid) \
                 if n > 1 and model.omega != 0.0 else 0.0
-        return Adhesion(("ch-gradient",), (), float(s))
+        return AdhesionSplit(("ch-gradient",), (), float(s))
 
     # ---- the geometry of the explicit pass ----------------------------------------------
     def frames(self, origin):
