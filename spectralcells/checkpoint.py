@@ -271,10 +271,10 @@ def check_state(ckpt: Checkpoint, sim, path) -> None:
     real("theta", st.theta, (n,))
     real("theta_drift", st.theta_drift, (n,))
     real("velocity", st.velocity, None)
-    if sim.windows is not None:
-        if st.origin is None:
-            bad("origin (the windows' positions) is missing")
-        real("origin", st.origin, (n, 2), kind="i")
+    try:
+        sim.geometry.check_origin(st.origin, n)
+    except ValueError as exc:
+        bad(str(exc))
     limit = sim.integrator.stored_levels
     if len(st.history.levels) > limit:
         bad(f"it holds {len(st.history.levels)} past levels, time.scheme keeps {limit}")
@@ -365,6 +365,11 @@ class StopOnSignal(Observer):
         self.received = None
         self._old = {}
         self._owned = False
+
+    def save_with(self, checkpointer: Checkpointer | None) -> None:
+        """The checkpointer a signal saves through from now on (a run's relaxation and
+        its stepping have one each; ``None``: none)."""
+        self.checkpointer = checkpointer
 
     # Usable as a context manager around a whole run (relaxation, set-up and stepping),
     # or installed by start/finish around one ``Simulation.run``.

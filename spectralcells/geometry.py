@@ -8,28 +8,54 @@ the box at origin 0, so the fused kernels and the NumPy reference are written on
 both. Per-cell windows are :class:`spectralcells.windows.Windows`, with the same
 methods.
 
-What only one geometry can do is a property of it: the box has every cell on one set
-of wavenumbers, so its active stress comes from the spectra and adhesion can be implicit
-(the rank-one solve); windows sum the stress on the box and keep adhesion explicit with
-a stabiliser (:func:`spectralcells.windows.adhesion_stabiliser`).
+What only one geometry can do is a method or a property of it: the box has every cell
+in one frame, on one set of wavenumbers (:attr:`BoxGeometry.one_frame`), so its active
+stress comes from the spectra and adhesion can be implicit, the rank-one solve
+(:meth:`BoxGeometry.adhesion`); windows sum the stress on the box and keep adhesion
+explicit with a stabiliser (:meth:`spectralcells.windows.Windows.adhesion`).
 """
 from __future__ import annotations
 
+from typing import NamedTuple
+
 import numpy as np
 
-from . import physics
+from . import initial, physics
+
+
+class AdhesionSplit(NamedTuple):
+    """How a geometry treats the adhesion term (:class:`spectralcells.terms.Terms`'
+    arguments): ``implicit``, the names of the terms taken implicitly; ``fourier``, of the
+    explicit ones, those evaluated in Fourier space; ``stabiliser``, the diffusivity
+    ``s`` moved from the explicit to the implicit side."""
+
+    implicit: tuple[str, ...]
+    fourier: tuple[str, ...]
+    stabiliser: float
 
 
 class BoxGeometry:
     """Every cell on the whole box ``grid``: origins 0, cells visited in index order."""
 
-    windowed = False
+    # every cell in one frame, on the box's wavenumbers: sums over cells can be taken on
+    # the spectra (the active stress, the rank-one adhesion solve)
+    one_frame = True
 
     def __init__(self, grid, n_cells: int):
         self.grid = grid          # the box
         self.cell_grid = grid     # where each cell's field lives
         z = np.zeros(int(n_cells), np.int64)
         self._frames = (z, z, np.arange(int(n_cells), dtype=np.int64))
+
+    def adhesion(self, model, n, option="implicit") -> AdhesionSplit:
+        """The box's adhesion (``option``: ``numerics.adhesion``): with every cell on one
+        set of wavenumbers, ``-2 omega lam sum_{j!=i} lap phi_j`` is rank one across the
+        cells, so ``"implicit"`` takes it into the solve (Sherman-Morrison, two divisions
+        per wavenumber: stable at any step); ``"explicit"`` evaluates it in Fourier space.
+        No stabiliser."""
+        if option == "implicit":
+            return AdhesionSplit(("ch-gradient", "adhesion"), (), 0.0)
+        return AdhesionSplit(("ch-gradient",), ("adhesion",), 0.0)
 
     def frames(self, origin=None):
         """``(oy, ox, order)``: where each cell's field starts on the box and the order
@@ -44,15 +70,40 @@ class BoxGeometry:
         """A box field read at every cell's points (a broadcast view here)."""
         return field[None]
 
-    def to_box(self, f, origin=None, dtype=None):
-        """Cell fields on the whole box ``(cell, NY, NX)``: ``f`` itself (``dtype``: that
-        of a new array, when one is made)."""
-        return f
+    def to_box(self, f, origin=None, dtype=None, cells=slice(None)):
+        """The fields ``f[cells]`` on the whole box ``(cell, NY, NX)``: a view of ``f``
+        here (``dtype``: that of a new array, when one is made; ``origin``: of all the
+        cells of ``f``)."""
+        return f[cells]
 
     def place(self, phi):
         """``(fields, origin)``: whole-box fields ``phi`` on this geometry (here as they
         are, no origin)."""
         return phi, None
+
+    def discs(self, centres, radii, lam, profile="tanh"):
+        """``(phi, origin)``: :func:`spectralcells.initial.disc_fields` on the box (no
+        origin)."""
+        g = self.grid
+        return initial.disc_fields(g, centres, radii, lam, profile, g.dtype), None
+
+    def from_relaxation(self, phih, origin=None):
+        """``(phih, origin)`` a run starts from after the passive relaxation ended at
+        ``phih``: on the box the relaxed fields pass through real space once (the
+        relaxation hands whole-box fields to the run, as :func:`spectralcells.simulation.
+        relax` does, so that a run's trajectory does not depend on which route set it
+        up)."""
+        g = self.grid
+        return g.drop_nyquist(g.rfft2(g.irfft2(phih))), None
+
+    def check_origin(self, origin, n):
+        """Raises :class:`ValueError` when ``origin`` cannot be this geometry's origins of
+        ``n`` cells; every origin is 0 on the box, whatever a state holds."""
+
+    def edge_fraction(self, phi, total=None):
+        """Fraction of each cell's ``int phi^2`` near the edge of its frame, ``(cell,)``:
+        0, the box has no edge (its fields are periodic)."""
+        return np.zeros(phi.shape[0])
 
     def centres(self, phih, origin=None):
         """Centres of mass ``(x, y)`` on the box (:func:`physics.centre_of_mass`)."""

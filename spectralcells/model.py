@@ -69,21 +69,21 @@ class CellLayer:
     ``geometry`` where those fields sit on the box (:mod:`spectralcells.geometry`;
     default: the whole box ``grid``, per-cell windows in
     :class:`spectralcells.windows.WindowLayer`); the velocity coupling's point cover is
-    of the box's points. ``stabiliser``: a diffusivity ``s`` split between the implicit
-    and the explicit side (the windows' adhesion stabiliser, :class:`terms.Terms`).
+    of the box's points. ``adhesion``: ``numerics.adhesion``, as far as the geometry
+    can take it (:meth:`spectralcells.geometry.BoxGeometry.adhesion`: implicit by the
+    rank-one solve on the box; explicit with the stabiliser on windows).
     ``extra_terms``: further free-energy terms (:mod:`spectralcells.terms`).
     """
 
     def __init__(self, model, grid, n_cells: int, R: float, adhesion: str = "implicit",
                  advect: str = "explicit", kernels: str | None = None,
                  coupling: str = "explicit", dt: float | None = None, geometry=None,
-                 reuse_rate: bool = False, stabiliser: float = 0.0, extra_terms=()):
+                 reuse_rate: bool = False, extra_terms=()):
         self.m = model
         self.grid = grid
         self.n = int(n_cells)
         self.geometry = geometry if geometry is not None else BoxGeometry(grid, self.n)
         self.box = self.geometry.grid
-        self.windowed = self.geometry.windowed
         self.R = float(R)
         if advect not in ("translate", "explicit", "none"):
             raise ValueError(f"advect={advect!r}: use translate, explicit or none")
@@ -91,16 +91,17 @@ class CellLayer:
             raise ValueError("advect='translate' needs model.velocity = 'cell'")
         self.advect = advect
         self.velocity = model.velocity
-        implicit = ("ch-gradient", "adhesion") if adhesion == "implicit" else ("ch-gradient",)
-        # the box has every cell on one set of wavenumbers: explicit adhesion there is
-        # evaluated in Fourier space
-        fourier = () if self.windowed else ("adhesion",)
-        self.terms = _terms.Terms(model, R, self.n, implicit=implicit, fourier=fourier,
-                                  stabiliser=stabiliser, extra=extra_terms)
+        # the geometry says where adhesion goes: into the rank-one solve, or explicit (in
+        # Fourier space on the box, with a stabiliser on windows)
+        adh = self.geometry.adhesion(model, self.n, adhesion)
+        self.terms = _terms.Terms(model, R, self.n, implicit=adh.implicit, fourier=adh.fourier,
+                                  stabiliser=adh.stabiliser, extra=extra_terms)
         T = self.terms
         self.interacting = T.interacting
         self.has_adhesion = T.has("adhesion")
-        self.implicit_adhesion = "adhesion" in T.implicit_names
+        # the active stress from the spectra pass when every cell is on the box's
+        # wavenumbers, else summed on the box from the cells' fields
+        self.stress_from_spectra = T.stress is not None and self.geometry.one_frame
         self.has_repulsion = T.has("repulsion")
         self.has_active_stress = T.stress is not None
         self.has_polar = T.polar is not None
@@ -136,19 +137,23 @@ class CellLayer:
         # no step keeps an explicit rate past the next evaluation (one-step schemes):
         # the fused path then writes every rate into the same buffer
         self.reuse_rate = bool(reuse_rate)
-        # seconds per phase of the fused path, accumulated when set to a dict
-        # (``spectralcells bench``): spectra, transforms, pressure, scalar, local, fourier
-        self.timings: dict | None = None
+        self._timings: dict | None = None   # :meth:`time_phases`
 
     @property
     def stab(self) -> float:
         """The stabiliser's diffusivity ``s`` (0 on the box)."""
         return self.terms.stabiliser
 
+    def time_phases(self, into: dict | None) -> None:
+        """Accumulate the seconds of each phase of the fused path (spectra, transforms,
+        pressure, scalar, local, forward, coupling, fourier) into the dict ``into`` from
+        now on (``spectralcells bench``); ``None`` stops."""
+        self._timings = into
+
     def _tick(self, key, t0):
         t = time.perf_counter()
-        if self.timings is not None:
-            self.timings[key] = self.timings.get(key, 0.0) + (t - t0)
+        if self._timings is not None:
+            self._timings[key] = self._timings.get(key, 0.0) + (t - t0)
         return t
 
     # ---- implicit part ------------------------------------------------------------------
@@ -213,8 +218,7 @@ class CellLayer:
         previous step's cell velocities ``(2, cell)``, used by the implicit coupling;
         ``origin``: where each cell's field sits on the box ``(cell, 2)`` (per-cell
         windows; unused on the box)."""
-        if self.windowed and origin is None:
-            raise ValueError("the explicit rates on windows need the windows' origin")
+        self.geometry.check_origin(origin, self.n)
         if self.fused:
             if self.velocity == "local":
                 return self._explicit_fused_local(phih, theta, origin)
@@ -295,7 +299,7 @@ class CellLayer:
         ``sums["Q"], sums["LS"]`` for the local pass (zeros where unread)."""
         T, box = self.terms, b["box"]
         adh = self.has_adhesion
-        stress = self.has_active_stress and self.windowed
+        stress = self.has_active_stress and not self.stress_from_spectra
         t = time.perf_counter()
         P = None
         sums = {"Q": box["zeros"], "LS": box["zeros"]}    # unread without pair terms
@@ -329,8 +333,7 @@ class CellLayer:
         box = b["box"]
         frames = self.geometry.frames(origin)
         fwd = b["fwd"]
-        phi, lap, area, Dxx, Dxy, t = self._fields(
-            phih, b, self.has_active_stress and not self.windowed)
+        phi, lap, area, Dxx, Dxy, t = self._fields(phih, b, self.stress_from_spectra)
         P, sh, sums, t = self._sums(phi, lap, Dxx, Dxy, frames, b)
         G = self._forces_field(P, sh)
         coupled = G is not None
@@ -372,9 +375,8 @@ class CellLayer:
             xi = T.friction.xi
             return fx / xi, fy / xi
         if covered:
-            c.dropped = int(dropped)
-            return c.velocities(phi, fx, fy, v_prev, covered=True,
-                                origin=origin if self.windowed else None)
+            return c.velocities(phi, fx, fy, v_prev, covered=True, origin=origin,
+                                dropped=dropped)
         # no cover from the pass (numpy path): the coupling's own, on whole-box fields
         return c.velocities(self.geometry.to_box(phi, origin), fx, fy, v_prev)
 
@@ -399,12 +401,6 @@ class CellLayer:
             return True, THRESHOLD, c.cnt, c.occ
         return self._buffers()["nocover"]
 
-    def _stress_divergence_hat(self, sxx, sxy):
-        """The spectrum of ``div sigma_D`` (eq. 8's force density, ``(2, ny, nkx)``) from
-        the spectra of the traceless stress's ``xx`` and ``xy`` components on the box."""
-        g = self.box
-        return np.stack([g.ikx[0] * sxx + g.iky * sxy, g.ikx[0] * sxy - g.iky * sxx])
-
     def _forces_field(self, P, stress_hat):
         """``G = div sigma_D - grad P`` on the box from ``P`` and the stress spectra
         ``(sxx, sxy)``; ``None`` when there is neither."""
@@ -414,7 +410,7 @@ class CellLayer:
             Ph = g.rfft2(P)
             Gh = np.stack([-g.ikx[0] * Ph, -g.iky[:, 0, None] * Ph])
         if stress_hat is not None:
-            fh = self._stress_divergence_hat(*stress_hat)
+            fh = self.terms.stress.divergence_hat(*stress_hat, g)
             Gh = fh if Gh is None else Gh + fh
         return None if Gh is None else g.irfft2(Gh)
 
@@ -434,7 +430,7 @@ class CellLayer:
         fwd = b["fwd"]
         stress = self.has_active_stress
         frames = self.geometry.frames(origin)
-        phi, lap, area, Dxx, Dxy, t = self._fields(phih, b, stress and not self.windowed)
+        phi, lap, area, Dxx, Dxy, t = self._fields(phih, b, self.stress_from_spectra)
         gx_plan, gy_plan = b["inv_gx"], b["inv_gy"]
         np.multiply(phih, b["ikx_s"], out=gx_plan.input_array)
         np.multiply(phih, b["iky_s"], out=gy_plan.input_array)
@@ -445,7 +441,7 @@ class CellLayer:
         _, sh, sums, t = self._sums(phi, lap, Dxx, Dxy, frames, b)
         F = (box["zeros"], box["zeros"])     # unread without active stress
         if sh is not None:
-            F = self.box.irfft2(self._stress_divergence_hat(*sh))
+            F = self.box.irfft2(T.stress.divergence_hat(*sh, self.box))
         t = self._tick("scalar", t)
         if T.polar is not None:
             ax, ay = T.polar.coefficients(theta)
@@ -499,19 +495,19 @@ class CellLayer:
         rate = -T.reference(f, "explicit")
         sh = None
         if self.has_active_stress:
-            sh = self.box.rfft2(np.stack([geo.scatter(Dxx[:, None, None] * phi, o),
-                                          geo.scatter(Dxy[:, None, None] * phi, o)]))
-            sh = sh * T.stress.c
+            sh = T.stress.reference_hat(phi, Dxx, Dxy, lambda a: geo.scatter(a, o), self.box)
         if self.velocity == "local":
             F = None
             if sh is not None:
-                F = self.box.irfft2(self._stress_divergence_hat(*sh))
+                F = self.box.irfft2(T.stress.divergence_hat(*sh, self.box))
                 F = (geo.gather(F[0], o), geo.gather(F[1], o))
-            px, py = T.polar.coefficients(theta) if T.polar is not None else (None, None)
             if self.advect != "none":
-                rate = rate - physics.pointwise_advection(
+                polar = None
+                if T.polar is not None:
+                    polar = T.polar.reference(phi, *T.polar.coefficients(theta))
+                rate = rate - T.advection.pointwise(
                     T.reference(f, "all"), g.irfft2(g.ikx * phih), g.irfft2(g.iky * phih),
-                    phi, px, py, F, T.friction.xi)
+                    phi, polar, F)
             Nh = g.rfft2(rate)
             T.add_fourier_rate(Nh, phih, g.k2)
             vcx, vcy = self._com_velocity(phih, Nh)
@@ -527,5 +523,5 @@ class CellLayer:
         T.add_fourier_rate(Nh, phih, g.k2)
         vx, vy = self._velocities(phi, fx, fy, theta, v_prev, origin)
         if self.advect == "explicit":
-            Nh -= (g.ikx * vx[:, None, None] + g.iky * vy[:, None, None]) * phih
+            Nh -= T.advection.rigid(phih, vx, vy, g)
         return Rates(Nh=Nh, phi=phi, area=area, Dxx=Dxx, Dxy=Dxy, vcx=vx, vcy=vy, vx=vx, vy=vy)

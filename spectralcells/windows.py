@@ -25,13 +25,11 @@ values at one edge of the window to the other; the window must be large enough t
 the field there is negligible (the ``window`` guard of :mod:`spectralcells.guards`).
 
 What windows drop: with adhesion, a whole-box field ``phi_i`` carries a faint imprint
-(``|phi_i|`` up to 6e-3) of every other cell's interfaces, anywhere in the box, since
-``-2 omega lam sum_j lap phi_j`` acts on ``phi_i`` where it is zero. Windows keep it
-only within ``W/2`` of the cell, as the published code's per-cell patches do. Against
-the whole box this is a 1.5e-2 relative L2 difference in ``phi`` after 20 time units on
-the paper's monolayer, for any ``W`` from 24 to 64 (2e-3 to 4e-3 without adhesion):
-``validation/throughput.py --windows``; time averages of a long run are compared by
-``validation/windows.py`` (docs/performance.md).
+of every other cell's interfaces, anywhere in the box, since ``-2 omega lam sum_j lap
+phi_j`` acts on ``phi_i`` where it is zero. Windows keep it only within ``W/2`` of the
+cell, as the published code's per-cell patches do; how far that moves ``phi`` against
+the whole box is measured by ``validation/throughput.py --windows``, time averages of a
+long run by ``validation/windows.py`` (docs/numerics.md, docs/performance.md).
 
 With ``W`` equal to the box the windows are the whole box, shifted: the results equal
 those of the whole-box solver with explicit adhesion to round-off
@@ -42,25 +40,36 @@ from __future__ import annotations
 import numpy as np
 
 from . import kernels as _kernels, physics, terms as _terms
+from .geometry import AdhesionSplit
 from .grid import Grid
 from .model import CellLayer
 
 RECENTRE = 1.0   # re-centre a window when its cell is more than this many points off
 OVERLAP_MARGIN = 2.0   # largest windows over a point, in units of their mean (stabiliser)
+WINDOW_EDGE_WIDTH = 2  # grid points: the edge of a window (the ``window`` guard)
 
 
 def spatial_order(origin, block: int = 16):
     """A permutation of the cells that visits them along a Z-order (Morton) curve of
     their windows' origins in ``block``-point tiles: cells near each other in space
     come one after the other, so the passes that scatter onto and gather from the grid
-    find its lines in cache (on 3728 cells: 14 % off the step). Depends on the origins
-    alone, so a resumed run visits the cells in the same order."""
+    find its lines in cache. Depends on the origins alone, so a resumed run visits the
+    cells in the same order."""
     y = (origin[:, 0] // block).astype(np.int64)
     x = (origin[:, 1] // block).astype(np.int64)
     code = np.zeros(len(origin), np.int64)
     for b in range(int(max(y.max(initial=0), x.max(initial=0))).bit_length()):
         code |= ((x >> b) & 1) << (2 * b) | ((y >> b) & 1) << (2 * b + 1)
     return np.argsort(code, kind="stable")
+
+
+def window_edge_fraction(phi, total=None, width=WINDOW_EDGE_WIDTH):
+    """Fraction of each cell's ``int phi^2`` within ``width`` points of the edge of its
+    window (``phi``: window fields), ``(cell,)``. ``total``: ``sum phi^2`` per cell."""
+    if total is None:
+        total = np.einsum("ijk,ijk->i", phi, phi)
+    core = phi[:, width:-width, width:-width]
+    return (total - np.einsum("ijk,ijk->i", core, core)) / np.maximum(total, 1e-300)
 
 
 def window_grid(grid: Grid, window: float) -> Grid:
@@ -80,12 +89,24 @@ class Windows:
     The geometry of a :class:`WindowLayer` (the methods of
     :class:`spectralcells.geometry.BoxGeometry`)."""
 
-    windowed = True
+    one_frame = False   # each cell on its own window's wavenumbers
 
-    def __init__(self, grid: Grid, cell_grid: Grid):
+    def __init__(self, grid: Grid, cell_grid: Grid, stabiliser: float | None = None):
         self.grid = grid
         self.cell_grid = cell_grid
         self.shape = cell_grid.shape
+        self.stabiliser = stabiliser
+
+    def adhesion(self, model, n, option="implicit") -> AdhesionSplit:
+        """Adhesion stays explicit on windows (the rank-one implicit solve needs every
+        cell on one set of wavenumbers; ``option`` is not read), with the stabiliser
+        ``s`` of :func:`adhesion_stabiliser` or the constructor's ``stabiliser`` (0
+        switches it off)."""
+        s = self.stabiliser
+        if s is None:
+            s = adhesion_stabiliser(model, n, self.cell_grid, self.grid) \
+                if n > 1 and model.omega != 0.0 else 0.0
+        return AdhesionSplit(("ch-gradient",), (), float(s))
 
     # ---- the geometry of the explicit pass ----------------------------------------------
     def frames(self, origin):
@@ -94,9 +115,10 @@ class Windows:
         return (np.ascontiguousarray(origin[:, 0]), np.ascontiguousarray(origin[:, 1]),
                 spatial_order(origin))
 
-    def to_box(self, f, origin, dtype=None):
-        """:meth:`to_grid`."""
-        return self.to_grid(f, origin, dtype)
+    def to_box(self, f, origin, dtype=None, cells=slice(None)):
+        """:meth:`to_grid` of the cells ``cells`` of ``f`` (``origin``: of all the cells
+        of ``f``)."""
+        return self.to_grid(f[cells], origin[cells], dtype)
 
     def place(self, phi):
         """``(fields, origin)``: whole-box fields ``phi`` cut into windows centred on
@@ -106,6 +128,26 @@ class Windows:
         cx, cy = physics.centre_of_mass(g.rfft2(phi), g)
         origin = self.origins_for(cx, cy)
         return self.cut(phi, origin), origin
+
+    def from_relaxation(self, phih, origin):
+        """``(phih, origin)`` a run starts from after the passive relaxation ended at
+        ``phih``: the relaxed windows as they are (no field goes onto the box)."""
+        return phih, origin
+
+    def check_origin(self, origin, n):
+        """Raises :class:`ValueError` when ``origin`` cannot be the windows' origins of
+        ``n`` cells: ``(n, 2)`` integers."""
+        if origin is None:
+            raise ValueError("origin (the windows' positions) is missing")
+        origin = np.asarray(origin)
+        if origin.shape != (n, 2):
+            raise ValueError(f"origin has shape {origin.shape}, the scene needs {(n, 2)}")
+        if origin.dtype.kind != "i":
+            raise ValueError(f"origin has dtype {origin.dtype}, expected integer")
+
+    def edge_fraction(self, phi, total=None):
+        """:func:`window_edge_fraction` of window fields ``phi``."""
+        return window_edge_fraction(phi, total)
 
     # ---- index maps ---------------------------------------------------------------------
     def _index(self, origin):
@@ -243,10 +285,10 @@ def adhesion_stabiliser(model, n, cell_grid, grid) -> float:
     only ``omega < gamma``, which the scene checks), so
     ``s = (omega (M_max - 1) - gamma)/2``, with ``M_max`` :data:`OVERLAP_MARGIN` times
     the mean number of windows over a point (at most the cells), from the scene alone so
-    that a resumed run is bit-identical. Relaxed layers reach 1.3-1.4 times the mean;
-    SBDF2 at ``dt = 1`` on the paper's monolayer broke down with a margin of 1 and held
-    with 1.5 and 2 (``validation/throughput.py`` runs), so 2. The stabiliser costs
-    SBDF1 accuracy, the more the larger ``W`` (docs/performance.md)."""
+    that a resumed run is bit-identical: relaxed layers stay below twice the mean, and
+    SBDF2 at ``dt = 1`` on the paper's monolayer needs more than the mean itself
+    (``validation/throughput.py``; docs/numerics.md, per-cell windows). The stabiliser costs SBDF1 accuracy, the more
+    the larger ``W`` (docs/performance.md)."""
     mean = n * cell_grid.Lx * cell_grid.Ly / (grid.Lx * grid.Ly)
     m_max = min(n, int(np.ceil(OVERLAP_MARGIN * mean)) + 1)
     return max(0.0, 0.5 * (model.omega * (m_max - 1) - model.gamma))
@@ -257,17 +299,13 @@ class WindowLayer(CellLayer):
     docstring): its geometry is :class:`Windows`, ``grid`` the box, ``cell_grid`` the
     windows' grid; the windows' origins come with each evaluation
     (:meth:`CellLayer.explicit`). Adhesion explicit, with the stabiliser ``s`` of
-    :func:`adhesion_stabiliser` (``stabiliser``: another ``s``, 0 to switch it off)."""
+    :func:`adhesion_stabiliser` (``stabiliser``: another ``s``, 0 to switch it off;
+    :meth:`Windows.adhesion`)."""
 
     def __init__(self, model, grid, cell_grid, n_cells, R, advect="none", kernels=None,
                  coupling="implicit", dt=None, reuse_rate=False, stabiliser=None,
                  extra_terms=()):
-        n = int(n_cells)
-        if stabiliser is None:
-            stabiliser = adhesion_stabiliser(model, n, cell_grid, grid) \
-                if n > 1 and model.omega != 0.0 else 0.0
-        self.windows = Windows(grid, cell_grid)
-        super().__init__(model, cell_grid, n, R, adhesion="explicit", advect=advect,
-                         kernels=kernels, coupling=coupling, dt=dt, geometry=self.windows,
-                         reuse_rate=reuse_rate, stabiliser=stabiliser,
-                         extra_terms=extra_terms)
+        self.windows = Windows(grid, cell_grid, stabiliser)
+        super().__init__(model, cell_grid, n_cells, R, advect=advect, kernels=kernels,
+                         coupling=coupling, dt=dt, geometry=self.windows,
+                         reuse_rate=reuse_rate, extra_terms=extra_terms)
