@@ -41,10 +41,8 @@ checks, in the order they run:
                  jitter as they push apart in the first steps but settle within about
                  ten steps, hence the second look. Cells slower than ``0.001 lam/dt``
                  (a displacement of 0.1 % of the interface width per step) count as
-                 steady: a jammed layer's velocities are that small and their direction
-                 wanders from step to step without growing (the local formulation's
-                 58-cell layer at ``zeta = 0``: ``|V|`` ~ 4e-5, ``|dV|`` ~ 1.5e-5, the
-                 median ratio 0.12-0.31 for hundreds of steps), while a ringing
+                 steady: a jammed layer's velocities can be that small, and their
+                 direction wanders from step to step without growing, while a ringing
                  instability grows through that speed within a few steps.
 ``window``       (per-cell windows only, ``numerics.window``) more than 1 % of a cell's
                  ``int phi^2`` lies within two grid points of its window's edge: the cell
