@@ -102,12 +102,13 @@ class NumbaBackend(NumpyBackend):
     """:class:`NumpyBackend` on the fused kernels (module doc)."""
 
     name = "numba"
-    kernels = _kernels
 
     def __init__(self, grid):
         if not _kernels.AVAILABLE:
             raise ValueError("the numba backend needs numba: pip install spectralcells[fast]")
         super().__init__(grid)
+        # the kernels for the grid's threads (serial at one thread)
+        self.kernels = _kernels.Kernels(grid.threads)
 
     def shift(self, dx, dy):
         """The translation's separable factors ``(exp(-i kx dx_i), exp(-i ky dy_i))``."""
@@ -115,7 +116,7 @@ class NumbaBackend(NumpyBackend):
 
     def translate(self, a, shift):
         out = np.empty_like(a)
-        _kernels.shift_into(out, a, shift[0], shift[1])
+        self.kernels.shift_into(out, a, shift[0], shift[1])
         return out
 
     def combine(self, terms, shift, out=None, want_total=False):
@@ -134,9 +135,9 @@ class NumbaBackend(NumpyBackend):
             if N is None:
                 N, cN = a, 0.0
             if rhs is a:
-                _kernels.shift_axpy_inplace(rhs, c, N, cN, *args)
+                self.kernels.shift_axpy_inplace(rhs, c, N, cN, *args)
             else:
-                _kernels.shift_axpy(rhs, j == 0, a, c, N, cN, *args)
+                self.kernels.shift_axpy(rhs, j == 0, a, c, N, cN, *args)
         return rhs, total if want_total else None
 
     def solve(self, rhs, d, e=None, total=None):
@@ -148,7 +149,7 @@ class NumbaBackend(NumpyBackend):
                 total = rhs.sum(axis=0)
         else:
             e, total = d, rhs[0]   # placeholders, unused
-        _kernels.solve_rank1(rhs, d, e, total, rank1,
+        self.kernels.solve_rank1(rhs, d, e, total, rank1,
                              g.ny // 2 if g.ny % 2 == 0 else -1,
                              g.nx // 2 if g.nx % 2 == 0 else -1)
         return rhs

@@ -30,21 +30,36 @@ except ImportError:  # numba is the optional ``fast`` extra
     AVAILABLE = False
 
 
-def _jit(fn):
+def _jit(fn, parallel=False):
     if numba is None:
         return fn
     # Only reassociation (vectorised sums) and fused multiply-adds: results stay
     # deterministic for a given machine and agree with NumPy to round-off; no
     # finite-math assumptions, so a diverging run still shows its NaNs.
-    return numba.njit(cache=True, nogil=True, boundscheck=False,
+    return numba.njit(cache=True, nogil=True, boundscheck=False, parallel=parallel,
                       fastmath={"reassoc", "contract"})(fn)
+
+
+def _pjit(fn):
+    """A kernel compiled for several threads: its ``prange`` loops run in parallel."""
+    return _jit(fn, parallel=True)
+
+
+def _both(fn):
+    """``(serial, parallel)`` compilations of one kernel whose outer loop is a
+    ``prange`` over cells (rows): serially it is a plain ``range``. The parallel one
+    must only be called with the kernel's sums over cells switched off (they would
+    race); :class:`Kernels` then adds them in a pass partitioned by rows."""
+    return _jit(fn), _pjit(fn)
+
+
+prange = numba.prange if numba is not None else range
 
 
 # ----------------------------------------------------------------------------------------
 # Fourier space, before the inverse transforms
 
-@_jit
-def prepare_spectra(a, scale, k2, wxx, wxy, w, phi_in, lap_in, want_lap,
+def _prepare_spectra(a, scale, k2, wxx, wxy, w, phi_in, lap_in, want_lap,
                     Dxx, Dxy, area, sxx, sxy, c_stress, want_stress):
     """One pass over the spectra that fills the inverse transforms' inputs and the
     per-cell integrals that Parseval gives for free.
@@ -66,7 +81,7 @@ def prepare_spectra(a, scale, k2, wxx, wxy, w, phi_in, lap_in, want_lap,
     if want_stress:
         sxx[:, :] = 0.0
         sxy[:, :] = 0.0
-    for i in range(n):
+    for i in prange(n):
         axx = 0.0
         axy = 0.0
         a2 = 0.0
@@ -101,6 +116,28 @@ def prepare_spectra(a, scale, k2, wxx, wxy, w, phi_in, lap_in, want_lap,
                     sxy[j, k] += cxy * p
 
 
+prepare_spectra, _prepare_spectra_parallel = _both(_prepare_spectra)
+
+
+@_pjit
+def _stress_rows(a, Dxx, Dxy, c_stress, sxx, sxy):
+    """The active-stress sums of :func:`prepare_spectra` partitioned by rows (each
+    thread owns rows of ``sxx, sxy``; per element the cells are added in index order,
+    as in the serial kernel)."""
+    n, ny, nk = a.shape
+    for j in prange(ny):
+        for k in range(nk):
+            sxx[j, k] = 0.0
+            sxy[j, k] = 0.0
+        for i in range(n):
+            cxx = c_stress * Dxx[i]
+            cxy = c_stress * Dxy[i]
+            for k in range(nk):
+                p = a[i, j, k]
+                sxx[j, k] += cxx * p
+                sxy[j, k] += cxy * p
+
+
 def interleave(table):
     """A real per-wavenumber table ``(ny, nkx)`` repeated for the real and imaginary
     parts of a complex array viewed as real, ``(ny, 2 nkx)``."""
@@ -111,18 +148,19 @@ def interleave(table):
 # ----------------------------------------------------------------------------------------
 # Fourier space, after the forward transform and in the time step
 
-@_jit
-def advect_explicit(Nh, phih, ikx, iky, vx, vy):
+def _advect_explicit(Nh, phih, ikx, iky, vx, vy):
     """``Nh_i -= (i kx vx_i + i ky vy_i) phih_i`` in place (explicit ``V_i . grad phi_i``)."""
     n, ny, nk = phih.shape
-    for i in range(n):
+    for i in prange(n):
         for j in range(ny):
             for k in range(nk):
                 Nh[i, j, k] -= (ikx[k] * vx[i] + iky[j] * vy[i]) * phih[i, j, k]
 
 
-@_jit
-def shift_axpy(out, first, u, cu, N, cN, ex, ey, shift, total, want_total):
+advect_explicit, _advect_explicit_parallel = _both(_advect_explicit)
+
+
+def _shift_axpy(out, first, u, cu, N, cN, ex, ey, shift, total, want_total):
     """``out (=|+=) E (cu u + cN N)``, ``E_i = ey_i[:, None] ex_i[None, :]`` the exact
     translation ``exp(-i k . d_i)`` of :meth:`Grid.shift_factors`, built on the fly
     (``shift`` false: ``E = 1``). With ``want_total``, ``total = sum_i out_i`` (the
@@ -130,7 +168,7 @@ def shift_axpy(out, first, u, cu, N, cN, ex, ey, shift, total, want_total):
     n, ny, nk = u.shape
     if want_total:
         total[:, :] = 0.0
-    for i in range(n):
+    for i in prange(n):
         for j in range(ny):
             if shift:
                 eyj = ey[i, j]
@@ -146,14 +184,16 @@ def shift_axpy(out, first, u, cu, N, cN, ex, ey, shift, total, want_total):
                     total[j, k] += out[i, j, k]
 
 
-@_jit
-def shift_axpy_inplace(u, cu, N, cN, ex, ey, shift, total, want_total):
+shift_axpy, _shift_axpy_parallel = _both(_shift_axpy)
+
+
+def _shift_axpy_inplace(u, cu, N, cN, ex, ey, shift, total, want_total):
     """:func:`shift_axpy` with ``out = u``, ``first`` true (one-step schemes): ``u <- E
     (cu u + cN N)`` in place, one complex value at a time."""
     n, ny, nk = u.shape
     if want_total:
         total[:, :] = 0.0
-    for i in range(n):
+    for i in prange(n):
         for j in range(ny):
             if shift:
                 eyj = ey[i, j]
@@ -167,18 +207,35 @@ def shift_axpy_inplace(u, cu, N, cN, ex, ey, shift, total, want_total):
                     total[j, k] += u[i, j, k]
 
 
-@_jit
-def shift_into(out, u, ex, ey):
+shift_axpy_inplace, _shift_axpy_inplace_parallel = _both(_shift_axpy_inplace)
+
+
+@_pjit
+def _sum_rows(u, total):
+    """``total = sum_i u_i`` partitioned by rows, the cells added in index order (the
+    sum of :func:`shift_axpy` on several threads)."""
+    n, ny, nk = u.shape
+    for j in prange(ny):
+        for k in range(nk):
+            total[j, k] = 0.0
+        for i in range(n):
+            for k in range(nk):
+                total[j, k] += u[i, j, k]
+
+
+def _shift_into(out, u, ex, ey):
     """``out = E u`` (see :func:`shift_axpy`)."""
     n, ny, nk = u.shape
-    for i in range(n):
+    for i in prange(n):
         for j in range(ny):
             for k in range(nk):
                 out[i, j, k] = u[i, j, k] * (ey[i, j] * ex[i, k])
 
 
-@_jit
-def solve_rank1(x, d, e, total, rank1, nyq_row, nyq_col):
+shift_into, _shift_into_parallel = _both(_shift_into)
+
+
+def _solve_rank1(x, d, e, total, rank1, nyq_row, nyq_col):
     """In place ``x <- (x - e total/(d + n e))/d``: ``(d + e 1 1^T) x = rhs`` per
     wavenumber by Sherman-Morrison (``rank1`` false: ``x/d``), then the Nyquist row
     ``nyq_row`` and column ``nyq_col`` zeroed (``-1``: none)."""
@@ -194,10 +251,13 @@ def solve_rank1(x, d, e, total, rank1, nyq_row, nyq_col):
         inv_d[nyq_row, :] = 0.0
     if nyq_col >= 0:
         inv_d[:, nyq_col] = 0.0
-    for i in range(n):
+    for i in prange(n):
         for j in range(ny):
             for k in range(nk):
                 x[i, j, k] = (x[i, j, k] - t[j, k]) * inv_d[j, k]
+
+
+solve_rank1, _solve_rank1_parallel = _both(_solve_rank1)
 
 
 # ----------------------------------------------------------------------------------------
@@ -496,6 +556,83 @@ def cell_sums(phi, lap, oy, ox, order, Dxx, Dxy, adh, stress, NY, NX):
 
 
 @_jit
+def _window_row(gj, o, w, n):
+    """The row of a window from box row ``o`` that is box row ``gj`` (``-1``: none)."""
+    j = gj - o
+    j = j + n if j < 0 else j
+    return j if j < w else -1
+
+
+@_pjit
+def _cell_sums_rows(phi, lap, oy, ox, order, Dxx, Dxy, adh, stress, NY, NX):
+    """:func:`cell_sums` partitioned by box rows, for several threads: each thread owns
+    rows of the sums and adds to them the rows of the cells that cover them, in
+    ``order``, so every point gets its terms in the serial kernel's order (the same
+    numbers, bit for bit)."""
+    n, wy, wx = phi.shape
+    Q = np.zeros((NY, NX), dtype=phi.dtype)
+    Q4 = np.zeros((NY, NX), dtype=phi.dtype)
+    S = LS = T = SXX = SXY = Q
+    if adh:
+        S = np.zeros((NY, NX), dtype=phi.dtype)
+        LS = np.zeros((NY, NX), dtype=phi.dtype)
+        T = np.zeros((NY, NX), dtype=phi.dtype)
+    if stress:
+        SXX = np.zeros((NY, NX), dtype=phi.dtype)
+        SXY = np.zeros((NY, NX), dtype=phi.dtype)
+    for row in prange(NY):
+        gj = np.uintp(row)
+        for ii in range(n):
+            i = np.uintp(order[ii])
+            j = _window_row(row, oy[i], wy, NY)
+            if j < 0:
+                continue
+            dxx = Dxx[i]
+            dxy = Dxy[i]
+            split = _pieces(ox[i], wx, NX)
+            for piece in range(2):
+                k0, k1 = (0, split) if piece == 0 else (split, wx)
+                off = ox[i] if piece == 0 else ox[i] - NX
+                for k in range(k0, k1):
+                    gk = np.uintp(k + off)
+                    f = phi[i, j, k]
+                    f2 = f * f
+                    Q[gj, gk] += f2
+                    Q4[gj, gk] += f2 * f2
+                    if adh:
+                        lp = lap[i, j, k]
+                        S[gj, gk] += f
+                        LS[gj, gk] += lp
+                        T[gj, gk] += f * lp
+                if stress:
+                    for k in range(k0, k1):
+                        gk = np.uintp(k + off)
+                        f = phi[i, j, k]
+                        SXX[gj, gk] += dxx * f
+                        SXY[gj, gk] += dxy * f
+    return Q, Q4, S, LS, T, SXX, SXY
+
+
+@_pjit
+def _cover_rows(phi, oy, ox, order, thr, cnt, occ):
+    """The point cover of :func:`local_rate` (``cover``) partitioned by box rows, for
+    several threads: each point lists its cells in ``order``, as the serial pass does.
+    Returns the count of ignored entries."""
+    n, wy, wx = phi.shape
+    NY, NX = cnt.shape
+    dropped = 0
+    for row in prange(NY):
+        for k in range(NX):
+            cnt[row, k] = 0
+        for ii in range(n):
+            i = order[ii]
+            j = _window_row(row, oy[i], wy, NY)
+            if j >= 0:
+                dropped += _cover_row(phi, i, j, row, ox[i], NX, thr, cnt, occ)
+    return dropped
+
+
+@_jit
 def pressure(Q, Q4, S, LS, T, c_qq, c_q4, c_sls, c_t, adh, P):
     """``P = c_qq Q^2 + c_q4 Q4 (+ c_sls S LS + c_t T, with adh)`` on the box, the
     interaction pressure ``sum_j phi_j dF_int/dphi_j`` of
@@ -510,8 +647,7 @@ def pressure(Q, Q4, S, LS, T, c_qq, c_q4, c_sls, c_t, adh, P):
             P[j, k] = p
 
 
-@_jit
-def local_rate(phi, lap, oy, ox, order, poly, q, ls, l, Q, LS, Gx, Gy, coupled, dA,
+def _local_rate(phi, lap, oy, ox, order, poly, q, ls, l, Q, LS, Gx, Gy, coupled, dA,
                rate, fx, fy, cover, thr, cnt, occ):
     """The explicit pointwise rate and the rigid cells' forces (``velocity = "cell"``).
 
@@ -532,7 +668,7 @@ def local_rate(phi, lap, oy, ox, order, poly, q, ls, l, Q, LS, Gx, Gy, coupled, 
     use_q = coupled and q != 0.0
     use_ls = ls != 0.0
     use_lap = l != 0.0
-    for ii in range(n):
+    for ii in prange(n):
         i = np.uintp(order[ii])
         c0 = poly[i, 0]
         c1 = poly[i, 1]
@@ -578,8 +714,10 @@ def local_rate(phi, lap, oy, ox, order, poly, q, ls, l, Q, LS, Gx, Gy, coupled, 
     return dropped
 
 
-@_jit
-def local_rate_pointwise(phi, lap, gx, gy, oy, ox, order, poly, q, ls, l, dls, dl, Q, LS,
+local_rate, _local_rate_parallel = _both(_local_rate)
+
+
+def _local_rate_pointwise(phi, lap, gx, gy, oy, ox, order, poly, q, ls, l, dls, dl, Q, LS,
                          Fx, Fy, ax, ay, stress, polar, mob, rate):
     """The explicit rate of eq. 1 with the paper's pointwise velocity (eq. 2,
     ``velocity = "local"``):
@@ -596,7 +734,7 @@ def local_rate_pointwise(phi, lap, gx, gy, oy, ox, order, poly, q, ls, l, dls, d
     NY, NX = Q.shape
     use_q = q != 0.0
     use_ls = ls != 0.0 or dls != 0.0
-    for ii in range(n):
+    for ii in prange(n):
         i = np.uintp(order[ii])
         c0 = poly[i, 0]
         c1 = poly[i, 1]
@@ -634,3 +772,107 @@ def local_rate_pointwise(phi, lap, gx, gy, oy, ox, order, poly, q, ls, l, dls, d
                         vx += Fx[gj, gk]
                         vy += Fy[gj, gk]
                     rate[i, j, k] = r - mob * (vx * ux + vy * uy)
+
+
+local_rate_pointwise, _local_rate_pointwise_parallel = _both(_local_rate_pointwise)
+
+
+# ----------------------------------------------------------------------------------------
+# the kernels for a number of threads
+
+class Kernels:
+    """The fused kernels of the step for ``threads`` threads, under the names and
+    signatures of the module's functions (the numba backend's :attr:`kernels`).
+
+    One thread: the module's serial kernels themselves. More: each kernel's loop over
+    cells runs on numba's threads, and what sums over cells into one array (the box's
+    sums, the point cover, the active-stress spectra, the rank-one solve's total) runs as
+    a pass of its own partitioned by rows, each thread owning rows of the result and
+    adding the cells in the serial order: the same numbers as one thread, bit for bit
+    (``tests/test_kernels.py``). The number of numba threads is set, for the calling
+    thread, to ``threads`` (at most ``NUMBA_NUM_THREADS``, the cores by default) before
+    every parallel kernel; FFTW's threads are the plans' own
+    (:meth:`spectralcells.grid.Grid.new_plan`)."""
+
+    def __init__(self, threads: int = 1):
+        self.threads = max(1, int(threads))
+        self.parallel = AVAILABLE and self.threads > 1
+        self._n = min(self.threads, numba.config.NUMBA_NUM_THREADS) if self.parallel else 1
+
+    def _go(self):
+        numba.set_num_threads(self._n)
+
+    def prepare_spectra(self, a, scale, k2, wxx, wxy, w, phi_in, lap_in, want_lap,
+                        Dxx, Dxy, area, sxx, sxy, c_stress, want_stress):
+        if not self.parallel:
+            return prepare_spectra(a, scale, k2, wxx, wxy, w, phi_in, lap_in, want_lap,
+                                   Dxx, Dxy, area, sxx, sxy, c_stress, want_stress)
+        self._go()
+        _prepare_spectra_parallel(a, scale, k2, wxx, wxy, w, phi_in, lap_in, want_lap,
+                                  Dxx, Dxy, area, sxx, sxy, c_stress, False)
+        if want_stress:
+            _stress_rows(a, Dxx, Dxy, c_stress, sxx, sxy)
+
+    def cell_sums(self, phi, lap, oy, ox, order, Dxx, Dxy, adh, stress, NY, NX):
+        if not self.parallel:
+            return cell_sums(phi, lap, oy, ox, order, Dxx, Dxy, adh, stress, NY, NX)
+        self._go()
+        return _cell_sums_rows(phi, lap, oy, ox, order, Dxx, Dxy, adh, stress, NY, NX)
+
+    @staticmethod
+    def pressure(*args):
+        # one pass over one box field: not worth a thread
+        return pressure(*args)
+
+    def local_rate(self, phi, lap, oy, ox, order, poly, q, ls, l, Q, LS, Gx, Gy, coupled,
+                   dA, rate, fx, fy, cover, thr, cnt, occ):
+        if not self.parallel:
+            return local_rate(phi, lap, oy, ox, order, poly, q, ls, l, Q, LS, Gx, Gy,
+                              coupled, dA, rate, fx, fy, cover, thr, cnt, occ)
+        self._go()
+        dropped = 0
+        if cover and coupled:
+            dropped = _cover_rows(phi, oy, ox, order, thr, cnt, occ)
+        _local_rate_parallel(phi, lap, oy, ox, order, poly, q, ls, l, Q, LS, Gx, Gy,
+                             coupled, dA, rate, fx, fy, False, thr, cnt, occ)
+        return dropped
+
+    def local_rate_pointwise(self, *args):
+        if not self.parallel:
+            return local_rate_pointwise(*args)
+        self._go()
+        return _local_rate_pointwise_parallel(*args)
+
+    def advect_explicit(self, *args):
+        if not self.parallel:
+            return advect_explicit(*args)
+        self._go()
+        return _advect_explicit_parallel(*args)
+
+    def shift_axpy(self, out, first, u, cu, N, cN, ex, ey, shift, total, want_total):
+        if not self.parallel:
+            return shift_axpy(out, first, u, cu, N, cN, ex, ey, shift, total, want_total)
+        self._go()
+        _shift_axpy_parallel(out, first, u, cu, N, cN, ex, ey, shift, total, False)
+        if want_total:
+            _sum_rows(out, total)
+
+    def shift_axpy_inplace(self, u, cu, N, cN, ex, ey, shift, total, want_total):
+        if not self.parallel:
+            return shift_axpy_inplace(u, cu, N, cN, ex, ey, shift, total, want_total)
+        self._go()
+        _shift_axpy_inplace_parallel(u, cu, N, cN, ex, ey, shift, total, False)
+        if want_total:
+            _sum_rows(u, total)
+
+    def shift_into(self, *args):
+        if not self.parallel:
+            return shift_into(*args)
+        self._go()
+        return _shift_into_parallel(*args)
+
+    def solve_rank1(self, *args):
+        if not self.parallel:
+            return solve_rank1(*args)
+        self._go()
+        return _solve_rank1_parallel(*args)

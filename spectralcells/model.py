@@ -272,7 +272,7 @@ class CellLayer:
         area, Dxx, Dxy = np.empty(n), np.empty(n), np.empty(n)
         c_stress = self.terms.stress.c if want_stress else 0.0
         t = time.perf_counter()
-        _kernels.prepare_spectra(
+        self.ops.kernels.prepare_spectra(
             phih.view(rv), b["scale"], b["k2s"], b["wxx"], b["wxy"], b["w"],
             inv_phi.input_array.view(rv),
             (inv_lap.input_array if inv_lap is not None else b["no_lap"]).view(rv),
@@ -301,11 +301,11 @@ class CellLayer:
         sums = {"Q": box["zeros"], "LS": box["zeros"]}    # unread without pair terms
         if self.interacting or stress:
             NY, NX = self.box.shape
-            Q, Q4, S, LS, Tt, SXX, SXY = _kernels.cell_sums(
+            Q, Q4, S, LS, Tt, SXX, SXY = self.ops.kernels.cell_sums(
                 phi, lap if lap is not None else phi, *frames, Dxx, Dxy, adh, stress, NY, NX)
             sums = {"Q": Q, "LS": LS if adh else box["zeros"], "SXX": SXX, "SXY": SXY}
             if self.interacting:
-                _kernels.pressure(Q, Q4, S, LS, Tt, *T.pressure(), adh, box["P"])
+                self.ops.kernels.pressure(Q, Q4, S, LS, Tt, *T.pressure(), adh, box["P"])
                 P = box["P"]
         t = self._tick("pressure", t)
         sh = None
@@ -344,7 +344,7 @@ class CellLayer:
         # the compiler's overlap check between them fails and the pass runs 1.7 times
         # as long
         lap_in = lap if lap is not None and lc != 0.0 else phi
-        dropped = _kernels.local_rate(
+        dropped = self.ops.kernels.local_rate(
             phi, lap_in, *frames, poly, q, ls, lc, sums["Q"], sums["LS"], G[0], G[1],
             coupled, self.grid.dA, fwd.input_array, fx, fy, *cover)
         t = self._tick("local", t)
@@ -354,7 +354,7 @@ class CellLayer:
         t = self._tick("coupling", t)
         self.terms.add_fourier_rate(Nh, phih, self.grid.k2)
         if self.advect == "explicit":
-            _kernels.advect_explicit(Nh, phih, b["ikx"], b["iky"], vx, vy)
+            self.ops.kernels.advect_explicit(Nh, phih, b["ikx"], b["iky"], vx, vy)
         self._tick("fourier", t)
         return Rates(Nh=Nh, phi=phi, area=area, Dxx=Dxx, Dxy=Dxy, vcx=vx, vcy=vy, vx=vx, vy=vy)
 
@@ -453,7 +453,7 @@ class CellLayer:
             ax = ay = area    # unread
         poly, q, ls, lc = T.rate_coefficients(area)
         _, _, dls, dl = T.derivative_coefficients(area)
-        _kernels.local_rate_pointwise(
+        self.ops.kernels.local_rate_pointwise(
             phi, lap, gx_plan.output_array, gy_plan.output_array, *frames, poly, q, ls, lc,
             dls, dl, sums["Q"], sums["LS"], F[0], F[1], ax, ay, stress, T.polar is not None,
             T.friction.mobility, fwd.input_array)

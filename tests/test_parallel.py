@@ -1,0 +1,172 @@
+"""The fused kernels on several threads (``numerics.threads > 1``) give the serial
+kernels' numbers: the sums over cells, partitioned by rows, bit for bit; the layer and
+the step to round-off (FFTW's threaded plans may round differently)."""
+import numpy as np
+import pytest
+
+from conftest import assert_close
+
+pytest.importorskip("numba")
+
+from spectralcells import kernels  # noqa: E402
+from spectralcells.coupling import MAX_OVERLAP, THRESHOLD  # noqa: E402
+from spectralcells.grid import Grid  # noqa: E402
+from spectralcells.initial import disc_fields  # noqa: E402
+from spectralcells.model import CellLayer  # noqa: E402
+from spectralcells.scene import Model  # noqa: E402
+from spectralcells.timestepping import History, Integrator, get_scheme  # noqa: E402
+from spectralcells.windows import WindowLayer, Windows, window_grid  # noqa: E402
+
+THREADS = 2
+CENTRES = [(10.0, 12.0), (15.5, 11.0), (12.5, 16.0), (25.0, 6.0), (3.0, 22.0),
+           (20.0, 25.0), (31.0, 30.0), (6.0, 3.0)]
+RADII = [4.0, 3.5, 4.5, 3.0, 4.0, 3.5, 4.0, 3.0]
+
+
+def test_one_thread_is_the_serial_module():
+    k1, k2 = kernels.Kernels(1), kernels.Kernels(THREADS)
+    assert not k1.parallel and k2.parallel
+    grid = Grid((16.0, 16.0), 1.0, planner="estimate", wisdom=False)
+    assert grid.backend("numba").kernels.parallel is False
+    g2 = Grid((16.0, 16.0), 1.0, threads=THREADS, planner="estimate", wisdom=False)
+    assert g2.backend("numba").kernels.parallel is True
+
+
+def _crowd(rng, n=40, box=(24, 28), window=12):
+    """``n`` windows of ``window`` points on a ``box``: most at one origin (every one of
+    them adds to the same points), the rest spread out and wrapping at the edges."""
+    NY, NX = box
+    phi = rng.uniform(0.0, 1.0, (n, window, window))
+    phi[:, ::3, ::2] = 0.0      # points below the cover's threshold too
+    origin = np.zeros((n, 2), np.int64)
+    origin[:n // 2] = (NY - 5, NX - 3)             # wraps in both directions
+    origin[n // 2:, 0] = rng.integers(0, NY, n - n // 2)
+    origin[n // 2:, 1] = rng.integers(0, NX, n - n // 2)
+    return phi, origin
+
+
+@pytest.mark.parametrize("geometry", ["box", "windows"])
+def test_parallel_scatter_and_cover_equal_serial_bit_for_bit(rng, geometry):
+    """Many cells over the same points: a scatter or a cover whose threads wrote the same
+    box point would lose terms (or mix the cells' order) in some of the repeats."""
+    if geometry == "windows":
+        phi, origin = _crowd(rng)
+        NY, NX = 24, 28
+        oy, ox = np.ascontiguousarray(origin[:, 0]), np.ascontiguousarray(origin[:, 1])
+        order = rng.permutation(len(phi))
+    else:
+        NY, NX = 20, 18
+        phi = rng.uniform(0.0, 1.0, (30, NY, NX))
+        oy = ox = np.zeros(30, np.int64)
+        order = np.arange(30)
+    n = len(phi)
+    lap = rng.standard_normal(phi.shape)
+    Dxx, Dxy = rng.standard_normal(n), rng.standard_normal(n)
+    par = kernels.Kernels(THREADS)
+    ref = kernels.cell_sums(phi, lap, oy, ox, order, Dxx, Dxy, True, True, NY, NX)
+    poly = rng.standard_normal((n, 4))
+    G = rng.standard_normal((2, NY, NX))
+
+    def rate(k, cover=True):
+        cnt = np.zeros((NY, NX), np.int32)
+        occ = np.full((NY, NX, MAX_OVERLAP), -7, np.int32)
+        out, fx, fy = np.empty_like(phi), np.zeros(n), np.zeros(n)
+        dropped = k.local_rate(phi, lap, oy, ox, order, poly, 0.3, 0.2, 0.1, ref[0],
+                               ref[3], G[0], G[1], True, 1.0, out, fx, fy, cover,
+                               THRESHOLD, cnt, occ)
+        # entries beyond cnt are stale by design: compare the listed ones
+        listed = np.where(np.arange(MAX_OVERLAP) < cnt[..., None], occ, -1)
+        return out, fx, fy, dropped, cnt, listed
+
+    want = rate(kernels.Kernels(1))
+    assert want[3] > 0 and want[4].max() == MAX_OVERLAP   # the cover's overflow is hit
+    for _ in range(10):
+        got = par.cell_sums(phi, lap, oy, ox, order, Dxx, Dxy, True, True, NY, NX)
+        for a, b in zip(got, ref):
+            assert np.array_equal(a, b)
+        r = rate(par)
+        for a, b in zip(r[3:], want[3:]):      # the cover, bit for bit
+            assert np.array_equal(a, b)
+        for a, b in zip(r[:3], want[:3]):      # per-cell sums: round-off
+            assert_close(a, b)
+
+
+def test_parallel_sums_over_cells_in_fourier_space_equal_serial(rng):
+    """The rank-one solve's total and the box's active-stress spectra: sums over all
+    cells at every wavenumber."""
+    n, ny, nk = 50, 12, 7
+    u = rng.standard_normal((n, ny, nk)) + 1j * rng.standard_normal((n, ny, nk))
+    N = rng.standard_normal((n, ny, nk)) + 1j * rng.standard_normal((n, ny, nk))
+    ex = np.exp(1j * rng.uniform(0, 6, (n, nk)))
+    ey = np.exp(1j * rng.uniform(0, 6, (n, ny)))
+    par, ser = kernels.Kernels(THREADS), kernels.Kernels(1)
+    for shift in (True, False):
+        outs = []
+        for k in (ser, par):
+            out, total = np.empty_like(u), np.empty((ny, nk), complex)
+            k.shift_axpy(out, True, u, 0.7, N, 0.3, ex, ey, shift, total, True)
+            v, total2 = u.copy(), np.empty((ny, nk), complex)
+            k.shift_axpy_inplace(v, 0.7, N, 0.3, ex, ey, shift, total2, True)
+            outs.append((out, total, v, total2))
+        for a, b in zip(*outs):
+            assert np.array_equal(a, b)
+    a = u.view(float)
+    tab = rng.standard_normal((ny, 2 * nk))
+    res = []
+    for k in (ser, par):
+        r = [np.empty_like(a), np.empty_like(a), np.empty(n), np.empty(n), np.empty(n),
+             np.empty((ny, 2 * nk)), np.empty((ny, 2 * nk))]
+        k.prepare_spectra(a, 0.5, tab, tab, tab, tab, r[0], r[1], True, r[2], r[3], r[4],
+                          r[5], r[6], -0.03, True)
+        res.append(r)
+    for i, (x, y) in enumerate(zip(*res)):
+        if i in (2, 3, 4):       # per-cell sums: round-off
+            assert_close(x, y)
+        else:
+            assert np.array_equal(x, y)
+
+
+def _layer(geometry, velocity, threads, rng_seed=3):
+    rng = np.random.default_rng(rng_seed)
+    model = Model(alpha=0.05, zeta=0.03, omega=0.005, velocity=velocity)
+    grid = Grid((36.0, 34.0), 1.0, threads=threads, planner="estimate", wisdom=False)
+    n = len(CENTRES)
+    if geometry == "box":
+        phi = disc_fields(grid, CENTRES, RADII, 1.5)
+        phi = phi + 0.005 * rng.standard_normal(phi.shape)
+        layer = CellLayer(model, grid, n, 4.0, kernels="numba", coupling="implicit", dt=0.5,
+                          advect="translate" if velocity == "cell" else "explicit")
+        return layer, grid.drop_nyquist(grid.rfft2(phi)), None
+    cg = window_grid(grid, 16.0)
+    phi, origin = Windows(grid, cg).discs(CENTRES, RADII, 1.5)
+    phi = phi + 0.005 * rng.standard_normal(phi.shape)
+    layer = WindowLayer(model, grid, cg, n, 4.0, kernels="numba", coupling="implicit",
+                        dt=0.5, advect="translate" if velocity == "cell" else "explicit")
+    return layer, cg.drop_nyquist(cg.rfft2(phi)), origin
+
+
+@pytest.mark.parametrize("velocity", ["cell", "local"])
+@pytest.mark.parametrize("geometry", ["box", "windows"])
+def test_parallel_layer_and_step_equal_serial(geometry, velocity):
+    """The explicit rates and three SBDF1 steps on two threads against one, both
+    geometries, both velocity formulations."""
+    theta = np.random.default_rng(5).uniform(-np.pi, np.pi, len(CENTRES))
+    runs = []
+    for threads in (1, THREADS):
+        layer, phih, origin = _layer(geometry, velocity, threads)
+        assert layer.ops.kernels.parallel == (threads > 1)
+        rates = layer.explicit(phih.copy(), theta, None, origin)
+        integ = Integrator(get_scheme("sbdf1"), layer, 0.5)
+        u, hist, v = phih.copy(), History(), None
+        for _ in range(3):
+            r = layer.explicit(u, theta, v, origin)
+            v = None if r.vx is None else np.array([r.vx, r.vy])
+            u = integ.step(hist, u, r)
+        runs.append((rates, u))
+    (r1, u1), (r2, u2) = runs
+    for key in ("Nh", "phi", "area", "vcx", "vcy"):
+        assert_close(getattr(r2, key), getattr(r1, key))
+    if velocity == "cell":
+        assert_close(r2.vx, r1.vx)
+        assert_close(r2.vy, r1.vy)
+    assert_close(u2, u1)
