@@ -32,12 +32,13 @@ def cache_dir() -> Path:
     return Path(base) / "spectralcells"
 
 
-def one_run(geometry: str, steps: int) -> list[float]:
-    """Seconds per step of ``steps`` timed steps in this process."""
+def one_run(geometry: str, steps: int, threads: int = 1) -> list[float]:
+    """Seconds per step of ``steps`` timed steps in this process, on ``threads``
+    threads (FFTW's and the fused kernels')."""
     from spectralcells import scene as scene_mod
     from spectralcells.simulation import Simulation, fields_to_state
 
-    ov = {"numerics.threads": 1, "numerics.dtype": "float64", "cells.relax": 0.0,
+    ov = {"numerics.threads": threads, "numerics.dtype": "float64", "cells.relax": 0.0,
           "guards.every": 0, "guards.accuracy_every": 0}
     if geometry == "windows":
         ov["numerics.window"] = 32.0
@@ -62,6 +63,16 @@ def one_run(geometry: str, steps: int) -> list[float]:
     return times
 
 
+def run_one(tree, geometry: str, steps: int, threads: int = 1) -> float:
+    """Median milliseconds per step of :func:`one_run` in a fresh process on ``tree``."""
+    env = dict(os.environ, PYTHONPATH=str(Path(tree).resolve()), OMP_NUM_THREADS="1",
+               NUMBA_NUM_THREADS=str(threads))
+    out = subprocess.run([sys.executable, str(HERE), "--one", geometry, "--steps",
+                          str(steps), "--threads", str(threads)], env=env,
+                         capture_output=True, text=True, check=True)
+    return 1e3 * float(np.median(json.loads(out.stdout.splitlines()[-1])))
+
+
 def main(argv=None):
     p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     p.add_argument("trees", nargs="*", help="two source trees, A then B")
@@ -69,10 +80,12 @@ def main(argv=None):
     p.add_argument("--steps", type=int, default=20, help="timed steps per run")
     p.add_argument("--geometry", nargs="+", default=["box", "windows"],
                    choices=["box", "windows"])
+    p.add_argument("--threads", type=int, default=1,
+                   help="threads of both trees' runs (numerics.threads; default 1)")
     p.add_argument("--one", choices=["box", "windows"], help=argparse.SUPPRESS)
     args = p.parse_args(argv)
     if args.one:
-        print(json.dumps(one_run(args.one, args.steps)))
+        print(json.dumps(one_run(args.one, args.steps, args.threads)))
         return 0
     if len(args.trees) != 2:
         p.error("give two source trees")
@@ -80,12 +93,7 @@ def main(argv=None):
         medians = {t: [] for t in args.trees}
         for r in range(args.runs):
             for tree in args.trees:
-                env = dict(os.environ, PYTHONPATH=str(Path(tree).resolve()),
-                           OMP_NUM_THREADS="1", NUMBA_NUM_THREADS="1")
-                out = subprocess.run([sys.executable, str(HERE), "--one", geometry,
-                                      "--steps", str(args.steps)], env=env,
-                                     capture_output=True, text=True, check=True)
-                med = 1e3 * float(np.median(json.loads(out.stdout.splitlines()[-1])))
+                med = run_one(tree, geometry, args.steps, args.threads)
                 medians[tree].append(med)
                 print(f"{geometry} run {r + 1} {tree}: {med:.1f} ms/step", flush=True)
         for tree, ms in medians.items():

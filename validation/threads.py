@@ -1,0 +1,108 @@
+"""Two threads against one, and the paper's whole protocol, on a quiet machine.
+
+1. **Scaling**: the paper scene's step (:mod:`ab_step`'s runs: 233 cells, float64, the
+   bench's cached relaxed states, fresh processes) on the whole box and on windows of
+   32, at one thread and at ``--threads`` (default 2), alternated ``--runs`` times so
+   that a change of load hits both alike; prints the median ms/step per count and
+   their ratio. Meaningless on a machine whose cores are busy (a thread that waits for
+   a descheduled one stalls the step): check ``uptime`` first.
+2. **Protocol** (``--protocol``): ``spectralcells run runs/paper.toml`` in full
+   (relaxation 2000 + 30000 time units, 233 cells, per-cell series written, ``phi``
+   frames off unless ``--fields``) at the fastest settings whose error is below the FD
+   reference's (``validation/results/throughput_windows.csv``, ``bench_local_quick.csv``):
+
+   - ``local``: ``model.velocity = "local"``, SBDF2, ``dt = 2``, stabiliser 0.5, windows
+     of 32 (error 2.29e-2; FD reference 6.28e-2);
+   - ``cell``: the default formulation, SBDF1, ``dt = 1.25``, windows of 32 (3.77e-2).
+
+   Prints the wall seconds of each run.
+
+    python validation/threads.py                      # scaling, box and windows
+    python validation/threads.py --protocol local     # whole protocol, two threads
+"""
+from __future__ import annotations
+
+import argparse
+import os
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+HERE = Path(__file__).resolve()
+ROOT = HERE.parents[1]
+sys.path.insert(0, str(HERE.parent))
+
+import ab_step  # noqa: E402
+
+PROTOCOLS = {
+    "local": {"model.velocity": "local", "time.scheme": "sbdf2", "time.dt": 2.0,
+              "numerics.stabiliser": 0.5, "numerics.window": 32.0},
+    "cell": {"time.scheme": "sbdf1", "time.dt": 1.25, "numerics.window": 32.0},
+}
+
+
+def scaling(tree, geometries, threads, runs, steps):
+    for geometry in geometries:
+        ms = {1: [], threads: []}
+        for r in range(runs):
+            for t in (1, threads):
+                ms[t].append(ab_step.run_one(tree, geometry, steps, t))
+                print(f"{geometry} run {r + 1}, {t} thread(s): {ms[t][-1]:.2f} ms/step",
+                      flush=True)
+        one, many = np.median(ms[1]), np.median(ms[threads])
+        print(f"{geometry}: 1 thread {one:.2f} ms/step, {threads} threads {many:.2f} "
+              f"ms/step (medians of {runs}): {one / many:.2f}x", flush=True)
+
+
+def _toml(v) -> str:
+    if isinstance(v, bool):
+        return "true" if v else "false"
+    return f'"{v}"' if isinstance(v, str) else f"{v:g}" if isinstance(v, float) else str(v)
+
+
+def protocol(tree, name, threads, fields):
+    sets = dict(PROTOCOLS[name], **{"numerics.threads": threads})
+    if not fields:
+        sets["output.fields"] = False
+    with tempfile.TemporaryDirectory() as tmp:
+        cmd = [sys.executable, "-m", "spectralcells", "run", str(ROOT / "runs" / "paper.toml"),
+               "--out", str(Path(tmp) / "paper.nc"), "--no-progress", "--no-png"]
+        for k, v in sets.items():
+            cmd += ["--set", f"{k}={_toml(v)}"]
+        env = dict(os.environ, PYTHONPATH=str(Path(tree).resolve()),
+                   NUMBA_NUM_THREADS=str(threads))
+        print(" ".join(cmd), flush=True)
+        t0 = time.perf_counter()
+        subprocess.run(cmd, env=env, check=True)
+        wall = time.perf_counter() - t0
+    print(f"protocol {name}, {threads} thread(s): {wall:.1f} s wall "
+          f"({32000 / wall:.0f} time units/s)", flush=True)
+
+
+def main(argv=None):
+    p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    p.add_argument("--tree", default=str(ROOT), help="source tree (default: this one)")
+    p.add_argument("--threads", type=int, default=2, help="the count against one")
+    p.add_argument("--runs", type=int, default=5, help="alternations per geometry")
+    p.add_argument("--steps", type=int, default=40, help="timed steps per run")
+    p.add_argument("--geometry", nargs="+", default=["box", "windows"],
+                   choices=["box", "windows"])
+    p.add_argument("--protocol", choices=sorted(PROTOCOLS), nargs="+",
+                   help="time the whole protocol at these settings instead")
+    p.add_argument("--fields", action="store_true", help="with --protocol: write phi too")
+    args = p.parse_args(argv)
+    print(f"# load average {os.getloadavg()[0]:.2f}, {os.cpu_count()} CPUs", flush=True)
+    if args.protocol:
+        for name in args.protocol:
+            protocol(args.tree, name, args.threads, args.fields)
+        return 0
+    scaling(args.tree, args.geometry, args.threads, args.runs, args.steps)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
