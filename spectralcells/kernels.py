@@ -19,6 +19,8 @@ Shapes: ``phih`` ``(cell, ny, nkx)`` complex, ``phi`` ``(cell, ny, nx)`` real, p
 """
 from __future__ import annotations
 
+import types
+
 import numpy as np
 
 try:
@@ -30,19 +32,25 @@ except ImportError:  # numba is the optional ``fast`` extra
     AVAILABLE = False
 
 
-def _jit(fn, parallel=False):
+def _jit(fn, parallel=False, reassoc=True):
     if numba is None:
         return fn
     # Only reassociation (vectorised sums) and fused multiply-adds: results stay
     # deterministic for a given machine and agree with NumPy to round-off; no
     # finite-math assumptions, so a diverging run still shows its NaNs.
     return numba.njit(cache=True, nogil=True, boundscheck=False, parallel=parallel,
-                      fastmath={"reassoc", "contract"})(fn)
+                      fastmath={"reassoc", "contract"} if reassoc else {"contract"})(fn)
 
 
-def _pjit(fn):
-    """A kernel compiled for several threads: its ``prange`` loops run in parallel."""
-    return _jit(fn, parallel=True)
+def _pjit(fn, reassoc=True):
+    """A kernel compiled for several threads: its ``prange`` loops run in parallel.
+    ``reassoc=False`` for the passes partitioned by rows: they must add the cells in
+    the serial kernel's order, which reassociation may change."""
+    return _jit(fn, parallel=True, reassoc=reassoc)
+
+
+def _rows(fn):
+    return _pjit(fn, reassoc=False)
 
 
 def _both(fn):
@@ -50,7 +58,14 @@ def _both(fn):
     ``prange`` over cells (rows): serially it is a plain ``range``. The parallel one
     must only be called with the kernel's sums over cells switched off (they would
     race); :class:`Kernels` then adds them in a pass partitioned by rows."""
-    return _jit(fn), _pjit(fn)
+    # numba's cache names a compilation by the function's qualified name and keys it
+    # by signature, not by its flags: the parallel one gets a name of its own, or the
+    # two would load each other's machine code
+    par = types.FunctionType(fn.__code__, fn.__globals__, fn.__name__ + "_parallel",
+                             fn.__defaults__, fn.__closure__)
+    par.__qualname__ = fn.__qualname__ + "_parallel"
+    par.__doc__ = fn.__doc__
+    return _jit(fn), _pjit(par)
 
 
 prange = numba.prange if numba is not None else range
@@ -119,7 +134,7 @@ def _prepare_spectra(a, scale, k2, wxx, wxy, w, phi_in, lap_in, want_lap,
 prepare_spectra, _prepare_spectra_parallel = _both(_prepare_spectra)
 
 
-@_pjit
+@_rows
 def _stress_rows(a, Dxx, Dxy, c_stress, sxx, sxy):
     """The active-stress sums of :func:`prepare_spectra` partitioned by rows (each
     thread owns rows of ``sxx, sxy``; per element the cells are added in index order,
@@ -210,7 +225,7 @@ def _shift_axpy_inplace(u, cu, N, cN, ex, ey, shift, total, want_total):
 shift_axpy_inplace, _shift_axpy_inplace_parallel = _both(_shift_axpy_inplace)
 
 
-@_pjit
+@_rows
 def _sum_rows(u, total):
     """``total = sum_i u_i`` partitioned by rows, the cells added in index order (the
     sum of :func:`shift_axpy` on several threads)."""
@@ -563,7 +578,7 @@ def _window_row(gj, o, w, n):
     return j if j < w else -1
 
 
-@_pjit
+@_rows
 def _cell_sums_rows(phi, lap, oy, ox, order, Dxx, Dxy, adh, stress, NY, NX):
     """:func:`cell_sums` partitioned by box rows, for several threads: each thread owns
     rows of the sums and adds to them the rows of the cells that cover them, in
@@ -613,7 +628,7 @@ def _cell_sums_rows(phi, lap, oy, ox, order, Dxx, Dxy, adh, stress, NY, NX):
     return Q, Q4, S, LS, T, SXX, SXY
 
 
-@_pjit
+@_rows
 def _cover_rows(phi, oy, ox, order, thr, cnt, occ):
     """The point cover of :func:`local_rate` (``cover``) partitioned by box rows, for
     several threads: each point lists its cells in ``order``, as the serial pass does.
@@ -788,8 +803,9 @@ class Kernels:
     cells runs on numba's threads, and what sums over cells into one array (the box's
     sums, the point cover, the active-stress spectra, the rank-one solve's total) runs as
     a pass of its own partitioned by rows, each thread owning rows of the result and
-    adding the cells in the serial order: the same numbers as one thread, bit for bit
-    (``tests/test_kernels.py``). The number of numba threads is set, for the calling
+    adding the cells in the serial order, so nothing races and those sums are the
+    serial ones bit for bit; per-cell integrals (areas, ``D``, forces) may be
+    vectorised differently, to round-off (``tests/test_parallel.py``). The number of numba threads is set, for the calling
     thread, to ``threads`` (at most ``NUMBA_NUM_THREADS``, the cores by default) before
     every parallel kernel; FFTW's threads are the plans' own
     (:meth:`spectralcells.grid.Grid.new_plan`)."""

@@ -1,6 +1,7 @@
 """The fused kernels on several threads (``numerics.threads > 1``) give the serial
-kernels' numbers: the sums over cells, partitioned by rows, bit for bit; the layer and
-the step to round-off (FFTW's threaded plans may round differently)."""
+kernels' numbers: the sums over cells, partitioned by rows, bit for bit; per-cell
+integrals, the layer and the step to round-off (a parallel kernel's sums may be
+vectorised differently, FFTW's threaded plans may round differently)."""
 import numpy as np
 import pytest
 
@@ -120,10 +121,14 @@ def test_parallel_sums_over_cells_in_fourier_space_equal_serial(rng):
                           r[5], r[6], -0.03, True)
         res.append(r)
     for i, (x, y) in enumerate(zip(*res)):
-        if i in (2, 3, 4):       # per-cell sums: round-off
+        if i >= 2:   # per-cell sums (vectorised differently), and the stress from them
             assert_close(x, y)
         else:
             assert np.array_equal(x, y)
+    # the stress spectra as a sum over cells of the same D: bit for bit
+    sxx, sxy = np.empty((ny, 2 * nk)), np.empty((ny, 2 * nk))
+    kernels._stress_rows(a, res[0][2], res[0][3], -0.03, sxx, sxy)
+    assert np.array_equal(sxx, res[0][5]) and np.array_equal(sxy, res[0][6])
 
 
 def _layer(geometry, velocity, threads, rng_seed=3):
