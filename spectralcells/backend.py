@@ -109,10 +109,22 @@ class NumbaBackend(NumpyBackend):
         super().__init__(grid)
         # the kernels for the grid's threads (serial at one thread)
         self.kernels = _kernels.Kernels(grid.threads)
+        self._kx = np.ascontiguousarray(grid.kx[0], dtype=np.float64)
+        self._ky = np.ascontiguousarray(grid.ky[:, 0], dtype=np.float64)
 
     def shift(self, dx, dy):
-        """The translation's separable factors ``(exp(-i kx dx_i), exp(-i ky dy_i))``."""
-        return self.grid.shift_axes(dx, dy)
+        """The translation's separable factors ``(exp(-i kx dx_i), exp(-i ky dy_i))``
+        (:meth:`spectralcells.grid.Grid.shift_axes`, in a kernel)."""
+        g = self.grid
+        dx = np.ascontiguousarray(dx, dtype=np.float64)
+        dy = np.ascontiguousarray(dy, dtype=np.float64)
+        if g.cdtype != np.complex128:    # the factors in single precision: as the grid
+            return g.shift_axes(dx, dy)
+        ex = np.empty((dx.shape[0], g.kx.shape[1]), g.cdtype)
+        ey = np.empty((dy.shape[0], g.ky.shape[0]), g.cdtype)
+        self.kernels.phase_factors(dx, self._kx, ex)
+        self.kernels.phase_factors(dy, self._ky, ey)
+        return ex, ey
 
     def translate(self, a, shift):
         out = np.empty_like(a)

@@ -19,6 +19,7 @@ Shapes: ``phih`` ``(cell, ny, nkx)`` complex, ``phi`` ``(cell, ny, nx)`` real, p
 """
 from __future__ import annotations
 
+import math
 import types
 
 import numpy as np
@@ -236,6 +237,19 @@ def _sum_rows(u, total):
         for i in range(n):
             for k in range(nk):
                 total[j, k] += u[i, j, k]
+
+
+def _phase_factors(d, k, out):
+    """``out[i, m] = exp(-i k[m] d[i])`` as ``cos - i sin``: the factors of
+    :meth:`spectralcells.grid.Grid.shift_axes` (the same numbers as NumPy's complex
+    exponential of a product with zero real part), in half its time."""
+    for i in prange(d.shape[0]):
+        for m in range(k.shape[0]):
+            a = d[i] * k[m]
+            out[i, m] = complex(math.cos(a), -math.sin(a))
+
+
+phase_factors, _phase_factors_parallel = _both(_phase_factors)
 
 
 def _shift_into(out, u, ex, ey):
@@ -880,6 +894,12 @@ class Kernels:
         _shift_axpy_inplace_parallel(u, cu, N, cN, ex, ey, shift, total, False)
         if want_total:
             _sum_rows(u, total)
+
+    def phase_factors(self, d, k, out):
+        if not self.parallel:
+            return phase_factors(d, k, out)
+        self._go()
+        return _phase_factors_parallel(d, k, out)
 
     def shift_into(self, *args):
         if not self.parallel:
