@@ -154,6 +154,28 @@ def _stress_rows(a, Dxx, Dxy, c_stress, sxx, sxy):
                 sxy[j, k] += cxy * p
 
 
+def _gradient_inputs(a, kxs, kys, gx_in, gy_in):
+    """The inverse transforms' inputs of ``grad phi_i`` in one pass over the spectra:
+    ``gx_in = i kxs phih``, ``gy_in = i kys phih`` (``kxs`` ``(nkx,)``, ``kys`` ``(ny,)``:
+    the first-derivative wavenumbers times ``1/(nx ny)``); complex arrays as interleaved
+    real views, ``i c (p + i q) = -c q + i c p`` (NumPy's product with ``0 + i c``)."""
+    n, ny, nk2 = a.shape
+    for i in prange(n):
+        for j in range(ny):
+            cy = kys[j]
+            for m in range(nk2 // 2):
+                p = a[i, j, 2 * m]
+                q = a[i, j, 2 * m + 1]
+                cx = kxs[m]
+                gx_in[i, j, 2 * m] = -(q * cx)
+                gx_in[i, j, 2 * m + 1] = p * cx
+                gy_in[i, j, 2 * m] = -(q * cy)
+                gy_in[i, j, 2 * m + 1] = p * cy
+
+
+gradient_inputs, _gradient_inputs_parallel = _both(_gradient_inputs)
+
+
 def interleave(table):
     """A real per-wavenumber table ``(ny, nkx)`` repeated for the real and imaginary
     parts of a complex array viewed as real, ``(ny, 2 nkx)``."""
@@ -842,6 +864,12 @@ class Kernels:
                                   Dxx, Dxy, area, sxx, sxy, c_stress, False)
         if want_stress:
             _stress_rows(a, Dxx, Dxy, c_stress, sxx, sxy)
+
+    def gradient_inputs(self, *args):
+        if not self.parallel:
+            return gradient_inputs(*args)
+        self._go()
+        return _gradient_inputs_parallel(*args)
 
     def cell_sums(self, phi, lap, oy, ox, order, Dxx, Dxy, adh, stress, NY, NX):
         if not self.parallel:

@@ -251,8 +251,8 @@ class CellLayer:
             b["no_lap"] = np.zeros((1, 1, 1), g.cdtype)   # prepare_spectra without lap
             if self.velocity == "local":
                 # i k / (nx ny): the inverse transforms' normalisation folded in
-                b["ikx_s"] = (g.ikx[0] * scale).astype(g.cdtype)
-                b["iky_s"] = (g.iky[:, 0] * scale).astype(g.cdtype)[:, None]
+                b["kx_s"] = np.ascontiguousarray((g.ikx[0] * scale).astype(g.cdtype).imag)
+                b["ky_s"] = np.ascontiguousarray((g.iky[:, 0] * scale).astype(g.cdtype).imag)
             # the pressure on the box, zeros for unread box fields
             shape, dt = self.box.shape, self.box.dtype
             b["box"] = {k: np.zeros(shape, dt)
@@ -436,8 +436,10 @@ class CellLayer:
         frames = self.geometry.frames(origin)
         phi, lap, area, Dxx, Dxy, t = self._fields(phih, b, stress and not self.windowed)
         gx_plan, gy_plan = b["inv_gx"], b["inv_gy"]
-        np.multiply(phih, b["ikx_s"], out=gx_plan.input_array)
-        np.multiply(phih, b["iky_s"], out=gy_plan.input_array)
+        rv = self.grid.dtype
+        self.ops.kernels.gradient_inputs(phih.view(rv), b["kx_s"], b["ky_s"],
+                                         gx_plan.input_array.view(rv),
+                                         gy_plan.input_array.view(rv))
         gx_plan.execute()
         gy_plan.execute()
         t = self._tick("transforms", t)

@@ -187,3 +187,21 @@ def test_backend_shift_factors_are_the_grids(threads, rng):
     for a, b in zip(got, want):
         assert a.shape == b.shape and a.dtype == b.dtype
         assert np.abs(a - b).max() <= 4e-16
+
+
+@pytest.mark.parametrize("dtype", [np.float64, np.float32])
+def test_gradient_inputs_are_numpys_products(dtype, rng):
+    """The inputs of the gradients' inverse transforms (velocity = "local"): NumPy's
+    ``phih * i k / (nx ny)``, on one thread and on several."""
+    g = Grid((20.0, 18.0), 1.0, planner="estimate", wisdom=False, dtype=dtype)
+    phih = (rng.standard_normal((6,) + g.fshape)
+            + 1j * rng.standard_normal((6,) + g.fshape)).astype(g.cdtype)
+    scale = 1.0 / (g.nx * g.ny)
+    ikx = (g.ikx[0] * scale).astype(g.cdtype)
+    iky = (g.iky[:, 0] * scale).astype(g.cdtype)[:, None]
+    for k in (kernels.Kernels(1), kernels.Kernels(THREADS)):
+        gx, gy = np.empty_like(phih), np.empty_like(phih)
+        k.gradient_inputs(phih.view(g.dtype), np.ascontiguousarray(ikx.imag),
+                          np.ascontiguousarray(iky[:, 0].imag), gx.view(g.dtype),
+                          gy.view(g.dtype))
+        assert np.array_equal(gx, phih * ikx) and np.array_equal(gy, phih * iky)
