@@ -32,9 +32,10 @@ def cache_dir() -> Path:
     return Path(base) / "spectralcells"
 
 
-def one_run(geometry: str, steps: int, threads: int = 1) -> list[float]:
+def one_run(geometry: str, steps: int, threads: int = 1, sets=()) -> list[float]:
     """Seconds per step of ``steps`` timed steps in this process, on ``threads``
-    threads (FFTW's and the fused kernels')."""
+    threads (FFTW's and the fused kernels'); ``sets``: further ``KEY=VALUE``
+    overrides of the scene (``model.velocity=local``)."""
     from spectralcells import scene as scene_mod
     from spectralcells.simulation import Simulation, fields_to_state
 
@@ -42,6 +43,7 @@ def one_run(geometry: str, steps: int, threads: int = 1) -> list[float]:
           "guards.every": 0, "guards.accuracy_every": 0}
     if geometry == "windows":
         ov["numerics.window"] = 32.0
+    ov.update(scene_mod.parse_override(s) for s in sets)
     scene = scene_mod.load(ROOT / "runs" / "paper.toml", ov)
     sim = Simulation(scene)
     rng = np.random.default_rng(1)
@@ -63,12 +65,13 @@ def one_run(geometry: str, steps: int, threads: int = 1) -> list[float]:
     return times
 
 
-def run_one(tree, geometry: str, steps: int, threads: int = 1) -> float:
+def run_one(tree, geometry: str, steps: int, threads: int = 1, sets=()) -> float:
     """Median milliseconds per step of :func:`one_run` in a fresh process on ``tree``."""
     env = dict(os.environ, PYTHONPATH=str(Path(tree).resolve()), OMP_NUM_THREADS="1",
                NUMBA_NUM_THREADS=str(threads))
     out = subprocess.run([sys.executable, str(HERE), "--one", geometry, "--steps",
-                          str(steps), "--threads", str(threads)], env=env,
+                          str(steps), "--threads", str(threads)]
+                         + [a for s in sets for a in ("--set", s)], env=env,
                          capture_output=True, text=True, check=True)
     return 1e3 * float(np.median(json.loads(out.stdout.splitlines()[-1])))
 
@@ -82,10 +85,13 @@ def main(argv=None):
                    choices=["box", "windows"])
     p.add_argument("--threads", type=int, default=1,
                    help="threads of both trees' runs (numerics.threads; default 1)")
+    p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
+                   help="a further scene override of both trees' runs, e.g. "
+                        "model.velocity=local (repeatable)")
     p.add_argument("--one", choices=["box", "windows"], help=argparse.SUPPRESS)
     args = p.parse_args(argv)
     if args.one:
-        print(json.dumps(one_run(args.one, args.steps, args.threads)))
+        print(json.dumps(one_run(args.one, args.steps, args.threads, args.set)))
         return 0
     if len(args.trees) != 2:
         p.error("give two source trees")
@@ -93,7 +99,7 @@ def main(argv=None):
         medians = {t: [] for t in args.trees}
         for r in range(args.runs):
             for tree in args.trees:
-                med = run_one(tree, geometry, args.steps, args.threads)
+                med = run_one(tree, geometry, args.steps, args.threads, args.set)
                 medians[tree].append(med)
                 print(f"{geometry} run {r + 1} {tree}: {med:.1f} ms/step", flush=True)
         for tree, ms in medians.items():
