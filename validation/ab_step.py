@@ -32,10 +32,12 @@ def cache_dir() -> Path:
     return Path(base) / "spectralcells"
 
 
-def one_run(geometry: str, steps: int, threads: int = 1, sets=()) -> list[float]:
+def one_run(geometry: str, steps: int, threads: int = 1, sets=(), clock="wall") -> list[float]:
     """Seconds per step of ``steps`` timed steps in this process, on ``threads``
     threads (FFTW's and the fused kernels'); ``sets``: further ``KEY=VALUE``
-    overrides of the scene (``model.velocity=local``)."""
+    overrides of the scene (``model.velocity=local``). ``clock="cpu"``: the process's
+    CPU seconds instead of wall seconds (one thread on a busy machine: time spent
+    waiting for a core does not count)."""
     from spectralcells import scene as scene_mod
     from spectralcells.simulation import Simulation, fields_to_state
 
@@ -54,23 +56,24 @@ def one_run(geometry: str, steps: int, threads: int = 1, sets=()) -> list[float]
     else:
         with np.load(cache_dir() / "bench-233cells-108L-relax100-seed0.npz") as f:
             state = sim.state_from_fields(f["phi"], f["theta"], rng)
+    now = time.process_time if clock == "cpu" else time.perf_counter
     times = []
     for k in range(3 + steps):
-        t0 = time.perf_counter()
+        t0 = now()
         state = sim.advance(state, sim.evaluate(state))
         if k >= 3:
-            times.append(time.perf_counter() - t0)
+            times.append(now() - t0)
     if not np.all(np.isfinite(state.phih)):
         raise RuntimeError("the timed run diverged")
     return times
 
 
-def run_one(tree, geometry: str, steps: int, threads: int = 1, sets=()) -> float:
+def run_one(tree, geometry: str, steps: int, threads: int = 1, sets=(), clock="wall") -> float:
     """Median milliseconds per step of :func:`one_run` in a fresh process on ``tree``."""
     env = dict(os.environ, PYTHONPATH=str(Path(tree).resolve()), OMP_NUM_THREADS="1",
                NUMBA_NUM_THREADS=str(threads))
     out = subprocess.run([sys.executable, str(HERE), "--one", geometry, "--steps",
-                          str(steps), "--threads", str(threads)]
+                          str(steps), "--threads", str(threads), "--clock", clock]
                          + [a for s in sets for a in ("--set", s)], env=env,
                          capture_output=True, text=True, check=True)
     return 1e3 * float(np.median(json.loads(out.stdout.splitlines()[-1])))
@@ -88,10 +91,14 @@ def main(argv=None):
     p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
                    help="a further scene override of both trees' runs, e.g. "
                         "model.velocity=local (repeatable)")
+    p.add_argument("--clock", choices=["wall", "cpu"], default="wall",
+                   help="time steps by wall seconds or by the process's CPU seconds "
+                        "(one thread on a busy machine)")
     p.add_argument("--one", choices=["box", "windows"], help=argparse.SUPPRESS)
     args = p.parse_args(argv)
     if args.one:
-        print(json.dumps(one_run(args.one, args.steps, args.threads, args.set)))
+        print(json.dumps(one_run(args.one, args.steps, args.threads, args.set,
+                                 args.clock)))
         return 0
     if len(args.trees) != 2:
         p.error("give two source trees")
@@ -99,12 +106,13 @@ def main(argv=None):
         medians = {t: [] for t in args.trees}
         for r in range(args.runs):
             for tree in args.trees:
-                med = run_one(tree, geometry, args.steps, args.threads, args.set)
+                med = run_one(tree, geometry, args.steps, args.threads, args.set,
+                              args.clock)
                 medians[tree].append(med)
-                print(f"{geometry} run {r + 1} {tree}: {med:.1f} ms/step", flush=True)
+                print(f"{geometry} run {r + 1} {tree}: {med:.2f} ms/step", flush=True)
         for tree, ms in medians.items():
-            print(f"{geometry} {tree}: median {np.median(ms):.1f} ms/step over "
-                  f"{len(ms)} runs ({', '.join(f'{m:.1f}' for m in ms)})")
+            print(f"{geometry} {tree}: median {np.median(ms):.2f} ms/step over "
+                  f"{len(ms)} runs ({', '.join(f'{m:.2f}' for m in ms)})")
     return 0
 
 
