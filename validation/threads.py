@@ -13,7 +13,9 @@
 
    - ``local``: ``model.velocity = "local"``, SBDF2, ``dt = 2``, stabiliser 0.5, windows
      of 32 (error 2.29e-2; FD reference 6.28e-2);
-   - ``cell``: the default formulation, SBDF1, ``dt = 1.25``, windows of 32 (3.77e-2).
+   - ``cell``: the default formulation, SBDF1, ``dt = 1``, windows of 32 (3.36e-2; at
+     ``dt = 1.25``, 3.77e-2, the accuracy guard warns that the step is beyond SBDF1's
+     largest accurate one).
 
    Prints the wall seconds of each run.
 
@@ -41,7 +43,7 @@ import ab_step  # noqa: E402
 PROTOCOLS = {
     "local": {"model.velocity": "local", "time.scheme": "sbdf2", "time.dt": 2.0,
               "numerics.stabiliser": 0.5, "numerics.window": 32.0},
-    "cell": {"time.scheme": "sbdf1", "time.dt": 1.25, "numerics.window": 32.0},
+    "cell": {"time.scheme": "sbdf1", "time.dt": 1.0, "numerics.window": 32.0},
 }
 
 
@@ -64,10 +66,14 @@ def _toml(v) -> str:
     return f'"{v}"' if isinstance(v, str) else f"{v:g}" if isinstance(v, float) else str(v)
 
 
-def protocol(tree, name, threads, fields):
+def protocol(tree, name, threads, fields, duration=None, relax=None):
     sets = dict(PROTOCOLS[name], **{"numerics.threads": threads})
     if not fields:
         sets["output.fields"] = False
+    if duration is not None:
+        sets["time.duration"] = duration
+    if relax is not None:
+        sets["cells.relax"] = relax
     with tempfile.TemporaryDirectory() as tmp:
         cmd = [sys.executable, "-m", "spectralcells", "run", str(ROOT / "runs" / "paper.toml"),
                "--out", str(Path(tmp) / "paper.nc"), "--no-progress", "--no-png"]
@@ -79,8 +85,9 @@ def protocol(tree, name, threads, fields):
         t0 = time.perf_counter()
         subprocess.run(cmd, env=env, check=True)
         wall = time.perf_counter() - t0
-    print(f"protocol {name}, {threads} thread(s): {wall:.1f} s wall "
-          f"({32000 / wall:.0f} time units/s)", flush=True)
+    total = (30000.0 if duration is None else duration) + (2000.0 if relax is None else relax)
+    print(f"protocol {name}, {threads} thread(s): {wall:.1f} s wall for {total:g} time "
+          f"units ({total / wall:.0f} per second)", flush=True)
 
 
 def main(argv=None):
@@ -94,11 +101,13 @@ def main(argv=None):
     p.add_argument("--protocol", choices=sorted(PROTOCOLS), nargs="+",
                    help="time the whole protocol at these settings instead")
     p.add_argument("--fields", action="store_true", help="with --protocol: write phi too")
+    p.add_argument("--duration", type=float, help="with --protocol: a shorter active phase")
+    p.add_argument("--relax", type=float, help="with --protocol: a shorter relaxation")
     args = p.parse_args(argv)
     print(f"# load average {os.getloadavg()[0]:.2f}, {os.cpu_count()} CPUs", flush=True)
     if args.protocol:
         for name in args.protocol:
-            protocol(args.tree, name, args.threads, args.fields)
+            protocol(args.tree, name, args.threads, args.fields, args.duration, args.relax)
         return 0
     scaling(args.tree, args.geometry, args.threads, args.runs, args.steps)
     return 0
