@@ -2,10 +2,12 @@
 
 1. **Scaling**: the paper scene's step (:mod:`ab_step`'s runs: 233 cells, float64, the
    bench's cached relaxed states, fresh processes) on the whole box and on windows of
-   32, at one thread and at ``--threads`` (default 2), alternated ``--runs`` times so
-   that a change of load hits both alike; prints the median ms/step per count and
-   their ratio. Meaningless on a machine whose cores are busy (a thread that waits for
-   a descheduled one stalls the step): check ``uptime`` first.
+   32, at one thread and at ``--threads`` (default 2) under each of numba's threading
+   layers ``--layers`` (``omp``, ``workqueue``), alternated ``--runs`` times so that a
+   change of load hits all alike; prints the median ms/step per setting and the ratios.
+   Meaningless on a machine whose cores are busy (a thread that waits for a descheduled
+   one stalls the step: with ``omp`` on a loaded machine a kernel took 40-300 times its
+   serial time, FFTW's threads 30 times): check ``uptime`` first.
 2. **Protocol** (``--protocol``): ``spectralcells run runs/paper.toml`` in full
    (relaxation 2000 + 30000 time units, 233 cells, per-cell series written, ``phi``
    frames off unless ``--fields``) at the fastest settings whose error is below the FD
@@ -18,6 +20,10 @@
      largest accurate one).
 
    Prints the wall seconds of each run.
+
+FFTW plans are measured afresh into a throw-away wisdom file (the cached one may hold
+plans measured while the machine was busy), unless ``--keep-wisdom``; the relaxed
+states still come from ``~/.cache/spectralcells`` (``spectralcells bench`` builds them).
 
     python validation/threads.py                      # scaling, box and windows
     python validation/threads.py --protocol local     # whole protocol, two threads
@@ -47,17 +53,35 @@ PROTOCOLS = {
 }
 
 
-def scaling(tree, geometries, threads, runs, steps):
+def _with_layer(layer, fn, *args):
+    old = os.environ.get("NUMBA_THREADING_LAYER")
+    os.environ["NUMBA_THREADING_LAYER"] = layer
+    try:
+        return fn(*args)
+    finally:
+        if old is None:
+            del os.environ["NUMBA_THREADING_LAYER"]
+        else:
+            os.environ["NUMBA_THREADING_LAYER"] = old
+
+
+def scaling(tree, geometries, threads, runs, steps, layers):
     for geometry in geometries:
-        ms = {1: [], threads: []}
+        configs = [(1, None)] + [(threads, layer) for layer in layers]
+        ms = {c: [] for c in configs}
         for r in range(runs):
-            for t in (1, threads):
-                ms[t].append(ab_step.run_one(tree, geometry, steps, t))
-                print(f"{geometry} run {r + 1}, {t} thread(s): {ms[t][-1]:.2f} ms/step",
-                      flush=True)
-        one, many = np.median(ms[1]), np.median(ms[threads])
-        print(f"{geometry}: 1 thread {one:.2f} ms/step, {threads} threads {many:.2f} "
-              f"ms/step (medians of {runs}): {one / many:.2f}x", flush=True)
+            for t, layer in configs:
+                args = (tree, geometry, steps, t)
+                m = (ab_step.run_one(*args) if layer is None
+                     else _with_layer(layer, ab_step.run_one, *args))
+                ms[(t, layer)].append(m)
+                print(f"{geometry} run {r + 1}, {t} thread(s)"
+                      f"{'' if layer is None else ', ' + layer}: {m:.2f} ms/step", flush=True)
+        one = np.median(ms[(1, None)])
+        for t, layer in configs[1:]:
+            many = np.median(ms[(t, layer)])
+            print(f"{geometry}: 1 thread {one:.2f} ms/step, {t} threads ({layer}) "
+                  f"{many:.2f} ms/step (medians of {runs}): {one / many:.2f}x", flush=True)
 
 
 def _toml(v) -> str:
@@ -103,13 +127,21 @@ def main(argv=None):
     p.add_argument("--fields", action="store_true", help="with --protocol: write phi too")
     p.add_argument("--duration", type=float, help="with --protocol: a shorter active phase")
     p.add_argument("--relax", type=float, help="with --protocol: a shorter relaxation")
+    p.add_argument("--layers", nargs="+", default=["omp", "workqueue"],
+                   help="numba threading layers to time the thread count under "
+                        "(NUMBA_THREADING_LAYER; default: omp workqueue)")
+    p.add_argument("--keep-wisdom", action="store_true",
+                   help="plan with the cached FFTW wisdom instead of a fresh one")
     args = p.parse_args(argv)
     print(f"# load average {os.getloadavg()[0]:.2f}, {os.cpu_count()} CPUs", flush=True)
+    if not args.keep_wisdom and not os.environ.get("SPECTRALCELLS_CACHE"):
+        # grid.wisdom_path reads XDG_CACHE_HOME, ab_step.cache_dir (the states) does not
+        os.environ["XDG_CACHE_HOME"] = tempfile.mkdtemp(prefix="threads-wisdom-")
     if args.protocol:
         for name in args.protocol:
             protocol(args.tree, name, args.threads, args.fields, args.duration, args.relax)
         return 0
-    scaling(args.tree, args.geometry, args.threads, args.runs, args.steps)
+    scaling(args.tree, args.geometry, args.threads, args.runs, args.steps, args.layers)
     return 0
 
 
