@@ -131,10 +131,11 @@ def test_parallel_sums_over_cells_in_fourier_space_equal_serial(rng):
     assert np.array_equal(sxx, res[0][5]) and np.array_equal(sxy, res[0][6])
 
 
-def _layer(geometry, velocity, threads, rng_seed=3):
+def _layer(geometry, velocity, threads, dtype=np.float64, rng_seed=3):
     rng = np.random.default_rng(rng_seed)
     model = Model(alpha=0.05, zeta=0.03, omega=0.005, velocity=velocity)
-    grid = Grid((36.0, 34.0), 1.0, threads=threads, planner="estimate", wisdom=False)
+    grid = Grid((36.0, 34.0), 1.0, threads=threads, planner="estimate", wisdom=False,
+                dtype=dtype)
     n = len(CENTRES)
     if geometry == "box":
         phi = disc_fields(grid, CENTRES, RADII, 1.5)
@@ -144,21 +145,24 @@ def _layer(geometry, velocity, threads, rng_seed=3):
         return layer, grid.drop_nyquist(grid.rfft2(phi)), None
     cg = window_grid(grid, 16.0)
     phi, origin = Windows(grid, cg).discs(CENTRES, RADII, 1.5)
-    phi = phi + 0.005 * rng.standard_normal(phi.shape)
+    phi = (phi + 0.005 * rng.standard_normal(phi.shape)).astype(dtype)
     layer = WindowLayer(model, grid, cg, n, 4.0, kernels="numba", coupling="implicit",
                         dt=0.5, advect="translate" if velocity == "cell" else "explicit")
     return layer, cg.drop_nyquist(cg.rfft2(phi)), origin
 
 
-@pytest.mark.parametrize("velocity", ["cell", "local"])
-@pytest.mark.parametrize("geometry", ["box", "windows"])
-def test_parallel_layer_and_step_equal_serial(geometry, velocity):
+@pytest.mark.parametrize("geometry,velocity,dtype", [
+    ("box", "cell", np.float64), ("box", "local", np.float64),
+    ("windows", "cell", np.float64), ("windows", "local", np.float64),
+    ("windows", "cell", np.float32)])
+def test_parallel_layer_and_step_equal_serial(geometry, velocity, dtype):
     """The explicit rates and three SBDF1 steps on two threads against one, both
-    geometries, both velocity formulations."""
+    geometries, both velocity formulations (and single precision on windows)."""
     theta = np.random.default_rng(5).uniform(-np.pi, np.pi, len(CENTRES))
+    rtol = 1e-12 if dtype == np.float64 else 1e-5
     runs = []
     for threads in (1, THREADS):
-        layer, phih, origin = _layer(geometry, velocity, threads)
+        layer, phih, origin = _layer(geometry, velocity, threads, dtype)
         assert layer.ops.kernels.parallel == (threads > 1)
         rates = layer.explicit(phih.copy(), theta, None, origin)
         integ = Integrator(get_scheme("sbdf1"), layer, 0.5)
@@ -170,11 +174,11 @@ def test_parallel_layer_and_step_equal_serial(geometry, velocity):
         runs.append((rates, u))
     (r1, u1), (r2, u2) = runs
     for key in ("Nh", "phi", "area", "vcx", "vcy"):
-        assert_close(getattr(r2, key), getattr(r1, key))
+        assert_close(getattr(r2, key), getattr(r1, key), rtol)
     if velocity == "cell":
-        assert_close(r2.vx, r1.vx)
-        assert_close(r2.vy, r1.vy)
-    assert_close(u2, u1)
+        assert_close(r2.vx, r1.vx, rtol)
+        assert_close(r2.vy, r1.vy, rtol)
+    assert_close(u2, u1, rtol)
 
 
 @pytest.mark.parametrize("threads", [1, THREADS])
