@@ -75,7 +75,7 @@ prange = numba.prange if numba is not None else range
 # ----------------------------------------------------------------------------------------
 # Fourier space, before the inverse transforms
 
-def _prepare_spectra(a, scale, k2, wxx, wxy, w, phi_in, lap_in, want_lap,
+def prepare_spectra(a, scale, k2, wxx, wxy, w, phi_in, lap_in, want_lap,
                     Dxx, Dxy, area, sxx, sxy, c_stress, want_stress):
     """One pass over the spectra that fills the inverse transforms' inputs and the
     per-cell integrals that Parseval gives for free.
@@ -132,7 +132,7 @@ def _prepare_spectra(a, scale, k2, wxx, wxy, w, phi_in, lap_in, want_lap,
                     sxy[j, k] += cxy * p
 
 
-prepare_spectra, _prepare_spectra_parallel = _both(_prepare_spectra)
+prepare_spectra, _prepare_spectra_parallel = _both(prepare_spectra)
 
 
 @_rows
@@ -154,7 +154,7 @@ def _stress_rows(a, Dxx, Dxy, c_stress, sxx, sxy):
                 sxy[j, k] += cxy * p
 
 
-def _gradient_inputs(a, kxs, kys, gx_in, gy_in):
+def gradient_inputs(a, kxs, kys, gx_in, gy_in):
     """The inverse transforms' inputs of ``grad phi_i`` in one pass over the spectra:
     ``gx_in = i kxs phih``, ``gy_in = i kys phih`` (``kxs`` ``(nkx,)``, ``kys`` ``(ny,)``:
     the first-derivative wavenumbers times ``1/(nx ny)``); complex arrays as interleaved
@@ -173,7 +173,7 @@ def _gradient_inputs(a, kxs, kys, gx_in, gy_in):
                 gy_in[i, j, 2 * m + 1] = p * cy
 
 
-gradient_inputs, _gradient_inputs_parallel = _both(_gradient_inputs)
+gradient_inputs, _gradient_inputs_parallel = _both(gradient_inputs)
 
 
 def interleave(table):
@@ -186,7 +186,7 @@ def interleave(table):
 # ----------------------------------------------------------------------------------------
 # Fourier space, after the forward transform and in the time step
 
-def _advect_explicit(Nh, phih, ikx, iky, vx, vy):
+def advect_explicit(Nh, phih, ikx, iky, vx, vy):
     """``Nh_i -= (i kx vx_i + i ky vy_i) phih_i`` in place (explicit ``V_i . grad phi_i``)."""
     n, ny, nk = phih.shape
     for i in prange(n):
@@ -195,10 +195,10 @@ def _advect_explicit(Nh, phih, ikx, iky, vx, vy):
                 Nh[i, j, k] -= (ikx[k] * vx[i] + iky[j] * vy[i]) * phih[i, j, k]
 
 
-advect_explicit, _advect_explicit_parallel = _both(_advect_explicit)
+advect_explicit, _advect_explicit_parallel = _both(advect_explicit)
 
 
-def _shift_axpy(out, first, u, cu, N, cN, ex, ey, shift, total, want_total):
+def shift_axpy(out, first, u, cu, N, cN, ex, ey, shift, total, want_total):
     """``out (=|+=) E (cu u + cN N)``, ``E_i = ey_i[:, None] ex_i[None, :]`` the exact
     translation ``exp(-i k . d_i)`` of :meth:`Grid.shift_factors`, built on the fly
     (``shift`` false: ``E = 1``). With ``want_total``, ``total = sum_i out_i`` (the
@@ -222,10 +222,10 @@ def _shift_axpy(out, first, u, cu, N, cN, ex, ey, shift, total, want_total):
                     total[j, k] += out[i, j, k]
 
 
-shift_axpy, _shift_axpy_parallel = _both(_shift_axpy)
+shift_axpy, _shift_axpy_parallel = _both(shift_axpy)
 
 
-def _shift_axpy_inplace(u, cu, N, cN, ex, ey, shift, total, want_total):
+def shift_axpy_inplace(u, cu, N, cN, ex, ey, shift, total, want_total):
     """:func:`shift_axpy` with ``out = u``, ``first`` true (one-step schemes): ``u <- E
     (cu u + cN N)`` in place, one complex value at a time."""
     n, ny, nk = u.shape
@@ -245,7 +245,7 @@ def _shift_axpy_inplace(u, cu, N, cN, ex, ey, shift, total, want_total):
                     total[j, k] += u[i, j, k]
 
 
-shift_axpy_inplace, _shift_axpy_inplace_parallel = _both(_shift_axpy_inplace)
+shift_axpy_inplace, _shift_axpy_inplace_parallel = _both(shift_axpy_inplace)
 
 
 @_rows
@@ -261,7 +261,7 @@ def _sum_rows(u, total):
                 total[j, k] += u[i, j, k]
 
 
-def _phase_factors(d, k, out):
+def phase_factors(d, k, out):
     """``out[i, m] = exp(-i k[m] d[i])`` as ``cos - i sin``: the factors of
     :meth:`spectralcells.grid.Grid.shift_axes` (the same numbers as NumPy's complex
     exponential of a product with zero real part), in half its time."""
@@ -271,10 +271,10 @@ def _phase_factors(d, k, out):
             out[i, m] = complex(math.cos(a), -math.sin(a))
 
 
-phase_factors, _phase_factors_parallel = _both(_phase_factors)
+phase_factors, _phase_factors_parallel = _both(phase_factors)
 
 
-def _shift_into(out, u, ex, ey):
+def shift_into(out, u, ex, ey):
     """``out = E u`` (see :func:`shift_axpy`)."""
     n, ny, nk = u.shape
     for i in prange(n):
@@ -283,10 +283,10 @@ def _shift_into(out, u, ex, ey):
                 out[i, j, k] = u[i, j, k] * (ey[i, j] * ex[i, k])
 
 
-shift_into, _shift_into_parallel = _both(_shift_into)
+shift_into, _shift_into_parallel = _both(shift_into)
 
 
-def _solve_rank1(x, d, e, total, rank1, nyq_row, nyq_col):
+def solve_rank1(x, d, e, total, rank1, nyq_row, nyq_col):
     """In place ``x <- (x - e total/(d + n e))/d``: ``(d + e 1 1^T) x = rhs`` per
     wavenumber by Sherman-Morrison (``rank1`` false: ``x/d``), then the Nyquist row
     ``nyq_row`` and column ``nyq_col`` zeroed (``-1``: none)."""
@@ -308,7 +308,7 @@ def _solve_rank1(x, d, e, total, rank1, nyq_row, nyq_col):
                 x[i, j, k] = (x[i, j, k] - t[j, k]) * inv_d[j, k]
 
 
-solve_rank1, _solve_rank1_parallel = _both(_solve_rank1)
+solve_rank1, _solve_rank1_parallel = _both(solve_rank1)
 
 
 # ----------------------------------------------------------------------------------------
@@ -698,7 +698,7 @@ def pressure(Q, Q4, S, LS, T, c_qq, c_q4, c_sls, c_t, adh, P):
             P[j, k] = p
 
 
-def _local_rate(phi, lap, oy, ox, order, poly, q, ls, l, Q, LS, Gx, Gy, coupled, dA,
+def local_rate(phi, lap, oy, ox, order, poly, q, ls, l, Q, LS, Gx, Gy, coupled, dA,
                rate, fx, fy, cover, thr, cnt, occ):
     """The explicit pointwise rate and the rigid cells' forces (``velocity = "cell"``).
 
@@ -765,10 +765,10 @@ def _local_rate(phi, lap, oy, ox, order, poly, q, ls, l, Q, LS, Gx, Gy, coupled,
     return dropped
 
 
-local_rate, _local_rate_parallel = _both(_local_rate)
+local_rate, _local_rate_parallel = _both(local_rate)
 
 
-def _local_rate_pointwise(phi, lap, gx, gy, oy, ox, order, poly, q, ls, l, dls, dl, Q, LS,
+def local_rate_pointwise(phi, lap, gx, gy, oy, ox, order, poly, q, ls, l, dls, dl, Q, LS,
                          Fx, Fy, ax, ay, stress, polar, mob, rate):
     """The explicit rate of eq. 1 with the paper's pointwise velocity (eq. 2,
     ``velocity = "local"``):
@@ -825,7 +825,7 @@ def _local_rate_pointwise(phi, lap, gx, gy, oy, ox, order, poly, q, ls, l, dls, 
                     rate[i, j, k] = r - mob * (vx * ux + vy * uy)
 
 
-local_rate_pointwise, _local_rate_pointwise_parallel = _both(_local_rate_pointwise)
+local_rate_pointwise, _local_rate_pointwise_parallel = _both(local_rate_pointwise)
 
 
 # ----------------------------------------------------------------------------------------
