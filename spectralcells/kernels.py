@@ -614,6 +614,31 @@ def _window_row(gj, o, w, n):
     return j if j < w else -1
 
 
+@_jit
+def _row_cells(oy, order, wy, NY):
+    """Which cells cover each box row, in ``order``: row ``r``'s are
+    ``cells[start[r]:start[r + 1]]`` (positions in ``order``), so that a pass
+    partitioned by rows visits only those (``cells x window rows`` entries, not ``cells
+    x box rows``)."""
+    n = order.shape[0]
+    start = np.zeros(NY + 1, np.int64)
+    for ii in range(n):
+        o = oy[order[ii]]
+        for j in range(wy):
+            start[_wrap(o, j, NY) + 1] += 1
+    for r in range(NY):
+        start[r + 1] += start[r]
+    fill = start[:NY].copy()
+    cells = np.empty(start[NY], np.int64)
+    for ii in range(n):
+        o = oy[order[ii]]
+        for j in range(wy):
+            r = _wrap(o, j, NY)
+            cells[fill[r]] = ii
+            fill[r] += 1
+    return start, cells
+
+
 @_rows
 def _cell_sums_rows(phi, lap, oy, ox, order, Dxx, Dxy, adh, stress, NY, NX):
     """:func:`cell_sums` partitioned by box rows, for several threads: each thread owns
@@ -631,13 +656,12 @@ def _cell_sums_rows(phi, lap, oy, ox, order, Dxx, Dxy, adh, stress, NY, NX):
     if stress:
         SXX = np.zeros((NY, NX), dtype=phi.dtype)
         SXY = np.zeros((NY, NX), dtype=phi.dtype)
+    start, cells = _row_cells(oy, order, wy, NY)
     for row in prange(NY):
         gj = np.uintp(row)
-        for ii in range(n):
-            i = np.uintp(order[ii])
+        for c in range(start[row], start[row + 1]):
+            i = np.uintp(order[cells[c]])
             j = _window_row(row, oy[i], wy, NY)
-            if j < 0:
-                continue
             dxx = Dxx[i]
             dxy = Dxy[i]
             split = _pieces(ox[i], wx, NX)
@@ -672,14 +696,14 @@ def _cover_rows(phi, oy, ox, order, thr, cnt, occ):
     n, wy, wx = phi.shape
     NY, NX = cnt.shape
     dropped = 0
+    start, cells = _row_cells(oy, order, wy, NY)
     for row in prange(NY):
         for k in range(NX):
             cnt[row, k] = 0
-        for ii in range(n):
-            i = order[ii]
+        for c in range(start[row], start[row + 1]):
+            i = order[cells[c]]
             j = _window_row(row, oy[i], wy, NY)
-            if j >= 0:
-                dropped += _cover_row(phi, i, j, row, ox[i], NX, thr, cnt, occ)
+            dropped += _cover_row(phi, i, j, row, ox[i], NX, thr, cnt, occ)
     return dropped
 
 
