@@ -915,6 +915,8 @@ class Kernels:
         dropped = 0
         if cover and coupled:
             dropped = _cover_rows(phi, oy, ox, order, thr, cnt, occ)
+        elif cover:
+            cnt[:, :] = 0      # as the serial pass: an empty cover
         _local_rate_parallel(phi, lap, oy, ox, order, poly, q, ls, l, Q, LS, Gx, Gy,
                              coupled, dA, rate, fx, fy, False, thr, cnt, occ)
         return dropped
