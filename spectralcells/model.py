@@ -255,8 +255,8 @@ class CellLayer:
             b["no_lap"] = np.zeros((1, 1, 1), g.cdtype)   # prepare_spectra without lap
             if self.velocity == "local":
                 # i k / (nx ny): the inverse transforms' normalisation folded in
-                b["ikx_s"] = (g.ikx[0] * scale).astype(g.cdtype)
-                b["iky_s"] = (g.iky[:, 0] * scale).astype(g.cdtype)[:, None]
+                b["kx_s"] = np.ascontiguousarray((g.ikx[0] * scale).astype(g.cdtype).imag)
+                b["ky_s"] = np.ascontiguousarray((g.iky[:, 0] * scale).astype(g.cdtype).imag)
             # the pressure on the box, zeros for unread box fields
             shape, dt = self.box.shape, self.box.dtype
             b["box"] = {k: np.zeros(shape, dt)
@@ -276,7 +276,7 @@ class CellLayer:
         area, Dxx, Dxy = np.empty(n), np.empty(n), np.empty(n)
         c_stress = self.terms.stress.c if want_stress else 0.0
         t = time.perf_counter()
-        _kernels.prepare_spectra(
+        self.ops.kernels.prepare_spectra(
             phih.view(rv), b["scale"], b["k2s"], b["wxx"], b["wxy"], b["w"],
             inv_phi.input_array.view(rv),
             (inv_lap.input_array if inv_lap is not None else b["no_lap"]).view(rv),
@@ -305,11 +305,11 @@ class CellLayer:
         sums = {"Q": box["zeros"], "LS": box["zeros"]}    # unread without pair terms
         if self.interacting or stress:
             NY, NX = self.box.shape
-            Q, Q4, S, LS, Tt, SXX, SXY = _kernels.cell_sums(
+            Q, Q4, S, LS, Tt, SXX, SXY = self.ops.kernels.cell_sums(
                 phi, lap if lap is not None else phi, *frames, Dxx, Dxy, adh, stress, NY, NX)
             sums = {"Q": Q, "LS": LS if adh else box["zeros"], "SXX": SXX, "SXY": SXY}
             if self.interacting:
-                _kernels.pressure(Q, Q4, S, LS, Tt, *T.pressure(), adh, box["P"])
+                self.ops.kernels.pressure(Q, Q4, S, LS, Tt, *T.pressure(), adh, box["P"])
                 P = box["P"]
         t = self._tick("pressure", t)
         sh = None
@@ -347,7 +347,7 @@ class CellLayer:
         # the compiler's overlap check between them fails and the pass runs 1.7 times
         # as long
         lap_in = lap if lap is not None and lc != 0.0 else phi
-        dropped = _kernels.local_rate(
+        dropped = self.ops.kernels.local_rate(
             phi, lap_in, *frames, poly, q, ls, lc, sums["Q"], sums["LS"], G[0], G[1],
             coupled, self.grid.dA, fwd.input_array, fx, fy, *cover)
         t = self._tick("local", t)
@@ -357,7 +357,7 @@ class CellLayer:
         t = self._tick("coupling", t)
         self.terms.add_fourier_rate(Nh, phih, self.grid.k2)
         if self.advect == "explicit":
-            _kernels.advect_explicit(Nh, phih, b["ikx"], b["iky"], vx, vy)
+            self.ops.kernels.advect_explicit(Nh, phih, b["ikx"], b["iky"], vx, vy)
         self._tick("fourier", t)
         return Rates(Nh=Nh, phi=phi, area=area, Dxx=Dxx, Dxy=Dxy, vcx=vx, vcy=vy, vx=vx, vy=vy)
 
@@ -432,8 +432,10 @@ class CellLayer:
         frames = self.geometry.frames(origin)
         phi, lap, area, Dxx, Dxy, t = self._fields(phih, b, self.stress_from_spectra)
         gx_plan, gy_plan = b["inv_gx"], b["inv_gy"]
-        np.multiply(phih, b["ikx_s"], out=gx_plan.input_array)
-        np.multiply(phih, b["iky_s"], out=gy_plan.input_array)
+        rv = self.grid.dtype
+        self.ops.kernels.gradient_inputs(phih.view(rv), b["kx_s"], b["ky_s"],
+                                         gx_plan.input_array.view(rv),
+                                         gy_plan.input_array.view(rv))
         gx_plan.execute()
         gy_plan.execute()
         t = self._tick("transforms", t)
@@ -449,7 +451,7 @@ class CellLayer:
             ax = ay = area    # unread
         poly, q, ls, lc = T.rate_coefficients(area)
         _, _, dls, dl = T.derivative_coefficients(area)
-        _kernels.local_rate_pointwise(
+        self.ops.kernels.local_rate_pointwise(
             phi, lap, gx_plan.output_array, gy_plan.output_array, *frames, poly, q, ls, lc,
             dls, dl, sums["Q"], sums["LS"], F[0], F[1], ax, ay, stress, T.polar is not None,
             T.friction.mobility, fwd.input_array)

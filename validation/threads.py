@@ -1,0 +1,149 @@
+"""Two threads against one, and the paper's whole protocol, on a quiet machine.
+
+1. **Scaling**: the paper scene's step (:mod:`ab_step`'s runs: 233 cells, float64, the
+   bench's cached relaxed states, fresh processes) on the whole box and on windows of
+   32, at one thread and at ``--threads`` (default 2) under each of numba's threading
+   layers ``--layers`` (``omp``, ``workqueue``), alternated ``--runs`` times so that a
+   change of load hits all alike; prints the median ms/step per setting and the ratios.
+   Meaningless on a machine whose cores are busy (a thread that waits for a descheduled
+   one stalls the step: with ``omp`` on a loaded machine a kernel took 40-300 times its
+   serial time, FFTW's threads 30 times): check ``uptime`` first.
+2. **Protocol** (``--protocol``): ``spectralcells run runs/paper.toml`` in full
+   (relaxation 2000 + 30000 time units, 233 cells, per-cell series written, ``phi``
+   frames off unless ``--fields``) at the fastest settings whose error is below the FD
+   reference's (``validation/results/throughput_windows.csv``, ``bench_local_quick.csv``):
+
+   - ``local``: ``model.velocity = "local"``, SBDF2, ``dt = 2``, stabiliser 0.5, windows
+     of 32 (error 2.29e-2; FD reference 6.28e-2);
+   - ``cell``: the default formulation, SBDF1, ``dt = 1``, windows of 32 (3.36e-2; at
+     ``dt = 1.25``, 3.77e-2, the accuracy guard warns that the step is beyond SBDF1's
+     largest accurate one).
+
+   Prints the wall seconds of each run.
+
+FFTW plans are measured afresh into a throw-away wisdom file (the cached one may hold
+plans measured while the machine was busy), unless ``--keep-wisdom``; the relaxed
+states still come from ``~/.cache/spectralcells`` (``spectralcells bench`` builds them).
+
+    python validation/threads.py                      # scaling, box and windows
+    python validation/threads.py --protocol local     # whole protocol, two threads
+"""
+from __future__ import annotations
+
+import argparse
+import os
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+HERE = Path(__file__).resolve()
+ROOT = HERE.parents[1]
+sys.path.insert(0, str(HERE.parent))
+
+import ab_step  # noqa: E402
+
+PROTOCOLS = {
+    "local": {"model.velocity": "local", "time.scheme": "sbdf2", "time.dt": 2.0,
+              "numerics.stabiliser": 0.5, "numerics.window": 32.0},
+    "cell": {"time.scheme": "sbdf1", "time.dt": 1.0, "numerics.window": 32.0},
+}
+
+
+def _with_layer(layer, fn, *args):
+    old = os.environ.get("NUMBA_THREADING_LAYER")
+    os.environ["NUMBA_THREADING_LAYER"] = layer
+    try:
+        return fn(*args)
+    finally:
+        if old is None:
+            del os.environ["NUMBA_THREADING_LAYER"]
+        else:
+            os.environ["NUMBA_THREADING_LAYER"] = old
+
+
+def scaling(tree, geometries, threads, runs, steps, layers):
+    for geometry in geometries:
+        configs = [(1, None)] + [(threads, layer) for layer in layers]
+        ms = {c: [] for c in configs}
+        for r in range(runs):
+            for t, layer in configs:
+                args = (tree, geometry, steps, t)
+                m = (ab_step.run_one(*args) if layer is None
+                     else _with_layer(layer, ab_step.run_one, *args))
+                ms[(t, layer)].append(m)
+                print(f"{geometry} run {r + 1}, {t} thread(s)"
+                      f"{'' if layer is None else ', ' + layer}: {m:.2f} ms/step", flush=True)
+        one = np.median(ms[(1, None)])
+        for t, layer in configs[1:]:
+            many = np.median(ms[(t, layer)])
+            print(f"{geometry}: 1 thread {one:.2f} ms/step, {t} threads ({layer}) "
+                  f"{many:.2f} ms/step (medians of {runs}): {one / many:.2f}x", flush=True)
+
+
+def _toml(v) -> str:
+    if isinstance(v, bool):
+        return "true" if v else "false"
+    return f'"{v}"' if isinstance(v, str) else f"{v:g}" if isinstance(v, float) else str(v)
+
+
+def protocol(tree, name, threads, fields, duration=None, relax=None):
+    sets = dict(PROTOCOLS[name], **{"numerics.threads": threads})
+    if not fields:
+        sets["output.fields"] = False
+    if duration is not None:
+        sets["time.duration"] = duration
+    if relax is not None:
+        sets["cells.relax"] = relax
+    with tempfile.TemporaryDirectory() as tmp:
+        cmd = [sys.executable, "-m", "spectralcells", "run", str(ROOT / "runs" / "paper.toml"),
+               "--out", str(Path(tmp) / "paper.nc"), "--no-progress", "--no-png"]
+        for k, v in sets.items():
+            cmd += ["--set", f"{k}={_toml(v)}"]
+        env = dict(os.environ, PYTHONPATH=str(Path(tree).resolve()),
+                   NUMBA_NUM_THREADS=str(threads))
+        print(" ".join(cmd), flush=True)
+        t0 = time.perf_counter()
+        subprocess.run(cmd, env=env, check=True)
+        wall = time.perf_counter() - t0
+    total = (30000.0 if duration is None else duration) + (2000.0 if relax is None else relax)
+    print(f"protocol {name}, {threads} thread(s): {wall:.1f} s wall for {total:g} time "
+          f"units ({total / wall:.0f} per second)", flush=True)
+
+
+def main(argv=None):
+    p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    p.add_argument("--tree", default=str(ROOT), help="source tree (default: this one)")
+    p.add_argument("--threads", type=int, default=2, help="the count against one")
+    p.add_argument("--runs", type=int, default=5, help="alternations per geometry")
+    p.add_argument("--steps", type=int, default=40, help="timed steps per run")
+    p.add_argument("--geometry", nargs="+", default=["box", "windows"],
+                   choices=["box", "windows"])
+    p.add_argument("--protocol", choices=sorted(PROTOCOLS), nargs="+",
+                   help="time the whole protocol at these settings instead")
+    p.add_argument("--fields", action="store_true", help="with --protocol: write phi too")
+    p.add_argument("--duration", type=float, help="with --protocol: a shorter active phase")
+    p.add_argument("--relax", type=float, help="with --protocol: a shorter relaxation")
+    p.add_argument("--layers", nargs="+", default=["omp", "workqueue"],
+                   help="numba threading layers to time the thread count under "
+                        "(NUMBA_THREADING_LAYER; default: omp workqueue)")
+    p.add_argument("--keep-wisdom", action="store_true",
+                   help="plan with the cached FFTW wisdom instead of a fresh one")
+    args = p.parse_args(argv)
+    print(f"# load average {os.getloadavg()[0]:.2f}, {os.cpu_count()} CPUs", flush=True)
+    if not args.keep_wisdom and not os.environ.get("SPECTRALCELLS_CACHE"):
+        # grid.wisdom_path reads XDG_CACHE_HOME, ab_step.cache_dir (the states) does not
+        os.environ["XDG_CACHE_HOME"] = tempfile.mkdtemp(prefix="threads-wisdom-")
+    if args.protocol:
+        for name in args.protocol:
+            protocol(args.tree, name, args.threads, args.fields, args.duration, args.relax)
+        return 0
+    scaling(args.tree, args.geometry, args.threads, args.runs, args.steps, args.layers)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
