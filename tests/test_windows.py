@@ -220,6 +220,7 @@ def test_windowed_output_is_on_the_box(tmp_path):
     ({"numerics.window": 60.0}, "larger than the box"),
     ({"numerics.window": 12.0}, "cannot hold a cell"),
     ({"numerics.window": -1.0}, "must be > 0"),
+    ({"numerics.window": 48.0, "time.scheme": "sbdf2"}, "gap of 6 .* narrower than a cell"),
     ({"numerics.window": 32.0, "model.velocity": "local", "numerics.advection": "translate"},
      "model.velocity = 'cell'"),
 ])
