@@ -543,7 +543,19 @@ def t_cells_1e4(results):
                    fixed(r["ns_per_cell_point"], 0), fixed(r["peak_mb"], 0)] for r in rows])
 
 
+def t_threads(results):
+    """Two threads against one and the whole protocol, from one quiet sitting
+    (threads.csv, ``validation/threads.py --csv``)."""
+    rows = read_csv(results, "threads.csv")
+    return table(["case", "numba layer", "threads", "ms/step, 1 thread", "ms/step, T threads",
+                  "speed-up", "runs", "wall s", "time units / s"],
+                 [[r["case"], r["layer"], r["threads"], r["ms_step_1"], r["ms_step_T"],
+                   r["speedup"] and f"{float(r['speedup']):.2f}x", r["runs"], r["wall_s"],
+                   r["units_per_s"]] for r in rows])
+
+
 TABLES = {
+    "threads": t_threads,
     "cells-1e4": t_cells_1e4,
     "stabiliser": t_stabiliser,
     "stabiliser-statistics": t_stabiliser_statistics,

@@ -309,7 +309,7 @@ def write_csv(sweep: Sweep, results: dict[int, dict], path=None,
     tmp = path.with_name(path.name + ".part")
     cols = list(dict.fromkeys(k for r in rows for k in r))
     with open(tmp, "w", newline="") as f:
-        w = csv.DictWriter(f, fieldnames=cols)
+        w = csv.DictWriter(f, fieldnames=cols, lineterminator="\n")
         w.writeheader()
         for r in rows:
             w.writerow({k: (f"{v:.6g}" if isinstance(v, float) else v) for k, v in r.items()})

@@ -65,7 +65,22 @@ def _with_layer(layer, fn, *args):
             os.environ["NUMBA_THREADING_LAYER"] = old
 
 
-def scaling(tree, geometries, threads, runs, steps, layers):
+def _append(csv_path, row):
+    """One result row appended to ``csv_path`` (header written with the first row)."""
+    if csv_path is None:
+        return
+    import csv
+
+    path = Path(csv_path)
+    new = not path.exists()
+    with open(path, "a", newline="") as fh:
+        w = csv.DictWriter(fh, fieldnames=list(row))
+        if new:
+            w.writeheader()
+        w.writerow(row)
+
+
+def scaling(tree, geometries, threads, runs, steps, layers, csv_path=None):
     for geometry in geometries:
         configs = [(1, None)] + [(threads, layer) for layer in layers]
         ms = {c: [] for c in configs}
@@ -82,6 +97,11 @@ def scaling(tree, geometries, threads, runs, steps, layers):
             many = np.median(ms[(t, layer)])
             print(f"{geometry}: 1 thread {one:.2f} ms/step, {t} threads ({layer}) "
                   f"{many:.2f} ms/step (medians of {runs}): {one / many:.2f}x", flush=True)
+            _append(csv_path, {"case": geometry, "layer": layer, "threads": t,
+                               "ms_step_1": f"{one:.3g}", "ms_step_T": f"{many:.3g}",
+                               "speedup": f"{one / many:.3g}", "runs": runs,
+                               "wall_s": "", "units_per_s": "",
+                               "load": f"{os.getloadavg()[0]:.2f}"})
 
 
 def _toml(v) -> str:
@@ -90,7 +110,7 @@ def _toml(v) -> str:
     return f'"{v}"' if isinstance(v, str) else f"{v:g}" if isinstance(v, float) else str(v)
 
 
-def protocol(tree, name, threads, fields, duration=None, relax=None):
+def protocol(tree, name, threads, fields, duration=None, relax=None, csv_path=None):
     sets = dict(PROTOCOLS[name], **{"numerics.threads": threads})
     if not fields:
         sets["output.fields"] = False
@@ -112,6 +132,10 @@ def protocol(tree, name, threads, fields, duration=None, relax=None):
     total = (30000.0 if duration is None else duration) + (2000.0 if relax is None else relax)
     print(f"protocol {name}, {threads} thread(s): {wall:.1f} s wall for {total:g} time "
           f"units ({total / wall:.0f} per second)", flush=True)
+    _append(csv_path, {"case": f"protocol {name}", "layer": os.environ.get(
+        "NUMBA_THREADING_LAYER", ""), "threads": threads, "ms_step_1": "", "ms_step_T": "",
+        "speedup": "", "runs": 1, "wall_s": f"{wall:.1f}", "units_per_s": f"{total / wall:.0f}",
+        "load": f"{os.getloadavg()[0]:.2f}"})
 
 
 def main(argv=None):
@@ -130,6 +154,7 @@ def main(argv=None):
     p.add_argument("--layers", nargs="+", default=["omp", "workqueue"],
                    help="numba threading layers to time the thread count under "
                         "(NUMBA_THREADING_LAYER; default: omp workqueue)")
+    p.add_argument("--csv", help="append the results to this CSV (one row per setting)")
     p.add_argument("--keep-wisdom", action="store_true",
                    help="plan with the cached FFTW wisdom instead of a fresh one")
     args = p.parse_args(argv)
@@ -139,9 +164,11 @@ def main(argv=None):
         os.environ["XDG_CACHE_HOME"] = tempfile.mkdtemp(prefix="threads-wisdom-")
     if args.protocol:
         for name in args.protocol:
-            protocol(args.tree, name, args.threads, args.fields, args.duration, args.relax)
+            protocol(args.tree, name, args.threads, args.fields, args.duration, args.relax,
+                     args.csv)
         return 0
-    scaling(args.tree, args.geometry, args.threads, args.runs, args.steps, args.layers)
+    scaling(args.tree, args.geometry, args.threads, args.runs, args.steps, args.layers,
+            args.csv)
     return 0
 
 
