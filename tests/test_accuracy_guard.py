@@ -59,7 +59,7 @@ def test_estimate_scales_like_dt_to_the_order(scheme, p):
 
 def test_on_windows_the_estimate_is_the_box_one_and_the_origin_is_copied():
     box = estimate("sbdf2", 0.1)[0]
-    win, sim, st = estimate("sbdf2", 0.1, **{"numerics.window": 24})
+    win, sim, st = estimate("sbdf2", 0.1, **{"numerics.window": 22})
     assert st.origin is not None
     # measured 13 %: the cells relax a little differently on windows
     assert win == pytest.approx(box, rel=0.25)
