@@ -2,8 +2,8 @@
 
     .venv/bin/python runs/discrepancy.py [SWEEP_DIR ...]   # -> runs/results/discrepancy.csv
 
-For every finished run of the given sweep directories (default the zeta lines in
-out/sweeps/), the rate is recomputed from its neighbour record with one choice changed
+For every finished run of the given sweep directories (default the shape rule's zeta
+lines in out/sweeps/), the rate is recomputed from its neighbour record with one choice changed
 at a time: the sampling interval (every 10, 20, 50, 100 time units), the neighbour
 criterion (single thresholds 0.15 and 0.3 instead of the 0.3/0.15 hysteresis), and the
 sampled stretch (t >= 2000, t >= 20000, instead of t >= 10000). Rows are averaged over
@@ -49,9 +49,14 @@ def run_rates(path: Path) -> dict:
     return out
 
 
+# the shape rule's zeta lines at the caption's parameters (not the rule, box or D_pol
+# controls, which would mix other factors into a row)
+LINES = ("zeta_line", "zeta_line_local", "zeta_line_local_w48", "zeta_line_local_strong")
+
+
 def main(argv=None):
     dirs = [Path(d) for d in (argv or sys.argv[1:])] or \
-        sorted((ROOT / "out" / "sweeps").glob("zeta_line*"))
+        [ROOT / "out" / "sweeps" / name for name in LINES]
     per = []
     for d in dirs:
         for p in sorted(d.glob("*.nc")):

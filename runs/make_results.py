@@ -176,8 +176,120 @@ def t_window_check(_):
         if body else "(not run yet)\n"
 
 
+def crossover(rows, x="model.zeta", threshold=0.15):
+    """Where the seed-mean rate first crosses ``threshold`` along ``x``, interpolated
+    linearly in ``log rate`` between the two points that bracket it (``nan`` where no
+    pair does); a rate of 0 is taken as 1e-4, the figures' floor."""
+    pts = sorted((xv, mean_se(r["rearrangement_rate"] for r in rs)[0])
+                 for (_, xv), rs in points(rows, x, by=()).items())
+    pts = [(xv, max(m, 1e-4)) for xv, m in pts if math.isfinite(m)]
+    for (x0, r0), (x1, r1) in zip(pts, pts[1:]):
+        if r0 < threshold <= r1:
+            f = (math.log(threshold) - math.log(r0)) / (math.log(r1) - math.log(r0))
+            return x0 + f * (x1 - x0)
+    return math.nan
+
+
+def local_line():
+    """The local formulation's zeta line (shape rule, 233 cells)."""
+    return [r for name in ("zeta_line_local", "zeta_line_local_w48", "zeta_line_local_strong")
+            for r in read(name) if r.get("state") != "diverged"]
+
+
+def t_crossover(_):
+    """The crossover in zeta of each line, at the paper's threshold (0.15 for 233 cells,
+    scaled with the cell count) and at ten times it (the paper's rate read per sub-step
+    of 0.1 time units)."""
+    lines = [("cell", "shape", 233, [r for r in read("zeta_line")
+                                     if r.get("state") != "diverged"]),
+             ("cell", "velocity", 233, [r for r in read("zeta_line_rules")
+                                        if r["model.polarity.mode"] == "velocity"]),
+             ("cell", "brownian", 233, [r for r in read("zeta_line_rules")
+                                        if r["model.polarity.mode"] == "brownian"]),
+             ("local", "shape", 233, local_line()),
+             ("local", "shape", 58, [r for n in ("size_local_58", "size_local_58_box")
+                                     for r in read(n) if r.get("state") != "diverged"]),
+             ("local", "shape, alpha = 0, omega = 0.005, J_pol = 0.1 (Fig. 2c)", 233,
+              [r for r in read("fig2c_local_zeta") if r.get("state") != "diverged"])]
+    body = []
+    for vel, mode, n, rows in lines:
+        if not rows:
+            continue
+        zs = sorted({num(r["model.zeta"]) for r in rows})
+        scale = n / PAPER_CELLS
+        c1, c10 = (crossover(rows, threshold=t * scale) for t in (0.15, 1.5))
+        body.append([vel, mode, str(n), ", ".join(f"{z:g}" for z in zs),
+                     "" if not math.isfinite(c1) else sig(c1, 3),
+                     "" if not math.isfinite(c10) else sig(c10, 3)])
+    return table(["velocity", "polarity", "cells", "zeta run", "crossover (rate 0.15)",
+                  "crossover (rate 1.5: per sub-step of 0.1)"], body)
+
+
+def t_size(_):
+    """58 cells against 233 at the same zeta: the rate per cell (scaled to 233)."""
+    small = [r for n in ("size_local_58", "size_local_58_box") for r in read(n)]
+    if not small:
+        return "(not run yet)\n"
+    big = points(local_line(), "model.zeta", by=())
+    body = []
+    for (_, zeta), rs in points(small, "model.zeta", by=()).items():
+        ran = [r for r in rs if r.get("state") != "diverged"]
+        bs = big.get(((), zeta), [])
+        line = [f"{zeta:g}", str(len(ran)), str(len(bs))]
+        m, se, _ = mean_se(num(r["rearrangement_rate"]) * PAPER_CELLS / 58 for r in ran)
+        line += [pm(m, se), pm(*mean_se(r["rearrangement_rate"] for r in bs)[:2])]
+        for o in OBS[1:]:
+            line += [pm(*mean_se(r[o] for r in ran)[:2]), pm(*mean_se(r[o] for r in bs)[:2])]
+        body.append(line)
+    head = ["zeta", "seeds: 58", "seeds: 233", "rate x 233/58: 58 cells", "rate: 233 cells"]
+    for o in ("D", "V", "V_a"):
+        head += [f"{o}: 58", f"{o}: 233"]
+    return table(head, body)
+
+
+def t_relax(_):
+    rows = read("relax_local")
+    if not rows:
+        return "(not run yet)\n"
+    line = [r for r in read("zeta_line_local") if num(r["model.zeta"]) == 0.015]
+    body = []
+    for relax, rs in [(num(r["cells.relax"]), [r]) for r in rows] + [(2000.0, line)]:
+        if not rs:
+            continue
+        body.append([f"{relax:g}", str(len(rs))] + [pm(*mean_se(r[o] for r in rs)[:2])
+                                                   for o in OBS])
+    body.sort(key=lambda c: float(c[0]))
+    return table(["relaxation", "seeds", "rate", "D", "V", "V_a"], body)
+
+
+PAPER_FIG2C = {(0.0, 0.034): "Movie 1: liquid, near the unjamming boundary",
+               (0.0, 0.02): "",
+               (0.062, 0.0): "Movie 2: liquid, near the unjamming boundary",
+               (0.02, 0.0): "Fig. 4a: jammed",
+               (0.04, 0.0): ""}
+
+
+def t_fig2c_axes(_):
+    rows = read("fig2c_local_zeta") + read("fig2c_local_alpha")
+    if not rows:
+        return "(not run yet)\n"
+    body = []
+    for r in sorted(rows, key=lambda r: (num(r["model.alpha"]) if "model.alpha" in r else 0,
+                                         num(r.get("model.zeta", 0)))):
+        a = num(r.get("model.alpha", 0.0))
+        z = num(r.get("model.zeta", 0.0))
+        ok = r.get("state") != "diverged"
+        body.append([f"{a:g}", f"{z:g}", PAPER_FIG2C.get((a, z), "")]
+                    + [sig(r[o]) if ok else "" for o in OBS]
+                    + [("jammed" if num(r["rearrangement_rate"]) < 0.15 else "liquid")
+                       if ok else "stopped by a guard"])
+    return table(["alpha", "zeta", "the paper", "rate", "D", "V", "V_a", "by the rate"], body)
+
+
 TABLES = {"zeta_line": t_zeta_line, "discrepancy": t_discrepancy, "fig4ab": t_fig4ab,
-          "box_check": t_box_check, "dpol": t_dpol, "window_check": t_window_check}
+          "box_check": t_box_check, "dpol": t_dpol, "window_check": t_window_check,
+          "crossover": t_crossover, "size": t_size, "relax": t_relax,
+          "fig2c_axes": t_fig2c_axes}
 
 
 def figure_line(rows, x, path, title, paper_x=None):
@@ -222,6 +334,47 @@ def figure_line(rows, x, path, title, paper_x=None):
     return path
 
 
+def figure_crossover(path):
+    """The rate against zeta of every line that places the crossover: both formulations
+    on 233 cells, the local one on 58 (per cell, scaled to 233) and at Fig. 2c's
+    parameters (alpha = 0, omega = 0.005); the thresholds 0.15 and 1.5 dotted."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    lines = [("rigid cells, 233", [r for r in read("zeta_line")], 1.0, "s--"),
+             ("local, 233", local_line(), 1.0, "o-"),
+             ("local, 58 (x 233/58)", [r for n in ("size_local_58", "size_local_58_box")
+                                       for r in read(n)], PAPER_CELLS / 58, "^-"),
+             ("local, alpha = 0, omega = 0.005, 233", read("fig2c_local_zeta"), 1.0, "D:")]
+    fig, ax = plt.subplots(figsize=(6.2, 4.2))
+    for label, rows, scale, style in lines:
+        rows = [r for r in rows if r.get("state") != "diverged"]
+        if not rows:
+            continue
+        pts = [(z, mean_se(num(r["rearrangement_rate"]) * scale for r in rs))
+               for (_, z), rs in points(rows, "model.zeta", by=()).items()]
+        ax.errorbar([p[0] for p in pts], [max(p[1][0], 1e-4) for p in pts],
+                    yerr=[p[1][1] if math.isfinite(p[1][1]) else 0.0 for p in pts],
+                    fmt=style, ms=4, capsize=2, label=label)
+    for t in (0.15, 1.5):
+        ax.axhline(t, color="0.5", ls=":", lw=1)
+    ax.axvline(0.025, color="C3", ls=":", lw=1, label="the paper's crossover (Fig. 4c)")
+    ax.axvline(0.034, color="C4", ls=":", lw=1, label="Movie 1: near the boundary")
+    ax.set_yscale("log")
+    ax.set_ylim(bottom=1e-4)
+    ax.set_xlabel("zeta")
+    ax.set_ylabel("rearrangement rate (cells per unit time, 233 cells)")
+    ax.legend(fontsize=7)
+    ax.set_title("Where the layer unjams: full protocol, mean ± se over seeds", fontsize=9)
+    fig.tight_layout()
+    FIGURES.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
+
+
 def main(argv=None) -> int:
     p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     p.add_argument("--check", action="store_true", help="write nothing; exit 1 if stale")
@@ -241,6 +394,7 @@ def main(argv=None) -> int:
                           "233 cells, 108 x 108, relax 2000, t = 10000-30000; alpha = omega = "
                           "0.01, J_pol = 0.12 (Figs. 4c, 5a, 6b, 6d); dotted red: the paper's "
                           "crossover zeta ~ 0.025", paper_x=0.025))
+    print(figure_crossover(FIGURES / "crossover.png"))
     print(f"wrote {md}")
     return 0
 
