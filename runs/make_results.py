@@ -281,9 +281,10 @@ def t_fig2c_axes(_):
         ok = r.get("state") != "diverged"
         body.append([f"{a:g}", f"{z:g}", PAPER_FIG2C.get((a, z), "")]
                     + [sig(r[o]) if ok else "" for o in OBS]
-                    + [("jammed" if num(r["rearrangement_rate"]) < 0.15 else "liquid")
-                       if ok else "stopped by a guard"])
-    return table(["alpha", "zeta", "the paper", "rate", "D", "V", "V_a", "by the rate"], body)
+                    + [(("jammed" if num(r["rearrangement_rate"]) < t else "liquid")
+                        if ok else "stopped by a guard") for t in (0.15, 1.5)])
+    return table(["alpha", "zeta", "the paper", "rate", "D", "V", "V_a", "by the rate (0.15)",
+                  "by the rate per sub-step (1.5)"], body)
 
 
 TABLES = {"zeta_line": t_zeta_line, "discrepancy": t_discrepancy, "fig4ab": t_fig4ab,
