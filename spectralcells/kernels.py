@@ -553,6 +553,44 @@ def _pieces(o, w, n):
     return min(w, n - o)
 
 
+def _inline(fn):
+    """A helper compiled into each kernel that calls it (numba inlines its IR), so it
+    takes the caller's flags and costs nothing over the loop written out in place."""
+    if numba is None:
+        return fn
+    return numba.njit(inline="always")(fn)
+
+
+@_inline
+def _sum_row(phi, lap, i, j, gj, o, NX, dxx, dxy, adh, stress, Q, Q4, S, LS, T, SXX, SXY):
+    """Adds row ``j`` of cell ``i`` (box row ``gj``, first box column ``o``) to the sums
+    of :func:`cell_sums`; the serial pass and the one partitioned by rows share it."""
+    wx = phi.shape[2]
+    split = _pieces(o, wx, NX)
+    for piece in range(2):
+        k0, k1 = (0, split) if piece == 0 else (split, wx)
+        off = o if piece == 0 else o - NX
+        for k in range(k0, k1):
+            gk = np.uintp(k + off)
+            f = phi[i, j, k]
+            f2 = f * f
+            Q[gj, gk] += f2
+            Q4[gj, gk] += f2 * f2
+            if adh:
+                lp = lap[i, j, k]
+                S[gj, gk] += f
+                LS[gj, gk] += lp
+                T[gj, gk] += f * lp
+        if stress:
+            # a loop of its own: in the one above it costs the box's scatter a sixth
+            # more, although never taken there
+            for k in range(k0, k1):
+                gk = np.uintp(k + off)
+                f = phi[i, j, k]
+                SXX[gj, gk] += dxx * f
+                SXY[gj, gk] += dxy * f
+
+
 @_jit
 def cell_sums(phi, lap, oy, ox, order, Dxx, Dxy, adh, stress, NY, NX):
     """The sums over cells that the interactions need, scattered onto the ``NY x NX``
@@ -578,31 +616,9 @@ def cell_sums(phi, lap, oy, ox, order, Dxx, Dxy, adh, stress, NY, NX):
         i = np.uintp(order[ii])
         dxx = Dxx[i]
         dxy = Dxy[i]
-        split = _pieces(ox[i], wx, NX)
         for j in range(wy):
-            gj = np.uintp(_wrap(oy[i], j, NY))
-            for piece in range(2):
-                k0, k1 = (0, split) if piece == 0 else (split, wx)
-                off = ox[i] if piece == 0 else ox[i] - NX
-                for k in range(k0, k1):
-                    gk = np.uintp(k + off)
-                    f = phi[i, j, k]
-                    f2 = f * f
-                    Q[gj, gk] += f2
-                    Q4[gj, gk] += f2 * f2
-                    if adh:
-                        lp = lap[i, j, k]
-                        S[gj, gk] += f
-                        LS[gj, gk] += lp
-                        T[gj, gk] += f * lp
-                if stress:
-                    # a loop of its own: in the one above it costs the box's scatter
-                    # a sixth more, although never taken there
-                    for k in range(k0, k1):
-                        gk = np.uintp(k + off)
-                        f = phi[i, j, k]
-                        SXX[gj, gk] += dxx * f
-                        SXY[gj, gk] += dxy * f
+            _sum_row(phi, lap, i, j, np.uintp(_wrap(oy[i], j, NY)), ox[i], NX, dxx, dxy,
+                     adh, stress, Q, Q4, S, LS, T, SXX, SXY)
     return Q, Q4, S, LS, T, SXX, SXY
 
 
@@ -662,29 +678,8 @@ def _cell_sums_rows(phi, lap, oy, ox, order, Dxx, Dxy, adh, stress, NY, NX):
         for c in range(start[row], start[row + 1]):
             i = np.uintp(order[cells[c]])
             j = _window_row(row, oy[i], wy, NY)
-            dxx = Dxx[i]
-            dxy = Dxy[i]
-            split = _pieces(ox[i], wx, NX)
-            for piece in range(2):
-                k0, k1 = (0, split) if piece == 0 else (split, wx)
-                off = ox[i] if piece == 0 else ox[i] - NX
-                for k in range(k0, k1):
-                    gk = np.uintp(k + off)
-                    f = phi[i, j, k]
-                    f2 = f * f
-                    Q[gj, gk] += f2
-                    Q4[gj, gk] += f2 * f2
-                    if adh:
-                        lp = lap[i, j, k]
-                        S[gj, gk] += f
-                        LS[gj, gk] += lp
-                        T[gj, gk] += f * lp
-                if stress:
-                    for k in range(k0, k1):
-                        gk = np.uintp(k + off)
-                        f = phi[i, j, k]
-                        SXX[gj, gk] += dxx * f
-                        SXY[gj, gk] += dxy * f
+            _sum_row(phi, lap, i, j, gj, ox[i], NX, Dxx[i], Dxy[i], adh, stress,
+                     Q, Q4, S, LS, T, SXX, SXY)
     return Q, Q4, S, LS, T, SXX, SXY
 
 
