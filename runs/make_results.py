@@ -89,7 +89,7 @@ def t_line(rows, x, xlabel):
 
 
 def zeta_rows():
-    return [r for name in ZETA_SWEEPS for r in read(name)]
+    return read_all(ZETA_SWEEPS)
 
 
 def t_zeta_line(_):
@@ -190,27 +190,38 @@ def crossover(rows, x="model.zeta", threshold=0.15):
     return math.nan
 
 
+def ran(rows):
+    """The rows of runs that finished (not stopped by a guard)."""
+    return [r for r in rows if r.get("state") != "diverged"]
+
+
+def read_all(names):
+    return [r for name in names for r in read(name)]
+
+
+# the local formulation's zeta line (shape rule) on 233 cells, and on 58
+LOCAL_LINE = ("zeta_line_local", "zeta_line_local_w48", "zeta_line_local_strong")
+SMALL_LINE = ("size_local_58", "size_local_58_box")
+
+
 def local_line():
-    """The local formulation's zeta line (shape rule, 233 cells)."""
-    return [r for name in ("zeta_line_local", "zeta_line_local_w48", "zeta_line_local_strong")
-            for r in read(name) if r.get("state") != "diverged"]
+    """The local formulation's zeta line (shape rule, 233 cells), runs that finished."""
+    return ran(read_all(LOCAL_LINE))
 
 
 def t_crossover(_):
     """The crossover in zeta of each line, at the paper's threshold (0.15 for 233 cells,
     scaled with the cell count) and at ten times it (the paper's rate read per sub-step
     of 0.1 time units)."""
-    lines = [("cell", "shape", 233, [r for r in read("zeta_line")
-                                     if r.get("state") != "diverged"]),
+    lines = [("cell", "shape", 233, ran(read("zeta_line"))),
              ("cell", "velocity", 233, [r for r in read("zeta_line_rules")
                                         if r["model.polarity.mode"] == "velocity"]),
              ("cell", "brownian", 233, [r for r in read("zeta_line_rules")
                                         if r["model.polarity.mode"] == "brownian"]),
              ("local", "shape", 233, local_line()),
-             ("local", "shape", 58, [r for n in ("size_local_58", "size_local_58_box")
-                                     for r in read(n) if r.get("state") != "diverged"]),
+             ("local", "shape", 58, ran(read_all(SMALL_LINE))),
              ("local", "shape, alpha = 0, omega = 0.005, J_pol = 0.1 (Fig. 2c)", 233,
-              [r for r in read("fig2c_local_zeta") if r.get("state") != "diverged"])]
+              ran(read("fig2c_local_zeta")))]
     body = []
     for vel, mode, n, rows in lines:
         if not rows:
@@ -227,19 +238,19 @@ def t_crossover(_):
 
 def t_size(_):
     """58 cells against 233 at the same zeta: the rate per cell (scaled to 233)."""
-    small = [r for n in ("size_local_58", "size_local_58_box") for r in read(n)]
+    small = read_all(SMALL_LINE)
     if not small:
         return "(not run yet)\n"
     big = points(local_line(), "model.zeta", by=())
     body = []
     for (_, zeta), rs in points(small, "model.zeta", by=()).items():
-        ran = [r for r in rs if r.get("state") != "diverged"]
+        done = ran(rs)
         bs = big.get(((), zeta), [])
-        line = [f"{zeta:g}", str(len(ran)), str(len(bs))]
-        m, se, _ = mean_se(num(r["rearrangement_rate"]) * PAPER_CELLS / 58 for r in ran)
+        line = [f"{zeta:g}", str(len(done)), str(len(bs))]
+        m, se, _ = mean_se(num(r["rearrangement_rate"]) * PAPER_CELLS / 58 for r in done)
         line += [pm(m, se), pm(*mean_se(r["rearrangement_rate"] for r in bs)[:2])]
         for o in OBS[1:]:
-            line += [pm(*mean_se(r[o] for r in ran)[:2]), pm(*mean_se(r[o] for r in bs)[:2])]
+            line += [pm(*mean_se(r[o] for r in done)[:2]), pm(*mean_se(r[o] for r in bs)[:2])]
         body.append(line)
     head = ["zeta", "seeds: 58", "seeds: 233", "rate x 233/58: 58 cells", "rate: 233 cells"]
     for o in ("D", "V", "V_a"):
@@ -346,12 +357,11 @@ def figure_crossover(path):
 
     lines = [("rigid cells, 233", [r for r in read("zeta_line")], 1.0, "s--"),
              ("local, 233", local_line(), 1.0, "o-"),
-             ("local, 58 (x 233/58)", [r for n in ("size_local_58", "size_local_58_box")
-                                       for r in read(n)], PAPER_CELLS / 58, "^-"),
+             ("local, 58 (x 233/58)", read_all(SMALL_LINE), PAPER_CELLS / 58, "^-"),
              ("local, alpha = 0, omega = 0.005, 233", read("fig2c_local_zeta"), 1.0, "D:")]
     fig, ax = plt.subplots(figsize=(6.2, 4.2))
     for label, rows, scale, style in lines:
-        rows = [r for r in rows if r.get("state") != "diverged"]
+        rows = ran(rows)
         if not rows:
             continue
         pts = [(z, mean_se(num(r["rearrangement_rate"]) * scale for r in rs))

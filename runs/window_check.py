@@ -10,18 +10,19 @@ cell windows). This reruns the windows' point (seed 1, the paper's protocol) wit
 smaller step or the second-order scheme: if the observables move to the box's, the step
 is the cause. Rows go to runs/results/window_check.csv.
 """
-import csv
 import sys
 import time
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT / "validation"))
 
 
 def main(argv):
     from spectralcells import analysis as an, sweep as sw
     from spectralcells import scene as sc
     from spectralcells.runner import run_scene
+    from _common import append_row
 
     scheme, dt = argv[0], float(argv[1])
     seed = int(argv[2]) if len(argv) > 2 else 1
@@ -38,13 +39,7 @@ def main(argv):
            "seed": seed, **{k: f"{r[k]:.6g}" for k in ("rearrangement_rate", "deformation",
                                                    "speed", "vicsek")},
            "wall": f"{time.perf_counter() - t0:.1f}"}
-    path = ROOT / "runs" / "results" / "window_check.csv"
-    new = not path.exists()
-    with open(path, "a", newline="") as fh:
-        w = csv.DictWriter(fh, fieldnames=list(row))
-        if new:
-            w.writeheader()
-        w.writerow(row)
+    append_row(ROOT / "runs" / "results" / "window_check.csv", row)
     print(row)
 
 

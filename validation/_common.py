@@ -42,6 +42,20 @@ def write_rows(path, rows) -> Path:
     return path
 
 
+def append_row(path, row) -> Path:
+    """``row`` (a dict) appended to the CSV file at ``path``, the header written with the
+    file's first row."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    new = not path.exists()
+    with open(path, "a", newline="") as fh:
+        w = csv.DictWriter(fh, fieldnames=list(row))
+        if new:
+            w.writeheader()
+        w.writerow(row)
+    return path
+
+
 def cached(path, compute):
     """``compute()``, pickled to ``path`` the first time and read back from it after
     (runs that take minutes: the converged references)."""

@@ -45,6 +45,7 @@ ROOT = HERE.parents[1]
 sys.path.insert(0, str(HERE.parent))
 
 import ab_step  # noqa: E402
+from _common import append_row  # noqa: E402
 
 PROTOCOLS = {
     "local": {"model.velocity": "local", "time.scheme": "sbdf2", "time.dt": 2.0,
@@ -66,18 +67,8 @@ def _with_layer(layer, fn, *args):
 
 
 def _append(csv_path, row):
-    """One result row appended to ``csv_path`` (header written with the first row)."""
-    if csv_path is None:
-        return
-    import csv
-
-    path = Path(csv_path)
-    new = not path.exists()
-    with open(path, "a", newline="") as fh:
-        w = csv.DictWriter(fh, fieldnames=list(row))
-        if new:
-            w.writeheader()
-        w.writerow(row)
+    if csv_path is not None:
+        append_row(csv_path, row)
 
 
 def scaling(tree, geometries, threads, runs, steps, layers, csv_path=None):
