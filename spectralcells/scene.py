@@ -493,18 +493,21 @@ def validate(s: Scene) -> None:
         _check(nu.window <= min(Lx, Ly),
                f"numerics.window = {nu.window:g} is larger than the box {Lx:g}x{Ly:g} "
                "(0 puts every cell on the whole box)")
-        # SBDF2 on windows that leave a gap narrower than a cell between a window and
-        # its periodic image diverged in every case measured (R = 4: gaps 0-9 on boxes of
-        # 32-60, at dt = 1, 0.5 and 0.25; gaps of 10 and more ran, and SBDF1 ran at gap
-        # 6): docs/reliability.md, "Windows nearly the size of the box"
+        # SBDF2 in the local formulation on windows that leave a gap narrower than a
+        # cell between a window and its periodic image diverged in every layer measured
+        # (cells at random over the box, R = 4: gaps 0-9 on boxes of 32-60, at dt = 1,
+        # 0.5 and 0.25); gaps of 10 and more ran, as did SBDF1, rigid cells at gap 0 and
+        # clusters placed inside the box: docs/reliability.md, "Windows nearly the size
+        # of the box"
         gap = min(Lx, Ly) - nu.window
-        _check(t.scheme != "sbdf2" or gap >= 2 * c.radius + 2 * d.spacing,
+        layer = m.velocity == "local" and c.init == "random"
+        _check(t.scheme != "sbdf2" or not layer or gap >= 2 * c.radius + 2 * d.spacing,
                f"numerics.window = {nu.window:g} leaves a gap of {gap:g} between a window "
                f"and its periodic image on the {Lx:g}x{Ly:g} box, narrower than a cell "
-               f"(2 R + 2 h = {2 * c.radius + 2 * d.spacing:g}): SBDF2 diverges on such "
-               f"windows whatever time.dt; use numerics.window <= "
-               f"{min(Lx, Ly) - 2 * c.radius - 2 * d.spacing:g}, or the whole box "
-               "(numerics.window = 0), which costs about the same here")
+               f"(2 R + 2 h = {2 * c.radius + 2 * d.spacing:g}): SBDF2 in the local "
+               f"formulation diverges on such windows whatever time.dt; use "
+               f"numerics.window <= {min(Lx, Ly) - 2 * c.radius - 2 * d.spacing:g}, or the "
+               "whole box (numerics.window = 0), which costs about the same here")
         _check(nu.window >= 4 * c.radius,
                f"numerics.window = {nu.window:g} cannot hold a cell of radius {c.radius:g} "
                f"and its interface: use at least {4 * c.radius:g}; {8 * c.radius:g} (8 R) "

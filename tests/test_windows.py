@@ -220,13 +220,26 @@ def test_windowed_output_is_on_the_box(tmp_path):
     ({"numerics.window": 60.0}, "larger than the box"),
     ({"numerics.window": 12.0}, "cannot hold a cell"),
     ({"numerics.window": -1.0}, "must be > 0"),
-    ({"numerics.window": 48.0, "time.scheme": "sbdf2"}, "gap of 6 .* narrower than a cell"),
+    ({"numerics.window": 48.0, "time.scheme": "sbdf2", "model.velocity": "local"},
+     "gap of 6 .* narrower than a cell"),
     ({"numerics.window": 32.0, "model.velocity": "local", "numerics.advection": "translate"},
      "model.velocity = 'cell'"),
 ])
 def test_bad_windows_are_refused(over, words):
     with pytest.raises(SceneError, match=words):
         make_scene(open("runs/quickstart.toml").read(), **over)
+
+
+@pytest.mark.parametrize("path, over", [
+    # rigid cells ran at gaps of 0 and 6, a centred cluster in the local formulation at
+    # a gap of 4 (docs/reliability.md, "Windows nearly the size of the box")
+    ("runs/quickstart.toml", {"numerics.window": 54.0, "time.scheme": "sbdf2"}),
+    ("validation/scenes/seven_cells.toml", {"numerics.window": 32.0, "time.scheme": "sbdf2",
+                                            "model.velocity": "local"}),
+])
+def test_large_windows_that_ran_are_accepted(path, over):
+    sc = make_scene(open(path).read(), **over)
+    assert sc.numerics.window == over["numerics.window"]
 
 
 def test_windowed_free_energy_matches_box():
