@@ -32,7 +32,9 @@ LABELS = {"rearrangement_rate": "rearrangement rate", "deformation": "deformatio
 PAPER_CELLS = 233
 # the sweeps of the zeta line (Figs. 4c, 5a, 6b, 6d): both formulations, all polarity rules
 ZETA_SWEEPS = ("zeta_line", "zeta_line_rules", "zeta_line_local", "zeta_line_local_w48",
-               "zeta_line_local_strong")
+               "zeta_line_local_strong", "zeta_line_local_rules")
+# the alpha line at zeta = 0.005 (Figs. 5c, 6a, 6c): the local formulation, dt = 1 and 0.5
+ALPHA_SWEEPS = ("alpha_line_local_zeta0.005", "alpha_line_local_strong")
 
 
 def read(name: str) -> list[dict]:
@@ -219,6 +221,10 @@ def t_crossover(_):
              ("cell", "brownian", 233, [r for r in read("zeta_line_rules")
                                         if r["model.polarity.mode"] == "brownian"]),
              ("local", "shape", 233, local_line()),
+             ("local", "velocity", 233, [r for r in ran(read("zeta_line_local_rules"))
+                                         if r["model.polarity.mode"] == "velocity"]),
+             ("local", "brownian", 233, [r for r in ran(read("zeta_line_local_rules"))
+                                         if r["model.polarity.mode"] == "brownian"]),
              ("local", "shape", 58, ran(read_all(SMALL_LINE))),
              ("local", "shape, alpha = 0, omega = 0.005, J_pol = 0.1 (Fig. 2c)", 233,
               ran(read("fig2c_local_zeta")))]
@@ -298,10 +304,245 @@ def t_fig2c_axes(_):
                   "by the rate per sub-step (1.5)"], body)
 
 
+# ---- figure by figure: the paper's statements against the full-size runs ----------
+
+def where(rows, **match):
+    """The finished rows whose columns equal ``match`` (``model_zeta`` for
+    ``model.zeta``; numbers compared as numbers, text as text)."""
+    def eq(r, k, v):
+        got = r.get(k.replace("_", ".", 1) if k.startswith("model_") else k, "")
+        return got == v if isinstance(v, str) else num(got) == v
+    return [r for r in ran(rows) if all(eq(r, k, v) for k, v in match.items())]
+
+
+def mean(rows, o):
+    return mean_se(r[o] for r in rows)[0]
+
+
+def rule_rows(rows, mode):
+    return [r for r in ran(rows) if r.get("model.polarity.mode", "shape") == mode]
+
+
+def line(rows, x, o):
+    """``[(x, seed mean of o)]`` along ``x``, finished runs."""
+    return [(xv, mean(rs, o)) for (_, xv), rs in points(ran(rows), x, by=()).items()]
+
+
+def steepest(pts, log=False):
+    """The interval ``(x0, x1)`` of ``pts`` where ``o`` (or ``log o``) rises fastest."""
+    f = (lambda y: math.log(max(y, 1e-12))) if log else (lambda y: y)
+    best = max(zip(pts, pts[1:]), key=lambda ab: (f(ab[1][1]) - f(ab[0][1]))
+               / (ab[1][0] - ab[0][0]), default=None)
+    return None if best is None else (best[0][0], best[1][0])
+
+
+def yes(ok):
+    return " **agrees**" if ok else " **disagrees**"
+
+
+def fmt_cross(rows, scale=1.0):
+    """The crossover at both thresholds, and whether either is the paper's 0.025
+    (within 25 %)."""
+    if not rows:
+        return ""
+    out = []
+    for t in (0.15, 1.5):
+        c = crossover(rows, threshold=t * scale)
+        out.append(f"{sig(c, 2)} (rate {t:g})" + yes(abs(c / 0.025 - 1) < 0.25)
+                   if math.isfinite(c) else f"none in range (rate {t:g})")
+    return "; ".join(out)
+
+
+def rigid_zeta(mode="shape"):
+    return ran(read("zeta_line")) if mode == "shape" else rule_rows(read("zeta_line_rules"), mode)
+
+
+def local_zeta(mode="shape"):
+    return local_line() if mode == "shape" else rule_rows(read("zeta_line_local_rules"), mode)
+
+
+def both(text):
+    """An evidence function applying ``text(zeta line of one formulation)`` to each."""
+    return lambda: (text(rigid_zeta), text(local_zeta))
+
+
+def c_crossover(get):
+    return fmt_cross(get())
+
+
+def c_rules(get):
+    got = {m: crossover(get(m)) for m in ("shape", "velocity", "brownian") if get(m)}
+    got = {m: c for m, c in got.items() if math.isfinite(c)}
+    if len(got) < 2:
+        return ("crossover (rate 0.15): " + ", ".join(f"{m} {sig(c, 2)}" for m, c in got.items())
+                + "; one rule only") if got else ""
+    spread = max(got.values()) / min(got.values()) - 1
+    return ("crossover (rate 0.15): " + ", ".join(f"{m} {sig(c, 2)}" for m, c in got.items())
+            + f"; spread {100 * spread:.0f} %" + yes(spread < 0.25))
+
+
+def c_d_steepest(get):
+    iv = steepest(line(get(), "model.zeta", "deformation"))
+    return "" if iv is None else (f"steepest between zeta = {iv[0]:g} and {iv[1]:g}"
+                                  + yes(iv[0] - 0.005 <= 0.025 <= iv[1] + 0.005))
+
+
+def c_v_zeta(get):
+    rows = get()
+    iv = steepest(line(rows, "model.zeta", "speed"), log=True)
+    c = crossover(rows)
+    return "" if iv is None else (f"log V steepest between zeta = {iv[0]:g} and {iv[1]:g}; "
+                                  f"this formulation's crossover {sig(c, 2)}"
+                                  + yes(iv[0] - 0.005 <= c <= iv[1] + 0.005))
+
+
+def fig2c_rows(vel):
+    """The runs at Fig. 2c's parameters (omega = 0.005, shape rule): Fig. 4a, b's windows
+    and, in the local formulation, the axes' full-protocol runs."""
+    rows = [r for r in read("fig4ab") if r["model.velocity"] == vel]
+    if vel == "local":
+        rows += [dict(r, **{"model.alpha": "0"}) for r in read("fig2c_local_zeta")]
+        rows += [dict(r, **{"model.zeta": "0"}) for r in read("fig2c_local_alpha")]
+    return rows
+
+
+def c_point(a, z, paper):
+    """The state of the run at (alpha, zeta) by both thresholds; agrees if the paper's
+    state (``"jammed"``, ``"liquid"``, or ``"border"``: liquid within a factor of three of
+    the threshold) holds at either."""
+    def text(vel):
+        rs = where(fig2c_rows(vel), model_alpha=a, model_zeta=z)
+        if not rs:
+            return ""
+        r = mean(rs, "rearrangement_rate")
+        states, good = [], []
+        for t in (0.15, 1.5):
+            got = "jammed" if r < t else "liquid"
+            states.append(f"{got} by {t:g}")
+            if got == paper or (paper == "border" and got == "liquid" and r < 3 * t):
+                good.append(f"{t:g}")
+        return (f"rate {sig(r)}: " + ", ".join(states)
+                + (f" **agrees** at {' and '.join(good)}" if good else " **disagrees**"))
+    return lambda: (text("cell"), text("local"))
+
+
+def alpha_rows():
+    return read_all(ALPHA_SWEEPS)
+
+
+def alpha_evidence(text):
+    """``text`` of the shape rule's alpha line at zeta = 0.005 (local), or of Fig. 2c's
+    alpha axis (zeta = 0, omega = 0.005) where that line has not run."""
+    def f():
+        rows = rule_rows(alpha_rows(), "shape")
+        if rows:
+            return "", text(rows)
+        rows = read("fig2c_local_alpha")
+        return "", (text(rows) + " (zeta = 0, omega = 0.005)") if rows else ""
+    return f
+
+
+def d_alpha(rows):
+    pts = line(rows, "model.alpha", "deformation")
+    rise = len(pts) > 1 and all(b[1] > a[1] for a, b in zip(pts, pts[1:]))
+    return ", ".join(f"D {sig(d)} at alpha = {a:g}" for a, d in pts) + yes(rise)
+
+
+def v_alpha(rows):
+    pts = [(a, v / a) for a, v in line(rows, "model.alpha", "speed") if a]
+    lin = len(pts) > 1 and max(p[1] for p in pts) / min(p[1] for p in pts) < 1.25
+    return ", ".join(f"V/alpha {sig(q, 2)} at {a:g}" for a, q in pts) + yes(lin)
+
+
+def c_flocking():
+    rows = ran(alpha_rows())
+    if not rows:
+        return "", ""
+    top = max(num(r["model.alpha"]) for r in rows)
+    va = {m: mean([r for r in rows if r["model.polarity.mode"] == m
+                   and num(r["model.alpha"]) == top], "vicsek")
+          for m in ("velocity", "shape", "brownian")}
+    va = {m: v for m, v in va.items() if math.isfinite(v)}
+    ok = va.get("velocity", 0) > 0.15 and all(v < 0.15 for m, v in va.items() if m != "velocity")
+    return "", (f"V_a at alpha = {top:g}: " + ", ".join(f"{m} {sig(v, 2)}" for m, v in va.items())
+                + yes(ok and len(va) == 3))
+
+
+def c_flock_zeta(get):
+    pts = line(get("velocity"), "model.zeta", "vicsek")
+    if not pts:
+        return ""
+    ok = pts[0][1] > 0.15 and pts[-1][1] < 0.15
+    return "velocity rule V_a: " + ", ".join(f"{sig(v, 2)} at {z:g}" for z, v in pts) + yes(ok)
+
+
+def c_jammed_vicsek(get):
+    rs = [r for r in get() if num(r["model.zeta"]) == 0.0]
+    if not rs:
+        return ""
+    va = mean(rs, "vicsek")
+    return f"V_a {sig(va, 2)} at rate {sig(mean(rs, 'rearrangement_rate'), 2)}" + yes(va < 0.15)
+
+
+def c_not_run():
+    return "not run at full size", "not run at full size"
+
+
+CLAIMS = [
+    ("4c", "\"a sharp crossover between jammed and liquid dynamics as a function of zeta\" "
+     "(alpha = 0.01); Fig. 5a: \"around zeta = 0.025 which corresponds to the crossover\"",
+     both(c_crossover)),
+    ("4c", "\"very similar behaviour is seen for all choices of the polarity alignment\"",
+     both(c_rules)),
+    ("4a", "jammed at alpha = 0.02, zeta = 0 (omega = 0.005)", c_point(0.02, 0.0, "jammed")),
+    ("4b", "liquid at alpha = 0, zeta = 0.04 (omega = 0.005)", c_point(0.0, 0.04, "liquid")),
+    ("Movie 1", "alpha = 0, zeta = 0.034: \"near the unjamming border\"",
+     c_point(0.0, 0.034, "border")),
+    ("Movie 2", "alpha = 0.062, zeta = 0: \"near the unjamming border\"",
+     c_point(0.062, 0.0, "border")),
+    ("4d", "\"a much smoother increase in the rearrangement rate\" with alpha at zeta = 0.06",
+     c_not_run),
+    ("5a", "\"the increase of D with zeta is particularly pronounced around zeta = 0.025\"",
+     both(c_d_steepest)),
+    ("5b", "D \"steadily increases\" with omega at zeta = 0.06, \"to a lesser extent\"",
+     c_not_run),
+    ("5c", "at zeta = 0.005 \"the polar forces can themselves cause significant elongations\"",
+     alpha_evidence(d_alpha)),
+    ("5d", "at zeta = 0.06 \"adding polar forces has the opposite effect of reducing D\"",
+     c_not_run),
+    ("6a", "\"the cell speed increases linearly with the strength of the polar force\" "
+     "(V / alpha constant within 25 %)", alpha_evidence(v_alpha)),
+    ("6b", "speed rises with zeta, \"a sharp change in the rate of increase around zeta ~ "
+     "0.25\" (0.025 meant: \"again corresponding to the transition\")", both(c_v_zeta)),
+    ("6c, 2d", "flocking (V_a > 0.15) at strong polar force \"just for the case velocity\" "
+     "(zeta = 0.005)", c_flocking),
+    ("6d", "\"inter-cellular driving acts to destroy the flocking\" (alpha = 0.01)",
+     both(c_flock_zeta)),
+    ("2c", "no flocking state in the shape rule's diagram (flocking: V_a > 0.15; zeta = 0, "
+     "alpha = 0.01)", both(c_jammed_vicsek)),
+    ("3", "velocity and vorticity correlations \"persist over ~ 4 cell diameters\" "
+     "(800 cells)", c_not_run),
+]
+
+
+def t_claims(_):
+    body = []
+    for fig, quote, evidence in CLAIMS:
+        rigid, local = evidence()
+        body.append([fig, quote, rigid or "not run", local or "not run"])
+    return table(["Fig.", "the paper", "rigid cells (`cell`), 233 cells",
+                  "local formulation (`local`), 233 cells"], body)
+
+
+def t_alpha_line(_):
+    rows = alpha_rows()
+    return t_line(rows, "model.alpha", "alpha") if rows else "(no runs yet)\n"
+
+
 TABLES = {"zeta_line": t_zeta_line, "discrepancy": t_discrepancy, "fig4ab": t_fig4ab,
           "box_check": t_box_check, "dpol": t_dpol, "window_check": t_window_check,
           "crossover": t_crossover, "size": t_size, "relax": t_relax,
-          "fig2c_axes": t_fig2c_axes}
+          "fig2c_axes": t_fig2c_axes, "claims": t_claims, "alpha_line": t_alpha_line}
 
 
 def figure_line(rows, x, path, title, paper_x=None):
@@ -405,6 +646,11 @@ def main(argv=None) -> int:
                           "233 cells, 108 x 108, relax 2000, t = 10000-30000; alpha = omega = "
                           "0.01, J_pol = 0.12 (Figs. 4c, 5a, 6b, 6d); dotted red: the paper's "
                           "crossover zeta ~ 0.025", paper_x=0.025))
+    rows = alpha_rows()
+    if rows:
+        print(figure_line(rows, "model.alpha", FIGURES / "alpha_line_full.png",
+                          "233 cells, 108 x 108, relax 2000, t = 10000-30000; zeta = 0.005, "
+                          "omega = 0.01, J_pol = 0.12 (Figs. 5c, 6a, 6c), local formulation"))
     print(figure_crossover(FIGURES / "crossover.png"))
     print(f"wrote {md}")
     return 0
