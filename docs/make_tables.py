@@ -547,7 +547,8 @@ def t_threads(results):
     """Two threads against one and the whole protocol, from one quiet sitting
     (threads.csv, ``validation/threads.py --csv``)."""
     rows = read_csv(results, "threads.csv")
-    return table(["case", "numba layer", "threads", "ms/step, 1 thread", "ms/step, T threads",
+    return table(["case", "numba layer (OpenMP's waiting)", "threads", "ms/step, 1 thread",
+                  "ms/step, T threads",
                   "speed-up", "runs", "wall s", "time units / s"],
                  [[r["case"], r["layer"], r["threads"], r["ms_step_1"], r["ms_step_T"],
                    r["speedup"] and f"{float(r['speedup']):.2f}x", r["runs"], r["wall_s"],

@@ -209,3 +209,31 @@ def test_gradient_inputs_are_numpys_products(dtype, rng):
                           np.ascontiguousarray(iky[:, 0].imag), gx.view(g.dtype),
                           gy.view(g.dtype))
         assert np.array_equal(gx, phih * ikx) and np.array_equal(gy, phih * iky)
+
+
+@pytest.mark.parametrize("given, expected", [(None, "10000"), ("123", "123")])
+def test_openmp_spin_is_short_unless_the_user_sets_it(given, expected):
+    """pyFFTW's and numba's OpenMP runtimes both read GOMP_SPINCOUNT when they load:
+    the package shortens their spinning before pyFFTW's import (docs/performance.md,
+    "Threads"), and leaves a user's own value alone."""
+    import os
+    import subprocess
+    import sys
+
+    env = {k: v for k, v in os.environ.items() if k != "GOMP_SPINCOUNT"}
+    if given is not None:
+        env["GOMP_SPINCOUNT"] = given
+    # what GOMP_SPINCOUNT holds at the moment pyFFTW (and its OpenMP runtime) loads
+    code = "\n".join([
+        "import importlib.abc, os, sys",
+        "seen = []",
+        "class Spy(importlib.abc.MetaPathFinder):",
+        "    def find_spec(self, name, path, target=None):",
+        "        if name == 'pyfftw':",
+        "            seen.append(os.environ.get('GOMP_SPINCOUNT'))",
+        "sys.meta_path.insert(0, Spy())",
+        "import spectralcells.grid",
+        "print(seen[0] if seen else 'pyfftw not imported')"])
+    out = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True,
+                         text=True, check=True)
+    assert out.stdout.strip() == expected

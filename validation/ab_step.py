@@ -70,8 +70,13 @@ def one_run(geometry: str, steps: int, threads: int = 1, sets=(), clock="wall") 
 
 def run_one(tree, geometry: str, steps: int, threads: int = 1, sets=(), clock="wall") -> float:
     """Median milliseconds per step of :func:`one_run` in a fresh process on ``tree``."""
-    env = dict(os.environ, PYTHONPATH=str(Path(tree).resolve()), OMP_NUM_THREADS="1",
+    env = dict(os.environ, PYTHONPATH=str(Path(tree).resolve()),
                NUMBA_NUM_THREADS=str(threads))
+    if threads == 1:
+        # BLAS on one thread too; at more threads the environment stays the user's: an
+        # OMP_NUM_THREADS = 1 there changes how the OpenMP runtimes' threads wait, and with
+        # it the timing (docs/performance.md, "Threads")
+        env["OMP_NUM_THREADS"] = "1"
     out = subprocess.run([sys.executable, str(HERE), "--one", geometry, "--steps",
                           str(steps), "--threads", str(threads), "--clock", clock]
                          + [a for s in sets for a in ("--set", s)], env=env,

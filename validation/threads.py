@@ -3,7 +3,10 @@
 1. **Scaling**: the paper scene's step (:mod:`ab_step`'s runs: 233 cells, float64, the
    bench's cached relaxed states, fresh processes) on the whole box and on windows of
    32, at one thread and at ``--threads`` (default 2) under each of numba's threading
-   layers ``--layers`` (``omp``, ``workqueue``), alternated ``--runs`` times so that a
+   layers ``--layers`` (``omp``; ``omp-libgomp``, ``omp-spin``, ``omp-passive``: OpenMP's
+   threads spinning after each pass as GNU OpenMP does by default, for good, or not at
+   all; ``workqueue``; ``--set`` for the local formulation), alternated ``--runs``
+   times so that a
    change of load hits all alike; prints the median ms/step per setting and the ratios.
    Meaningless on a machine whose cores are busy (a thread that waits for a descheduled
    one stalls the step: with ``omp`` on a loaded machine a kernel took 40-300 times its
@@ -54,16 +57,35 @@ PROTOCOLS = {
 }
 
 
+# the OpenMP waiting of each ``omp`` variant: (GOMP_SPINCOUNT, OMP_WAIT_POLICY); None:
+# the package's default (spectralcells/__init__.py: a spin count of 10000)
+WAIT = {"": (None, None), "libgomp": ("300000", None), "spin": (None, "ACTIVE"),
+        "passive": (None, "PASSIVE")}
+
+
 def _with_layer(layer, fn, *args):
-    old = os.environ.get("NUMBA_THREADING_LAYER")
-    os.environ["NUMBA_THREADING_LAYER"] = layer
+    """``fn(*args)`` under numba's threading layer ``layer``: ``omp`` (the package's
+    short spin of OpenMP's threads after each parallel region), ``omp-libgomp`` (GNU
+    OpenMP's own default, 300000 spins), ``omp-spin`` (spinning for good,
+    ``OMP_WAIT_POLICY=ACTIVE``), ``omp-passive`` (sleeping at once, ``PASSIVE``),
+    ``workqueue``."""
+    name, _, wait = layer.partition("-")
+    spin, policy = WAIT[wait]
+    env = {"NUMBA_THREADING_LAYER": name, "GOMP_SPINCOUNT": spin, "OMP_WAIT_POLICY": policy}
+    old = {k: os.environ.get(k) for k in env}
     try:
+        for k, v in env.items():
+            if v is None:
+                os.environ.pop(k, None)
+            else:
+                os.environ[k] = v
         return fn(*args)
     finally:
-        if old is None:
-            del os.environ["NUMBA_THREADING_LAYER"]
-        else:
-            os.environ["NUMBA_THREADING_LAYER"] = old
+        for k, v in old.items():
+            if v is None:
+                os.environ.pop(k, None)
+            else:
+                os.environ[k] = v
 
 
 def _append(csv_path, row):
@@ -71,13 +93,13 @@ def _append(csv_path, row):
         append_row(csv_path, row)
 
 
-def scaling(tree, geometries, threads, runs, steps, layers, csv_path=None):
+def scaling(tree, geometries, threads, runs, steps, layers, csv_path=None, sets=(), label=""):
     for geometry in geometries:
         configs = [(1, None)] + [(threads, layer) for layer in layers]
         ms = {c: [] for c in configs}
         for r in range(runs):
             for t, layer in configs:
-                args = (tree, geometry, steps, t)
+                args = (tree, geometry, steps, t, sets)
                 m = (ab_step.run_one(*args) if layer is None
                      else _with_layer(layer, ab_step.run_one, *args))
                 ms[(t, layer)].append(m)
@@ -88,7 +110,7 @@ def scaling(tree, geometries, threads, runs, steps, layers, csv_path=None):
             many = np.median(ms[(t, layer)])
             print(f"{geometry}: 1 thread {one:.2f} ms/step, {t} threads ({layer}) "
                   f"{many:.2f} ms/step (medians of {runs}): {one / many:.2f}x", flush=True)
-            _append(csv_path, {"case": geometry, "layer": layer, "threads": t,
+            _append(csv_path, {"case": geometry + label, "layer": layer, "threads": t,
                                "ms_step_1": f"{one:.3g}", "ms_step_T": f"{many:.3g}",
                                "speedup": f"{one / many:.3g}", "runs": runs,
                                "wall_s": "", "units_per_s": "",
@@ -142,9 +164,17 @@ def main(argv=None):
     p.add_argument("--fields", action="store_true", help="with --protocol: write phi too")
     p.add_argument("--duration", type=float, help="with --protocol: a shorter active phase")
     p.add_argument("--relax", type=float, help="with --protocol: a shorter relaxation")
-    p.add_argument("--layers", nargs="+", default=["omp", "workqueue"],
+    p.add_argument("--layers", nargs="+", default=["omp", "omp-libgomp", "omp-passive",
+                                                   "workqueue"],
+                   choices=["omp", "omp-libgomp", "omp-spin", "omp-passive", "workqueue"],
                    help="numba threading layers to time the thread count under "
-                        "(NUMBA_THREADING_LAYER; default: omp workqueue)")
+                        "(NUMBA_THREADING_LAYER; the omp variants differ in how OpenMP's "
+                        "threads wait; default: omp omp-libgomp omp-passive workqueue)")
+    p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
+                   help="a scene override of every scaling run, e.g. "
+                        "model.velocity=local (repeatable)")
+    p.add_argument("--label", default="",
+                   help="appended to the case name in the CSV (e.g. ', local')")
     p.add_argument("--csv", help="append the results to this CSV (one row per setting)")
     p.add_argument("--keep-wisdom", action="store_true",
                    help="plan with the cached FFTW wisdom instead of a fresh one")
@@ -159,7 +189,7 @@ def main(argv=None):
                      args.csv)
         return 0
     scaling(args.tree, args.geometry, args.threads, args.runs, args.steps, args.layers,
-            args.csv)
+            args.csv, args.set, args.label)
     return 0
 
 
