@@ -488,6 +488,83 @@ def c_not_run():
     return "not run at full size", "not run at full size"
 
 
+def fig3_runs():
+    """``{run: rows}`` of runs/results/fig3_correlations.csv (runs/fig3.py)."""
+    out = defaultdict(list)
+    for r in read("fig3_correlations"):
+        out[r["run"]].append(r)
+    return dict(out)
+
+
+def zero_crossing(rows, col):
+    """The first ``r`` (in cell diameters) where ``col`` reaches 0, interpolated."""
+    from spectralcells.analysis import correlation_length
+
+    return correlation_length([num(r["r_diameters"]) for r in rows], [num(r[col]) for r in rows])
+
+
+def c_fig3():
+    def text(vel):
+        parts, ok = [], []
+        for name, rows in fig3_runs().items():
+            if rows[0]["model.velocity"] != vel:
+                continue
+            lv, lw = zero_crossing(rows, "C_vv"), zero_crossing(rows, "C_ww")
+            parts.append(f"alpha = {rows[0]['model.alpha']}, zeta = {rows[0]['model.zeta']}: "
+                         f"C_vv 0 at {sig(lv, 2)}, C_ww 0 at {sig(lw, 2)} diameters")
+            ok.append(math.isfinite(lv) and 4 / 1.5 <= lv <= 4 * 1.5)
+        return "; ".join(parts) + (yes(all(ok)) if parts else "")
+    return text("cell"), text("local")
+
+
+def t_fig3(_):
+    runs = fig3_runs()
+    if not runs:
+        return "(not run yet)\n"
+    body = []
+    for name, rows in runs.items():
+        r0 = rows[0]
+        body.append([name, r0["model.velocity"], r0["model.alpha"], r0["model.zeta"],
+                     r0["cells"], f"{r0['box']} x {r0['box']}", f"{r0['t_min']}-{r0['t_max']}",
+                     r0["frames"], sig(zero_crossing(rows, "C_vv"), 3),
+                     sig(zero_crossing(rows, "C_ww"), 3)])
+    return table(["run", "velocity", "alpha", "zeta", "cells", "box", "t", "frames",
+                  "C_vv first zero (diameters)", "C_ww first zero (diameters)"], body)
+
+
+def figure_fig3(path):
+    """C_vv and C_ww against r in cell diameters, one line per movie run."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    runs = fig3_runs()
+    if not runs:
+        return None
+    fig, axes = plt.subplots(1, 2, figsize=(9, 3.4))
+    for name, rows in runs.items():
+        x = [num(r["r_diameters"]) for r in rows]
+        label = (f"{rows[0]['model.velocity']}: alpha = {rows[0]['model.alpha']}, "
+                 f"zeta = {rows[0]['model.zeta']}")
+        for ax, col in zip(axes, ("C_vv", "C_ww")):
+            ax.plot(x, [num(r[col]) for r in rows], label=label)
+    for ax, title, panels in zip(axes, ("velocity-velocity", "vorticity-vorticity"),
+                                 ("d, f", "c, e")):
+        ax.axhline(0.0, color="0.5", lw=0.8)
+        ax.axvline(4.0, color="C3", ls=":", lw=1)
+        ax.set_xlabel("r (cell diameters)")
+        ax.set_title(f"{title} (Fig. 3{panels})", fontsize=9)
+    axes[0].legend(fontsize=7)
+    fig.suptitle("800 cells, 200 x 200, omega = 0.005, shape rule; dotted: the paper's ~4 "
+                 "diameters", fontsize=9)
+    fig.tight_layout()
+    FIGURES.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
+
+
 CLAIMS = [
     ("4c", "\"a sharp crossover between jammed and liquid dynamics as a function of zeta\" "
      "(alpha = 0.01); Fig. 5a: \"around zeta = 0.025 which corresponds to the crossover\"",
@@ -521,7 +598,7 @@ CLAIMS = [
     ("2c", "no flocking state in the shape rule's diagram (flocking: V_a > 0.15; zeta = 0, "
      "alpha = 0.01)", both(c_jammed_vicsek)),
     ("3", "velocity and vorticity correlations \"persist over ~ 4 cell diameters\" "
-     "(800 cells)", c_not_run),
+     "(800 cells; C_vv's first zero within a factor 1.5 of 4)", c_fig3),
 ]
 
 
@@ -542,7 +619,8 @@ def t_alpha_line(_):
 TABLES = {"zeta_line": t_zeta_line, "discrepancy": t_discrepancy, "fig4ab": t_fig4ab,
           "box_check": t_box_check, "dpol": t_dpol, "window_check": t_window_check,
           "crossover": t_crossover, "size": t_size, "relax": t_relax,
-          "fig2c_axes": t_fig2c_axes, "claims": t_claims, "alpha_line": t_alpha_line}
+          "fig2c_axes": t_fig2c_axes, "claims": t_claims, "alpha_line": t_alpha_line,
+          "fig3": t_fig3}
 
 
 def figure_line(rows, x, path, title, paper_x=None):
@@ -652,6 +730,9 @@ def main(argv=None) -> int:
                           "233 cells, 108 x 108, relax 2000, t = 10000-30000; zeta = 0.005, "
                           "omega = 0.01, J_pol = 0.12 (Figs. 5c, 6a, 6c), local formulation"))
     print(figure_crossover(FIGURES / "crossover.png"))
+    fig3 = figure_fig3(FIGURES / "fig3_correlations.png")
+    if fig3:
+        print(fig3)
     print(f"wrote {md}")
     return 0
 

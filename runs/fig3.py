@@ -1,0 +1,77 @@
+"""Fig. 3's correlations from the movie runs: velocity-velocity and vorticity-vorticity
+correlation functions on the 800-cell, 200 x 200 box, and where each first crosses
+zero, in cell diameters.
+
+    .venv/bin/python runs/fig3.py out/movies/movie1_local.nc out/movies/movie2_local.nc
+
+Each run is a movie scene (``runs/movie1.toml``: inter-cellular driving, ``alpha = 0,
+zeta = 0.034``; ``movie2.toml``: polar driving, ``alpha = 0.062, zeta = 0``; ``omega =
+0.005``, the shape rule) with its ``phi`` frames. The coarse-grained velocity is
+``v(x) = sum_i phi_i v_i / sum_i phi_i`` of the cells' centre-of-mass velocities
+(:func:`spectralcells.analysis.velocity_field`), the frames after ``--t-min`` (default
+1000 time units after the relaxation) averaged, the flock's mean drift not subtracted
+(as the paper's functions are drawn: both fall to zero). Appends to
+``runs/results/fig3_correlations.csv`` one row per run and radius (a run already there
+is replaced); ``runs/make_results.py`` draws ``runs/figures/fig3_correlations.png`` and
+the table from it.
+"""
+from __future__ import annotations
+
+import argparse
+import csv
+import sys
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parents[1]
+CSV = ROOT / "runs" / "results" / "fig3_correlations.csv"
+COLUMNS = ["run", "model.velocity", "model.alpha", "model.zeta", "model.omega", "cells",
+           "box", "t_min", "t_max", "frames", "r", "r_diameters", "C_vv", "C_ww"]
+
+
+def rows_of(path: Path, t_min: float) -> list[dict]:
+    import xarray as xr
+
+    from spectralcells import analysis
+    from spectralcells.datasets import field_times
+
+    with xr.open_dataset(path) as ds:
+        params = lambda key: analysis.read_param(ds.attrs, key)  # noqa: E731
+        corr = analysis.correlations(ds, t_min=t_min)
+        times = ds.time.values[field_times(ds, t_min)]
+        diameter = 2.0 * float(params("cells.radius"))
+        common = {"run": path.stem, "model.velocity": params("model.velocity"),
+                  "model.alpha": params("model.alpha"), "model.zeta": params("model.zeta"),
+                  "model.omega": params("model.omega"), "cells": ds.sizes["cell"],
+                  "box": f"{analysis.box_size(ds)[0]:g}", "t_min": f"{t_min:g}",
+                  "t_max": f"{float(times.max()):g}", "frames": len(times)}
+        return [dict(common, r=f"{r:g}", r_diameters=f"{r / diameter:.4g}",
+                     C_vv=f"{cv:.5g}", C_ww=f"{cw:.5g}")
+                for r, cv, cw in zip(corr.r.values, corr.C_vv.values, corr.C_ww.values)]
+
+
+def main(argv=None) -> int:
+    p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    p.add_argument("runs", nargs="+", type=Path, help="movie runs (netCDF with phi frames)")
+    p.add_argument("--t-min", type=float, default=1000.0,
+                   help="drop frames before this time (default 1000)")
+    a = p.parse_args(argv)
+    kept = []
+    if CSV.exists():
+        with open(CSV, newline="") as fh:
+            kept = list(csv.DictReader(fh))
+    new = [row for path in a.runs for row in rows_of(path, a.t_min)]
+    names = {r["run"] for r in new}
+    out = [r for r in kept if r["run"] not in names] + new
+    CSV.parent.mkdir(parents=True, exist_ok=True)
+    with open(CSV, "w", newline="") as fh:
+        w = csv.DictWriter(fh, fieldnames=COLUMNS, lineterminator="\n")
+        w.writeheader()
+        w.writerows(out)
+    print(f"wrote {CSV} ({len(new)} rows from {len(a.runs)} runs)")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
