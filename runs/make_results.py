@@ -33,8 +33,9 @@ PAPER_CELLS = 233
 # the sweeps of the zeta line (Figs. 4c, 5a, 6b, 6d): both formulations, all polarity rules
 ZETA_SWEEPS = ("zeta_line", "zeta_line_rules", "zeta_line_local", "zeta_line_local_w48",
                "zeta_line_local_strong", "zeta_line_local_rules")
-# the alpha line at zeta = 0.005 (Figs. 5c, 6a, 6c): the local formulation, dt = 1 and 0.5
-ALPHA_SWEEPS = ("alpha_line_local_zeta0.005", "alpha_line_local_strong")
+# the alpha line at zeta = 0.005 (Figs. 5c, 6a, 6c): rigid cells; the local formulation at
+# dt = 1 and 0.5
+ALPHA_SWEEPS = ("alpha_line_zeta0.005", "alpha_line_local_zeta0.005", "alpha_line_local_strong")
 
 
 def read(name: str) -> list[dict]:
@@ -426,19 +427,22 @@ def c_point(a, z, paper):
     return lambda: (text("cell"), text("local"))
 
 
-def alpha_rows():
-    return read_all(ALPHA_SWEEPS)
+def alpha_rows(vel=None):
+    """The alpha line's runs at zeta = 0.005, of one formulation (``vel``) or both."""
+    return [r for r in read_all(ALPHA_SWEEPS) if vel in (None, r.get("model.velocity"))]
 
 
 def alpha_evidence(text):
-    """``text`` of the shape rule's alpha line at zeta = 0.005 (local), or of Fig. 2c's
-    alpha axis (zeta = 0, omega = 0.005) where that line has not run."""
+    """``text`` of the shape rule's alpha line at zeta = 0.005 in each formulation; in the
+    local one, where that line has not run, of Fig. 2c's alpha axis (zeta = 0, omega =
+    0.005)."""
     def f():
-        rows = rule_rows(alpha_rows(), "shape")
-        if rows:
-            return "", text(rows)
-        rows = read("fig2c_local_alpha")
-        return "", (text(rows) + " (zeta = 0, omega = 0.005)") if rows else ""
+        rigid = rule_rows(alpha_rows("cell"), "shape")
+        local = rule_rows(alpha_rows("local"), "shape")
+        axis = read("fig2c_local_alpha")
+        return (text(rigid) if rigid else "",
+                text(local) if local else
+                (text(axis) + " (zeta = 0, omega = 0.005)") if axis else "")
     return f
 
 
@@ -455,17 +459,20 @@ def v_alpha(rows):
 
 
 def c_flocking():
-    rows = ran(alpha_rows())
-    if not rows:
-        return "", ""
-    top = max(num(r["model.alpha"]) for r in rows)
-    va = {m: mean([r for r in rows if r["model.polarity.mode"] == m
-                   and num(r["model.alpha"]) == top], "vicsek")
-          for m in ("velocity", "shape", "brownian")}
-    va = {m: v for m, v in va.items() if math.isfinite(v)}
-    ok = va.get("velocity", 0) > 0.15 and all(v < 0.15 for m, v in va.items() if m != "velocity")
-    return "", (f"V_a at alpha = {top:g}: " + ", ".join(f"{m} {sig(v, 2)}" for m, v in va.items())
-                + yes(ok and len(va) == 3))
+    def text(rows):
+        rows = ran(rows)
+        if not rows:
+            return ""
+        top = max(num(r["model.alpha"]) for r in rows)
+        va = {m: mean([r for r in rows if r["model.polarity.mode"] == m
+                       and num(r["model.alpha"]) == top], "vicsek")
+              for m in ("velocity", "shape", "brownian")}
+        va = {m: v for m, v in va.items() if math.isfinite(v)}
+        ok = (va.get("velocity", 0) > 0.15
+              and all(v < 0.15 for m, v in va.items() if m != "velocity"))
+        return (f"V_a at alpha = {top:g}: " + ", ".join(f"{m} {sig(v, 2)}" for m, v in va.items())
+                + (yes(ok) if len(va) == 3 else "; not every rule yet"))
+    return text(alpha_rows("cell")), text(alpha_rows("local"))
 
 
 def c_flock_zeta(get):
@@ -728,7 +735,7 @@ def main(argv=None) -> int:
     if rows:
         print(figure_line(rows, "model.alpha", FIGURES / "alpha_line_full.png",
                           "233 cells, 108 x 108, relax 2000, t = 10000-30000; zeta = 0.005, "
-                          "omega = 0.01, J_pol = 0.12 (Figs. 5c, 6a, 6c), local formulation"))
+                          "omega = 0.01, J_pol = 0.12 (Figs. 5c, 6a, 6c)"))
     print(figure_crossover(FIGURES / "crossover.png"))
     fig3 = figure_fig3(FIGURES / "fig3_correlations.png")
     if fig3:
