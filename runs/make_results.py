@@ -463,15 +463,38 @@ def c_flocking():
         rows = ran(rows)
         if not rows:
             return ""
-        top = max(num(r["model.alpha"]) for r in rows)
+        modes = ("velocity", "shape", "brownian")
+        by_alpha = defaultdict(set)
+        for r in rows:
+            by_alpha[num(r["model.alpha"])].add(r["model.polarity.mode"])
+        every = [a for a, ms in by_alpha.items() if ms >= set(modes)]
+        top = max(every) if every else max(by_alpha)   # the largest alpha every rule ran
         va = {m: mean([r for r in rows if r["model.polarity.mode"] == m
-                       and num(r["model.alpha"]) == top], "vicsek")
-              for m in ("velocity", "shape", "brownian")}
+                       and num(r["model.alpha"]) == top], "vicsek") for m in modes}
         va = {m: v for m, v in va.items() if math.isfinite(v)}
         ok = (va.get("velocity", 0) > 0.15
               and all(v < 0.15 for m, v in va.items() if m != "velocity"))
         return (f"V_a at alpha = {top:g}: " + ", ".join(f"{m} {sig(v, 2)}" for m, v in va.items())
                 + (yes(ok) if len(va) == 3 else "; not every rule yet"))
+    return text(alpha_rows("cell")), text(alpha_rows("local"))
+
+
+def c_flock_kinds():
+    """The velocity rule's flocks along alpha: liquid-like (rate above 0.15) or
+    solid-like; agrees when both occur, the liquid-like at the smaller alpha."""
+    def text(rows):
+        pts = [(a, mean(rs, "vicsek"), mean(rs, "rearrangement_rate"))
+               for (_, a), rs in points(rule_rows(rows, "velocity"), "model.alpha",
+                                        by=()).items()]
+        flocks = [(a, va, r) for a, va, r in pts if va > 0.15]
+        if not flocks:
+            return ""
+        kinds = [("liquid-like" if r >= 0.15 else "solid-like") for _, _, r in flocks]
+        ok = ("liquid-like" in kinds and "solid-like" in kinds
+              and max(a for (a, _, _), k in zip(flocks, kinds) if k == "liquid-like")
+              < min(a for (a, _, _), k in zip(flocks, kinds) if k == "solid-like"))
+        return ("; ".join(f"alpha = {a:g}: V_a {sig(va, 2)}, rate {sig(r, 2)}, {k}"
+                          for (a, va, r), k in zip(flocks, kinds)) + yes(ok))
     return text(alpha_rows("cell")), text(alpha_rows("local"))
 
 
@@ -600,6 +623,9 @@ CLAIMS = [
      "0.25\" (0.025 meant: \"again corresponding to the transition\")", both(c_v_zeta)),
     ("6c, 2d", "flocking (V_a > 0.15) at strong polar force \"just for the case velocity\" "
      "(zeta = 0.005)", c_flocking),
+    ("2d", "\"The flocking state can be either liquid-like where cells rearrange within the "
+     "flock or, for larger polar forces, solid-like\" (velocity rule, zeta = 0.005)",
+     c_flock_kinds),
     ("6d", "\"inter-cellular driving acts to destroy the flocking\" (alpha = 0.01)",
      both(c_flock_zeta)),
     ("2c", "no flocking state in the shape rule's diagram (flocking: V_a > 0.15; zeta = 0, "
