@@ -9,8 +9,8 @@ zeta = 0.034``; ``movie2.toml``: polar driving, ``alpha = 0.062, zeta = 0``; ``o
 0.005``, the shape rule) with its ``phi`` frames. The coarse-grained velocity is
 ``v(x) = sum_i phi_i v_i / sum_i phi_i`` of the cells' centre-of-mass velocities
 (:func:`spectralcells.analysis.velocity_field`), the frames after ``--t-min`` (default
-1000 time units after the relaxation) averaged, the flock's mean drift not subtracted
-(as the paper's functions are drawn: both fall to zero). Appends to
+1000 time units after the relaxation) averaged, once as they are and once less each
+frame's mean (the layer's drift, which keeps ``C_vv`` from falling to zero). Appends to
 ``runs/results/fig3_correlations.csv`` one row per run and radius (a run already there
 is replaced); ``runs/make_results.py`` draws ``runs/figures/fig3_correlations.png`` and
 the table from it.
@@ -27,7 +27,8 @@ import numpy as np
 ROOT = Path(__file__).resolve().parents[1]
 CSV = ROOT / "runs" / "results" / "fig3_correlations.csv"
 COLUMNS = ["run", "model.velocity", "model.alpha", "model.zeta", "model.omega", "cells",
-           "box", "t_min", "t_max", "frames", "r", "r_diameters", "C_vv", "C_ww"]
+           "box", "t_min", "t_max", "frames", "r", "r_diameters", "C_vv", "C_ww",
+           "C_vv_less_mean", "C_ww_less_mean"]
 
 
 def rows_of(path: Path, t_min: float) -> list[dict]:
@@ -38,17 +39,26 @@ def rows_of(path: Path, t_min: float) -> list[dict]:
 
     with xr.open_dataset(path) as ds:
         params = lambda key: analysis.read_param(ds.attrs, key)  # noqa: E731
-        corr = analysis.correlations(ds, t_min=t_min)
+        # the velocity field once, correlated as it is and less each frame's mean
+        v = analysis.velocity_field(ds, t_min)
+        L = analysis.box_size(ds)
+        vel = np.stack([v.vx.values, v.vy.values], axis=1)
+        w = analysis.vorticity(v, L).values
+        r, cvv = analysis.radial_correlation(vel, L)
+        _, cww = analysis.radial_correlation(w, L)
+        _, cvv0 = analysis.radial_correlation(vel, L, subtract_mean=True)
+        _, cww0 = analysis.radial_correlation(w, L, subtract_mean=True)
         times = ds.time.values[field_times(ds, t_min)]
         diameter = 2.0 * float(params("cells.radius"))
         common = {"run": path.stem, "model.velocity": params("model.velocity"),
                   "model.alpha": params("model.alpha"), "model.zeta": params("model.zeta"),
                   "model.omega": params("model.omega"), "cells": ds.sizes["cell"],
-                  "box": f"{analysis.box_size(ds)[0]:g}", "t_min": f"{t_min:g}",
+                  "box": f"{L[0]:g}", "t_min": f"{t_min:g}",
                   "t_max": f"{float(times.max()):g}", "frames": len(times)}
-        return [dict(common, r=f"{r:g}", r_diameters=f"{r / diameter:.4g}",
-                     C_vv=f"{cv:.5g}", C_ww=f"{cw:.5g}")
-                for r, cv, cw in zip(corr.r.values, corr.C_vv.values, corr.C_ww.values)]
+        return [dict(common, r=f"{x:g}", r_diameters=f"{x / diameter:.4g}",
+                     C_vv=f"{a:.5g}", C_ww=f"{b:.5g}", C_vv_less_mean=f"{c:.5g}",
+                     C_ww_less_mean=f"{d:.5g}")
+                for x, a, b, c, d in zip(r, cvv, cww, cvv0, cww0)]
 
 
 def main(argv=None) -> int:
