@@ -25,6 +25,7 @@ from pathlib import Path
 import numpy as np
 
 ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT / "validation"))
 CSV = ROOT / "runs" / "results" / "fig3_correlations.csv"
 COLUMNS = ["run", "model.velocity", "model.alpha", "model.zeta", "model.omega", "cells",
            "box", "t_min", "t_max", "frames", "r", "r_diameters", "C_vv", "C_ww",
@@ -74,11 +75,9 @@ def main(argv=None) -> int:
     new = [row for path in a.runs for row in rows_of(path, a.t_min)]
     names = {r["run"] for r in new}
     out = [r for r in kept if r["run"] not in names] + new
-    CSV.parent.mkdir(parents=True, exist_ok=True)
-    with open(CSV, "w", newline="") as fh:
-        w = csv.DictWriter(fh, fieldnames=COLUMNS, lineterminator="\n")
-        w.writeheader()
-        w.writerows(out)
+    from _common import write_rows
+
+    write_rows(CSV, out, COLUMNS, lineterminator="\n")
     print(f"wrote {CSV} ({len(new)} rows from {len(a.runs)} runs)")
     return 0
 

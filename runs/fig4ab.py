@@ -19,13 +19,13 @@ the mean net displacement, in cell diameters, over it).
 from __future__ import annotations
 
 import argparse
-import csv
 import sys
 from pathlib import Path
 
 import numpy as np
 
 ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT / "validation"))
 OUT = ROOT / "out" / "fig4ab"
 T0, T1 = 2000.0, 4100.0
 CASES = {"jammed": {"model.alpha": 0.02, "model.zeta": 0.0},
@@ -115,11 +115,9 @@ def main(argv=None) -> int:
     fig.savefig(png, dpi=90)
     print(f"wrote {png}")
     if rows:
-        path = ROOT / "runs" / "results" / "fig4ab.csv"
-        with open(path, "w", newline="") as fh:
-            w = csv.DictWriter(fh, fieldnames=list(rows[0]))
-            w.writeheader()
-            w.writerows(rows)
+        from _common import write_rows
+
+        path = write_rows(ROOT / "runs" / "results" / "fig4ab.csv", rows, lineterminator="\n")
         print(f"wrote {path}")
     return 0
 

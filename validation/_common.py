@@ -31,12 +31,15 @@ CACHE = RESULTS / "cache"
 H_PAPER = 1.0        # the paper's grid spacing: centre-of-mass errors are in this unit
 
 
-def write_rows(path, rows) -> Path:
-    """``rows`` (dicts with the same keys, in order) as a CSV file at ``path``."""
+def write_rows(path, rows, fieldnames=None, lineterminator="\r\n") -> Path:
+    """``rows`` (dicts with the same keys, in order; or ``fieldnames``, missing keys
+    blank) as a CSV file at ``path``. The validation results keep the csv module's CRLF;
+    runs/results/ and the files :func:`append_row` grows end lines with LF."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     with open(path, "w", newline="") as fh:
-        w = csv.DictWriter(fh, fieldnames=list(rows[0]))
+        w = csv.DictWriter(fh, fieldnames=fieldnames or list(rows[0]),
+                           lineterminator=lineterminator)
         w.writeheader()
         w.writerows(rows)
     return path
@@ -44,12 +47,12 @@ def write_rows(path, rows) -> Path:
 
 def append_row(path, row) -> Path:
     """``row`` (a dict) appended to the CSV file at ``path``, the header written with the
-    file's first row."""
+    file's first row; lines ended by LF, as the files it grows are."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     new = not path.exists()
     with open(path, "a", newline="") as fh:
-        w = csv.DictWriter(fh, fieldnames=list(row))
+        w = csv.DictWriter(fh, fieldnames=list(row), lineterminator="\n")
         if new:
             w.writeheader()
         w.writerow(row)

@@ -63,6 +63,15 @@ WAIT = {"": (None, None), "libgomp": ("300000", None), "spin": (None, "ACTIVE"),
         "passive": (None, "PASSIVE")}
 
 
+def _put(values):
+    """``os.environ`` updated with ``values``, a ``None`` removing its variable."""
+    for k, v in values.items():
+        if v is None:
+            os.environ.pop(k, None)
+        else:
+            os.environ[k] = v
+
+
 def _with_layer(layer, fn, *args):
     """``fn(*args)`` under numba's threading layer ``layer``: ``omp`` (the package's
     short spin of OpenMP's threads after each parallel region), ``omp-libgomp`` (GNU
@@ -74,18 +83,10 @@ def _with_layer(layer, fn, *args):
     env = {"NUMBA_THREADING_LAYER": name, "GOMP_SPINCOUNT": spin, "OMP_WAIT_POLICY": policy}
     old = {k: os.environ.get(k) for k in env}
     try:
-        for k, v in env.items():
-            if v is None:
-                os.environ.pop(k, None)
-            else:
-                os.environ[k] = v
+        _put(env)
         return fn(*args)
     finally:
-        for k, v in old.items():
-            if v is None:
-                os.environ.pop(k, None)
-            else:
-                os.environ[k] = v
+        _put(old)
 
 
 def _append(csv_path, row):
