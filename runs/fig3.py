@@ -8,11 +8,13 @@ Each run is a movie scene (``runs/movie1.toml``: inter-cellular driving, ``alpha
 zeta = 0.034``; ``movie2.toml``: polar driving, ``alpha = 0.062, zeta = 0``; ``omega =
 0.005``, the shape rule) with its ``phi`` frames. The coarse-grained velocity is
 ``v(x) = sum_i phi_i v_i / sum_i phi_i`` of the cells' centre-of-mass velocities
-(:func:`spectralcells.analysis.velocity_field`), the frames after ``--t-min`` (default
+(:func:`spectralcells.analysis.velocity_field`; ``--field pointwise``: of eq. 2's
+velocity at every point, :func:`spectralcells.analysis.pointwise_velocity_field`, which
+evaluates each frame again), the frames after ``--t-min`` (default
 1000 time units after the relaxation) averaged, once as they are and once less each
 frame's mean (the layer's drift, which keeps ``C_vv`` from falling to zero). Appends to
-``runs/results/fig3_correlations.csv`` one row per run and radius (a run already there
-is replaced); ``runs/make_results.py`` draws ``runs/figures/fig3_correlations.png`` and
+``runs/results/fig3_correlations.csv`` one row per run, field and radius (a run's
+rows for the same field are replaced); ``runs/make_results.py`` draws ``runs/figures/fig3_correlations.png`` and
 the table from it.
 """
 from __future__ import annotations
@@ -27,12 +29,12 @@ import numpy as np
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT / "validation"))
 CSV = ROOT / "runs" / "results" / "fig3_correlations.csv"
-COLUMNS = ["run", "model.velocity", "model.alpha", "model.zeta", "model.omega", "cells",
+COLUMNS = ["run", "field", "model.velocity", "model.alpha", "model.zeta", "model.omega", "cells",
            "box", "t_min", "t_max", "frames", "r", "r_diameters", "C_vv", "C_ww",
            "C_vv_less_mean", "C_ww_less_mean"]
 
 
-def rows_of(path: Path, t_min: float) -> list[dict]:
+def rows_of(path: Path, t_min: float, field: str = "com") -> list[dict]:
     import xarray as xr
 
     from spectralcells import analysis
@@ -41,7 +43,10 @@ def rows_of(path: Path, t_min: float) -> list[dict]:
     with xr.open_dataset(path) as ds:
         params = lambda key: analysis.read_param(ds.attrs, key)  # noqa: E731
         # the velocity field once, correlated as it is and less each frame's mean
-        v = analysis.velocity_field(ds, t_min)
+        if field == "pointwise":
+            v = analysis.pointwise_velocity_field(ds, t_min, progress=True)
+        else:
+            v = analysis.velocity_field(ds, t_min)
         L = analysis.box_size(ds)
         vel = np.stack([v.vx.values, v.vy.values], axis=1)
         w = analysis.vorticity(v, L).values
@@ -51,7 +56,7 @@ def rows_of(path: Path, t_min: float) -> list[dict]:
         _, cww0 = analysis.radial_correlation(w, L, subtract_mean=True)
         times = ds.time.values[field_times(ds, t_min)]
         diameter = 2.0 * float(params("cells.radius"))
-        common = {"run": path.stem, "model.velocity": params("model.velocity"),
+        common = {"run": path.stem, "field": field, "model.velocity": params("model.velocity"),
                   "model.alpha": params("model.alpha"), "model.zeta": params("model.zeta"),
                   "model.omega": params("model.omega"), "cells": ds.sizes["cell"],
                   "box": f"{L[0]:g}", "t_min": f"{t_min:g}",
@@ -67,14 +72,18 @@ def main(argv=None) -> int:
     p.add_argument("runs", nargs="+", type=Path, help="movie runs (netCDF with phi frames)")
     p.add_argument("--t-min", type=float, default=1000.0,
                    help="drop frames before this time (default 1000)")
+    p.add_argument("--field", choices=("com", "pointwise"), default="com",
+                   help="the velocity coarse-grained: the cells' centre-of-mass velocities "
+                        "(com, default) or, for the local formulation, eq. 2's velocity "
+                        "at every point (pointwise: each frame evaluated again)")
     a = p.parse_args(argv)
     kept = []
     if CSV.exists():
         with open(CSV, newline="") as fh:
-            kept = list(csv.DictReader(fh))
-    new = [row for path in a.runs for row in rows_of(path, a.t_min)]
-    names = {r["run"] for r in new}
-    out = [r for r in kept if r["run"] not in names] + new
+            kept = [dict(r, field=r.get("field") or "com") for r in csv.DictReader(fh)]
+    new = [row for path in a.runs for row in rows_of(path, a.t_min, a.field)]
+    names = {(r["run"], r["field"]) for r in new}
+    out = [r for r in kept if (r["run"], r["field"]) not in names] + new
     from _common import write_rows
 
     write_rows(CSV, out, COLUMNS, lineterminator="\n")

@@ -518,11 +518,16 @@ def c_not_run():
     return "not run at full size", "not run at full size"
 
 
+FIG3_FIELDS = {"com": "centre-of-mass", "pointwise": "pointwise (eq. 2)"}
+
+
 def fig3_runs():
-    """``{run: rows}`` of runs/results/fig3_correlations.csv (runs/fig3.py)."""
+    """``{(run, field): rows}`` of runs/results/fig3_correlations.csv (runs/fig3.py;
+    ``field``: the velocity coarse-grained, the cells' centre-of-mass velocities or eq.
+    2's pointwise one)."""
     out = defaultdict(list)
     for r in read("fig3_correlations"):
-        out[r["run"]].append(r)
+        out[(r["run"], r.get("field") or "com")].append(r)
     return dict(out)
 
 
@@ -536,14 +541,14 @@ def zero_crossing(rows, col):
 def c_fig3():
     def text(vel):
         parts, ok = [], []
-        for name, rows in fig3_runs().items():
+        for (name, field), rows in fig3_runs().items():
             if rows[0]["model.velocity"] != vel:
                 continue
             lv, lw = zero_crossing(rows, "C_vv"), zero_crossing(rows, "C_ww")
             lv0 = zero_crossing(rows, "C_vv_less_mean") if "C_vv_less_mean" in rows[0] \
                 else math.nan
-            parts.append(f"alpha = {rows[0]['model.alpha']}, zeta = {rows[0]['model.zeta']}: "
-                         f"C_vv 0 at {sig(lv, 2) or 'none'} ({sig(lv0, 2) or 'none'} less the "
+            parts.append(f"alpha = {rows[0]['model.alpha']}, zeta = {rows[0]['model.zeta']}, "
+                         f"{FIG3_FIELDS[field]} velocity: C_vv 0 at {sig(lv, 2) or 'none'} ({sig(lv0, 2) or 'none'} less the "
                          f"mean), C_ww 0 at {sig(lw, 2)} diameters")
             length = lv if math.isfinite(lv) else lv0
             ok.append(math.isfinite(length) and 4 / 1.5 <= length <= 4 * 1.5)
@@ -556,16 +561,16 @@ def t_fig3(_):
     if not runs:
         return "(not run yet)\n"
     body = []
-    for name, rows in runs.items():
+    for (name, field), rows in runs.items():
         r0 = rows[0]
         less = "C_vv_less_mean" in r0
-        body.append([name, r0["model.velocity"], r0["model.alpha"], r0["model.zeta"],
+        body.append([name, FIG3_FIELDS[field], r0["model.velocity"], r0["model.alpha"], r0["model.zeta"],
                      r0["cells"], f"{r0['box']} x {r0['box']}", f"{r0['t_min']}-{r0['t_max']}",
                      r0["frames"], sig(zero_crossing(rows, "C_vv"), 3) or "none",
                      sig(zero_crossing(rows, "C_ww"), 3) or "none",
                      (sig(zero_crossing(rows, "C_vv_less_mean"), 3) or "none") if less else "",
                      (sig(zero_crossing(rows, "C_ww_less_mean"), 3) or "none") if less else ""])
-    return table(["run", "velocity", "alpha", "zeta", "cells", "box", "t", "frames",
+    return table(["run", "velocity field", "formulation", "alpha", "zeta", "cells", "box", "t", "frames",
                   "C_vv first zero (diameters)", "C_ww first zero",
                   "C_vv less the mean", "C_ww less the mean"], body)
 
@@ -580,28 +585,30 @@ def figure_fig3(path):
     runs = fig3_runs()
     if not runs:
         return None
-    fig, axes = plt.subplots(1, 2, figsize=(9, 3.4))
-    for name, rows in runs.items():
+    fig, axes = plt.subplots(1, 2, figsize=(9, 3.9))
+    for (name, field), rows in runs.items():
         x = [num(r["r_diameters"]) for r in rows]
         label = (f"{rows[0]['model.velocity']}: alpha = {rows[0]['model.alpha']}, "
-                 f"zeta = {rows[0]['model.zeta']}")
+                 f"zeta = {rows[0]['model.zeta']}, {FIG3_FIELDS[field]}")
         for ax, col in zip(axes, ("C_vv", "C_ww")):
             line, = ax.plot(x, [num(r[col]) for r in rows], label=label)
             if f"{col}_less_mean" in rows[0]:
                 ax.plot(x, [num(r[f"{col}_less_mean"]) for r in rows], ls="--",
-                        color=line.get_color(), lw=1, label=f"{label}, less the mean")
+                        color=line.get_color(), lw=1)
     for ax, title, panels in zip(axes, ("velocity-velocity", "vorticity-vorticity"),
                                  ("d, f", "c, e")):
         ax.axhline(0.0, color="0.5", lw=0.8)
         ax.axvline(4.0, color="C3", ls=":", lw=1)
         ax.set_xlabel("r (cell diameters)")
         ax.set_title(f"{title} (Fig. 3{panels})", fontsize=9)
-    axes[0].legend(fontsize=7)
     for ax in axes:
         ax.set_xlim(0, 6)
     fig.suptitle("800 cells, 200 x 200, omega = 0.005, shape rule; dashed: each frame's mean "
                  "removed; dotted: the paper's ~4 diameters", fontsize=9)
-    fig.tight_layout()
+    # below the panels: the curves fall to zero where a legend inside would sit
+    fig.tight_layout(rect=(0, 0.1, 1, 1))
+    fig.legend(*axes[0].get_legend_handles_labels(), loc="lower center", ncol=2, fontsize=7,
+               frameon=False)
     FIGURES.mkdir(parents=True, exist_ok=True)
     fig.savefig(path, dpi=110)
     plt.close(fig)

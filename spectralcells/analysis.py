@@ -304,6 +304,54 @@ def velocity_field(ds, t_min=None, time_index=None):
                       coords=coords)
 
 
+def pointwise_velocity_field(ds, t_min=None, time_index=None, window=None, progress=False):
+    """The local formulation's velocity field (``model.velocity = "local"``): eq. 2's
+    velocity ``v_i(x)`` of every point of every cell, coarse-grained as in
+    :func:`velocity_field`, ``v(x) = sum_i phi_i v_i(x) / sum_i phi_i``, where
+    :func:`velocity_field` puts each cell's centre-of-mass velocity in place of
+    ``v_i(x)``. Computed again from each stored ``phi`` frame and the polarities at its
+    time, with the run's own scene (its ``scene_toml``) on per-cell windows of side
+    ``window`` (default the run's; the box when the run had none). Same Dataset as
+    :func:`velocity_field`; ``progress``: a bar over the frames."""
+    import xarray as xr
+
+    from . import scene as scene_mod
+    from .simulation import Simulation
+
+    scene = scene_mod.loads(ds.attrs["scene_toml"],
+                            {"cells.relax": 0.0, "numerics.threads": 1,
+                             **({} if window is None else {"numerics.window": float(window)})})
+    if scene.model.velocity != "local":
+        raise ValueError(f"{scene.name!r} ran with model.velocity = "
+                         f"{scene.model.velocity!r}: rigid cells move with one velocity each, "
+                         "use velocity_field")
+    sim = Simulation(scene)
+    layer, geo, cg = sim.layer, sim.geometry, sim.cell_grid
+    idx = field_times(ds, t_min) if time_index is None else np.atleast_1d(time_index)
+    vx = np.empty((len(idx), ds.sizes["y"], ds.sizes["x"]))
+    vy = np.empty_like(vx)
+    rng = np.random.default_rng(0)     # unused: the state's noise is not drawn here
+    frames = idx
+    if progress:
+        from tqdm import tqdm
+        frames = tqdm(idx, desc="pointwise velocity", unit="frame")
+    for k, it in enumerate(frames):
+        phi = phi_frame(ds, int(it)).values.astype(np.float64)
+        theta = ds.theta.isel(time=int(it)).values
+        state = sim.state_from_fields(phi, theta, rng)
+        ux, uy = layer.pointwise_velocity(state.phih, state.theta, state.origin)
+        w = np.clip(cg.irfft2(state.phih), 0.0, None)
+        s = geo.scatter(w, state.origin)
+        s = np.where(s > 1e-12, s, np.inf)
+        vx[k] = geo.scatter(w * ux, state.origin) / s
+        vy[k] = geo.scatter(w * uy, state.origin) / s
+    coords = {"time": ds.time.values[idx], "y": ds.y, "x": ds.x}
+    attrs = {"units": "length/time"}
+    return xr.Dataset({"vx": (("time", "y", "x"), vx, dict(attrs, long_name="velocity x")),
+                       "vy": (("time", "y", "x"), vy, dict(attrs, long_name="velocity y"))},
+                      coords=coords, attrs={"velocity": "pointwise (eq. 2)"})
+
+
 def _spectral_derivative(f, L, axis):
     n = f.shape[axis]
     k = 2 * np.pi * np.fft.fftfreq(n, d=L / n)

@@ -478,9 +478,11 @@ class CellLayer:
         return physics.centre_of_mass_velocity(ph, rh, self.grid)
 
     # ---- the reference ------------------------------------------------------------------
-    def _explicit_numpy(self, phih, theta, v_prev=None, origin=None) -> Rates:
-        """The reference: the terms' NumPy expressions (:mod:`spectralcells.terms`), the
-        sums over cells by the geometry's scatter and gather."""
+    def _reference_fields(self, phih, origin):
+        """What the reference evaluates first: ``(f, Dxx, Dxy, sh)``, the cells' fields
+        (:class:`spectralcells.terms.Fields`: ``phi``, areas, ``lap phi`` when read, the
+        sums over cells gathered at each cell's points), the deformation tensors and the
+        active stress's spectra on the box (``None`` without)."""
         T, g, geo, o = self.terms, self.grid, self.geometry, origin
         phi = g.irfft2(phih)
         area = physics.areas(phi, g.dA)
@@ -494,22 +496,60 @@ class CellLayer:
         f = _terms.Fields(phi=phi, area=area, lap=lap,
                           Q=None if Qb is None else geo.gather(Qb, o),
                           LS=None if LSb is None else geo.gather(LSb, o))
-        rate = -T.reference(f, "explicit")
         sh = None
         if self.has_active_stress:
             sh = T.stress.reference_hat(phi, Dxx, Dxy, lambda a: geo.scatter(a, o), self.box)
+        return f, Dxx, Dxy, sh
+
+    def _active_force_at_cells(self, sh, origin):
+        """``div sigma_D`` from its stress spectra ``sh`` on the box, read at each cell's
+        points (two ``(cell, ny, nx)`` fields); ``None`` without active stress."""
+        if sh is None:
+            return None
+        geo = self.geometry
+        F = self.box.irfft2(self.terms.stress.divergence_hat(*sh, self.box))
+        return geo.gather(F[0], origin), geo.gather(F[1], origin)
+
+    def pointwise_velocity(self, phih, theta, origin=None):
+        """Eq. 2's velocity at every point of every cell, ``v_i = (dF/dphi_i grad phi_i
+        + alpha phi_i p_i + div sigma_D) / xi``: ``(vx, vy)``, each ``(cell, ny, nx)`` on
+        the cells' grid, from the reference expressions (what the local formulation's
+        step advects with; for analysis, :func:`spectralcells.analysis.
+        pointwise_velocity_field`)."""
+        if self.velocity != "local":
+            raise ValueError("the pointwise velocity is the local formulation's "
+                             "(model.velocity = 'local'); rigid cells move with one "
+                             "velocity each (the dataset's vel_x, vel_y)")
+        self.geometry.check_origin(origin, self.n)
+        T = self.terms
+        f, _, _, sh = self._reference_fields(phih, origin)
+        fx, fy = T.advection.force_density(
+            *self._eq2_arguments(f, phih, theta, self._active_force_at_cells(sh, origin)))
+        xi = T.friction.xi
+        return fx / xi, fy / xi
+
+    def _eq2_arguments(self, f, phih, theta, F):
+        """The arguments of eq. 2's pointwise velocity (:meth:`spectralcells.terms.
+        Advection.pointwise`): ``dF/dphi_i``, ``grad phi_i``, ``phi_i``, the polar force
+        density (``None`` without) and ``F = div sigma_D`` at the cells' points."""
+        T, g = self.terms, self.grid
+        polar = None
+        if T.polar is not None:
+            polar = T.polar.reference(f.phi, *T.polar.coefficients(theta))
+        return (T.reference(f, "all"), g.irfft2(g.ikx * phih), g.irfft2(g.iky * phih),
+                f.phi, polar, F)
+
+    def _explicit_numpy(self, phih, theta, v_prev=None, origin=None) -> Rates:
+        """The reference: the terms' NumPy expressions (:mod:`spectralcells.terms`), the
+        sums over cells by the geometry's scatter and gather."""
+        T, g, geo, o = self.terms, self.grid, self.geometry, origin
+        f, Dxx, Dxy, sh = self._reference_fields(phih, origin)
+        phi, area = f.phi, f.area
+        rate = -T.reference(f, "explicit")
         if self.velocity == "local":
-            F = None
-            if sh is not None:
-                F = self.box.irfft2(T.stress.divergence_hat(*sh, self.box))
-                F = (geo.gather(F[0], o), geo.gather(F[1], o))
+            F = self._active_force_at_cells(sh, origin)
             if self.advect != "none":
-                polar = None
-                if T.polar is not None:
-                    polar = T.polar.reference(phi, *T.polar.coefficients(theta))
-                rate = rate - T.advection.pointwise(
-                    T.reference(f, "all"), g.irfft2(g.ikx * phih), g.irfft2(g.iky * phih),
-                    phi, polar, F)
+                rate = rate - T.advection.pointwise(*self._eq2_arguments(f, phih, theta, F))
             Nh = g.rfft2(rate)
             T.add_fourier_rate(Nh, phih, g.k2)
             vcx, vcy = self._com_velocity(phih, Nh)

@@ -338,6 +338,14 @@ class Advection:
         (:meth:`PolarForce.reference`; ``None``: none), ``f_active`` the active force
         density ``div sigma_D`` as two fields read at each cell's points (``None``:
         none)."""
+        vx, vy = self.force_density(dF, gx, gy, phi, polar, f_active)
+        return (vx * gx + vy * gy) / self.friction.xi
+
+    @staticmethod
+    def force_density(dF, gx, gy, phi, polar=None, f_active=None):
+        """``xi v_i`` of eq. 2, ``(fx, fy)`` each ``(cell, ny, nx)``: the force density
+        ``dF grad phi_i + alpha phi_i p_i + div sigma_D`` that moves each point of cell
+        ``i`` (arguments as :meth:`pointwise`; ``phi`` is in ``polar`` already)."""
         vx = dF * gx
         vy = dF * gy
         if polar is not None:
@@ -346,7 +354,7 @@ class Advection:
         if f_active is not None:
             vx += f_active[0]
             vy += f_active[1]
-        return (vx * gx + vy * gy) / self.friction.xi
+        return vx, vy
 
 
 class Terms:

@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 from scipy.optimize import curve_fit
 
-from conftest import make_scene, run_from
+from conftest import assert_close, make_scene, run_from
 from spectralcells import physics, polarity
 from spectralcells.observers import DivergenceGuard, SimulationDiverged
 from spectralcells.simulation import Observer, Simulation, initial_state
@@ -287,3 +287,68 @@ def test_second_order_survives_polarity_feedback(scheme):
     observed, errs = _observed_order(scheme, 8.0, **{"model.polarity.J_pol": 2.0})
     # forward Euler on theta gives 1.72 (sbdf2) and 1.64 (cnab2) here
     assert observed == pytest.approx(2.0, abs=0.15), errs
+
+
+# ---------------------------------------------------------------------------------------
+# eq. 2's pointwise velocity (model.velocity = "local")
+
+def _local_cells(count, **extra):
+    positions = [[16.0, 16.0], [8.5, 9.0], [23.0, 8.0]][:count]
+    return make_scene(f"""
+[domain]
+size = [32, 32]
+[time]
+dt = 0.5
+duration = 2
+output_interval = 1
+[cells]
+count = {count}
+init = "positions"
+positions = {positions}
+radii = {[4.0] * count}
+relax = 0
+[model]
+velocity = "local"
+alpha = 0.05
+xi = 2.0
+zeta = 0.02
+[output]
+fields = true
+""", **extra)
+
+
+@pytest.mark.parametrize("window", [0.0, 24.0])
+def test_pointwise_velocity_is_what_the_step_advects_with(window):
+    """``v_i . grad phi_i`` of :meth:`CellLayer.pointwise_velocity` is the advective
+    part of the local formulation's explicit rate, to round-off: the rate with the
+    advection switched off differs by exactly that."""
+    s = _local_cells(3, **{"numerics.window": window})
+    sim, st = initial_state(s)
+    layer, g = sim.layer, sim.cell_grid
+    ux, uy = layer.pointwise_velocity(st.phih, st.theta, st.origin)
+    full = layer._explicit_numpy(st.phih, st.theta, None, st.origin)
+    layer.advect = "none"
+    bare = layer._explicit_numpy(st.phih, st.theta, None, st.origin)
+    gx, gy = g.irfft2(g.ikx * st.phih), g.irfft2(g.iky * st.phih)
+    assert np.abs(ux).max() > 1e-3          # the terms are there
+    assert_close(g.irfft2(full.Nh - bare.Nh), -(ux * gx + uy * gy), rtol=1e-10)
+
+
+def test_pointwise_velocity_at_a_lone_cells_centre_is_its_polar_drive():
+    """One disc centred on a grid point, no other cell: there grad phi = 0 by symmetry,
+    so eq. 2 leaves ``v = alpha phi p / xi`` (the active stress of a disc is uniform in
+    its bulk)."""
+    s = _local_cells(1, **{"model.zeta": 0.0})
+    sim, st = initial_state(s)
+    ux, uy = sim.layer.pointwise_velocity(st.phih, st.theta, st.origin)
+    phi = sim.cell_grid.irfft2(st.phih)[0]
+    c = phi.shape[0] // 2, phi.shape[1] // 2
+    expect = 0.05 * phi[c] / 2.0 * np.array([np.cos(st.theta[0]), np.sin(st.theta[0])])
+    assert np.array([ux[0][c], uy[0][c]]) == pytest.approx(expect, rel=1e-9, abs=1e-12)
+
+
+def test_pointwise_velocity_is_refused_for_rigid_cells():
+    s = _local_cells(1, **{"model.velocity": "cell"})
+    sim, st = initial_state(s)
+    with pytest.raises(ValueError, match="local formulation"):
+        sim.layer.pointwise_velocity(st.phih, st.theta, st.origin)
