@@ -109,12 +109,14 @@ class NumbaBackend(NumpyBackend):
         super().__init__(grid)
         # the kernels for the grid's threads (serial at one thread)
         self.kernels = _kernels.Kernels(grid.threads)
-        self._kx = np.ascontiguousarray(grid.kx[0], dtype=np.float64)
-        self._ky = np.ascontiguousarray(grid.ky[:, 0], dtype=np.float64)
+        # the wavenumbers as integer multiples m k1 of the lowest (the Nyquist mode's 0)
+        self._kx1, self._mx = _multiples(grid.kx[0], grid.nx * grid.h)
+        self._ky1, self._my = _multiples(grid.ky[:, 0], grid.ny * grid.h)
 
     def shift(self, dx, dy):
         """The translation's separable factors ``(exp(-i kx dx_i), exp(-i ky dy_i))``
-        (:meth:`spectralcells.grid.Grid.shift_axes`, in a kernel)."""
+        (:meth:`spectralcells.grid.Grid.shift_axes`, in a kernel: powers of one factor
+        per cell and axis, :func:`spectralcells.kernels.phase_powers`)."""
         g = self.grid
         dx = np.ascontiguousarray(dx, dtype=np.float64)
         dy = np.ascontiguousarray(dy, dtype=np.float64)
@@ -122,8 +124,8 @@ class NumbaBackend(NumpyBackend):
             return g.shift_axes(dx, dy)
         ex = np.empty((dx.shape[0], g.kx.shape[1]), g.cdtype)
         ey = np.empty((dy.shape[0], g.ky.shape[0]), g.cdtype)
-        self.kernels.phase_factors(dx, self._kx, ex)
-        self.kernels.phase_factors(dy, self._ky, ey)
+        self.kernels.phase_powers(dx, self._kx1, self._mx, ex)
+        self.kernels.phase_powers(dy, self._ky1, self._my, ey)
         return ex, ey
 
     def translate(self, a, shift):
@@ -140,7 +142,9 @@ class NumbaBackend(NumpyBackend):
         total = np.empty(rhs.shape[1:], rhs.dtype)
         ex, ey = shift if shift is not None else (_ONE2, _ONE2)
         last = len(terms) - 1
+        rt = self.grid.dtype.type    # single-precision coefficients keep the pass single
         for j, (a, c, N, cN, move) in enumerate(terms):
+            c, cN = rt(c), rt(cN)
             move = move and shift is not None
             args = (ex if move else _ONE2, ey if move else _ONE2, move, total,
                     want_total and j == last)
@@ -165,6 +169,17 @@ class NumbaBackend(NumpyBackend):
                              g.ny // 2 if g.ny % 2 == 0 else -1,
                              g.nx // 2 if g.nx % 2 == 0 else -1)
         return rhs
+
+
+def _multiples(k, L):
+    """``(k1, m)``: the wavenumbers ``k`` of a periodic axis of length ``L`` as ``m k1``,
+    ``k1 = 2 pi / L``, ``m`` integers (checked)."""
+    k1 = 2.0 * np.pi / float(L)
+    tol = 8 * np.finfo(np.asarray(k).dtype).eps    # single-precision grids store k so
+    m = np.rint(np.asarray(k, dtype=np.float64) / k1).astype(np.int64)
+    if not np.allclose(m * k1, k, rtol=tol, atol=tol * k1):
+        raise ValueError("the wavenumbers are not integer multiples of 2 pi / L")
+    return k1, m
 
 
 BACKENDS = {"numpy": NumpyBackend, "numba": NumbaBackend}

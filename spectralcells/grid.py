@@ -259,3 +259,39 @@ class Grid:
 
     def meshgrid(self):
         return np.meshgrid(self.x, self.y)  # X, Y of shape (ny, nx)
+
+
+class BoxTransforms:
+    """Forward and inverse transforms of a few fields of one grid at a time, each batch
+    size planned once (:meth:`Grid.new_plan`) and owning its arrays: a layer's box
+    fields at every step (``P``, the active stress, ``G``) without the lookup, aligned
+    copy and allocation of :meth:`Grid.rfft2` and :meth:`Grid.irfft2` per call. The
+    results are the plans' own arrays, overwritten by the next call of the same batch
+    size: read them before."""
+
+    def __init__(self, grid: Grid):
+        self.grid = grid
+        self._plans: dict = {}
+        self._scale = grid.dtype.type(1.0 / (grid.nx * grid.ny))
+
+    def _plan(self, batch: int, inverse: bool):
+        key = (batch, inverse)
+        if key not in self._plans:
+            self._plans[key] = self.grid.new_plan(batch, inverse=inverse)
+        return self._plans[key]
+
+    def rfft2(self, *fields):
+        """The spectra ``(len(fields), ny, nkx)`` of the real fields ``(ny, nx)``."""
+        p = self._plan(len(fields), inverse=False)
+        for j, f in enumerate(fields):
+            p.input_array[j] = f
+        p.execute()
+        return p.output_array
+
+    def irfft2(self, spectra):
+        """The real fields ``(batch, ny, nx)`` of the half spectra ``(batch, ny, nkx)``
+        (the ``1/(nx ny)`` applied to the spectra on the way in)."""
+        p = self._plan(spectra.shape[0], inverse=True)
+        np.multiply(spectra, self._scale, out=p.input_array)
+        p.execute()
+        return p.output_array

@@ -274,6 +274,31 @@ def phase_factors(d, k, out):
 phase_factors, _phase_factors_parallel = _both(phase_factors)
 
 
+def phase_powers(d, k1, m, out):
+    """:func:`phase_factors` for wavenumbers that are integer multiples of one, ``k[j] =
+    m[j] k1`` (a grid's: ``m`` from ``-ny/2`` to ``nkx - 1``, 0 for a zeroed Nyquist
+    mode): per cell one cosine and sine, ``e = exp(-i k1 d_i)``, then ``out[i, j] =
+    e^m[j]`` by repeated products (the conjugate for ``m < 0``): one sine and cosine per
+    cell instead of one per factor, agreeing with the complex exponential to about
+    ``|m|`` rounding errors."""
+    top = 0
+    for j in range(m.shape[0]):
+        top = max(top, abs(m[j]))
+    for i in prange(d.shape[0]):
+        a = d[i] * k1
+        e = complex(math.cos(a), -math.sin(a))
+        pw = np.empty(top + 1, dtype=out.dtype)
+        pw[0] = 1.0
+        for q in range(1, top + 1):
+            pw[q] = pw[q - 1] * e
+        for j in range(m.shape[0]):
+            mj = m[j]
+            out[i, j] = pw[mj] if mj >= 0 else pw[-mj].conjugate()
+
+
+phase_powers, _phase_powers_parallel = _both(phase_powers)
+
+
 def shift_into(out, u, ex, ey):
     """``out = E u`` (see :func:`shift_axpy`)."""
     n, ny, nk = u.shape
@@ -810,8 +835,10 @@ def local_rate_pointwise(phi, lap, gx, gy, oy, ox, order, poly, q, ls, l, dls, d
         c1 = poly[i, 1]
         c2 = poly[i, 2]
         c3 = poly[i, 3]
-        axi = ax[i] if polar else 0.0
-        ayi = ay[i] if polar else 0.0
+        # read even when unused (then any per-cell array of the fields' precision): a
+        # literal 0.0 would type them, and every product with them, as double
+        axi = ax[i]
+        ayi = ay[i]
         split = _pieces(ox[i], wx, NX)
         for j in range(wy):
             gj = np.uintp(_wrap(oy[i], j, NY))
@@ -949,6 +976,12 @@ class Kernels:
             return phase_factors(d, k, out)
         self._go()
         return _phase_factors_parallel(d, k, out)
+
+    def phase_powers(self, d, k1, m, out):
+        if not self.parallel:
+            return phase_powers(d, k1, m, out)
+        self._go()
+        return _phase_powers_parallel(d, k1, m, out)
 
     def shift_into(self, *args):
         if not self.parallel:

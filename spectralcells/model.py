@@ -36,6 +36,7 @@ import pyfftw
 from . import kernels as _kernels, physics, terms as _terms
 from .coupling import COUPLINGS, THRESHOLD, RigidCoupling
 from .geometry import BoxGeometry
+from .grid import BoxTransforms
 
 
 @dataclass
@@ -149,6 +150,16 @@ class CellLayer:
         pressure, scalar, local, forward, coupling, fourier) into the dict ``into`` from
         now on (``spectralcells bench``); ``None`` stops."""
         self._timings = into
+
+    def _real(self, *values):
+        """Coefficients (scalars, per-cell arrays) in the grid's precision for the fused
+        kernels: a double-precision coefficient promotes a single-precision kernel's
+        arithmetic to double, with two conversions per point, which made float32 slower
+        than float64 in the passes over the windows. A no-op in double precision."""
+        rt = self.grid.dtype.type
+        if rt is np.float64:
+            return values
+        return tuple(v.astype(rt) if isinstance(v, np.ndarray) else rt(v) for v in values)
 
     def _tick(self, key, t0):
         t = time.perf_counter()
@@ -306,15 +317,17 @@ class CellLayer:
         if self.interacting or stress:
             NY, NX = self.box.shape
             Q, Q4, S, LS, Tt, SXX, SXY = self.ops.kernels.cell_sums(
-                phi, lap if lap is not None else phi, *frames, Dxx, Dxy, adh, stress, NY, NX)
+                phi, lap if lap is not None else phi, *frames, *self._real(Dxx, Dxy), adh,
+                stress, NY, NX)
             sums = {"Q": Q, "LS": LS if adh else box["zeros"], "SXX": SXX, "SXY": SXY}
             if self.interacting:
-                self.ops.kernels.pressure(Q, Q4, S, LS, Tt, *T.pressure(), adh, box["P"])
+                self.ops.kernels.pressure(Q, Q4, S, LS, Tt, *self._real(*T.pressure()), adh,
+                                          box["P"])
                 P = box["P"]
         t = self._tick("pressure", t)
         sh = None
         if stress:
-            sh = self.box.rfft2(np.stack([sums["SXX"], sums["SXY"]])) * T.stress.c
+            sh = self._box_transforms().rfft2(sums["SXX"], sums["SXY"]) * T.stress.c
         elif self.has_active_stress:
             sh = (b["sxx"], b["sxy"])
         return P, sh, sums, t
@@ -335,21 +348,21 @@ class CellLayer:
         fwd = b["fwd"]
         phi, lap, area, Dxx, Dxy, t = self._fields(phih, b, self.stress_from_spectra)
         P, sh, sums, t = self._sums(phi, lap, Dxx, Dxy, frames, b)
-        G = self._forces_field(P, sh)
+        G = self._forces_field(P, sh, self._box_transforms())
         coupled = G is not None
         if not coupled:
             G = (box["zeros"], box["zeros"])    # unread
         t = self._tick("scalar", t)
         fx, fy = np.zeros(n), np.zeros(n)
         cover = self._cover_args(coupled)
-        poly, q, ls, lc = self.terms.rate_coefficients(area)
+        poly, q, ls, lc = self._real(*self.terms.rate_coefficients(area))
         # the rate overwrites lap phi (one buffer): pass lap only where it is read, or
         # the compiler's overlap check between them fails and the pass runs 1.7 times
         # as long
         lap_in = lap if lap is not None and lc != 0.0 else phi
         dropped = self.ops.kernels.local_rate(
             phi, lap_in, *frames, poly, q, ls, lc, sums["Q"], sums["LS"], G[0], G[1],
-            coupled, self.grid.dA, fwd.input_array, fx, fy, *cover)
+            coupled, *self._real(self.grid.dA), fwd.input_array, fx, fy, *cover)
         t = self._tick("local", t)
         Nh = self._forward(b, fwd)
         t = self._tick("forward", t)
@@ -401,18 +414,28 @@ class CellLayer:
             return True, THRESHOLD, c.cnt, c.occ
         return self._buffers()["nocover"]
 
-    def _forces_field(self, P, stress_hat):
+    def _forces_field(self, P, stress_hat, transforms=None):
         """``G = div sigma_D - grad P`` on the box from ``P`` and the stress spectra
-        ``(sxx, sxy)``; ``None`` when there is neither."""
+        ``(sxx, sxy)``; ``None`` when there is neither. ``transforms``: the fused path's
+        :class:`spectralcells.grid.BoxTransforms` (``G`` is then its array, valid until
+        the next step), else the box grid's own transforms."""
         g = self.box
+        ft = g if transforms is None else transforms
         Gh = None
         if P is not None:
-            Ph = g.rfft2(P)
+            Ph = ft.rfft2(P) if transforms is None else ft.rfft2(P)[0]
             Gh = np.stack([-g.ikx[0] * Ph, -g.iky[:, 0, None] * Ph])
         if stress_hat is not None:
             fh = self.terms.stress.divergence_hat(*stress_hat, g)
             Gh = fh if Gh is None else Gh + fh
-        return None if Gh is None else g.irfft2(Gh)
+        return None if Gh is None else ft.irfft2(Gh)
+
+    def _box_transforms(self):
+        """The fused path's planned transforms of box fields (built on first use)."""
+        b = self._buffers()
+        if "box_ft" not in b:
+            b["box_ft"] = BoxTransforms(self.box)
+        return b["box_ft"]
 
     # ---- the pointwise formulation (model.velocity = "local"), fused ---------------------
     def _explicit_fused_local(self, phih, theta, origin=None) -> Rates:
@@ -443,18 +466,18 @@ class CellLayer:
         _, sh, sums, t = self._sums(phi, lap, Dxx, Dxy, frames, b)
         F = (box["zeros"], box["zeros"])     # unread without active stress
         if sh is not None:
-            F = self.box.irfft2(T.stress.divergence_hat(*sh, self.box))
+            F = self._box_transforms().irfft2(T.stress.divergence_hat(*sh, self.box))
         t = self._tick("scalar", t)
         if T.polar is not None:
-            ax, ay = T.polar.coefficients(theta)
+            ax, ay = self._real(*T.polar.coefficients(theta))
         else:
-            ax = ay = area    # unread
-        poly, q, ls, lc = T.rate_coefficients(area)
-        _, _, dls, dl = T.derivative_coefficients(area)
+            ax = ay = self._real(area)[0]    # unread (in the kernels' precision)
+        poly, q, ls, lc = self._real(*T.rate_coefficients(area))
+        dls, dl = self._real(*T.derivative_coefficients(area)[2:])
         self.ops.kernels.local_rate_pointwise(
             phi, lap, gx_plan.output_array, gy_plan.output_array, *frames, poly, q, ls, lc,
             dls, dl, sums["Q"], sums["LS"], F[0], F[1], ax, ay, stress, T.polar is not None,
-            T.friction.mobility, fwd.input_array)
+            *self._real(T.friction.mobility), fwd.input_array)
         t = self._tick("local", t)
         Nh = self._forward(b, fwd)
         t = self._tick("forward", t)

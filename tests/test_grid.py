@@ -45,3 +45,23 @@ def test_shift_factors_translate_by_grid_points(grid, rng):
     moved = grid.irfft2(fh * E)
     assert np.allclose(moved[0], np.roll(f[0], (1, 3), axis=(0, 1)), atol=1e-12)
     assert np.allclose(moved[1], np.roll(f[1], (5, -2), axis=(0, 1)), atol=1e-12)
+
+
+@pytest.mark.parametrize("dtype", [np.float64, np.float32])
+def test_box_transforms_are_the_grids_and_reuse_their_arrays(dtype):
+    """The planned box transforms give the grid's transforms to round-off and write the
+    same arrays at every call (nothing allocated per step)."""
+    from spectralcells.grid import BoxTransforms
+
+    g = Grid((30.0, 24.0), 1.0, planner="estimate", wisdom=False, dtype=dtype)
+    rng = np.random.default_rng(3)
+    a, b = rng.standard_normal((2,) + g.shape).astype(dtype)
+    ft = BoxTransforms(g)
+    eps = np.finfo(dtype).eps
+    fh = ft.rfft2(a, b)
+    assert fh.shape == (2,) + g.fshape
+    assert np.abs(fh - g.rfft2(np.stack([a, b]))).max() <= 50 * eps * np.abs(fh).max()
+    back = ft.irfft2(fh)
+    assert np.abs(back - np.stack([a, b])).max() <= 50 * eps * np.abs(a).max()
+    again = ft.irfft2(ft.rfft2(b, a))
+    assert again is back and np.abs(again[0] - b).max() <= 50 * eps * np.abs(b).max()

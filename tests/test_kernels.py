@@ -236,18 +236,21 @@ def test_carry_translates_the_kept_levels_exactly(grid, fields, rng):
         assert still.carry(lv, 1, 1, dt) is None and np.array_equal(lv[0].uh, phih)
 
 
-def test_float32_fused_layer_agrees_with_float64_reference(fields, rng):
+@pytest.mark.parametrize("velocity", ["cell", "local"])
+def test_float32_fused_layer_agrees_with_float64_reference(fields, rng, velocity):
+    """Single precision throughout the fused kernels (their coefficients cast to it)
+    gives the double-precision reference to single-precision round-off."""
     g32 = Grid((32.0, 24.0), 1.0, planner="estimate", wisdom=False, dtype=np.float32)
     g64 = Grid((32.0, 24.0), 1.0, planner="estimate", wisdom=False)
     phi, _ = fields
     theta = rng.uniform(-np.pi, np.pi, 5)
-    model = Model(zeta=0.03)
+    model = Model(zeta=0.03, alpha=0.05, omega=0.01, velocity=velocity)
     ref = CellLayer(model, g64, 5, 4.0, kernels="numpy").explicit(g64.rfft2(phi), theta)
     layer = CellLayer(model, g32, 5, 4.0, kernels="numba")
     got = layer.explicit(g32.rfft2(phi.astype(np.float32)), theta)
     assert got.Nh.dtype == np.complex64 and got.phi.dtype == np.float32
     close(got.Nh, ref.Nh, rtol=1e-5)
-    close(got.vx, ref.vx, rtol=1e-4)
+    close(got.vcx, ref.vcx, rtol=1e-4)
     close(got.area, ref.area, rtol=1e-6)
 
 

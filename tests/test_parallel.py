@@ -183,14 +183,15 @@ def test_parallel_layer_and_step_equal_serial(geometry, velocity, dtype):
 
 @pytest.mark.parametrize("threads", [1, THREADS])
 def test_backend_shift_factors_are_the_grids(threads, rng):
-    """The translation's factors from the kernel: NumPy's complex exponential (to the
-    last bit where both call the same libm)."""
+    """The translation's factors from the kernel: NumPy's complex exponential, to the
+    rounding of the kernel's powers of one factor per cell (about ``|m|`` errors of
+    the last bit for wavenumber ``m``)."""
     g = Grid((24.0, 20.0), 1.0, threads=threads, planner="estimate", wisdom=False)
     dx, dy = 3.0 * rng.standard_normal(40), 3.0 * rng.standard_normal(40)
     got, want = g.backend("numba").shift(dx, dy), g.shift_axes(dx, dy)
     for a, b in zip(got, want):
         assert a.shape == b.shape and a.dtype == b.dtype
-        assert np.abs(a - b).max() <= 4e-16
+        assert np.abs(a - b).max() <= 2e-14
 
 
 @pytest.mark.parametrize("dtype", [np.float64, np.float32])
