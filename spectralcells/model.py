@@ -247,11 +247,12 @@ class CellLayer:
                 b["inv_gx"] = plan(n, inverse=True)
                 b["inv_gy"] = plan(n, inverse=True)
             if self.needs_lap:
-                # lap phi is dead once the sums are scattered: the local rate reuses it
                 b["inv_lap"] = plan(n, inverse=True)
-                b["fwd"] = plan(n, inverse=False, real=b["inv_lap"].output_array)
-            else:
-                b["fwd"] = plan(n, inverse=False)
+            # the rate in an array of its own, not over lap phi: a pass that reads lap
+            # and writes an array that overlaps it fails the compiler's runtime overlap
+            # check and runs unvectorised, 1.3-1.4 times as long
+            # (validation/pass_costs.py), for one more field of memory per cell
+            b["fwd"] = plan(n, inverse=False)
             w = g.parseval_w
             scale = 1.0 / (g.nx * g.ny)
             b["w"] = _kernels.interleave(np.broadcast_to(w, g.fshape))
@@ -356,9 +357,7 @@ class CellLayer:
         fx, fy = np.zeros(n), np.zeros(n)
         cover = self._cover_args(coupled)
         poly, q, ls, lc = self._real(*self.terms.rate_coefficients(area))
-        # the rate overwrites lap phi (one buffer): pass lap only where it is read, or
-        # the compiler's overlap check between them fails and the pass runs 1.7 times
-        # as long
+        # lap only where it is read (phi stands in, unread)
         lap_in = lap if lap is not None and lc != 0.0 else phi
         dropped = self.ops.kernels.local_rate(
             phi, lap_in, *frames, poly, q, ls, lc, sums["Q"], sums["LS"], G[0], G[1],
