@@ -555,7 +555,28 @@ def t_threads(results):
                    r["units_per_s"]] for r in rows])
 
 
+def t_pass_costs(results):
+    """The windowed step's passes alone and in the step, cold and hot, from one sitting
+    (pass_costs.csv, ``validation/pass_costs.py``)."""
+    rows = read_csv(results, "pass_costs.csv")
+    return table(["measured", "pass", "formulation", "us", "us, repeated at once (hot)"],
+                 [[r["study"], r["pass"], r["formulation"], r["us_median"], r["us_hot"]]
+                  for r in rows])
+
+
+def t_ab_step(results):
+    """Alternated fresh-process A/B of the windowed step between two commits
+    (ab_step.csv, ``validation/ab_step.py --csv``)."""
+    rows = read_csv(results, "ab_step.csv")
+    return table(["case", "A", "B", "ms/step A", "ms/step B", "B against A", "runs"],
+                 [[r["case"], r["tree_a"], r["tree_b"], r["ms_a"], r["ms_b"],
+                   f"{float(r['ms_a']) / float(r['ms_b']):.2f}x faster", r["runs"]]
+                  for r in rows])
+
+
 TABLES = {
+    "pass-costs": t_pass_costs,
+    "ab-step": t_ab_step,
     "threads": t_threads,
     "cells-1e4": t_cells_1e4,
     "stabiliser": t_stabiliser,

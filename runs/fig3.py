@@ -29,6 +29,7 @@ import numpy as np
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT / "validation"))
 CSV = ROOT / "runs" / "results" / "fig3_correlations.csv"
+FIGURES = ROOT / "runs" / "figures"
 COLUMNS = ["run", "field", "model.velocity", "model.alpha", "model.zeta", "model.omega", "cells",
            "box", "t_min", "t_max", "frames", "r", "r_diameters", "C_vv", "C_ww",
            "C_vv_less_mean", "C_ww_less_mean"]
@@ -76,7 +77,17 @@ def main(argv=None) -> int:
                    help="the velocity coarse-grained: the cells' centre-of-mass velocities "
                         "(com, default) or, for the local formulation, eq. 2's velocity "
                         "at every point (pointwise: each frame evaluated again)")
+    p.add_argument("--snapshot", action="store_true",
+                   help="also draw each run's last frame, both velocity fields and their "
+                        "vorticity (Fig. 3a, b), as runs/figures/fig3ab_<run>.png")
     a = p.parse_args(argv)
+    if a.snapshot:
+        from spectralcells import plotting
+
+        for path in a.runs:
+            out = plotting.fields_figure(path, FIGURES / f"fig3ab_{path.stem}.png",
+                                         fields=("com", "pointwise"), every=8, dpi=60)
+            print(f"wrote {out}")
     kept = []
     if CSV.exists():
         with open(CSV, newline="") as fh:
@@ -84,6 +95,8 @@ def main(argv=None) -> int:
     new = [row for path in a.runs for row in rows_of(path, a.t_min, a.field)]
     names = {(r["run"], r["field"]) for r in new}
     out = [r for r in kept if (r["run"], r["field"]) not in names] + new
+    # by run and field, each run's radii in order: the file does not reorder on a rerun
+    out.sort(key=lambda r: (r["field"] != "com", r["field"], r["run"]))
     from _common import write_rows
 
     write_rows(CSV, out, COLUMNS, lineterminator="\n")

@@ -147,6 +147,47 @@ def t_box_check(_):
     return table(head, body)
 
 
+def compare(reference, other, x="model.zeta"):
+    """Two sets of runs of the same scene, point by point along ``x``: each observable's
+    seed mean ± standard error in both, and their difference over the combined error
+    (``|a - b| / sqrt(se_a^2 + se_b^2)``: about 2 or more is a difference the seeds
+    resolve). Only the points both have."""
+    ref, oth = points(ran(reference), x, by=()), points(ran(other), x, by=())
+    body = []
+    for key in sorted(set(ref) & set(oth), key=lambda k: k[1]):
+        line = [f"{key[1]:g}", f"{len(ref[key])} / {len(oth[key])}"]
+        for o in OBS:
+            a, sa, _ = mean_se(r[o] for r in ref[key])
+            b, sb, _ = mean_se(r[o] for r in oth[key])
+            z = abs(a - b) / math.hypot(sa, sb) if math.isfinite(sa) and math.isfinite(sb) \
+                and math.hypot(sa, sb) > 0 else math.nan
+            line += [pm(a, sa), pm(b, sb), "" if not math.isfinite(z) else f"{z:.1f}"]
+        body.append(line)
+    return body
+
+
+def compare_table(reference, other, names):
+    body = compare(reference, other)
+    if not body:
+        return "(not run yet)\n"
+    head = ["zeta", "seeds"]
+    for o in ("rate", "D", "V", "V_a"):
+        head += [f"{o}: {names[0]}", f"{o}: {names[1]}", f"{o}: difference / error"]
+    return table(head, body)
+
+
+def t_box_check_local(_):
+    """The local formulation's windows of 32 (58 cells) against the whole box."""
+    return compare_table(read("box_check_local"), read("size_local_58"),
+                         ("whole box", "windows of 32"))
+
+
+def t_stabilised(_):
+    """The local zeta line at the stabilised SBDF2's dt = 2 against its dt = 1."""
+    return compare_table(read("zeta_line_local"), read("zeta_line_local_s05"),
+                         ("dt = 1", "dt = 2, S = 0.5"))
+
+
 def t_dpol(_):
     rows = read("zeta_line_local_dpol")
     if not rows:
@@ -673,7 +714,7 @@ TABLES = {"zeta_line": t_zeta_line, "discrepancy": t_discrepancy, "fig4ab": t_fi
           "box_check": t_box_check, "dpol": t_dpol, "window_check": t_window_check,
           "crossover": t_crossover, "size": t_size, "relax": t_relax,
           "fig2c_axes": t_fig2c_axes, "claims": t_claims, "alpha_line": t_alpha_line,
-          "fig3": t_fig3}
+          "fig3": t_fig3, "box_check_local": t_box_check_local, "stabilised": t_stabilised}
 
 
 def figure_line(rows, x, path, title, paper_x=None):

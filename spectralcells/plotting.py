@@ -215,20 +215,33 @@ def draw_vorticity(ax, w):
     return im
 
 
-def fields_figure(ds_or_path, path, time_index=None):
-    """Velocity and vorticity fields of one frame (the last with ``phi`` by default)."""
-    from .analysis import velocity_field, vorticity
+VELOCITY_FIELDS = {"com": "cells' centre-of-mass velocities",
+                   "pointwise": "eq. 2's pointwise velocity"}
+
+
+def fields_figure(ds_or_path, path, time_index=None, fields=("com",), every=3, dpi=120):
+    """Velocity and vorticity fields of one frame (the last with ``phi`` by default),
+    one row per velocity field in ``fields``: ``"com"``
+    (:func:`spectralcells.analysis.velocity_field`) and, for the local formulation,
+    ``"pointwise"`` (:func:`spectralcells.analysis.pointwise_velocity_field`);
+    ``every``: one arrow per that many points; ``dpi`` of the PNG."""
+    from .analysis import pointwise_velocity_field, velocity_field, vorticity
 
     plt = _agg()
     ds = _open(ds_or_path)
     k = last_field_index(ds) if time_index is None else time_index
-    v = velocity_field(ds, time_index=k)
-    w = vorticity(v).isel(time=0)
-    fig, axes = plt.subplots(1, 2, figsize=(10, 4.4))
-    fig.colorbar(draw_velocity(axes[0], v.isel(time=0)), ax=axes[0], label="|v|")
-    fig.colorbar(draw_vorticity(axes[1], w), ax=axes[1], label="w")
+    fig, axes = plt.subplots(len(fields), 2, figsize=(10, 4.4 * len(fields)), squeeze=False)
+    for row, field in zip(axes, fields):
+        make = pointwise_velocity_field if field == "pointwise" else velocity_field
+        v = make(ds, time_index=k)
+        w = vorticity(v).isel(time=0)
+        fig.colorbar(draw_velocity(row[0], v.isel(time=0), every), ax=row[0], label="|v|")
+        fig.colorbar(draw_vorticity(row[1], w), ax=row[1], label="w")
+        if len(fields) > 1:
+            for ax in row:
+                ax.set_title(f"{ax.get_title()}: {VELOCITY_FIELDS[field]}", fontsize=9)
     fig.suptitle(f"t = {float(ds.time[k]):g}")
-    return _save(fig, path)
+    return _save(fig, path, dpi=dpi)
 
 
 def correlations_figure(runs, path, t_min=None, cell_diameter=8.0):

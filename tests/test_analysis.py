@@ -340,6 +340,9 @@ fields = true
     expect = 0.05 / 2.0 * np.array([np.cos(theta), np.sin(theta)])
     got = np.array([float(v.vx[0, 12, 12]), float(v.vy[0, 12, 12])])
     assert got == pytest.approx(expect * phi_c, rel=1e-5)
+    from spectralcells import plotting
+    both = plotting.fields_figure(out, tmp_path / "both.png", fields=("com", "pointwise"))
+    assert both.stat().st_size > 1000
     rigid = tmp_path / "rigid.nc"
     run_scene(make_scene(text, **{"model.velocity": "cell"}), rigid, progress=False, png=False)
     with xr.open_dataset(rigid) as ds, pytest.raises(ValueError, match="velocity_field"):

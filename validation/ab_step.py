@@ -24,6 +24,7 @@ import numpy as np
 
 HERE = Path(__file__).resolve()
 ROOT = HERE.parents[1]
+sys.path.insert(0, str(HERE.parent))
 
 
 def cache_dir() -> Path:
@@ -99,6 +100,8 @@ def main(argv=None):
     p.add_argument("--clock", choices=["wall", "cpu"], default="wall",
                    help="time steps by wall seconds or by the process's CPU seconds "
                         "(one thread on a busy machine)")
+    p.add_argument("--csv", help="append one row per geometry to this CSV")
+    p.add_argument("--label", default="", help="appended to the case name in the CSV")
     p.add_argument("--one", choices=["box", "windows"], help=argparse.SUPPRESS)
     args = p.parse_args(argv)
     if args.one:
@@ -118,7 +121,26 @@ def main(argv=None):
         for tree, ms in medians.items():
             print(f"{geometry} {tree}: median {np.median(ms):.2f} ms/step over "
                   f"{len(ms)} runs ({', '.join(f'{m:.2f}' for m in ms)})")
+        if args.csv:
+            from _common import append_row
+
+            a, b = args.trees
+            append_row(args.csv, {
+                "case": geometry + args.label, "tree_a": _name(a), "tree_b": _name(b),
+                "ms_a": f"{np.median(medians[a]):.3g}", "ms_b": f"{np.median(medians[b]):.3g}",
+                "runs": args.runs, "steps": args.steps, "threads": args.threads,
+                "clock": args.clock, "load": f"{os.getloadavg()[0]:.2f}"})
     return 0
+
+
+def _name(tree) -> str:
+    """A source tree by its commit (``git rev-parse --short HEAD``), else its path."""
+    try:
+        out = subprocess.run(["git", "-C", str(tree), "rev-parse", "--short", "HEAD"],
+                             capture_output=True, text=True, check=True)
+        return out.stdout.strip()
+    except (OSError, subprocess.CalledProcessError):
+        return str(tree)
 
 
 if __name__ == "__main__":

@@ -124,7 +124,8 @@ def _toml(v) -> str:
     return f'"{v}"' if isinstance(v, str) else f"{v:g}" if isinstance(v, float) else str(v)
 
 
-def protocol(tree, name, threads, fields, duration=None, relax=None, csv_path=None):
+def protocol(tree, name, threads, fields, duration=None, relax=None, csv_path=None,
+             label=""):
     sets = dict(PROTOCOLS[name], **{"numerics.threads": threads})
     if not fields:
         sets["output.fields"] = False
@@ -146,7 +147,7 @@ def protocol(tree, name, threads, fields, duration=None, relax=None, csv_path=No
     total = (30000.0 if duration is None else duration) + (2000.0 if relax is None else relax)
     print(f"protocol {name}, {threads} thread(s): {wall:.1f} s wall for {total:g} time "
           f"units ({total / wall:.0f} per second)", flush=True)
-    _append(csv_path, {"case": f"protocol {name}", "layer": os.environ.get(
+    _append(csv_path, {"case": f"protocol {name}{label}", "layer": os.environ.get(
         "NUMBA_THREADING_LAYER", ""), "threads": threads, "ms_step_1": "", "ms_step_T": "",
         "speedup": "", "runs": 1, "wall_s": f"{wall:.1f}", "units_per_s": f"{total / wall:.0f}",
         "load": f"{os.getloadavg()[0]:.2f}"})
@@ -187,7 +188,7 @@ def main(argv=None):
     if args.protocol:
         for name in args.protocol:
             protocol(args.tree, name, args.threads, args.fields, args.duration, args.relax,
-                     args.csv)
+                     args.csv, args.label)
         return 0
     scaling(args.tree, args.geometry, args.threads, args.runs, args.steps, args.layers,
             args.csv, args.set, args.label)
