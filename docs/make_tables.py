@@ -173,7 +173,7 @@ def t_bench_runs(results):
     out = []
     for name in ("bench_run1.csv", "bench_run2.csv", "bench_run3.csv", "bench.csv",
                  "bench_quick_run1.csv", "bench_quick_run2.csv", "bench_quick_run3.csv",
-                 "bench_zorder_run1.csv", "bench_zorder_run2.csv"):
+                 "bench_zorder_run1.csv", "bench_zorder_run2.csv", "bench_quick_run4.csv"):
         if not (results / name).exists():
             continue
         rows = read_csv(results, name)
@@ -564,6 +564,22 @@ def t_pass_costs(results):
                   for r in rows])
 
 
+def t_windows_quick(results):
+    """The windowed rows of the latest quick bench (bench_quick_run4.csv), with the error
+    of each setting where a study measured it."""
+    rows = [r for r in read_csv(results, "bench_quick_run4.csv") if r["window"] != "box"]
+    out = []
+    for r in rows:
+        S = num(r.get("stabiliser", 0))
+        scheme = r["scheme"].upper() + (f", S = {S:g}" if S else "")
+        out.append([r["scene"], r["dtype"], r["threads"], scheme, dt_str(r["dt"]),
+                    sig(r["ms_per_step"]), fixed(r["fft_ratio"], 1),
+                    fixed(r["time_units_per_s"]), fixed(r["peak_mb"], 0),
+                    sig(r["error"]) if math.isfinite(num(r["error"])) else ""])
+    return table(["scene", "dtype", "threads", "scheme", "dt", "ms/step", "FFT ratio",
+                  "units/s", "peak MB", "error"], out)
+
+
 def t_ab_step(results):
     """Alternated fresh-process A/B of the windowed step between two commits
     (ab_step.csv, ``validation/ab_step.py --csv``)."""
@@ -576,6 +592,7 @@ def t_ab_step(results):
 
 TABLES = {
     "pass-costs": t_pass_costs,
+    "windows-quick": t_windows_quick,
     "ab-step": t_ab_step,
     "threads": t_threads,
     "cells-1e4": t_cells_1e4,

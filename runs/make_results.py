@@ -267,6 +267,8 @@ def t_crossover(_):
                                          if r["model.polarity.mode"] == "velocity"]),
              ("local", "brownian", 233, [r for r in ran(read("zeta_line_local_rules"))
                                          if r["model.polarity.mode"] == "brownian"]),
+             ("local", "shape, stabilised SBDF2 at dt = 2", 233,
+              ran(read("zeta_line_local_s05"))),
              ("local", "shape", 58, ran(read_all(SMALL_LINE))),
              ("local", "shape, alpha = 0, omega = 0.005, J_pol = 0.1 (Fig. 2c)", 233,
               ran(read("fig2c_local_zeta")))]
