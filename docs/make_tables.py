@@ -543,6 +543,19 @@ def t_cells_1e4(results):
                    fixed(r["ns_per_cell_point"], 0), fixed(r["peak_mb"], 0)] for r in rows])
 
 
+def t_cells_scaling(results):
+    """The windowed step per cell at 233, 3728 and 10^4 cells, one quiet sitting
+    (cells_scaling.csv, ``validation/cells_scaling.py``)."""
+    rows = read_csv(results, "cells_scaling.csv")
+    base = num(rows[0]["ns_per_cell_point"])
+    return table(["cells", "box", "window", "ms/step", "ns per cell point",
+                  "per cell, against 233", "FFT ratio", "peak MB"],
+                 [[r["cells"], r["grid"], r["window"], sig(r["ms_per_step"]),
+                   fixed(r["ns_per_cell_point"], 1),
+                   f"{num(r['ns_per_cell_point']) / base:.2f}x", fixed(r["fft_ratio"], 1),
+                   fixed(r["peak_mb"], 0)] for r in rows])
+
+
 def t_threads(results):
     """Two threads against one and the whole protocol, from one quiet sitting
     (threads.csv, ``validation/threads.py --csv``)."""
@@ -596,6 +609,7 @@ TABLES = {
     "ab-step": t_ab_step,
     "threads": t_threads,
     "cells-1e4": t_cells_1e4,
+    "cells-scaling": t_cells_scaling,
     "stabiliser": t_stabiliser,
     "stabiliser-statistics": t_stabiliser_statistics,
     "local-bench": t_local_bench,
