@@ -456,6 +456,10 @@ def suite(quick: bool, threads=(1, 2), relax_paper=PAPER_RELAX):
             cases.append(paper_case(scene="cells-window", cells=cells, size=size,
                                     threads=th, dt=IMPLICIT_DT, relax=SCALING_RELAX,
                                     window=WINDOW, reps=reps))
+        # a layer of 10^4 cells (1.5 GB; no phi output: a box frame would be 5e9 values)
+        cases.append(paper_case(scene="cells-window", cells=10000, size=710.0, threads=th,
+                                dt=IMPLICIT_DT, relax=SCALING_RELAX, window=WINDOW, reps=5,
+                                overrides={"output.fields": False}))
         # grids at fixed cells on windows: O(L^2 log L) in the window's points
         for h, reps in ((0.5, 10), (0.25, 4)):
             cases.append(paper_case(scene="grid-window", spacing=h, threads=th,
