@@ -281,12 +281,13 @@ class BoxTransforms:
         return self._plans[key]
 
     def rfft2(self, *fields):
-        """The spectra ``(len(fields), ny, nkx)`` of the real fields ``(ny, nx)``."""
+        """The spectra ``(len(fields), ny, nkx)`` of the real fields ``(ny, nx)``; of one
+        field, its ``(ny, nkx)`` spectrum (as :meth:`Grid.rfft2` of a 2-d field)."""
         p = self._plan(len(fields), inverse=False)
         for j, f in enumerate(fields):
             p.input_array[j] = f
         p.execute()
-        return p.output_array
+        return p.output_array[0] if len(fields) == 1 else p.output_array
 
     def irfft2(self, spectra):
         """The real fields ``(batch, ny, nx)`` of the half spectra ``(batch, ny, nkx)``

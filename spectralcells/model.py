@@ -422,7 +422,7 @@ class CellLayer:
         ft = g if transforms is None else transforms
         Gh = None
         if P is not None:
-            Ph = ft.rfft2(P) if transforms is None else ft.rfft2(P)[0]
+            Ph = ft.rfft2(P)
             Gh = np.stack([-g.ikx[0] * Ph, -g.iky[:, 0, None] * Ph])
         if stress_hat is not None:
             fh = self.terms.stress.divergence_hat(*stress_hat, g)

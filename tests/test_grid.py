@@ -65,3 +65,5 @@ def test_box_transforms_are_the_grids_and_reuse_their_arrays(dtype):
     assert np.abs(back - np.stack([a, b])).max() <= 50 * eps * np.abs(a).max()
     again = ft.irfft2(ft.rfft2(b, a))
     assert again is back and np.abs(again[0] - b).max() <= 50 * eps * np.abs(b).max()
+    one = ft.rfft2(a)          # one field: its 2-d spectrum, as Grid.rfft2 gives it
+    assert one.shape == g.fshape and np.abs(one - g.rfft2(a)).max() <= 50 * eps * np.abs(one).max()
