@@ -332,7 +332,7 @@ fields = true
     out = tmp_path / "lone.nc"
     run_scene(make_scene(text), out, progress=False, png=False)
     with xr.open_dataset(out) as ds:
-        v = an.pointwise_velocity_field(ds, time_index=[0])
+        v = ds.cells.pointwise_velocity_field(time_index=[0])
         theta = float(ds.theta.isel(time=0, cell=0))
         phi_c = float(ds.phi.isel(cell=0).isel({ds.phi.dims[0]: 0})[12, 12])
     assert v.vx.shape == (1, 24, 24)
