@@ -286,8 +286,6 @@ def velocity_field(ds, t_min=None, time_index=None):
     """Coarse-grained velocity ``v(x) = sum_i phi_i v_i / sum_i phi_i`` (Fig. 3a) at the
     field frames, a Dataset with ``vx, vy (time, y, x)``. ``time_index`` picks one
     frame (an index into ``ds.time``)."""
-    import xarray as xr
-
     idx = field_times(ds, t_min) if time_index is None else np.atleast_1d(time_index)
     vx = np.empty((len(idx), ds.sizes["y"], ds.sizes["x"]))
     vy = np.empty_like(vx)
@@ -297,11 +295,19 @@ def velocity_field(ds, t_min=None, time_index=None):
         s = np.where(s > 1e-12, s, np.inf)
         vx[k] = np.einsum("i,ijk->jk", ds.vel_x.isel(time=int(it)).values, phi) / s
         vy[k] = np.einsum("i,ijk->jk", ds.vel_y.isel(time=int(it)).values, phi) / s
+    return _velocity_dataset(ds, idx, vx, vy)
+
+
+def _velocity_dataset(ds, idx, vx, vy, **attrs):
+    """The Dataset of :func:`velocity_field` (and :func:`pointwise_velocity_field`):
+    ``vx, vy (time, y, x)`` at the times ``ds.time[idx]``, ``attrs`` on the Dataset."""
+    import xarray as xr
+
     coords = {"time": ds.time.values[idx], "y": ds.y, "x": ds.x}
-    attrs = {"units": "length/time"}
-    return xr.Dataset({"vx": (("time", "y", "x"), vx, dict(attrs, long_name="velocity x")),
-                       "vy": (("time", "y", "x"), vy, dict(attrs, long_name="velocity y"))},
-                      coords=coords)
+    units = {"units": "length/time"}
+    return xr.Dataset({"vx": (("time", "y", "x"), vx, dict(units, long_name="velocity x")),
+                       "vy": (("time", "y", "x"), vy, dict(units, long_name="velocity y"))},
+                      coords=coords, attrs=attrs)
 
 
 def pointwise_velocity_field(ds, t_min=None, time_index=None, window=None, progress=False):
@@ -313,8 +319,6 @@ def pointwise_velocity_field(ds, t_min=None, time_index=None, window=None, progr
     time, with the run's own scene (its ``scene_toml``) on per-cell windows of side
     ``window`` (default the run's; the box when the run had none). Same Dataset as
     :func:`velocity_field`; ``progress``: a bar over the frames."""
-    import xarray as xr
-
     from . import scene as scene_mod
     from .simulation import Simulation
 
@@ -345,11 +349,7 @@ def pointwise_velocity_field(ds, t_min=None, time_index=None, window=None, progr
         s = np.where(s > 1e-12, s, np.inf)
         vx[k] = geo.scatter(w * ux, state.origin) / s
         vy[k] = geo.scatter(w * uy, state.origin) / s
-    coords = {"time": ds.time.values[idx], "y": ds.y, "x": ds.x}
-    attrs = {"units": "length/time"}
-    return xr.Dataset({"vx": (("time", "y", "x"), vx, dict(attrs, long_name="velocity x")),
-                       "vy": (("time", "y", "x"), vy, dict(attrs, long_name="velocity y"))},
-                      coords=coords, attrs={"velocity": "pointwise (eq. 2)"})
+    return _velocity_dataset(ds, idx, vx, vy, velocity="pointwise (eq. 2)")
 
 
 def _spectral_derivative(f, L, axis):

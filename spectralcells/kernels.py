@@ -261,26 +261,14 @@ def _sum_rows(u, total):
                 total[j, k] += u[i, j, k]
 
 
-def phase_factors(d, k, out):
-    """``out[i, m] = exp(-i k[m] d[i])`` as ``cos - i sin``: the factors of
-    :meth:`spectralcells.grid.Grid.shift_axes` (the same numbers as NumPy's complex
-    exponential of a product with zero real part), in half its time."""
-    for i in prange(d.shape[0]):
-        for m in range(k.shape[0]):
-            a = d[i] * k[m]
-            out[i, m] = complex(math.cos(a), -math.sin(a))
-
-
-phase_factors, _phase_factors_parallel = _both(phase_factors)
-
-
 def phase_powers(d, k1, m, out):
-    """:func:`phase_factors` for wavenumbers that are integer multiples of one, ``k[j] =
-    m[j] k1`` (a grid's: ``m`` from ``-ny/2`` to ``nkx - 1``, 0 for a zeroed Nyquist
-    mode): per cell one cosine and sine, ``e = exp(-i k1 d_i)``, then ``out[i, j] =
-    e^m[j]`` by repeated products (the conjugate for ``m < 0``): one sine and cosine per
-    cell instead of one per factor, agreeing with the complex exponential to about
-    ``|m|`` rounding errors."""
+    """``out[i, j] = exp(-i k[j] d[i])``, the factors of
+    :meth:`spectralcells.grid.Grid.shift_axes`, for wavenumbers that are integer
+    multiples of one, ``k[j] = m[j] k1`` (a grid's: ``m`` from ``-ny/2`` to ``nkx - 1``,
+    0 for a zeroed Nyquist mode): per cell one cosine and sine, ``e = exp(-i k1 d_i)``,
+    then ``out[i, j] = e^m[j]`` by repeated products (the conjugate for ``m < 0``), one
+    sine and cosine per cell instead of one per factor, agreeing with the complex
+    exponential to about ``|m|`` rounding errors."""
     top = 0
     for j in range(m.shape[0]):
         top = max(top, abs(m[j]))
@@ -970,12 +958,6 @@ class Kernels:
         _shift_axpy_inplace_parallel(u, cu, N, cN, ex, ey, shift, total, False)
         if want_total:
             _sum_rows(u, total)
-
-    def phase_factors(self, d, k, out):
-        if not self.parallel:
-            return phase_factors(d, k, out)
-        self._go()
-        return _phase_factors_parallel(d, k, out)
 
     def phase_powers(self, d, k1, m, out):
         if not self.parallel:

@@ -57,6 +57,34 @@ def make_scene(text="", **overrides):
     return scene_mod.loads(text, base)
 
 
+def local_cells_scene(count, **overrides):
+    """Up to three cells of radius 4 on a 32-square box in the local formulation
+    (``alpha = 0.05``, ``xi = 2``, ``zeta = 0.02``), the first centred on the grid point
+    (16, 16); 2 time units with a frame, ``phi`` included, every time unit."""
+    positions = [[16.0, 16.0], [8.5, 9.0], [23.0, 8.0]][:count]
+    return make_scene(f"""
+[domain]
+size = [32, 32]
+[time]
+dt = 0.5
+duration = 2
+output_interval = 1
+[cells]
+count = {count}
+init = "positions"
+positions = {positions}
+radii = {[4.0] * count}
+relax = 0
+[model]
+velocity = "local"
+alpha = 0.05
+xi = 2.0
+zeta = 0.02
+[output]
+fields = true
+""", **overrides)
+
+
 def assert_close(a, b, rtol=1e-12):
     """Agreement to round-off relative to the size of the reference ``b``."""
     a, b = np.asarray(a), np.asarray(b)

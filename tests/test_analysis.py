@@ -302,48 +302,26 @@ def test_pointwise_velocity_field_of_a_run_is_eq2s_velocity(tmp_path):
     polar cell's centre (a grid point, where grad phi = 0 by symmetry) it is
     ``alpha phi p / xi``, the polar force density over the friction (the cell's own
     ``phi`` divides out of the coarse-graining); a rigid-cell run is refused."""
-    from conftest import make_scene
+    from conftest import local_cells_scene
     from spectralcells.runner import run_scene
 
-    text = """
-[domain]
-size = [24, 24]
-[time]
-dt = 0.5
-duration = 2
-output_interval = 1
-[cells]
-count = 1
-init = "positions"
-positions = [[12.0, 12.0]]
-radii = [4.0]
-relax = 0
-[model]
-velocity = "local"
-alpha = 0.05
-xi = 2.0
-zeta = 0.0
-[model.polarity]
-mode = "brownian"
-D_pol = 0.0
-[output]
-fields = true
-"""
+    lone = {"model.zeta": 0.0}
     out = tmp_path / "lone.nc"
-    run_scene(make_scene(text), out, progress=False, png=False)
+    run_scene(local_cells_scene(1, **lone), out, progress=False, png=False)
     with xr.open_dataset(out) as ds:
         v = ds.cells.pointwise_velocity_field(time_index=[0])
         theta = float(ds.theta.isel(time=0, cell=0))
-        phi_c = float(ds.phi.isel(cell=0).isel({ds.phi.dims[0]: 0})[12, 12])
-    assert v.vx.shape == (1, 24, 24)
+        phi_c = float(ds.phi.isel(cell=0).isel({ds.phi.dims[0]: 0})[16, 16])
+    assert v.vx.shape == (1, 32, 32)
     # phi is stored in single precision: its round-off enters the gradient at the centre
     expect = 0.05 / 2.0 * np.array([np.cos(theta), np.sin(theta)])
-    got = np.array([float(v.vx[0, 12, 12]), float(v.vy[0, 12, 12])])
+    got = np.array([float(v.vx[0, 16, 16]), float(v.vy[0, 16, 16])])
     assert got == pytest.approx(expect * phi_c, rel=1e-5)
     from spectralcells import plotting
     both = plotting.fields_figure(out, tmp_path / "both.png", fields=("com", "pointwise"))
     assert both.stat().st_size > 1000
     rigid = tmp_path / "rigid.nc"
-    run_scene(make_scene(text, **{"model.velocity": "cell"}), rigid, progress=False, png=False)
+    run_scene(local_cells_scene(1, **lone, **{"model.velocity": "cell"}), rigid,
+              progress=False, png=False)
     with xr.open_dataset(rigid) as ds, pytest.raises(ValueError, match="velocity_field"):
         an.pointwise_velocity_field(ds)

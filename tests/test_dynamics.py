@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 from scipy.optimize import curve_fit
 
-from conftest import assert_close, make_scene, run_from
+from conftest import assert_close, local_cells_scene, make_scene, run_from
 from spectralcells import physics, polarity
 from spectralcells.observers import DivergenceGuard, SimulationDiverged
 from spectralcells.simulation import Observer, Simulation, initial_state
@@ -292,37 +292,12 @@ def test_second_order_survives_polarity_feedback(scheme):
 # ---------------------------------------------------------------------------------------
 # eq. 2's pointwise velocity (model.velocity = "local")
 
-def _local_cells(count, **extra):
-    positions = [[16.0, 16.0], [8.5, 9.0], [23.0, 8.0]][:count]
-    return make_scene(f"""
-[domain]
-size = [32, 32]
-[time]
-dt = 0.5
-duration = 2
-output_interval = 1
-[cells]
-count = {count}
-init = "positions"
-positions = {positions}
-radii = {[4.0] * count}
-relax = 0
-[model]
-velocity = "local"
-alpha = 0.05
-xi = 2.0
-zeta = 0.02
-[output]
-fields = true
-""", **extra)
-
-
 @pytest.mark.parametrize("window", [0.0, 24.0])
 def test_pointwise_velocity_is_what_the_step_advects_with(window):
     """``v_i . grad phi_i`` of :meth:`CellLayer.pointwise_velocity` is the advective
     part of the local formulation's explicit rate, to round-off: the rate with the
     advection switched off differs by exactly that."""
-    s = _local_cells(3, **{"numerics.window": window})
+    s = local_cells_scene(3, **{"numerics.window": window})
     sim, st = initial_state(s)
     layer, g = sim.layer, sim.cell_grid
     ux, uy = layer.pointwise_velocity(st.phih, st.theta, st.origin)
@@ -338,7 +313,7 @@ def test_pointwise_velocity_at_a_lone_cells_centre_is_its_polar_drive():
     """One disc centred on a grid point, no other cell: there grad phi = 0 by symmetry,
     so eq. 2 leaves ``v = alpha phi p / xi`` (the active stress of a disc is uniform in
     its bulk)."""
-    s = _local_cells(1, **{"model.zeta": 0.0})
+    s = local_cells_scene(1, **{"model.zeta": 0.0})
     sim, st = initial_state(s)
     ux, uy = sim.layer.pointwise_velocity(st.phih, st.theta, st.origin)
     phi = sim.cell_grid.irfft2(st.phih)[0]
@@ -348,7 +323,7 @@ def test_pointwise_velocity_at_a_lone_cells_centre_is_its_polar_drive():
 
 
 def test_pointwise_velocity_is_refused_for_rigid_cells():
-    s = _local_cells(1, **{"model.velocity": "cell"})
+    s = local_cells_scene(1, **{"model.velocity": "cell"})
     sim, st = initial_state(s)
     with pytest.raises(ValueError, match="local formulation"):
         sim.layer.pointwise_velocity(st.phih, st.theta, st.origin)
