@@ -279,6 +279,25 @@ def t_throughput_all(results):
     return table(["scheme", "coupling", "dtype", "dt", "error", "CoM error"], out)
 
 
+def t_throughput_stabilised(results):
+    """throughput_stabilised.csv: the larger steps on windows of 32, float64 (float32
+    agrees to four digits in every row), against that sitting's FD reference."""
+    rows = read_csv(results, "throughput_stabilised.csv")
+    fd = num(pick(rows, method="fd")["error"])
+    out = [["finite differences (FD reference)", "", "0.05", sci(fd),
+            fixed(pick(rows, method="fd")["com_error"], 2), "the error to beat"]]
+    for r in rows:
+        if r["method"] == "fd" or r["dtype"] != "float64":
+            continue
+        e = num(r["error"])
+        ok = r["stable"] == "True" and math.isfinite(e)
+        out.append([r["scheme"].upper(), f"{num(r['stabiliser']):g}", dt_str(r["dt"]),
+                    sci(e) if ok else "unstable", fixed(r["com_error"], 2) if ok else "",
+                    ("below" if e <= fd else "above") if ok else ""])
+    return table(["scheme", "stabiliser S", "dt", "error", "CoM error",
+                  "against the FD reference"], out)
+
+
 def t_throughput_windows(results):
     rows = [r for r in read_csv(results, "throughput_windows.csv")
             if r["method"] == "spectral" and r["dtype"] == "float64"]
@@ -623,6 +642,7 @@ TABLES = {
     "throughput": t_throughput,
     "throughput-all": t_throughput_all,
     "throughput-windows": t_throughput_windows,
+    "throughput-stabilised": t_throughput_stabilised,
     "windows-stats": t_windows_stats,
     "stability-implicit": t_stability_implicit,
     "stability-explicit": t_stability_explicit,

@@ -20,7 +20,15 @@
      of 32 (error 2.29e-2; FD reference 6.28e-2);
    - ``cell``: the default formulation, SBDF1, ``dt = 1``, windows of 32 (3.36e-2; at
      ``dt = 1.25``, 3.77e-2, the accuracy guard warns that the step is beyond SBDF1's
-     largest accurate one).
+     largest accurate one);
+   - ``cell-stabilised``: the same with SBDF2, stabiliser 0.5, ``dt = 2`` (error
+     3.66e-2 against the FD reference's 8.11e-2 in ``results/throughput_stabilised.csv``).
+     It does not hold on the protocol: the spike check stops it at t = 3446 in float64
+     and t = 732 in float32 (``--set numerics.dtype=float32``), and at ``dt = 2.5`` at
+     t = 180-300; it is kept as the reproducer of that stop. A run a guard stops is
+     reported, not timed.
+
+   ``--set`` overrides apply to the protocol too (``--set numerics.dtype=float32``).
 
    Prints the wall seconds of each run.
 
@@ -54,6 +62,8 @@ PROTOCOLS = {
     "local": {"model.velocity": "local", "time.scheme": "sbdf2", "time.dt": 2.0,
               "numerics.stabiliser": 0.5, "numerics.window": 32.0},
     "cell": {"time.scheme": "sbdf1", "time.dt": 1.0, "numerics.window": 32.0},
+    "cell-stabilised": {"time.scheme": "sbdf2", "time.dt": 2.0, "numerics.stabiliser": 0.5,
+                        "numerics.window": 32.0},
 }
 
 
@@ -125,7 +135,7 @@ def _toml(v) -> str:
 
 
 def protocol(tree, name, threads, fields, duration=None, relax=None, csv_path=None,
-             label=""):
+             label="", extra=()):
     sets = dict(PROTOCOLS[name], **{"numerics.threads": threads})
     if not fields:
         sets["output.fields"] = False
@@ -138,12 +148,19 @@ def protocol(tree, name, threads, fields, duration=None, relax=None, csv_path=No
                "--out", str(Path(tmp) / "paper.nc"), "--no-progress", "--no-png"]
         for k, v in sets.items():
             cmd += ["--set", f"{k}={_toml(v)}"]
+        for kv in extra:
+            cmd += ["--set", kv]
         env = dict(os.environ, PYTHONPATH=str(Path(tree).resolve()),
                    NUMBA_NUM_THREADS=str(threads))
         print(" ".join(cmd), flush=True)
         t0 = time.perf_counter()
-        subprocess.run(cmd, env=env, check=True)
+        rc = subprocess.run(cmd, env=env).returncode
         wall = time.perf_counter() - t0
+    if rc:
+        # a guard's stop (exit 1, its message printed above) is a result, not a timing
+        print(f"protocol {name}, {threads} thread(s): stopped with exit status {rc} after "
+              f"{wall:.1f} s; not timed", flush=True)
+        return
     total = (30000.0 if duration is None else duration) + (2000.0 if relax is None else relax)
     print(f"protocol {name}, {threads} thread(s): {wall:.1f} s wall for {total:g} time "
           f"units ({total / wall:.0f} per second)", flush=True)
@@ -173,7 +190,7 @@ def main(argv=None):
                         "(NUMBA_THREADING_LAYER; the omp variants differ in how OpenMP's "
                         "threads wait; default: omp omp-libgomp omp-passive workqueue)")
     p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
-                   help="a scene override of every scaling run, e.g. "
+                   help="a scene override of every run (scaling and protocol), e.g. "
                         "model.velocity=local (repeatable)")
     p.add_argument("--label", default="",
                    help="appended to the case name in the CSV (e.g. ', local')")
@@ -188,7 +205,7 @@ def main(argv=None):
     if args.protocol:
         for name in args.protocol:
             protocol(args.tree, name, args.threads, args.fields, args.duration, args.relax,
-                     args.csv, args.label)
+                     args.csv, args.label, args.set)
         return 0
     scaling(args.tree, args.geometry, args.threads, args.runs, args.steps, args.layers,
             args.csv, args.set, args.label)

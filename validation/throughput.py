@@ -11,7 +11,16 @@ run (SBDF2, ``dt = 0.05``, ``h = 0.5``). Compared: the FD reference at ``h = 1``
 stable ``dt``, and the spectral solver at ``h = 1`` (SBDF1, exact translation) with the
 explicit and the implicit velocity coupling (``numerics.coupling``), in float64 and
 float32, over a ladder of ``dt``, for SBDF1 and SBDF2 (``--schemes``). The reference is
-cached in ``results/cache``. Wall times here are single measurements on a shared
+cached in ``results/cache``. With ``--stabilisers`` (windows only) the scheme's
+stabiliser ``numerics.stabiliser`` is swept too and the rows get a ``stabiliser``
+column: the same measure for the stabilised steps of validation/stabiliser.py, whose
+own error leaves out the windows' and the grid's (it compares with a run on the same
+windows)::
+
+    python validation/throughput.py --windows 32 --no-box --schemes sbdf2 \
+        --stabilisers 0.5 --dts 2,2.5,3 --csv validation/results/throughput_stabilised.csv
+
+Wall times here are single measurements on a shared
 machine: the throughput figures in docs/performance.md come from ``spectralcells bench``
 (ms per step) times the number of steps; this script supplies the errors.
 """
@@ -39,6 +48,12 @@ def main(argv=None):
     p.add_argument("--windows", default="",
                    help="comma-separated numerics.window sizes: only the implicit coupling "
                         "with per-cell windows (and the whole box for comparison) is run")
+    p.add_argument("--no-box", action="store_true",
+                   help="with --windows: leave out the whole box's rows")
+    p.add_argument("--dtypes", default="float64,float32")
+    p.add_argument("--stabilisers", default="",
+                   help="with --windows: comma-separated numerics.stabiliser values "
+                        "(adds a stabiliser column)")
     a = p.parse_args(argv)
     base = load_scene("monolayer", {"time.duration": a.duration})
     T = a.duration
@@ -50,6 +65,10 @@ def main(argv=None):
         return base.with_overrides(o)
 
     init = {}
+    stabilisers = [float(x) for x in a.stabilisers.split(",") if x]
+
+    def stab(s):
+        return {"stabiliser": s.numerics.stabiliser} if stabilisers else {}
 
     def start(s):
         h = s.domain.spacing
@@ -66,7 +85,7 @@ def main(argv=None):
     def record(label, s, r):
         row = dict(method=label, scheme=s.time.scheme, h=s.domain.spacing, dt=s.time.dt,
                    coupling=s.numerics.coupling, dtype=s.numerics.dtype,
-                   window=s.numerics.window,
+                   window=s.numerics.window, **stab(s),
                    error=phi_error(r, ref), com_error=com_error(r, ref, base.domain.size),
                    stable=r.stable, wall_s_per_time=r.wall_per_time, steps=s.steps)
         rows.append(row)
@@ -83,16 +102,19 @@ def main(argv=None):
                 lambda: run_fd(s, *start(s), frames=1))
     record("fd", s, fd)
     windows = [float(x) for x in a.windows.split(",") if x]
+    dtypes = a.dtypes.split(",")
     for scheme in a.schemes.split(",") if windows else ():
-        for window in [0.0] + windows:
-            for dtype in ("float64", "float32"):
-                for dt in (float(x) for x in a.dts.split(",")):
-                    s = scene(1.0, dt, scheme, **{"numerics.window": window,
-                                                  "numerics.dtype": dtype})
-                    record("spectral", s, run_spectral(s, *start(s), frames=1))
+        for window in ([] if a.no_box else [0.0]) + windows:
+            for S in stabilisers or [0.0]:
+                for dtype in dtypes:
+                    for dt in (float(x) for x in a.dts.split(",")):
+                        s = scene(1.0, dt, scheme, **{"numerics.window": window,
+                                                      "numerics.dtype": dtype,
+                                                      "numerics.stabiliser": S})
+                        record("spectral", s, run_spectral(s, *start(s), frames=1))
     for scheme in a.schemes.split(",") if not windows else ():
         for coupling in ("explicit", "implicit"):
-            for dtype in ("float64", "float32"):
+            for dtype in dtypes:
                 for dt in (float(x) for x in a.dts.split(",")):
                     s = scene(1.0, dt, scheme, **{"numerics.coupling": coupling,
                                                   "numerics.dtype": dtype})
