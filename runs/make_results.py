@@ -470,6 +470,60 @@ def c_point(a, z, paper):
     return lambda: (text("cell"), text("local"))
 
 
+def movie_row(name, vel):
+    """The row of runs/results/movies.csv (runs/movies.py) of movie ``name`` run in the
+    formulation ``vel`` (the run ``<name>_<vel>``), or ``None``."""
+    rs = [r for r in read("movies") if r["run"] == f"{name}_{vel}"]
+    return rs[0] if rs else None
+
+
+def movie_text(r, paper):
+    """A movie run against the paper's ``paper`` state (``"border"``, ``"liquid"`` or
+    ``"flocking"``), its rate read per 233 cells at both thresholds."""
+    n = int(r["cells"])
+    rate = num(r["rearrangement_rate"]) * PAPER_CELLS / n
+    head = (f"the movie ({n} cells, t = {r['t_min']}-{r['t_max']}): rate {sig(rate)} per "
+            f"{PAPER_CELLS} cells, V_a {sig(num(r['vicsek']), 2)}, {r['state']}"
+            + (f", {r['flock']}" if r["flock"] else ""))
+    if paper == "flocking":
+        return head + yes(r["state"] == "flocking")
+    good = [f"{t:g}" for t in (0.15, 1.5)
+            if r["state"] == "liquid" and rate >= t and (paper == "liquid" or rate < 3 * t)]
+    return head + (f" **agrees** at {' and '.join(good)}" if good else " **disagrees**")
+
+
+def c_movie(name, paper, a=None, z=None):
+    """A supplementary movie's claim from its own run at the stated size, where it has
+    run, after the 233-cell point at the same (alpha, zeta) where that has."""
+    point = c_point(a, z, paper) if a is not None else (lambda: ("", ""))
+
+    def f():
+        out = []
+        for vel, at233 in zip(("cell", "local"), point()):
+            r = movie_row(name, vel)
+            parts = [t for t in ((f"233 cells: {at233}" if at233 and r else at233),
+                                 movie_text(r, paper) if r else "") if t]
+            out.append("; ".join(parts) or "not run")
+        return tuple(out)
+    return f
+
+
+def t_movies(_):
+    rows = read("movies")
+    if not rows:
+        return "(not run yet)\n"
+    body = [[r["run"], r["model.velocity"], r["model.polarity.mode"], r["model.alpha"],
+             r["model.zeta"], r["cells"], f"{r['box']} x {r['box']}",
+             f"{num(r['time.dt']):g}", f"{num(r['numerics.window']):g}",
+             f"{r['t_min']}-{r['t_max']}", sig(num(r["rearrangement_rate"])),
+             sig(num(r["rearrangement_rate"]) * PAPER_CELLS / int(r["cells"])),
+             sig(num(r["deformation"])), sig(num(r["speed"])), sig(num(r["vicsek"])),
+             r["state"], r["flock"]] for r in rows]
+    return table(["run", "formulation", "polarity", "alpha", "zeta", "cells", "box", "dt",
+                  "window", "t", "rate", f"rate per {PAPER_CELLS} cells", "D", "V", "V_a",
+                  "state", "flock"], body)
+
+
 def alpha_rows(vel=None):
     """The alpha line's runs at zeta = 0.005, of one formulation (``vel``) or both."""
     return [r for r in read_all(ALPHA_SWEEPS) if vel in (None, r.get("model.velocity"))]
@@ -529,10 +583,12 @@ def c_flock_kinds():
         pts = [(a, mean(rs, "vicsek"), mean(rs, "rearrangement_rate"))
                for (_, a), rs in points(rule_rows(rows, "velocity"), "model.alpha",
                                         by=()).items()]
-        flocks = [(a, va, r) for a, va, r in pts if va > 0.15]
+        from spectralcells.analysis import flock_kind
+
+        flocks = [(a, va, r) for a, va, r in pts if flock_kind(r, va)]
         if not flocks:
             return ""
-        kinds = [("liquid-like" if r >= 0.15 else "solid-like") for _, _, r in flocks]
+        kinds = [flock_kind(r, va) for _, va, r in flocks]
         ok = ("liquid-like" in kinds and "solid-like" in kinds
               and max(a for (a, _, _), k in zip(flocks, kinds) if k == "liquid-like")
               < min(a for (a, _, _), k in zip(flocks, kinds) if k == "solid-like"))
@@ -667,9 +723,13 @@ CLAIMS = [
     ("4a", "jammed at alpha = 0.02, zeta = 0 (omega = 0.005)", c_point(0.02, 0.0, "jammed")),
     ("4b", "liquid at alpha = 0, zeta = 0.04 (omega = 0.005)", c_point(0.0, 0.04, "liquid")),
     ("Movie 1", "alpha = 0, zeta = 0.034: \"near the unjamming border\"",
-     c_point(0.0, 0.034, "border")),
+     c_movie("movie1", "border", 0.0, 0.034)),
     ("Movie 2", "alpha = 0.062, zeta = 0: \"near the unjamming border\"",
-     c_point(0.062, 0.0, "border")),
+     c_movie("movie2", "border", 0.062, 0.0)),
+    ("Movie 3", "alpha = 0, zeta = 0.044: \"the liquid phase driven by inter-cellular forces\"",
+     c_movie("movie3", "liquid")),
+    ("Movie 4", "alpha = 0.08, zeta = 0, velocity rule: \"flocking\"",
+     c_movie("movie4", "flocking")),
     ("4d", "\"a much smoother increase in the rearrangement rate\" with alpha at zeta = 0.06",
      c_not_run),
     ("5a", "\"the increase of D with zeta is particularly pronounced around zeta = 0.025\"",
@@ -716,7 +776,8 @@ TABLES = {"zeta_line": t_zeta_line, "discrepancy": t_discrepancy, "fig4ab": t_fi
           "box_check": t_box_check, "dpol": t_dpol, "window_check": t_window_check,
           "crossover": t_crossover, "size": t_size, "relax": t_relax,
           "fig2c_axes": t_fig2c_axes, "claims": t_claims, "alpha_line": t_alpha_line,
-          "fig3": t_fig3, "box_check_local": t_box_check_local, "stabilised": t_stabilised}
+          "fig3": t_fig3, "box_check_local": t_box_check_local, "stabilised": t_stabilised,
+          "movies": t_movies}
 
 
 def figure_line(rows, x, path, title, paper_x=None):

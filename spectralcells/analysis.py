@@ -466,6 +466,19 @@ def state_label(rearrangement_rate, vicsek_, n_cells=PAPER_CELLS, jammed_below=0
     return "jammed" if rearrangement_rate * scale < jammed_below else "liquid"
 
 
+def flock_kind(rearrangement_rate, vicsek_, n_cells=PAPER_CELLS, jammed_below=0.15,
+               flocking_above=0.15, reference_cells=PAPER_CELLS) -> str:
+    """Which of section 3.4's two flocks a flocking layer is: ``"liquid-like"`` where
+    cells rearrange within the flock (the rate at or above the jamming threshold),
+    ``"solid-like"`` where they do not; ``""`` for a layer that does not flock. The
+    thresholds as in :func:`state_label` (carried over from ``reference_cells``)."""
+    if state_label(rearrangement_rate, vicsek_, n_cells, jammed_below, flocking_above,
+                   reference_cells) != "flocking" or not np.isfinite(rearrangement_rate):
+        return ""
+    scale = 1.0 if reference_cells is None else reference_cells / n_cells
+    return "liquid-like" if rearrangement_rate * scale >= jammed_below else "solid-like"
+
+
 def summary(ds_or_path, t_min=None, on=0.3, off=0.15, jammed_below=0.15, flocking_above=0.15,
             reference_cells=PAPER_CELLS, source="auto", stride=1) -> dict:
     """All scalar observables of one run as a dict: ``rearrangement_rate``,

@@ -257,6 +257,19 @@ def test_state_label_thresholds():
     assert an.state_label(0.02, 0.25, n_cells=58) == "jammed"
 
 
+def test_flock_kind_is_the_rate_within_a_flock():
+    """Section 3.4's two flocks: liquid-like where cells rearrange within it, solid-like
+    where they do not; a layer that does not flock is neither, whatever its rate."""
+    assert an.flock_kind(0.2, 0.9) == "liquid-like"
+    assert an.flock_kind(0.1, 0.9) == "solid-like"
+    assert an.flock_kind(0.15, 0.9) == "liquid-like"           # the threshold itself
+    assert an.flock_kind(5.0, 0.1) == an.flock_kind(0.0, 0.1) == ""
+    assert an.flock_kind(float("nan"), 0.9) == ""               # no rate: no kind
+    # 800 cells: a rate of 0.4 is 0.117 per 233 cells, below the threshold
+    assert an.flock_kind(0.4, 0.9, n_cells=800) == "solid-like"
+    assert an.flock_kind(0.4, 0.9, n_cells=800, reference_cells=None) == "liquid-like"
+
+
 def test_summary_accessor_and_cli(tmp_path, capsys):
     from spectralcells.cli import main
 
