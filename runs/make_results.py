@@ -188,6 +188,13 @@ def t_stabilised(_):
                          ("dt = 1", "dt = 2, S = 0.5"))
 
 
+def t_polar(_):
+    """The local zeta line at alpha = 0.0213 (a rigid cell's polar drive at 0.01)
+    against its alpha = 0.01."""
+    return compare_table(read("zeta_line_local"), read("zeta_line_local_polar"),
+                         ("alpha = 0.01", "alpha = 0.0213"))
+
+
 def t_dpol(_):
     rows = read("zeta_line_local_dpol")
     if not rows:
@@ -269,6 +276,8 @@ def t_crossover(_):
                                          if r["model.polarity.mode"] == "brownian"]),
              ("local", "shape, stabilised SBDF2 at dt = 2", 233,
               ran(read("zeta_line_local_s05"))),
+             ("local", "shape, alpha = 0.0213 (a rigid cell's polar drive at 0.01)", 233,
+              ran(read("zeta_line_local_polar"))),
              ("local", "shape", 58, ran(read_all(SMALL_LINE))),
              ("local", "shape, alpha = 0, omega = 0.005, J_pol = 0.1 (Fig. 2c)", 233,
               ran(read("fig2c_local_zeta")))]
@@ -777,7 +786,7 @@ TABLES = {"zeta_line": t_zeta_line, "discrepancy": t_discrepancy, "fig4ab": t_fi
           "crossover": t_crossover, "size": t_size, "relax": t_relax,
           "fig2c_axes": t_fig2c_axes, "claims": t_claims, "alpha_line": t_alpha_line,
           "fig3": t_fig3, "box_check_local": t_box_check_local, "stabilised": t_stabilised,
-          "movies": t_movies}
+          "movies": t_movies, "polar": t_polar}
 
 
 def figure_line(rows, x, path, title, paper_x=None):
