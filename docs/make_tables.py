@@ -279,6 +279,21 @@ def t_throughput_all(results):
     return table(["scheme", "coupling", "dtype", "dt", "error", "CoM error"], out)
 
 
+def t_step_profile(results):
+    """step_profile.csv: the windowed step's functions at one and at two threads, those
+    above 0.05 ms at either, the whole step first and the unattributed rest last."""
+    rows = read_csv(results, "step_profile.csv")
+    out = []
+    for r in rows:
+        a, b = num(r["ms_1"]), num(r["ms_2"])
+        first_or_last = r is rows[0] or r is rows[-1]
+        if first_or_last or max(a, b) >= 0.05:
+            out.append([r["function"], f"{a:.3f}", f"{b:.3f}",
+                        f"{num(r['speedup']):.2f}x" if r["speedup"] and r is not rows[-1]
+                        else ""])
+    return table(["function", "ms/step, 1 thread", "ms/step, 2 threads", "speed-up"], out)
+
+
 def t_throughput_stabilised(results):
     """throughput_stabilised.csv: the larger steps on windows of 32, float64 (float32
     agrees to four digits in every row), against that sitting's FD reference."""
@@ -643,6 +658,7 @@ TABLES = {
     "throughput-all": t_throughput_all,
     "throughput-windows": t_throughput_windows,
     "throughput-stabilised": t_throughput_stabilised,
+    "step-profile": t_step_profile,
     "windows-stats": t_windows_stats,
     "stability-implicit": t_stability_implicit,
     "stability-explicit": t_stability_explicit,

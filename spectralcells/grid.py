@@ -141,7 +141,7 @@ class Grid:
             self._plans[key] = self.new_plan(batch, inverse=inverse)
         return self._plans[key]
 
-    def new_plan(self, batch: int, inverse: bool, real=None):
+    def new_plan(self, batch: int, inverse: bool, real=None, threads: int | None = None):
         """A private FFTW object for ``batch`` fields that owns its (aligned) arrays.
 
         The solver's hot loop writes straight into ``input_array`` and reads
@@ -149,7 +149,8 @@ class Grid:
         unnormalised), which must not be the shared arrays behind :meth:`rfft2`.
         ``real``: an aligned ``(batch, ny, nx)`` array to use as the real end (two
         plans may share a buffer whose contents are dead in between). Planned with
-        the grid's flags and threads; wisdom makes repeated plans cheap."""
+        the grid's flags and threads (``threads``: another count); wisdom makes
+        repeated plans cheap."""
         if pyfftw is None:
             raise RuntimeError("pyFFTW is not installed: pip install pyfftw")
         if self.use_wisdom:
@@ -157,12 +158,13 @@ class Grid:
         if real is None:
             real = pyfftw.empty_aligned((int(batch),) + self.shape, dtype=self.dtype)
         cplx = pyfftw.empty_aligned((int(batch),) + self.fshape, dtype=self.cdtype)
+        threads = self.threads if threads is None else int(threads)
         if inverse:
             plan = pyfftw.FFTW(cplx, real, axes=(-2, -1), direction="FFTW_BACKWARD",
-                               flags=self.flags, threads=self.threads)
+                               flags=self.flags, threads=threads)
         else:
             plan = pyfftw.FFTW(real, cplx, axes=(-2, -1), direction="FFTW_FORWARD",
-                               flags=self.flags, threads=self.threads)
+                               flags=self.flags, threads=threads)
         if self.use_wisdom and self.flags[0] != "FFTW_ESTIMATE":
             save_wisdom()
         return plan
@@ -274,10 +276,17 @@ class BoxTransforms:
         self._plans: dict = {}
         self._scale = grid.dtype.type(1.0 / (grid.nx * grid.ny))
 
+    # below this many points a batch runs on one thread: FFTW's threads cost more than
+    # they save on a few box fields of the paper's 108 x 108 (validation/step_profile.py:
+    # 0.21 ms a step on one thread, 0.35 on two)
+    THREADED_POINTS = 2 ** 17
+
     def _plan(self, batch: int, inverse: bool):
         key = (batch, inverse)
         if key not in self._plans:
-            self._plans[key] = self.grid.new_plan(batch, inverse=inverse)
+            g = self.grid
+            threads = g.threads if batch * g.nx * g.ny >= self.THREADED_POINTS else 1
+            self._plans[key] = g.new_plan(batch, inverse=inverse, threads=threads)
         return self._plans[key]
 
     def rfft2(self, *fields):

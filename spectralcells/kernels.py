@@ -272,7 +272,7 @@ def phase_powers(d, k1, m, out):
     top = 0
     for j in range(m.shape[0]):
         top = max(top, abs(m[j]))
-    for i in prange(d.shape[0]):
+    for i in range(d.shape[0]):
         a = d[i] * k1
         e = complex(math.cos(a), -math.sin(a))
         pw = np.empty(top + 1, dtype=out.dtype)
@@ -284,7 +284,7 @@ def phase_powers(d, k1, m, out):
             out[i, j] = pw[mj] if mj >= 0 else pw[-mj].conjugate()
 
 
-phase_powers, _phase_powers_parallel = _both(phase_powers)
+phase_powers = _jit(phase_powers)   # serial at every thread count (Kernels.phase_powers)
 
 
 def shift_into(out, u, ex, ey):
@@ -959,11 +959,12 @@ class Kernels:
         if want_total:
             _sum_rows(u, total)
 
-    def phase_powers(self, d, k1, m, out):
-        if not self.parallel:
-            return phase_powers(d, k1, m, out)
-        self._go()
-        return _phase_powers_parallel(d, k1, m, out)
+    @staticmethod
+    def phase_powers(d, k1, m, out):
+        # a few complex powers per cell (233 x 33 on the paper's windows): 0.04 ms on
+        # one thread, 0.15 on two, where starting the threads is the time
+        # (validation/step_profile.py)
+        return phase_powers(d, k1, m, out)
 
     def shift_into(self, *args):
         if not self.parallel:
