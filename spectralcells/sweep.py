@@ -19,6 +19,10 @@ plot the runs::
     "model.zeta" = [0.0, 0.02, 0.04]
     seed = [1, 2]
 
+    [[where]]                       # overrides of the runs whose grid values match
+    match = {"model.zeta" = [0.04]} # (each key a grid key, a list of its values)
+    set = {"numerics.window" = 48}  # applied after [set], before the grid point
+
     [reduced]                       # --reduced: a cheaper version (same layout)
     t_min = 100
     set = {"time.duration" = 400}
@@ -80,6 +84,7 @@ class Sweep:
     analysis: dict[str, Any] = field(default_factory=dict)
     plots: tuple[dict, ...] = ()
     csv: Path | None = None
+    where: tuple[dict, ...] = ()
 
     @property
     def dims(self) -> dict[str, str]:
@@ -93,10 +98,26 @@ class Sweep:
         keys = list(self.grid)
         return [dict(zip(keys, vals)) for vals in itertools.product(*self.grid.values())]
 
+    def overrides(self, point: dict[str, Any]) -> dict[str, Any]:
+        """The scene overrides of one run: ``[set]``, then the ``set`` of every
+        ``[[where]]`` whose ``match`` the point meets (in the file's order), then the
+        point itself."""
+        out = dict(self.set)
+        for w in self.where:
+            if all(any(same_value(point[k], v) for v in vs) for k, vs in w["match"].items()):
+                out.update(w["set"])
+        out.update(point)
+        return out
+
+    @property
+    def where_keys(self) -> list[str]:
+        """The keys some ``[[where]]`` sets: the results table gets a column for each."""
+        return list(dict.fromkeys(k for w in self.where for k in w["set"]))
+
     def scene(self, point: dict[str, Any]):
         from . import scene as scene_mod
 
-        return scene_mod.loads(self.base_toml, {**self.set, **point}, name=self.name)
+        return scene_mod.loads(self.base_toml, self.overrides(point), name=self.name)
 
     def run_path(self, point: dict[str, Any]) -> Path:
         dims = self.dims
@@ -122,7 +143,7 @@ def load(path, reduced: bool = False, out: str | None = None) -> Sweep:
     except tomllib.TOMLDecodeError as exc:
         raise SceneError(f"sweep file {str(path)!r} is not valid TOML: {exc}") from None
     known = {"name", "scene", "out", "t_min", "set", "grid", "reduced", "plot", "analysis",
-             "csv"}
+             "csv", "where"}
     for key in data:
         if key not in known:
             raise SceneError(f"sweep file {path}: unknown key {key!r} "
@@ -156,6 +177,7 @@ def load(path, reduced: bool = False, out: str | None = None) -> Sweep:
         if not isinstance(v, list) or not v:
             raise SceneError(f"sweep file {path}: grid key {k!r} must be a non-empty list, "
                              f"got {v!r}")
+    where = tuple(_where(path, data.get("where", []), grid))
     plots = tuple(data.get("plot", ()))
     for p in plots:
         if p.get("kind") not in PLOT_KINDS:
@@ -168,13 +190,45 @@ def load(path, reduced: bool = False, out: str | None = None) -> Sweep:
     outdir = Path(out or data.get("out") or Path("out") / "sweeps" / name)
     csv = (path.parent / data["csv"]) if "csv" in data else outdir / f"{name}.csv"
     sw = Sweep(name=name, base_toml=base, set=sets, grid=grid, out=outdir, t_min=t_min,
-               analysis=analysis, plots=plots, csv=csv)
+               analysis=analysis, plots=plots, csv=csv, where=where)
     for point in sw.points():   # fail early, with the scene's own message
         try:
             check_output_interval(sw.scene(point))
         except SceneError as exc:
             raise SceneError(f"sweep {name}, run {point}: {exc}") from None
     return sw
+
+
+def _where(path, clauses, grid) -> list[dict]:
+    """The ``[[where]]`` tables, checked: each a ``match`` of grid keys to lists of their
+    values and a ``set`` of scene overrides that does not set a grid key."""
+    if not isinstance(clauses, list):
+        raise SceneError(f"sweep file {path}: 'where' must be an array of tables "
+                         "([[where]] with match = {...} and set = {...})")
+    out = []
+    for n, w in enumerate(clauses, 1):
+        what = f"sweep file {path}: [[where]] number {n}"
+        if not isinstance(w, dict) or set(w) != {"match", "set"} \
+                or not isinstance(w["match"], dict) or not isinstance(w["set"], dict) \
+                or not w["match"] or not w["set"]:
+            raise SceneError(f"{what} needs exactly a non-empty match = {{...}} and "
+                             "set = {...}")
+        match = {}
+        for k, vs in w["match"].items():
+            if k not in grid:
+                raise SceneError(f"{what}: match key {k!r} is not a grid key "
+                                 f"({', '.join(grid)})")
+            vs = vs if isinstance(vs, list) else [vs]
+            stray = [v for v in vs if not any(same_value(v, g) for g in grid[k])]
+            if stray:
+                raise SceneError(f"{what}: {k} = {stray!r} is not in the grid's "
+                                 f"{grid[k]!r}")
+            match[k] = vs
+        clash = [k for k in w["set"] if k in grid]
+        if clash:
+            raise SceneError(f"{what}: set {clash!r}: a grid key is set by the grid")
+        out.append({"match": match, "set": dict(w["set"])})
+    return out
 
 
 # ----------------------------------------------------------------------------------------
@@ -269,12 +323,17 @@ def csv_rows(sweep: Sweep, results: dict[int, dict]) -> list[dict]:
     (``model.velocity``), ``seed``, ``cells``, ``duration``, ``t_min``, the observables,
     the run's ``status`` and ``wall`` seconds. Runs that diverged keep a row with
     ``state = diverged``."""
+    from .scene import flat_items
+
     points = sweep.points()
     rows = []
     for i in sorted(results):
         point, res = points[i], results[i]
         sc = sweep.scene(point)
         row = {k: v for k, v in point.items()}
+        flat = dict(flat_items(sc))
+        for k in sweep.where_keys:         # what a [[where]] may change, run by run
+            row[k] = flat.get(k, "")
         row.setdefault("model.velocity", sc.model.velocity)
         row.setdefault("seed", sc.seed)
         row["cells"] = sc.cells.count
@@ -411,7 +470,7 @@ def run(sweep: Sweep, scheduler: str | None = None, workers: int = 1,
         for i, point in enumerate(points):
             if i in results:
                 continue
-            fut = client.submit(run_point, sweep.base_toml, {**sweep.set, **point},
+            fut = client.submit(run_point, sweep.base_toml, sweep.overrides(point),
                                 str(sweep.run_path(point)), sweep.t_min, sweep.analysis,
                                 retry_failed, key=f"{sweep.name}-{token}-{i}",
                                 pure=False)

@@ -164,3 +164,42 @@ def test_a_failed_run_keeps_its_frames_and_state_where_its_note_says(tmp_path):
     assert names == ["zeta=2.failed", "zeta=2.failed.ckpt.npz", "zeta=2.failed.nc"]
     note = (tmp_path / "runs" / "zeta=2.failed").read_text()
     assert ".part" not in note and "zeta=2.failed.nc" in note and "failed.ckpt.npz" in note
+
+
+WHERE = SWEEP.replace("[reduced]", """[[where]]
+match = {"model.alpha" = [0.08]}
+set = {"time.dt" = 0.25, "time.scheme" = "sbdf2"}
+[reduced]""")
+
+
+def test_where_sets_the_matching_runs_only_and_the_table_says_so(tmp_path):
+    """A [[where]] changes the runs whose grid values it matches and no other; the
+    results table gets a column for what it sets, run by run."""
+    p = tmp_path / "where.toml"
+    p.write_text(WHERE)
+    sw = sweep_mod.load(p)
+    still, moved = sw.points()
+    assert still["model.alpha"] == 0.0 and moved["model.alpha"] == 0.08
+    assert (sw.scene(still).time.dt, sw.scene(still).time.scheme) == (0.5, "sbdf1")
+    assert (sw.scene(moved).time.dt, sw.scene(moved).time.scheme) == (0.25, "sbdf2")
+    assert sw.overrides(moved)["time.dt"] == 0.25 and sw.overrides(still)["time.dt"] == 0.5
+    rows = sweep_mod.csv_rows(sw, {0: {"state": "jammed"}, 1: {"state": "liquid"}})
+    assert [r["time.dt"] for r in rows] == [0.5, 0.25]
+    assert [r["time.scheme"] for r in rows] == ["sbdf1", "sbdf2"]
+    plain = tmp_path / "two.toml"
+    plain.write_text(SWEEP)
+    assert sweep_mod.load(plain).where_keys == [] and "time.dt" not in \
+        sweep_mod.csv_rows(sweep_mod.load(plain), {0: {"state": "jammed"}})[0]
+
+
+@pytest.mark.parametrize("clause, message", [
+    ('match = {"model.omega" = [0.1]}\nset = {"time.dt" = 0.25}', "not a grid key"),
+    ('match = {"model.alpha" = [0.05]}\nset = {"time.dt" = 0.25}', r"\[0.05\] is not in"),
+    ('match = {"model.alpha" = [0.08]}\nset = {"model.zeta" = 0.1}', "set by the grid"),
+    ('match = {"model.alpha" = [0.08]}', "exactly a non-empty match"),
+])
+def test_where_errors_name_the_problem(tmp_path, clause, message):
+    p = tmp_path / "bad.toml"
+    p.write_text(SWEEP.replace("[reduced]", f"[[where]]\n{clause}\n[reduced]"))
+    with pytest.raises(SceneError, match=message):
+        sweep_mod.load(p)
