@@ -357,6 +357,79 @@ def t_fig2c_axes(_):
                   "by the rate per sub-step (1.5)"], body)
 
 
+# the 6 x 6 stability diagrams (runs/sweeps/fig2c_local*.toml, fig2d_local.toml)
+DIAGRAMS = (("fig2c_local", "Fig. 2c, shape rule"),
+            ("fig2c_local_brownian", "Fig. 2c's Brownian diagram"),
+            ("fig2d_local", "Fig. 2d, velocity rule"))
+
+
+def diagram_states(rows):
+    """``{(alpha, zeta): label}``: the state of each point by its seeds (the label all
+    its finished seeds share, else their labels with counts; ``stopped`` for a point a
+    guard stopped in every seed)."""
+    out = {}
+    by = defaultdict(list)
+    for r in rows:
+        by[(num(r["model.alpha"]), num(r["model.zeta"]))].append(r.get("state", ""))
+    for key, states in by.items():
+        done = [x for x in states if x != "diverged"]
+        if not done:
+            out[key] = "stopped"
+        elif len(set(done)) == 1:
+            out[key] = done[0]
+        else:
+            out[key] = ", ".join(f"{x} {done.count(x)}" for x in sorted(set(done)))
+    return out
+
+
+def t_diagrams(_):
+    """Each diagram's points that have run, zeta down the rows and alpha across, the
+    state by the paper's thresholds for 233 cells."""
+    parts = []
+    for name, title in DIAGRAMS:
+        rows = read(name)
+        if not rows:
+            parts.append(f"{title} (`{name}.csv`): not run yet\n")
+            continue
+        states = diagram_states(rows)
+        alphas = sorted({a for a, _ in states})
+        zetas = sorted({z for _, z in states}, reverse=True)
+        body = [[f"{z:g}"] + [states.get((a, z), "") for a in alphas] for z in zetas]
+        parts.append(f"{title} (`{name}.csv`, {len(states)} of 36 points, "
+                     f"{len(rows)} runs):\n\n"
+                     + table(["zeta \\ alpha"] + [f"{a:g}" for a in alphas], body))
+    return "\n".join(parts)
+
+
+def figure_diagram(name, title, path):
+    """A diagram's points as the paper draws them: a marker per state."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    rows = read(name)
+    if not rows:
+        return None
+    style = {"jammed": ("s", "tab:blue"), "liquid": ("o", "tab:orange"),
+             "flocking": ("^", "tab:red"), "stopped": ("X", "k")}
+    fig, ax = plt.subplots(figsize=(5.4, 3.8))
+    for (a, z), label in diagram_states(rows).items():
+        marker, colour = style.get(label, ("D", "0.5"))   # mixed seeds: grey diamonds
+        ax.scatter([a], [z], marker=marker, color=colour, s=70)
+    for label, (marker, colour) in list(style.items()) + [("seeds differ", ("D", "0.5"))]:
+        ax.scatter([], [], marker=marker, color=colour, label=label)
+    ax.set_xlabel("alpha")
+    ax.set_ylabel("zeta")
+    ax.set_title(f"{title}, local formulation, 233 cells", fontsize=9)
+    ax.legend(fontsize=7, loc="upper left", bbox_to_anchor=(1.02, 1.0), frameon=False)
+    fig.tight_layout()
+    FIGURES.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=100)
+    plt.close(fig)
+    return path
+
+
 # ---- figure by figure: the paper's statements against the full-size runs ----------
 
 def where(rows, **match):
@@ -786,7 +859,7 @@ TABLES = {"zeta_line": t_zeta_line, "discrepancy": t_discrepancy, "fig4ab": t_fi
           "crossover": t_crossover, "size": t_size, "relax": t_relax,
           "fig2c_axes": t_fig2c_axes, "claims": t_claims, "alpha_line": t_alpha_line,
           "fig3": t_fig3, "box_check_local": t_box_check_local, "stabilised": t_stabilised,
-          "movies": t_movies, "polar": t_polar}
+          "movies": t_movies, "polar": t_polar, "diagrams": t_diagrams}
 
 
 def figure_line(rows, x, path, title, paper_x=None):
@@ -896,6 +969,10 @@ def main(argv=None) -> int:
                           "233 cells, 108 x 108, relax 2000, t = 10000-30000; zeta = 0.005, "
                           "omega = 0.01, J_pol = 0.12 (Figs. 5c, 6a, 6c)"))
     print(figure_crossover(FIGURES / "crossover.png"))
+    for name, title in DIAGRAMS:
+        drawn = figure_diagram(name, title, FIGURES / f"{name}_full.png")
+        if drawn:
+            print(drawn)
     fig3 = figure_fig3(FIGURES / "fig3_correlations.png")
     if fig3:
         print(fig3)
