@@ -57,8 +57,8 @@ def main(argv=None) -> int:
     p.add_argument("--t-min", type=float, default=1000.0,
                    help="drop the stretch before this time (default 1000)")
     p.add_argument("--gif", action="store_true", help="also write runs/figures/<run>.gif")
-    p.add_argument("--every", type=int, default=4,
-                   help="with --gif: every k-th stored phi frame (default 4)")
+    p.add_argument("--every", type=int, default=8,
+                   help="with --gif: every k-th stored phi frame (default 8)")
     a = p.parse_args(argv)
     missing = [str(r) for r in a.runs if not r.is_file()]
     if missing:
