@@ -590,6 +590,22 @@ def c_movie(name, paper, a=None, z=None):
     return f
 
 
+def c_movie_extension():
+    """Movies 1 and 3: D from zeta = 0.034 to 0.044 at alpha = 0; a "clear increase"
+    is one of 10 % or more."""
+    out = []
+    for vel in ("cell", "local"):
+        a, b = movie_row("movie1", vel), movie_row("movie3", vel)
+        if not (a and b):
+            out.append("not run" if not (a or b) else
+                       f"Movie {'3' if a else '1'} not run")
+            continue
+        d1, d3 = num(a["deformation"]), num(b["deformation"])
+        out.append(f"D {sig(d1)} at 0.034, {sig(d3)} at 0.044 ({100 * (d3 / d1 - 1):+.0f} %)"
+                   + yes(d3 >= 1.1 * d1))
+    return tuple(out)
+
+
 def t_movies(_):
     rows = read("movies")
     if not rows:
@@ -812,6 +828,8 @@ CLAIMS = [
      c_movie("movie3", "liquid")),
     ("Movie 4", "alpha = 0.08, zeta = 0, velocity rule: \"flocking\"",
      c_movie("movie4", "flocking")),
+    ("Movies 1, 3", "\"the clear increase in cell extension with the active inter-cellular "
+     "force\" (alpha = 0, zeta = 0.034 and 0.044; D up by 10 % or more)", c_movie_extension),
     ("4d", "\"a much smoother increase in the rearrangement rate\" with alpha at zeta = 0.06",
      c_not_run),
     ("5a", "\"the increase of D with zeta is particularly pronounced around zeta = 0.025\"",
