@@ -583,7 +583,12 @@ def _cmd(args):
     if args.dry_run:
         for point in sweep.points():
             done = sweep.run_path(point).exists()
-            print(f"{'done ' if done else 'to do'}  {sweep.run_path(point)}")
+            # what a [[where]] changes for this run, so that the listing shows it
+            over = sweep.overrides(point)
+            extra = ", ".join(f"{k} = {over[k]!r}" for k in sweep.where_keys
+                              if k in over and (k not in sweep.set or over[k] != sweep.set[k]))
+            print(f"{'done ' if done else 'to do'}  {sweep.run_path(point)}"
+                  + (f"  ({extra})" if extra else ""))
         print(f"{n} runs")
         return 0
     if args.csv:

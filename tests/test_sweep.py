@@ -172,6 +172,18 @@ set = {"time.dt" = 0.25, "time.scheme" = "sbdf2"}
 [reduced]""")
 
 
+def test_where_shows_in_the_dry_run_listing(tmp_path, capsys):
+    from spectralcells.cli import main
+
+    p = tmp_path / "where.toml"
+    p.write_text(WHERE)
+    assert main(["sweep", str(p), "--dry-run", "--out", str(tmp_path / "out")]) == 0
+    still, moved = [line for line in capsys.readouterr().out.splitlines()
+                    if line.startswith("to do")]
+    assert "alpha=0_" in still and "(" not in still
+    assert "alpha=0.08_" in moved and "time.dt = 0.25" in moved and "'sbdf2'" in moved
+
+
 def test_where_sets_the_matching_runs_only_and_the_table_says_so(tmp_path):
     """A [[where]] changes the runs whose grid values it matches and no other; the
     results table gets a column for what it sets, run by run."""
