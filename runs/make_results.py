@@ -357,20 +357,32 @@ def t_fig2c_axes(_):
                   "by the rate per sub-step (1.5)"], body)
 
 
-# the 6 x 6 stability diagrams (runs/sweeps/fig2c_local*.toml, fig2d_local.toml)
+# the 6 x 6 stability diagrams (runs/sweeps/fig2c_local*.toml, fig2d_local.toml); only
+# the velocity rule's has a flocking state in the paper (Fig. 2d): the shape and
+# Brownian layers are read by their rate (a jammed local layer's V_a can pass 0.15
+# without a flock, "A jammed layer's V_a" in RESULTS.md)
 DIAGRAMS = (("fig2c_local", "Fig. 2c, shape rule"),
             ("fig2c_local_brownian", "Fig. 2c's Brownian diagram"),
             ("fig2d_local", "Fig. 2d, velocity rule"))
+FLOCKING_DIAGRAMS = ("fig2d_local",)
 
 
-def diagram_states(rows):
+def diagram_state(r, flocking):
+    """One run's state in a diagram: the sweep's label, or, without a flocking state,
+    jammed or liquid by the rate (0.15 for 233 cells)."""
+    if r.get("state") == "diverged" or flocking:
+        return r.get("state", "")
+    return "jammed" if num(r["rearrangement_rate"]) < 0.15 else "liquid"
+
+
+def diagram_states(rows, flocking=True):
     """``{(alpha, zeta): label}``: the state of each point by its seeds (the label all
     its finished seeds share, else their labels with counts; ``stopped`` for a point a
     guard stopped in every seed)."""
     out = {}
     by = defaultdict(list)
     for r in rows:
-        by[(num(r["model.alpha"]), num(r["model.zeta"]))].append(r.get("state", ""))
+        by[(num(r["model.alpha"]), num(r["model.zeta"]))].append(diagram_state(r, flocking))
     for key, states in by.items():
         done = [x for x in states if x != "diverged"]
         if not done:
@@ -384,14 +396,14 @@ def diagram_states(rows):
 
 def t_diagrams(_):
     """Each diagram's points that have run, zeta down the rows and alpha across, the
-    state by the paper's thresholds for 233 cells."""
+    state by the paper's thresholds for 233 cells (flocking only in Fig. 2d's)."""
     parts = []
     for name, title in DIAGRAMS:
         rows = read(name)
         if not rows:
             parts.append(f"{title} (`{name}.csv`): not run yet\n")
             continue
-        states = diagram_states(rows)
+        states = diagram_states(rows, name in FLOCKING_DIAGRAMS)
         alphas = sorted({a for a, _ in states})
         zetas = sorted({z for _, z in states}, reverse=True)
         body = [[f"{z:g}"] + [states.get((a, z), "") for a in alphas] for z in zetas]
@@ -414,11 +426,18 @@ def figure_diagram(name, title, path):
     style = {"jammed": ("s", "tab:blue"), "liquid": ("o", "tab:orange"),
              "flocking": ("^", "tab:red"), "stopped": ("X", "k")}
     fig, ax = plt.subplots(figsize=(5.4, 3.8))
-    for (a, z), label in diagram_states(rows).items():
+    for (a, z), label in diagram_states(rows, name in FLOCKING_DIAGRAMS).items():
         marker, colour = style.get(label, ("D", "0.5"))   # mixed seeds: grey diamonds
         ax.scatter([a], [z], marker=marker, color=colour, s=70)
     for label, (marker, colour) in list(style.items()) + [("seeds differ", ("D", "0.5"))]:
         ax.scatter([], [], marker=marker, color=colour, label=label)
+    # the whole grid of the sweep file, so that the figure fills in as points land
+    from spectralcells import sweep as sweep_mod
+
+    grid = sweep_mod.load(ROOT / "runs" / "sweeps" / f"{name}.toml").grid
+    for lim, key in ((ax.set_xlim, "model.alpha"), (ax.set_ylim, "model.zeta")):
+        lo, hi = min(grid[key]), max(grid[key])
+        lim(lo - 0.06 * (hi - lo), hi + 0.06 * (hi - lo))
     ax.set_xlabel("alpha")
     ax.set_ylabel("zeta")
     ax.set_title(f"{title}, local formulation, 233 cells", fontsize=9)
