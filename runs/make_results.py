@@ -551,23 +551,34 @@ def fig2c_rows(vel):
     return rows
 
 
+THRESHOLDS = (0.15, 1.5)   # the paper's rate threshold, and read per sub-step of 0.1
+
+
+def agreeing_thresholds(rate, paper):
+    """The thresholds at which a rate gives the paper's state: ``"jammed"``,
+    ``"liquid"``, or ``"border"`` (liquid within a factor of three of the threshold)."""
+    good = []
+    for t in THRESHOLDS:
+        got = "jammed" if rate < t else "liquid"
+        if got == paper or (paper == "border" and got == "liquid" and rate < 3 * t):
+            good.append(f"{t:g}")
+    return good
+
+
+def agrees_at(good):
+    return f" **agrees** at {' and '.join(good)}" if good else " **disagrees**"
+
+
 def c_point(a, z, paper):
     """The state of the run at (alpha, zeta) by both thresholds; agrees if the paper's
-    state (``"jammed"``, ``"liquid"``, or ``"border"``: liquid within a factor of three of
-    the threshold) holds at either."""
+    state (:func:`agreeing_thresholds`) holds at either."""
     def text(vel):
         rs = where(fig2c_rows(vel), model_alpha=a, model_zeta=z)
         if not rs:
             return ""
         r = mean(rs, "rearrangement_rate")
-        states, good = [], []
-        for t in (0.15, 1.5):
-            got = "jammed" if r < t else "liquid"
-            states.append(f"{got} by {t:g}")
-            if got == paper or (paper == "border" and got == "liquid" and r < 3 * t):
-                good.append(f"{t:g}")
-        return (f"rate {sig(r)}: " + ", ".join(states)
-                + (f" **agrees** at {' and '.join(good)}" if good else " **disagrees**"))
+        states = [f"{'jammed' if r < t else 'liquid'} by {t:g}" for t in THRESHOLDS]
+        return f"rate {sig(r)}: " + ", ".join(states) + agrees_at(agreeing_thresholds(r, paper))
     return lambda: (text("cell"), text("local"))
 
 
@@ -588,9 +599,8 @@ def movie_text(r, paper):
             + (f", {r['flock']}" if r["flock"] else ""))
     if paper == "flocking":
         return head + yes(r["state"] == "flocking")
-    good = [f"{t:g}" for t in (0.15, 1.5)
-            if r["state"] == "liquid" and rate >= t and (paper == "liquid" or rate < 3 * t)]
-    return head + (f" **agrees** at {' and '.join(good)}" if good else " **disagrees**")
+    # a flocking layer is not the liquid the paper names, whatever its rate
+    return head + agrees_at(agreeing_thresholds(rate, paper) if r["state"] == "liquid" else [])
 
 
 def c_movie(name, paper, a=None, z=None):

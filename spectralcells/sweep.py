@@ -331,9 +331,9 @@ def csv_rows(sweep: Sweep, results: dict[int, dict]) -> list[dict]:
         point, res = points[i], results[i]
         sc = sweep.scene(point)
         row = {k: v for k, v in point.items()}
-        flat = dict(flat_items(sc))
-        for k in sweep.where_keys:         # what a [[where]] may change, run by run
-            row[k] = flat.get(k, "")
+        if sweep.where_keys:               # what a [[where]] may change, run by run
+            flat = dict(flat_items(sc))
+            row.update((k, flat.get(k, "")) for k in sweep.where_keys)
         row.setdefault("model.velocity", sc.model.velocity)
         row.setdefault("seed", sc.seed)
         row["cells"] = sc.cells.count

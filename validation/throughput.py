@@ -17,8 +17,10 @@ column: the same measure for the stabilised steps of validation/stabiliser.py, w
 own error leaves out the windows' and the grid's (it compares with a run on the same
 windows)::
 
-    python validation/throughput.py --windows 32 --no-box --schemes sbdf2 \
-        --stabilisers 0.5 --dts 2,2.5,3 --csv validation/results/throughput_stabilised.csv
+    python validation/throughput.py --windows 32 --no-box --schemes sbdf1,sbdf2 \
+        --stabilisers 0,0.5 --dts 1,2,2.5 --csv validation/results/throughput_stabilised.csv
+
+(each ``dt`` must divide ``--duration``, 20 by default).
 
 Wall times here are single measurements on a shared
 machine: the throughput figures in docs/performance.md come from ``spectralcells bench``
