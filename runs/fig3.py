@@ -1,8 +1,9 @@
-"""Fig. 3's correlations from the movie runs: velocity-velocity and vorticity-vorticity
-correlation functions on the 800-cell, 200 x 200 box, and where each first crosses
-zero, in cell diameters.
+"""Fig. 3's correlations: velocity-velocity and vorticity-vorticity correlation
+functions of the movie runs (800 cells, 200 x 200) and of the diagrams' 233-cell runs
+(panels c-f), and where each first crosses zero, in cell diameters.
 
     .venv/bin/python runs/fig3.py out/movies/movie1_local.nc out/movies/movie2_local.nc
+    .venv/bin/python runs/fig3.py --field voronoi --t-min 10000 out/sweeps/fig2c_local/*_alpha=0.02.nc
 
 Each run is a movie scene (``runs/movie1.toml``: inter-cellular driving, ``alpha = 0,
 zeta = 0.034``; ``movie2.toml``: polar driving, ``alpha = 0.062, zeta = 0``; ``omega =
@@ -10,12 +11,16 @@ zeta = 0.034``; ``movie2.toml``: polar driving, ``alpha = 0.062, zeta = 0``; ``o
 ``v(x) = sum_i phi_i v_i / sum_i phi_i`` of the cells' centre-of-mass velocities
 (:func:`spectralcells.analysis.velocity_field`; ``--field pointwise``: of eq. 2's
 velocity at every point, :func:`spectralcells.analysis.pointwise_velocity_field`, which
-evaluates each frame again), the frames after ``--t-min`` (default
+evaluates each frame again; ``--field voronoi``: the centre-of-mass velocities on
+the cells' Voronoi cells, :func:`spectralcells.analysis.voronoi_velocity_field`, at
+every frame of the series, for runs such as a sweep's that keep few ``phi`` frames;
+a sweep's run is named ``<sweep>/<stem>`` in the table), the frames after ``--t-min`` (default
 1000 time units after the relaxation) averaged, once as they are and once less each
 frame's mean (the layer's drift, which keeps ``C_vv`` from falling to zero). Appends to
 ``runs/results/fig3_correlations.csv`` one row per run, field and radius (a run's
-rows for the same field are replaced); ``runs/make_results.py`` draws ``runs/figures/fig3_correlations.png`` and
-the table from it.
+rows for the same field are replaced); ``runs/make_results.py`` draws
+``runs/figures/fig3_correlations.png`` (the movies), ``fig3_lines.png`` (panels c-f) and
+the tables from it.
 """
 from __future__ import annotations
 
@@ -35,7 +40,13 @@ COLUMNS = ["run", "field", "model.velocity", "model.alpha", "model.zeta", "model
            "C_vv_less_mean", "C_ww_less_mean"]
 
 
-def rows_of(path: Path, t_min: float, field: str = "com") -> list[dict]:
+def run_name(path: Path) -> str:
+    """A run's name in the table: the file's stem for a movie, ``<sweep>/<stem>`` for a
+    sweep's run (``out/sweeps/<sweep>/seed=1_zeta=0.02.nc``), whose stems repeat."""
+    return path.stem if path.parent.name == "movies" else f"{path.parent.name}/{path.stem}"
+
+
+def rows_of(path: Path, t_min: float, field: str = "com", stride: int = 1) -> list[dict]:
     import xarray as xr
 
     from spectralcells import analysis
@@ -44,20 +55,29 @@ def rows_of(path: Path, t_min: float, field: str = "com") -> list[dict]:
     with xr.open_dataset(path) as ds:
         params = lambda key: analysis.read_param(ds.attrs, key)  # noqa: E731
         # the velocity field once, correlated as it is and less each frame's mean
-        if field == "pointwise":
-            v = analysis.pointwise_velocity_field(ds, t_min, progress=True)
-        else:
-            v = analysis.velocity_field(ds, t_min)
         L = analysis.box_size(ds)
-        vel = np.stack([v.vx.values, v.vy.values], axis=1)
-        w = analysis.vorticity(v, L).values
-        r, cvv = analysis.radial_correlation(vel, L)
-        _, cww = analysis.radial_correlation(w, L)
-        _, cvv0 = analysis.radial_correlation(vel, L, subtract_mean=True)
-        _, cww0 = analysis.radial_correlation(w, L, subtract_mean=True)
-        times = ds.time.values[field_times(ds, t_min)]
+        if field == "voronoi":       # every series frame, no phi needed
+            c = analysis.correlations(ds, t_min, field="voronoi", stride=stride)
+            c0 = analysis.correlations(ds, t_min, subtract_mean=True, field="voronoi",
+                                       stride=stride)
+            r, cvv, cww = c.r.values, c.C_vv.values, c.C_ww.values
+            cvv0, cww0 = c0.C_vv.values, c0.C_ww.values
+            t = ds.time.values
+            times = t[np.isfinite(t) & (t >= t_min)][::stride]
+        else:
+            if field == "pointwise":
+                v = analysis.pointwise_velocity_field(ds, t_min, progress=True)
+            else:
+                v = analysis.velocity_field(ds, t_min)
+            vel = np.stack([v.vx.values, v.vy.values], axis=1)
+            w = analysis.vorticity(v, L).values
+            r, cvv = analysis.radial_correlation(vel, L)
+            _, cww = analysis.radial_correlation(w, L)
+            _, cvv0 = analysis.radial_correlation(vel, L, subtract_mean=True)
+            _, cww0 = analysis.radial_correlation(w, L, subtract_mean=True)
+            times = ds.time.values[field_times(ds, t_min)]
         diameter = 2.0 * float(params("cells.radius"))
-        common = {"run": path.stem, "field": field, "model.velocity": params("model.velocity"),
+        common = {"run": run_name(path), "field": field, "model.velocity": params("model.velocity"),
                   "model.alpha": params("model.alpha"), "model.zeta": params("model.zeta"),
                   "model.omega": params("model.omega"), "cells": ds.sizes["cell"],
                   "box": f"{L[0]:g}", "t_min": f"{t_min:g}",
@@ -73,10 +93,15 @@ def main(argv=None) -> int:
     p.add_argument("runs", nargs="+", type=Path, help="movie runs (netCDF with phi frames)")
     p.add_argument("--t-min", type=float, default=1000.0,
                    help="drop frames before this time (default 1000)")
-    p.add_argument("--field", choices=("com", "pointwise"), default="com",
+    p.add_argument("--field", choices=("com", "pointwise", "voronoi"), default="com",
                    help="the velocity coarse-grained: the cells' centre-of-mass velocities "
                         "(com, default) or, for the local formulation, eq. 2's velocity "
-                        "at every point (pointwise: each frame evaluated again)")
+                        "at every point (pointwise: each frame evaluated again), both on "
+                        "the phi frames; voronoi: the centre-of-mass velocities on the "
+                        "cells' Voronoi cells, at every frame of the series (runs "
+                        "without phi frames, such as a sweep's)")
+    p.add_argument("--stride", type=int, default=1,
+                   help="with --field voronoi: every stride-th frame (default 1)")
     p.add_argument("--snapshot", action="store_true",
                    help="also draw each run's last frame, both velocity fields and their "
                         "vorticity (Fig. 3a, b), as runs/figures/fig3ab_<run>.png")
@@ -92,7 +117,7 @@ def main(argv=None) -> int:
     if CSV.exists():
         with open(CSV, newline="") as fh:
             kept = [dict(r, field=r.get("field") or "com") for r in csv.DictReader(fh)]
-    new = [row for path in a.runs for row in rows_of(path, a.t_min, a.field)]
+    new = [row for path in a.runs for row in rows_of(path, a.t_min, a.field, a.stride)]
     names = {(r["run"], r["field"]) for r in new}
     out = [r for r in kept if (r["run"], r["field"]) not in names] + new
     # by run and field, each run's radii in order: the file does not reorder on a rerun

@@ -744,31 +744,64 @@ def c_not_run():
     return "not run at full size", "not run at full size"
 
 
-FIG3_FIELDS = {"com": "centre-of-mass", "pointwise": "pointwise (eq. 2)"}
+FIG3_FIELDS = {"com": "centre-of-mass", "pointwise": "pointwise (eq. 2)",
+               "voronoi": "centre-of-mass, Voronoi cells"}
 
 
-def fig3_runs():
+def fig3_runs(cells=None):
     """``{(run, field): rows}`` of runs/results/fig3_correlations.csv (runs/fig3.py;
-    ``field``: the velocity coarse-grained, the cells' centre-of-mass velocities or eq.
-    2's pointwise one)."""
+    ``field``: the velocity coarse-grained, the cells' centre-of-mass velocities on the
+    ``phi`` frames or on Voronoi cells, or eq. 2's pointwise one); ``cells``: only the
+    runs of that many cells (800: the movies, 233: the diagrams' runs)."""
     out = defaultdict(list)
     for r in read("fig3_correlations"):
-        out[(r["run"], r.get("field") or "com")].append(r)
+        if cells is None or int(r["cells"]) == cells:
+            out[(r["run"], r.get("field") or "com")].append(r)
     return dict(out)
 
 
-def zero_crossing(rows, col):
-    """The first ``r`` (in cell diameters) where ``col`` reaches 0, interpolated."""
+def fig3_lines():
+    """Fig. 3c-f's two families of the 233-cell runs (Voronoi fields): ``{"zeta": [(zeta,
+    rows)], "alpha": [(alpha, rows)]}``, at ``alpha = 0`` by ``zeta`` (panels c, d) and
+    at ``zeta = 0`` by ``alpha`` (e, f); the passive run ``alpha = zeta = 0`` is in
+    both."""
+    runs = [rows for (_, field), rows in fig3_runs(PAPER_CELLS).items() if field == "voronoi"]
+    fam = {"zeta": [], "alpha": []}
+    for rows in runs:
+        a, z = num(rows[0]["model.alpha"]), num(rows[0]["model.zeta"])
+        if a == 0:
+            fam["zeta"].append((z, rows))
+        if z == 0:
+            fam["alpha"].append((a, rows))
+    return {k: sorted(v, key=lambda p: p[0]) for k, v in fam.items()}
+
+
+def sweep_row(run):
+    """The results-table row of a sweep's run named ``<sweep>/<stem>`` (runs/fig3.py),
+    matched on the keys its stem names (``seed=1_zeta=0_alpha=0.02``)."""
+    sweep, stem = run.split("/")
+    keys = dict(part.split("=") for part in stem.split("_") if "=" in part)
+    for r in read(sweep):
+        if all(num(r.get(k if k == "seed" else f"model.{k}", "nan")) == num(v)
+               for k, v in keys.items()):
+            return r
+    return None
+
+
+def zero_crossing(rows, col, level=0.0):
+    """The first ``r`` (in cell diameters) where ``col`` reaches ``level`` (0: its first
+    zero), interpolated."""
     from spectralcells.analysis import correlation_length
 
-    return correlation_length([num(r["r_diameters"]) for r in rows], [num(r[col]) for r in rows])
+    return correlation_length([num(r["r_diameters"]) for r in rows],
+                              [num(r[col]) for r in rows], level)
 
 
 def c_fig3():
     def text(vel):
         parts, ok = [], []
-        for (name, field), rows in fig3_runs().items():
-            if rows[0]["model.velocity"] != vel:
+        for (name, field), rows in fig3_runs(800).items():
+            if rows[0]["model.velocity"] != vel or field == "voronoi":
                 continue
             lv, lw = zero_crossing(rows, "C_vv"), zero_crossing(rows, "C_ww")
             lv0 = zero_crossing(rows, "C_vv_less_mean") if "C_vv_less_mean" in rows[0] \
@@ -782,8 +815,53 @@ def c_fig3():
     return text("cell"), text("local")
 
 
+def c_fig3_independent():
+    """Fig. 3's "largely independent of the details or strength of the active forces":
+    the spread of C_vv's (less the mean) and C_ww's first zeros over the liquid runs of
+    the two families; agrees if each varies by less than a factor 1.5."""
+    fam = fig3_lines()
+    liquid = {}
+    for rows in [rows for pairs in fam.values() for _, rows in pairs]:
+        r = sweep_row(rows[0]["run"])
+        if r is not None and r["state"] == "liquid":
+            liquid[rows[0]["run"]] = rows
+    if len(liquid) < 2:
+        return "", ""
+    parts = []
+    for col, what, level in (("C_ww", "C_ww", 0.0), ("C_vv_less_mean", "C_vv less the mean", 0.0),
+                             ("C_vv_less_mean", "C_vv less the mean", 0.1)):
+        zs = [zero_crossing(rows, col, level) for rows in liquid.values()]
+        zs = [z for z in zs if math.isfinite(z)]
+        if not zs:
+            return "", ""
+        parts.append(f"{what} {level:g} at {sig(min(zs), 2)}-{sig(max(zs), 2)} diameters"
+                     + yes(max(zs) / min(zs) < 1.5))
+    return "", (f"{len(liquid)} liquid layers (233 cells, Voronoi fields, alpha = 0 by zeta "
+                "and zeta = 0 by alpha): " + "; ".join(parts))
+
+
+def t_fig3_lines(_):
+    fam = fig3_lines()
+    if not fam["zeta"] and not fam["alpha"]:
+        return "(not run yet)\n"
+    body = []
+    for key, pairs in (("zeta", fam["zeta"]), ("alpha", fam["alpha"])):
+        for _, rows in pairs:
+            r0, sw = rows[0], sweep_row(rows[0]["run"]) or {}
+            body.append([("c, d" if key == "zeta" else "e, f"), r0["model.alpha"],
+                         r0["model.zeta"], sig(num(sw.get("rearrangement_rate", "nan")), 3),
+                         sw.get("state", ""), f"{r0['t_min']}-{r0['t_max']}", r0["frames"],
+                         sig(zero_crossing(rows, "C_vv"), 3) or "none",
+                         sig(zero_crossing(rows, "C_vv_less_mean"), 3) or "none",
+                         sig(zero_crossing(rows, "C_vv_less_mean", 0.1), 3) or "none",
+                         sig(zero_crossing(rows, "C_ww"), 3) or "none", r0["run"]])
+    return table(["panels", "alpha", "zeta", "rate", "state", "t", "frames",
+                  "C_vv first zero (diameters)", "C_vv less the mean",
+                  "C_vv less the mean at 0.1", "C_ww first zero", "run"], body)
+
+
 def t_fig3(_):
-    runs = fig3_runs()
+    runs = fig3_runs(800)
     if not runs:
         return "(not run yet)\n"
     body = []
@@ -808,11 +886,13 @@ def figure_fig3(path):
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    runs = fig3_runs()
+    runs = fig3_runs(800)
     if not runs:
         return None
     fig, axes = plt.subplots(1, 2, figsize=(9, 3.9))
     for (name, field), rows in runs.items():
+        if field == "voronoi":       # the check of the Voronoi field: the table has it
+            continue
         x = [num(r["r_diameters"]) for r in rows]
         label = (f"{rows[0]['model.velocity']}: alpha = {rows[0]['model.alpha']}, "
                  f"zeta = {rows[0]['model.zeta']}, {FIG3_FIELDS[field]}")
@@ -837,6 +917,49 @@ def figure_fig3(path):
                frameon=False)
     FIGURES.mkdir(parents=True, exist_ok=True)
     fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
+
+
+def figure_fig3_lines(path):
+    """Fig. 3c-f: C_ww and C_vv against r in cell diameters at alpha = 0 by zeta and at
+    zeta = 0 by alpha (233-cell runs, Voronoi fields; dashed: less each frame's mean)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fam = fig3_lines()
+    if not fam["zeta"] and not fam["alpha"]:
+        return None
+    fig, axes = plt.subplots(2, 2, figsize=(9, 6.4), sharex=True)
+    for row, (key, other) in enumerate((("zeta", "alpha"), ("alpha", "zeta"))):
+        pairs = fam[key]
+        cmap = plt.get_cmap("viridis")
+        for k, (value, rows) in enumerate(pairs):
+            x = [num(r["r_diameters"]) for r in rows]
+            state = (sweep_row(rows[0]["run"]) or {}).get("state", "")
+            colour = cmap(k / max(1, len(pairs) - 1))
+            for ax, col in zip(axes[row], ("C_ww", "C_vv")):
+                ax.plot(x, [num(r[col]) for r in rows], color=colour,
+                        label=f"{key} = {value:g} ({state})")
+                ax.plot(x, [num(r[f"{col}_less_mean"]) for r in rows], color=colour,
+                        ls="--", lw=1)
+        for ax, col, panel in zip(axes[row], ("vorticity", "velocity"),
+                                  ("ce"[row], "df"[row])):
+            ax.axhline(0.0, color="0.5", lw=0.8)
+            ax.axvline(4.0, color="C3", ls=":", lw=1)
+            ax.set_title(f"({panel}) {col}-{col} correlation, {other} = 0", fontsize=9)
+            ax.set_xlim(0, 6.75)
+        axes[row][1].legend(fontsize=7, frameon=False)
+    for ax in axes[1]:
+        ax.set_xlabel("r (cell diameters)")
+    fig.suptitle("Fig. 3c-f, local formulation: 233 cells, 108 x 108, omega = 0.005, shape "
+                 "rule, t = 10000-30000, one seed\ndashed: each frame's mean removed; "
+                 "dotted: the paper's ~4 diameters", fontsize=9)
+    fig.tight_layout(rect=(0, 0, 1, 0.94))
+    FIGURES.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=100)
     plt.close(fig)
     return path
 
@@ -884,6 +1007,9 @@ CLAIMS = [
      "alpha = 0.01)", both(c_jammed_vicsek)),
     ("3", "velocity and vorticity correlations \"persist over ~ 4 cell diameters\" "
      "(800 cells; C_vv's first zero within a factor 1.5 of 4)", c_fig3),
+    ("3", "correlations \"largely independent of the details or strength of the active "
+     "forces\" (each length within a factor 1.5 over the liquid runs of panels c-f)",
+     c_fig3_independent),
 ]
 
 
@@ -905,7 +1031,7 @@ TABLES = {"zeta_line": t_zeta_line, "discrepancy": t_discrepancy, "fig4ab": t_fi
           "box_check": t_box_check, "dpol": t_dpol, "window_check": t_window_check,
           "crossover": t_crossover, "size": t_size, "relax": t_relax,
           "fig2c_axes": t_fig2c_axes, "claims": t_claims, "alpha_line": t_alpha_line,
-          "fig3": t_fig3, "box_check_local": t_box_check_local, "stabilised": t_stabilised,
+          "fig3": t_fig3, "fig3_lines": t_fig3_lines, "box_check_local": t_box_check_local, "stabilised": t_stabilised,
           "movies": t_movies, "polar": t_polar, "diagrams": t_diagrams}
 
 
@@ -1023,6 +1149,9 @@ def main(argv=None) -> int:
     fig3 = figure_fig3(FIGURES / "fig3_correlations.png")
     if fig3:
         print(fig3)
+    lines = figure_fig3_lines(FIGURES / "fig3_lines.png")
+    if lines:
+        print(lines)
     print(f"wrote {md}")
     return 0
 

@@ -298,6 +298,53 @@ def velocity_field(ds, t_min=None, time_index=None):
     return _velocity_dataset(ds, idx, vx, vy)
 
 
+def voronoi_velocity_field(ds, t_min=None, time_index=None, stride=1, width=None):
+    """:func:`velocity_field` without ``phi`` frames: each cell's ``phi_i`` is taken as
+    its Voronoi cell (the grid points nearer its centre than any other's, on the
+    periodic box), so ``v(x)`` is the velocity of the nearest cell's centre of mass,
+    smoothed by a Gaussian of standard deviation ``width`` (default ``pi lam / sqrt(12)``,
+    that of the slope of the equilibrium interface ``(1 + tanh(n/lam))/2``, so that a
+    straight boundary is crossed over the distance a ``phi`` one is). A confluent
+    layer's cells are close to the Voronoi cells of their centres, so this is the
+    coarse-grained field at every frame of the per-cell series (``com_x, com_y,
+    vel_x, vel_y``), where ``phi`` is kept only every ``output.field_every`` frames;
+    ``runs/fig3.py`` compares the two on frames that have ``phi``. ``stride``: every
+    ``stride``-th frame after ``t_min``. Same Dataset as :func:`velocity_field`."""
+    from scipy.spatial import cKDTree
+
+    if time_index is None:
+        t = ds.time.values
+        idx = np.nonzero(np.isfinite(t) & (t >= (t_min if t_min is not None else -np.inf)))[0]
+        idx = idx[::max(1, int(stride))]
+    else:
+        idx = np.atleast_1d(time_index)
+    L = box_size(ds)
+    if width is None:
+        width = np.pi * float(read_param(ds.attrs, "model.lam")) / np.sqrt(12.0)
+    X, Y = np.meshgrid(ds.x.values, ds.y.values)
+    grid_points = _in_box(np.stack([X.ravel(), Y.ravel()], axis=1), L)
+    ny, nx = X.shape
+    ky = 2 * np.pi * np.fft.fftfreq(ny, d=L[1] / ny)
+    kx = 2 * np.pi * np.fft.rfftfreq(nx, d=L[0] / nx)
+    blur = np.exp(-0.5 * width ** 2 * (ky[:, None] ** 2 + kx[None, :] ** 2))
+    cx, cy = ds.com_x.values[idx], ds.com_y.values[idx]
+    vx_c, vy_c = ds.vel_x.values[idx], ds.vel_y.values[idx]
+    vx = np.empty((len(idx), ny, nx))
+    vy = np.empty_like(vx)
+    for k in range(len(idx)):
+        tree = cKDTree(_in_box(np.stack([cx[k], cy[k]], axis=1), L), boxsize=L)
+        near = tree.query(grid_points)[1].reshape(ny, nx)
+        for out, v in ((vx, vx_c[k]), (vy, vy_c[k])):
+            out[k] = np.fft.irfft2(np.fft.rfft2(v[near]) * blur, s=(ny, nx))
+    return _velocity_dataset(ds, idx, vx, vy, field="voronoi", width=width)
+
+
+def _in_box(points, L):
+    """``points (n, 2)`` wrapped into ``[0, L)`` (as ``cKDTree(boxsize=L)`` requires)."""
+    p = np.mod(points, L)
+    return np.where(p >= L, p - np.asarray(L), p)
+
+
 def _velocity_dataset(ds, idx, vx, vy, **attrs):
     """The Dataset of :func:`velocity_field` (and :func:`pointwise_velocity_field`):
     ``vx, vy (time, y, x)`` at the times ``ds.time[idx]``, ``attrs`` on the Dataset."""
@@ -384,6 +431,13 @@ def radial_correlation(fields, L, subtract_mean=False, nbins=None):
     ``fields``: ``(frame, component, ny, nx)`` (a scalar field has one component).
     ``L = (Lx, Ly)``. Bins of width one grid spacing up to half the smaller box side.
     Returns ``(r, C)``."""
+    return radial_average(autocorrelation_sum(fields, subtract_mean) / len(fields), L, nbins)
+
+
+def autocorrelation_sum(fields, subtract_mean=False):
+    """``sum_frames <f(x) . f(x + dr)>_x`` on the grid of displacements ``dr`` ``(ny,
+    nx)``: what :func:`radial_correlation` averages, summed so that frames can be added
+    a block at a time."""
     f = np.asarray(fields, dtype=np.float64)
     if f.ndim == 3:
         f = f[:, None]
@@ -391,8 +445,15 @@ def radial_correlation(fields, L, subtract_mean=False, nbins=None):
         f = f - f.mean(axis=(-2, -1), keepdims=True)
     ny, nx = f.shape[-2:]
     fh = np.fft.rfft2(f)
-    corr = np.fft.irfft2((fh * fh.conj()).real, s=(ny, nx)).sum(axis=1).mean(axis=0)
-    corr /= nx * ny
+    corr = np.fft.irfft2((fh * fh.conj()).real, s=(ny, nx)).sum(axis=(0, 1))
+    return corr / (nx * ny)
+
+
+def radial_average(corr, L, nbins=None):
+    """``(r, C)``: the autocorrelation ``corr`` over displacements (``(ny, nx)``, as from
+    :func:`autocorrelation_sum`) averaged over bins of ``|dr|`` one grid spacing wide,
+    up to half the smaller box side, and normalised by its value at 0."""
+    ny, nx = corr.shape
     hx, hy = L[0] / nx, L[1] / ny
     dx = np.minimum(np.arange(nx), nx - np.arange(nx)) * hx
     dy = np.minimum(np.arange(ny), ny - np.arange(ny)) * hy
@@ -408,17 +469,37 @@ def radial_correlation(fields, L, subtract_mean=False, nbins=None):
     return np.arange(nbins) * h, (c / c0 if c0 > 0 else np.full(nbins, np.nan))
 
 
-def correlations(ds, t_min=None, subtract_mean=False):
+def correlations(ds, t_min=None, subtract_mean=False, field="phi", stride=1, block=100):
     """Velocity-velocity and vorticity-vorticity correlation functions (Fig. 3c-f),
-    radially averaged and averaged over the field frames after ``t_min``. A Dataset over
+    radially averaged and averaged over the frames after ``t_min``. A Dataset over
     ``r`` with ``C_vv`` and ``C_ww``; ``subtract_mean`` removes each frame's mean (the
-    flock's drift) first."""
+    flock's drift) first. ``field="phi"``: :func:`velocity_field` on the ``phi`` frames;
+    ``"voronoi"``: :func:`voronoi_velocity_field` on every ``stride``-th frame of the
+    series, ``block`` frames at a time."""
     import xarray as xr
 
-    v = velocity_field(ds, t_min)
     L = box_size(ds)
-    r, cvv = radial_correlation(np.stack([v.vx.values, v.vy.values], axis=1), L, subtract_mean)
-    _, cww = radial_correlation(vorticity(v, L).values, L, subtract_mean)
+    if field == "phi":
+        blocks = [velocity_field(ds, t_min)]
+    elif field == "voronoi":
+        t = ds.time.values
+        idx = np.nonzero(np.isfinite(t) & (t >= (t_min if t_min is not None else -np.inf)))[0]
+        idx = idx[::max(1, int(stride))]
+        blocks = (voronoi_velocity_field(ds, time_index=idx[i:i + block])
+                  for i in range(0, len(idx), block))
+    else:
+        raise ValueError(f"field must be 'phi' or 'voronoi', not {field!r}")
+    svv = sww = 0.0
+    frames = 0
+    for v in blocks:
+        svv = svv + autocorrelation_sum(np.stack([v.vx.values, v.vy.values], axis=1),
+                                        subtract_mean)
+        sww = sww + autocorrelation_sum(vorticity(v, L).values, subtract_mean)
+        frames += v.sizes["time"]
+    if frames == 0:
+        raise ValueError(f"no frames at or after t_min = {t_min}")
+    r, cvv = radial_average(svv / frames, L)
+    _, cww = radial_average(sww / frames, L)
     return xr.Dataset({"C_vv": ("r", cvv, {"long_name": "velocity-velocity correlation"}),
                        "C_ww": ("r", cww, {"long_name": "vorticity-vorticity correlation"})},
                       coords={"r": ("r", r, {"units": "length"})})

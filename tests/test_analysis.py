@@ -230,6 +230,77 @@ def test_shear_of_strips_gives_the_vorticity_of_the_profile():
     assert np.mean(w * expect) / np.mean(expect * expect) == pytest.approx(1.0, abs=0.15)
 
 
+def jittered_layer(rng, m=6, a=8.0, frames=3):
+    """``m x m`` cells on a jittered square lattice of spacing ``a`` in a periodic box,
+    random velocities per frame: the series and the smooth Voronoi ``phi`` of each
+    frame."""
+    L = (m * a, m * a)
+    base = np.array([(a * (i + 0.5), a * (j + 0.5)) for j in range(m) for i in range(m)])
+    cx, cy, phis = [], [], []
+    for _ in range(frames):
+        c = (base + rng.uniform(-0.2 * a, 0.2 * a, base.shape)) % L[0]
+        cx.append(c[:, 0])
+        cy.append(c[:, 1])
+        phis.append(partition(c, L, (int(L[1]), int(L[0]))))
+    n = m * m
+    vx, vy = rng.normal(size=(frames, n)), rng.normal(size=(frames, n))
+    return dataset(np.arange(frames, dtype=float), n, L=L, phi=np.stack(phis),
+                   com_x=np.array(cx), com_y=np.array(cy), vel_x=vx, vel_y=vy)
+
+
+def test_voronoi_field_takes_the_nearest_centre_across_the_periodic_edge():
+    """Unsmoothed, each point has the velocity of the nearest centre by the periodic
+    distance: x = 31 is 2 from the centre at x = 1 and 15 from the one at x = 16."""
+    L = (32.0, 32.0)
+    ds = dataset([0.0], 2, L=L, com_x=np.array([[1.0, 16.0]]), com_y=np.array([[16.0, 16.0]]),
+                 vel_x=np.array([[1.0, -1.0]]))
+    v = an.voronoi_velocity_field(ds, width=1e-9).vx.values[0]
+    assert v[16, 31] == pytest.approx(1.0)
+    assert v[16, 14] == pytest.approx(-1.0)
+    assert v[16, 8] == pytest.approx(1.0)
+    assert v[16, 9] == pytest.approx(-1.0)      # 8 from x = 1, 7 from x = 16
+    assert np.all(np.abs(v) <= 1.0 + 1e-12)
+
+
+def test_voronoi_field_of_uniform_motion_is_uniform():
+    ds = dataset([0.0, 1.0], 3, com_x=np.array([[3.0, 12.0, 25.0]]),
+                 com_y=np.array([[5.0, 20.0, 9.0]]), vel_x=np.full((2, 3), 0.3),
+                 vel_y=np.full((2, 3), -0.2))
+    v = an.voronoi_velocity_field(ds)
+    np.testing.assert_allclose(v.vx.values, 0.3, atol=1e-12)
+    np.testing.assert_allclose(v.vy.values, -0.2, atol=1e-12)
+    np.testing.assert_allclose(an.correlations(ds, field="voronoi").C_vv.values, 1.0, atol=1e-12)
+
+
+def test_voronoi_field_matches_the_phi_field_of_a_confluent_layer(rng):
+    """On smooth Voronoi cells of width lam the two coarse-grained fields agree point by
+    point and in their correlation lengths."""
+    ds = jittered_layer(rng)
+    a, b = an.velocity_field(ds), an.voronoi_velocity_field(ds)
+    for c in ("vx", "vy"):
+        assert np.corrcoef(a[c].values.ravel(), b[c].values.ravel())[0, 1] > 0.97
+    ca, cb = an.correlations(ds), an.correlations(ds, field="voronoi")
+    for c in ("C_vv", "C_ww"):
+        la = an.correlation_length(ca.r.values, ca[c].values)
+        lb = an.correlation_length(cb.r.values, cb[c].values)
+        assert lb == pytest.approx(la, rel=0.1)
+
+
+def test_correlations_in_blocks_equal_all_frames_at_once(rng):
+    ds = jittered_layer(rng, frames=5)
+    one = an.correlations(ds, field="voronoi", block=100, subtract_mean=True)
+    many = an.correlations(ds, field="voronoi", block=2, subtract_mean=True)
+    np.testing.assert_allclose(many.C_vv.values, one.C_vv.values, rtol=1e-12, atol=1e-14)
+    np.testing.assert_allclose(many.C_ww.values, one.C_ww.values, rtol=1e-12, atol=1e-14)
+    v = an.voronoi_velocity_field(ds)
+    r, c = an.radial_correlation(np.stack([v.vx.values, v.vy.values], 1), an.box_size(ds), True)
+    np.testing.assert_allclose(one.C_vv.values, c, rtol=1e-12, atol=1e-14)
+    with pytest.raises(ValueError, match="no frames"):
+        an.correlations(ds, t_min=100.0, field="voronoi")
+    with pytest.raises(ValueError, match="'phi' or 'voronoi'"):
+        an.correlations(ds, field="pointwise")
+
+
 def test_trajectories_unwrap_the_periodic_box():
     t = np.arange(50.0)
     L = 32.0
