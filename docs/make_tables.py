@@ -294,6 +294,15 @@ def t_step_profile(results):
     return table(["function", "ms/step, 1 thread", "ms/step, 2 threads", "speed-up"], out)
 
 
+def t_output_cost(results):
+    """output_cost.csv: the writer's share of a sweep-like run, by tree (medians)."""
+    rows = read_csv(results, "output_cost.csv")
+    return table(["tree", "runs", "CPU ms per step (steps only)", "writer ms per frame",
+                  "writer's share of the run"],
+                 [[r["tree"], r["runs"], r["step_ms"], r["writer_ms_per_frame"],
+                   f"{r['writer_percent']} %"] for r in rows])
+
+
 def t_throughput_stabilised(results):
     """throughput_stabilised.csv: the larger steps on windows of 32, float64 (float32
     agrees to four digits in every row), against that sitting's FD reference."""
@@ -659,6 +668,7 @@ TABLES = {
     "throughput-windows": t_throughput_windows,
     "throughput-stabilised": t_throughput_stabilised,
     "step-profile": t_step_profile,
+    "output-cost": t_output_cost,
     "windows-stats": t_windows_stats,
     "stability-implicit": t_stability_implicit,
     "stability-explicit": t_stability_explicit,

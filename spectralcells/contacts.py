@@ -99,13 +99,15 @@ if _kernels.AVAILABLE:
         return dropped
 
 
-def contact_pairs(phi, origin, box_shape, dA, lam, contact_min):
+def contact_pairs(phi, origin, box_shape, dA, lam, contact_min, work=None):
     """``(i, j, l)`` of the pairs with ``l_ij >= contact_min``, ``i < j``, sorted.
 
     ``phi``: the cells' fields on their grid ``(cell, wy, wx)``; ``origin``: the
     windows' origins ``(cell, 2)`` on the box of shape ``box_shape`` (``None``: the
     fields are on the box). Also returns the number of entries that did not fit the
-    per-point or per-cell tables (0 in any healthy layer)."""
+    per-point or per-cell tables (0 in any healthy layer). ``work``: a dict that keeps
+    the tables from one call to the next (the kernel resets what it reads), so that a
+    run's frames do not allocate and fault in 2 MB each."""
     n = phi.shape[0]
     NY, NX = box_shape
     if origin is None:
@@ -113,11 +115,16 @@ def contact_pairs(phi, origin, box_shape, dA, lam, contact_min):
     scale = 12.0 * dA / lam
     if not _kernels.AVAILABLE:
         return _contact_pairs_numpy(phi, origin, box_shape, scale, contact_min)
-    cnt = np.zeros((NY, NX), np.int32)
-    occ = np.zeros((NY, NX, MAX_OVER_POINT), np.int32)
-    val = np.zeros((NY, NX, MAX_OVER_POINT), np.float64)
-    part = np.empty((n, MAX_PARTNERS), np.int32)
-    acc = np.empty((n, MAX_PARTNERS), np.float64)
+    work = {} if work is None else work
+    if work.get("shape") != (n, NY, NX):
+        # only the first cnt[y, x] entries of occ and val are read, and the kernel
+        # zeroes cnt and resets part and acc: none needs zeros here
+        work.update(shape=(n, NY, NX), cnt=np.empty((NY, NX), np.int32),
+                    occ=np.empty((NY, NX, MAX_OVER_POINT), np.int32),
+                    val=np.empty((NY, NX, MAX_OVER_POINT), np.float64),
+                    part=np.empty((n, MAX_PARTNERS), np.int32),
+                    acc=np.empty((n, MAX_PARTNERS), np.float64))
+    cnt, occ, val, part, acc = (work[k] for k in ("cnt", "occ", "val", "part", "acc"))
     dropped = _pair_sums(phi, np.ascontiguousarray(origin[:, 0]),
                          np.ascontiguousarray(origin[:, 1]), NY, NX, TAIL, cnt, occ, val,
                          part, acc)
@@ -155,6 +162,9 @@ class ContactRecord:
         self.box_shape = tuple(box_shape)
         self.dA = float(dA)
         self.dropped = 0
+        self.work = {}          # contact_pairs' tables, kept between frames
+        self.next = None        # (frame, offset of its first pair) after the last record
+        self.ds = None          # the file written to (set by the writer)
 
     def create(self, ds):
         ds.createDimension("contact", None)
@@ -175,20 +185,36 @@ class ContactRecord:
         ds.contact_min = self.contact_min
         ds.contact_tail = TAIL
 
-    def write(self, ds, k, frame):
+    def pairs(self, k, frame):
+        """Frame ``k``'s record ``(k, start, i, j, l)``: its pairs and the offset of its
+        first along the ``contact`` dimension, the end of frame ``k - 1``'s (kept from
+        the last call, read from the file ``ds`` of :meth:`write` after a resume)."""
         i, j, l, dropped = contact_pairs(frame.phi, frame.state.origin, self.box_shape, self.dA,
-                                         self.lam, self.contact_min)
+                                         self.lam, self.contact_min, self.work)
         self.dropped += dropped
-        start = 0
-        if k > 0:
-            start = int(ds["contact_start"][k - 1]) + int(ds["contact_count"][k - 1])
-        m = i.size
-        if m:
-            ds["contact_i"][start:start + m] = i
-            ds["contact_j"][start:start + m] = j
-            ds["contact_length"][start:start + m] = l.astype(np.float32)
-        ds["contact_start"][k] = start
-        ds["contact_count"][k] = m
+        if self.next is not None and self.next[0] == k:
+            start = self.next[1]
+        elif k > 0:                  # the first frame after a resume: from the file
+            start = int(self.ds["contact_start"][k - 1]) + int(self.ds["contact_count"][k - 1])
+        else:
+            start = 0
+        self.next = (k + 1, start + i.size)
+        return k, start, i, j, l.astype(np.float32)
+
+    def write(self, ds, records):
+        """Write consecutive frames' records (:meth:`pairs`) into ``ds``, each variable
+        in one call."""
+        if not records:
+            return
+        k0, s0 = records[0][0], records[0][1]
+        i = np.concatenate([r[2] for r in records])
+        if i.size:
+            ds["contact_i"][s0:s0 + i.size] = i
+            ds["contact_j"][s0:s0 + i.size] = np.concatenate([r[3] for r in records])
+            ds["contact_length"][s0:s0 + i.size] = np.concatenate([r[4] for r in records])
+        ds["contact_start"][k0:k0 + len(records)] = np.array([r[1] for r in records], np.int64)
+        ds["contact_count"][k0:k0 + len(records)] = np.array([r[2].size for r in records],
+                                                             np.int32)
 
 
 def read(ds, t_min=None):

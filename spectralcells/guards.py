@@ -74,6 +74,7 @@ import math
 
 import numpy as np
 
+from . import kernels as _kernels
 from .simulation import Observer
 from .windows import WINDOW_EDGE_WIDTH
 
@@ -108,12 +109,28 @@ def phi_extremes(phi):
     return phi.min(axis=(1, 2)), phi.max(axis=(1, 2))
 
 
-def leak_fraction(phi, total=None):
+def range_and_outside(phi):
+    """:func:`phi_extremes` and the ``sum phi^2`` where ``phi < 1/2`` of
+    :func:`leak_fraction`, per cell: one fused pass with numba (the guard checks every
+    written frame, where three NumPy passes cost as much as a tenth of a frame's
+    writing), else the NumPy expressions."""
+    if not _kernels.AVAILABLE:
+        lo, hi = phi_extremes(phi)
+        return lo, hi, np.einsum("ijk,ijk->i", phi, np.where(phi < 0.5, phi, 0.0))
+    n = phi.shape[0]
+    lo, hi, outside = np.empty(n, phi.dtype), np.empty(n, phi.dtype), np.empty(n)
+    _kernels.range_and_outside(phi, lo, hi, outside)
+    return lo, hi, outside
+
+
+def leak_fraction(phi, total=None, outside=None):
     """Fraction of each cell's ``int phi^2`` that lies where ``phi < 1/2``, ``(cell,)``.
-    ``total``: ``sum phi^2`` per cell when already known (the area over ``dA``)."""
+    ``total``: ``sum phi^2`` per cell when already known (the area over ``dA``);
+    ``outside``: the sum where ``phi < 1/2``, when :func:`range_and_outside` has it."""
     if total is None:
         total = np.einsum("ijk,ijk->i", phi, phi)
-    outside = np.einsum("ijk,ijk->i", phi, np.where(phi < 0.5, phi, 0.0))
+    if outside is None:
+        outside = range_and_outside(phi)[2]
     return outside / np.maximum(total, np.finfo(float).tiny)
 
 
@@ -165,9 +182,13 @@ def grid_scale_ratio(phih, shells):
     Healthy fields: below 1 (measured 0.03 .. 0.9, see ``validation/STABILITY.md``);
     a grid-scale instability: 2 .. 30."""
     mid, top = shells
-    p2 = phih.real * phih.real + phih.imag * phih.imag
-    pm = np.einsum("ijk,jk->i", p2, mid)
-    pt = np.einsum("ijk,jk->i", p2, top)
+    if _kernels.AVAILABLE:
+        pm, pt = np.empty(phih.shape[0]), np.empty(phih.shape[0])
+        _kernels.shell_powers(phih, mid, top, pm, pt)
+    else:
+        p2 = phih.real * phih.real + phih.imag * phih.imag
+        pm = np.einsum("ijk,jk->i", p2, mid)
+        pt = np.einsum("ijk,jk->i", p2, top)
     return pt / np.maximum(pm, np.finfo(float).tiny)
 
 
@@ -257,7 +278,7 @@ class DivergenceGuard(Observer):
         # mean and how to tell
         halve = f"a run at half the time.dt ({dt / 2:g}) tells a numerical cause"
 
-        lo, hi = phi_extremes(phi)
+        lo, hi, outside = range_and_outside(phi)
         bad = ~(np.isfinite(lo) & np.isfinite(hi))
         if bad.any():
             i = int(np.argmax(bad))
@@ -274,7 +295,7 @@ class DivergenceGuard(Observer):
                            "keeps a healthy field near [0, 1], so this is a numerical "
                            f"blow-up or an unresolved interface (domain.spacing); {halve}")
         if self.leak is not None:
-            f = leak_fraction(phi, frame.rates.area / frame.sim.grid.dA)
+            f = leak_fraction(phi, frame.rates.area / frame.sim.grid.dA, outside)
             if f.max() > self.leak:
                 i = int(np.argmax(f))
                 self._fail("leak", i, t,

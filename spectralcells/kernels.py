@@ -502,23 +502,45 @@ def rigid_cg(a, b, kxx, kxy, kyy, xi, dt, rhs, x, tol, maxit):
 # diagnostics
 
 @_jit
-def free_energy_terms(phi, a, wk2):
-    """The sums behind :func:`spectralcells.physics.free_energy`, in one pass over the
-    fields and one over the spectra (no temporaries the size of the fields):
-    ``(sum_i int 4 phi_i^2 (1-phi_i)^2 / dA, sum_i int |grad phi_i|^2,
-    int |grad sum_i phi_i|^2, sum_points (Q^2 - Q4))`` with ``Q = sum_i phi_i^2``,
-    ``Q4 = sum_i phi_i^4``. ``a``: the spectra as interleaved real views,
-    ``wk2 = interleave(parseval_w k^2)``."""
+def one_cell_terms(phi, a, wk2):
+    """The one-cell sums of :func:`spectralcells.physics.free_energy` on any grid (the
+    box or each cell's window): ``(sum_i int 4 phi_i^2 (1-phi_i)^2 / dA, sum_i int
+    |grad phi_i|^2)``, one pass over the fields and one over the spectra, summed in
+    double precision. ``a``: the spectra as interleaved real views, ``wk2 =
+    interleave(parseval_w k^2)``."""
     n, ny, nx = phi.shape
     well = 0.0
+    for i in range(n):
+        for j in range(ny):
+            for k in range(nx):
+                f = np.float64(phi[i, j, k])
+                g = f * (1.0 - f)
+                well += g * g
+    nk2 = a.shape[2]
+    grad2 = 0.0
+    for i in range(n):
+        for j in range(ny):
+            for k in range(nk2):
+                p = np.float64(a[i, j, k])
+                grad2 += wk2[j, k] * p * p
+    return 4.0 * well, grad2
+
+
+@_jit
+def free_energy_terms(phi, a, wk2):
+    """The sums behind :func:`spectralcells.physics.free_energy` on the box, in two
+    passes over the fields and two over the spectra (no temporaries the size of the
+    fields): ``(sum_i int 4 phi_i^2 (1-phi_i)^2 / dA, sum_i int |grad phi_i|^2,
+    int |grad sum_i phi_i|^2, sum_points (Q^2 - Q4))`` with ``Q = sum_i phi_i^2``,
+    ``Q4 = sum_i phi_i^4``; the first two from :func:`one_cell_terms`."""
+    n, ny, nx = phi.shape
+    well, grad2 = one_cell_terms(phi, a, wk2)
     Q = np.zeros((ny, nx))
     Q4 = np.zeros((ny, nx))
     for i in range(n):
         for j in range(ny):
             for k in range(nx):
                 f = phi[i, j, k]
-                g = f * (1.0 - f)
-                well += g * g
                 f2 = f * f
                 Q[j, k] += f2
                 Q4[j, k] += f2 * f2
@@ -528,18 +550,57 @@ def free_energy_terms(phi, a, wk2):
             rep += Q[j, k] * Q[j, k] - Q4[j, k]
     nk2 = a.shape[2]
     S = np.zeros((ny, nk2))
-    grad2 = 0.0
     for i in range(n):
         for j in range(ny):
             for k in range(nk2):
-                p = a[i, j, k]
-                grad2 += wk2[j, k] * p * p
-                S[j, k] += p
+                S[j, k] += a[i, j, k]
     gS = 0.0
     for j in range(ny):
         for k in range(nk2):
             gS += wk2[j, k] * S[j, k] * S[j, k]
-    return 4.0 * well, grad2, gS, rep
+    return well, grad2, gS, rep
+
+
+@_jit
+def range_and_outside(phi, lo, hi, outside):
+    """The divergence guard's passes over the fields as one: per cell ``lo, hi`` (min
+    and max; both NaN where a value is NaN or infinite, as NumPy's would be) and
+    ``outside = sum phi^2`` over the points where ``phi < 1/2`` (the ``leak`` check),
+    summed in double precision."""
+    n, ny, nx = phi.shape
+    for i in range(n):
+        a = np.inf
+        b = -np.inf
+        s = 0.0
+        z = 0.0        # stays 0 unless a value is NaN or infinite (f * 0 is then NaN)
+        for j in range(ny):
+            for k in range(nx):
+                f = np.float64(phi[i, j, k])
+                z += f * 0.0
+                a = min(a, f)
+                b = max(b, f)
+                s += f * f * (f < 0.5)     # branch-free, so that the loop vectorises
+        lo[i] = a if z == 0.0 else np.nan
+        hi[i] = b if z == 0.0 else np.nan
+        outside[i] = s
+
+
+@_jit
+def shell_powers(phih, mid, top, pm, pt):
+    """``pm_i = sum mid |phih_i|^2``, ``pt_i = sum top |phih_i|^2`` (the grid-scale
+    check's two shells, ``mid, top`` ``(ny, nkx)`` weights) in one pass over the spectra."""
+    n, ny, nk = phih.shape
+    for i in range(n):
+        a = 0.0
+        b = 0.0
+        for j in range(ny):
+            for k in range(nk):
+                p = phih[i, j, k]
+                p2 = np.float64(p.real) ** 2 + np.float64(p.imag) ** 2
+                a += mid[j, k] * p2
+                b += top[j, k] * p2
+        pm[i] = a
+        pt[i] = b
 
 
 

@@ -1,7 +1,8 @@
 """Observers: everything that watches a run. The stepping loop knows none of them.
 
-- :class:`NetCDFWriter` appends frames to one netCDF4 file as the run goes and syncs
-  after each, so a stopped run keeps every complete frame.
+- :class:`NetCDFWriter` appends frames to one netCDF4 file as the run goes, a block of
+  frames at a time and always before a checkpoint, so a stopped run keeps every frame
+  (a killed one every frame up to its checkpoint, from which it resumes).
 - :class:`ProgressBar` shows a tqdm bar on long runs.
 - :class:`DivergenceGuard` (defined in :mod:`spectralcells.guards`, re-exported here)
   stops a run that went wrong with a message instead of writing garbage.
@@ -10,6 +11,7 @@
 from __future__ import annotations
 
 import sys
+import time
 from pathlib import Path
 
 import numpy as np
@@ -53,6 +55,15 @@ class NetCDFWriter(Observer):
     per run or resume (``history``: this one's line). Units follow CF-1.8 (UDUNITS):
     "1" for the dimensionless simulation units, "rad" for angles.
 
+    Frames are held in memory and written a block at a time (:meth:`flush`: at most
+    :attr:`block_frames` frames or :attr:`flush_seconds` of wall time, each variable in
+    one call, ``time`` last, then a sync), and always on the frame before a checkpoint,
+    on the last frame and when the run stops for any reason (:meth:`finish`). Written
+    and synced frame by frame, the paper's monolayer sampled every 10 steps spent 2-3 ms
+    a frame in netCDF calls, a twentieth of its stepping; a run killed outright
+    (SIGKILL) loses at most the frames after its last checkpoint, which ``--resume``
+    computes again.
+
     Frame ``k`` is the state at step ``start_step + k * every`` (``start_step``, a global
     attribute, is the step the file began at), so a resumed run (``mode="a"``) writes
     each frame at its own index: frames written after the checkpoint it resumes from
@@ -63,6 +74,11 @@ class NetCDFWriter(Observer):
     :class:`spectralcells.accuracy.AccuracyGuard`) measures the step error on its frames
     before they are written; ``step_error(time)`` holds it there (NaN on the others).
     """
+
+    #: frames held in memory before they are written (:meth:`flush`), and the longest
+    #: wall time they are held
+    block_frames = 50
+    flush_seconds = 5.0
 
     def __init__(self, path, scene, every: int, mode: str = "w", guard=None,
                  history: str | None = None, accuracy=None):
@@ -78,6 +94,8 @@ class NetCDFWriter(Observer):
         self.start_step = 0
         self.contacts = None
         self.stop = None
+        self.pending = []           # frames held for the next flush
+        self.flushed = time.perf_counter()
 
     def start(self, sim, state, total_steps):
         import netCDF4
@@ -91,6 +109,8 @@ class NetCDFWriter(Observer):
             self.contacts = ContactRecord(o.contact_min, self.scene.model.lam, g.shape, g.dA)
         if self.mode == "a" and self.path.exists():
             self.ds = netCDF4.Dataset(self.path, "a")
+            if self.contacts is not None:
+                self.contacts.ds = self.ds
             self.frames = len(self.ds.dimensions["time"])
             self.start_step = int(getattr(self.ds, "start_step", 0))
             # a longer time.duration on resume: keep the file's parameters truthful
@@ -105,6 +125,8 @@ class NetCDFWriter(Observer):
         self.start_step = state.step
         ds = netCDF4.Dataset(self.path, "w", format="NETCDF4")
         self.ds = ds
+        if self.contacts is not None:
+            self.contacts.ds = ds
         ds.createDimension("time", None)
         ds.createDimension("cell", n)
         ds.createDimension("y", g.ny)
@@ -191,11 +213,13 @@ class NetCDFWriter(Observer):
             self.accuracy.check(frame)
         ds = self.ds
         k = self.frame_index(frame.step)
+        rec = {"k": k, "time": frame.time, "free_energy": frame.free_energy(),
+               "series": {name: np.array(vals, dtype=np.float64)   # a copy: the state moves on
+                          for name, vals in frame.series().items()}}
         if self.accuracy is not None:
-            ds["step_error"][k] = self.accuracy.estimate_at(frame.step)
-        for name, vals in frame.series().items():
-            ds[name][k, :] = vals
-        ds["free_energy"][k] = frame.free_energy()
+            rec["step_error"] = self.accuracy.estimate_at(frame.step)
+        if self.contacts is not None and "contact_start" in ds.variables:
+            rec["contacts"] = self.contacts.pairs(k, frame)
         if "phi" in ds.variables:
             fe = max(1, self.scene.output.field_every)
             if ds["phi"].dimensions[0] == "time":   # every frame, or an older thinned file
@@ -207,15 +231,44 @@ class NetCDFWriter(Observer):
                 j = k // fe + (k % fe != 0)
                 self._write_phi(ds["phi"], j, frame)
                 ds["time_phi"][j] = frame.time
-        if self.contacts is not None and "contact_start" in ds.variables:
-            self.contacts.write(ds, k, frame)
-        ds["time"][k] = frame.time
-        ds.sync()
+        if self.pending and self.pending[-1]["k"] != k - 1:
+            self.flush()                   # the block's frames must be consecutive
+        self.pending.append(rec)
         self.frames = max(self.frames, k + 1)
+        ck, every = self.scene.checkpoint_every, max(1, self.every)
+        # a checkpoint before the next frame (at a step in [step, step + every)) follows
+        # this frame: its frames must be in the file first
+        step = frame.step
+        before_checkpoint = ck > 0 and (step + every - 1) // ck > (step - 1) // ck
+        if (len(self.pending) >= self.block_frames or step == self.stop or before_checkpoint
+                or time.perf_counter() - self.flushed >= self.flush_seconds):
+            self.flush()
+
+    def flush(self) -> None:
+        """Write the frames held since the last flush, each variable in one call and
+        ``time`` last, and sync the file."""
+        ds, recs = self.ds, self.pending
+        if not recs:
+            return
+        k0, k1 = recs[0]["k"], recs[-1]["k"] + 1
+        for name in recs[0]["series"]:
+            ds[name][k0:k1, :] = np.stack([r["series"][name] for r in recs])
+        ds["free_energy"][k0:k1] = np.array([r["free_energy"] for r in recs])
+        if "step_error" in recs[0]:
+            ds["step_error"][k0:k1] = np.array([r["step_error"] for r in recs])
+        if "contacts" in recs[0]:
+            self.contacts.write(ds, [r["contacts"] for r in recs])
+        ds["time"][k0:k1] = np.array([r["time"] for r in recs])
+        ds.sync()
+        self.pending = []
+        self.flushed = time.perf_counter()
 
     def finish(self, sim, state):
         if self.ds is not None and self.ds.isopen():
-            self.ds.close()
+            try:
+                self.flush()      # every frame that passed the guards, whatever stopped the run
+            finally:
+                self.ds.close()
 
 
 def _write_params(ds, scene) -> None:

@@ -269,3 +269,31 @@ def test_fused_free_energy_matches_physics(n, grid):
     want = physics.free_energy(frame.phi, sim.grid, m.lam, m.gamma, m.kappa, m.mu, m.omega,
                                s.cells.radius)
     assert frame.free_energy() == pytest.approx(want, rel=1e-11)
+
+
+@pytest.mark.parametrize("dtype", [np.float32, np.float64])
+def test_guard_kernels_match_numpy(dtype):
+    """The divergence guard's fused passes: extremes and the sum of phi^2 below 1/2 in
+    one pass over the fields (NaN or Inf in a cell gives NaN extremes, as NumPy's min
+    and max), the two spectral shells' powers in one over the spectra."""
+    from spectralcells import guards
+
+    rng = np.random.default_rng(3)
+    phi = rng.uniform(-0.3, 1.3, (7, 16, 20)).astype(dtype)
+    lo, hi, outside = guards.range_and_outside(phi)
+    want_lo, want_hi = guards.phi_extremes(phi)
+    np.testing.assert_array_equal(lo, want_lo)
+    np.testing.assert_array_equal(hi, want_hi)
+    p = phi.astype(np.float64)
+    close(outside, np.einsum("ijk,ijk->i", p, np.where(p < 0.5, p, 0.0)), rtol=1e-12)
+    phi[2, 3, 4], phi[5, 0, 0] = np.nan, -np.inf
+    lo, hi, _ = guards.range_and_outside(phi)
+    assert np.isnan(lo[[2, 5]]).all() and np.isnan(hi[[2, 5]]).all()
+    assert np.isfinite(np.delete(lo, [2, 5])).all()
+
+    g = Grid((20.0, 16.0), 1.0)
+    shells = guards.spectral_shells(g)
+    phih = np.fft.rfft2(p).astype(np.complex64 if dtype == np.float32 else np.complex128)
+    q2 = phih.real.astype(float) ** 2 + phih.imag.astype(float) ** 2
+    want = np.einsum("ijk,jk->i", q2, shells[1]) / np.einsum("ijk,jk->i", q2, shells[0])
+    close(guards.grid_scale_ratio(phih, shells), want, rtol=1e-10)

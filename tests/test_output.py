@@ -114,3 +114,24 @@ def test_module_entry_point_and_user_errors(tmp_path):
     assert r.returncode == 2
     assert "model.alpah" in r.stderr and "Traceback" not in r.stderr
     assert len(r.stderr.strip().splitlines()) == 1
+
+
+def test_block_writes_give_the_file_of_frame_by_frame_writes(tmp_path, monkeypatch):
+    """The writer holds frames and writes a block at a time: the file is the same,
+    value for value, whether a block is one frame, four (not a divisor of the 6
+    frames, so the last block is short) or all."""
+    from spectralcells.observers import NetCDFWriter
+
+    path = tmp_path / "tiny.toml"
+    path.write_text(SCENE + "[output]\ncheckpoint_interval = 0\n")
+    files = {}
+    for block in (1, 4, 1000):
+        monkeypatch.setattr(NetCDFWriter, "block_frames", block)
+        out = tmp_path / f"b{block}.nc"
+        assert main(["run", str(path), "--out", str(out), "--no-progress", "--no-png"]) == 0
+        files[block] = xr.load_dataset(out)
+    ref = files[1]
+    assert ref.sizes["time"] == 6 and "contact_start" in ref
+    for block in (4, 1000):
+        for name, var in ref.data_vars.items():
+            np.testing.assert_array_equal(files[block][name].values, var.values, err_msg=name)

@@ -302,3 +302,30 @@ def test_spatial_order_is_a_permutation_along_a_z_curve():
     jumps = np.abs(np.diff(tiles, axis=0)).max(axis=1)
     assert np.median(jumps) <= 1
     assert np.array_equal(spatial_order(origin), order)     # deterministic
+
+
+def test_free_energy_on_windows_fused_equals_numpy_and_the_box(monkeypatch):
+    """The windows' free energy by the fused kernel (one-cell integrals on each window,
+    the pair integrals through sums on the box) equals its NumPy expressions to
+    round-off in both precisions, and physics.free_energy of the same fields on the box
+    to 3e-4 (the tails cut at the windows' edges, the windows' own spectra)."""
+    from conftest import make_scene
+    from spectralcells import kernels, physics
+    from spectralcells.simulation import Frame, initial_state
+
+    for dtype, rel in (("float64", 1e-12), ("float32", 1e-6)):
+        s = make_scene("", **{"domain.size": [48.0, 48.0], "cells.count": 6,
+                              "cells.radius": 4.0, "cells.relax": 5.0, "model.omega": 0.02,
+                              "numerics.window": 24.0, "numerics.dtype": dtype})
+        sim, st = initial_state(s)
+        frame = Frame(st, sim.evaluate(st), sim)
+        fused = frame.free_energy()
+        with monkeypatch.context() as mp:
+            mp.setattr(kernels, "AVAILABLE", False)
+            numpy_ = frame.free_energy()
+        assert fused == pytest.approx(numpy_, rel=rel)
+        m = s.model
+        box = np.asarray(frame.phi_on_box(np.float64))
+        want = physics.free_energy(box, sim.grid, m.lam, m.gamma, m.kappa, m.mu, m.omega,
+                                   s.cells.radius)
+        assert fused == pytest.approx(want, rel=3e-4)
