@@ -10,8 +10,20 @@
 set -e
 PY=${PY:-.venv/bin/python}
 mkdir -p out/logs
-for s in alpha_line_zeta0.005 fig2c_local zeta_line_rules fig2d_local \
-         fig2c_local_brownian zeta_line_local_w48 size_local_800 zeta_line_local_polar; do
-    nice -n 10 $PY -m spectralcells sweep runs/sweeps/$s.toml --workers 2 --no-plot "$@" \
-        >> out/logs/$s.log 2>&1
-done
+sweep() {
+    name=$1
+    shift
+    nice -n 10 $PY -m spectralcells sweep runs/sweeps/$name.toml --workers 2 --no-plot "$@" \
+        >> out/logs/$name.log 2>&1
+}
+for s in zeta_line_rules zeta_line_local_w48 fig2c_local; do sweep $s "$@"; done
+# Fig. 3c-f from the shape diagram's alpha = 0 column and zeta = 0 row (Voronoi fields
+# from the per-cell series; the run files must still be on this machine)
+runs=$(ls out/sweeps/fig2c_local/seed=*_zeta=0_alpha=*.nc \
+          out/sweeps/fig2c_local/seed=*_zeta=*_alpha=0.nc 2>/dev/null \
+       | grep -v -e '\.part\.' -e '\.failed\.' | sort -u)
+[ -z "$runs" ] || nice -n 10 $PY runs/fig3.py --field voronoi --t-min 10000 $runs
+for s in fig2d_local fig2c_local_brownian zeta_line_local_polar size_local_800 \
+         zeta_line_box; do sweep $s "$@"; done
+# the D_pol run the ringing check stopped before its floor for jammed layers existed
+sweep zeta_line_local_dpol --retry-failed "$@"
