@@ -97,6 +97,7 @@ class Windows:
         self.shape = cell_grid.shape
         self.stabiliser = stabiliser
         self._wk2 = None        # parseval_w k^2 of the windows, interleaved (free_energy)
+        self._frames = None     # (origin, frames(origin)) of the last call
 
     def adhesion(self, model, n, option="implicit") -> AdhesionSplit:
         """Adhesion stays explicit on windows (the rank-one implicit solve needs every
@@ -112,9 +113,17 @@ class Windows:
     # ---- the geometry of the explicit pass ----------------------------------------------
     def frames(self, origin):
         """``(oy, ox, order)``: the windows' origins and the order the passes visit the
-        cells in (:func:`spatial_order`)."""
-        return (np.ascontiguousarray(origin[:, 0]), np.ascontiguousarray(origin[:, 1]),
-                spatial_order(origin))
+        cells in (:func:`spatial_order`). Kept for the origins of the last call: they
+        change only when a cell is re-centred, and working them out took 0.1 ms a step,
+        more than the cheapest kernel."""
+        last = self._frames
+        if last is not None and last[0].shape == origin.shape \
+                and np.array_equal(last[0], origin):
+            return last[1]
+        out = (np.ascontiguousarray(origin[:, 0]), np.ascontiguousarray(origin[:, 1]),
+               spatial_order(origin))
+        self._frames = (np.array(origin, copy=True), out)
+        return out
 
     def to_box(self, f, origin, dtype=None, cells=slice(None)):
         """:meth:`to_grid` of the cells ``cells`` of ``f`` (``origin``: of all the cells
