@@ -765,7 +765,8 @@ def fig3_lines():
     rows)], "alpha": [(alpha, rows)]}``, at ``alpha = 0`` by ``zeta`` (panels c, d) and
     at ``zeta = 0`` by ``alpha`` (e, f); the passive run ``alpha = zeta = 0`` is in
     both."""
-    runs = [rows for (_, field), rows in fig3_runs(PAPER_CELLS).items() if field == "voronoi"]
+    runs = [rows for (run, field), rows in fig3_runs(PAPER_CELLS).items()
+            if field == "voronoi" and run.split("/")[0] not in FIG3_ZETA_LINES]
     fam = {"zeta": [], "alpha": []}
     for rows in runs:
         a, z = num(rows[0]["model.alpha"]), num(rows[0]["model.zeta"])
@@ -778,14 +779,46 @@ def fig3_lines():
 
 def sweep_row(run):
     """The results-table row of a sweep's run named ``<sweep>/<stem>`` (runs/fig3.py),
-    matched on the keys its stem names (``seed=1_zeta=0_alpha=0.02``)."""
+    matched on the keys its stem names (``seed=1_zeta=0_alpha=0.02``; each the column
+    whose last part it is, ``mode``: ``model.polarity.mode``)."""
+    from spectralcells.sweep import same_value
+
     sweep, stem = run.split("/")
     keys = dict(part.split("=") for part in stem.split("_") if "=" in part)
     for r in read(sweep):
-        if all(num(r.get(k if k == "seed" else f"model.{k}", "nan")) == num(v)
-               for k, v in keys.items()):
+        cols = {k: next((c for c in r if c == k or c.endswith("." + k)), None) for k in keys}
+        if all(c is not None and same_value(r[c], v) for c, v in zip(cols.values(), keys.values())):
             return r
     return None
+
+
+#: the zeta lines whose runs runs/fig3.py has read (Voronoi fields): sweep -> formulation
+FIG3_ZETA_LINES = {"zeta_line": "cell", "zeta_line_local": "local"}
+
+
+def t_fig3_zeta_lines(_):
+    """Fig. 3's lengths on the zeta line of each formulation (alpha = 0.01, omega =
+    0.01, shape rule), mean ± standard error over seeds."""
+    groups = defaultdict(list)
+    for (run, field), rows in fig3_runs(PAPER_CELLS).items():
+        sweep = run.split("/")[0]
+        if field == "voronoi" and sweep in FIG3_ZETA_LINES:
+            groups[(FIG3_ZETA_LINES[sweep], num(rows[0]["model.zeta"]))].append(rows)
+    if not groups:
+        return "(not run yet)\n"
+    body = []
+    for (vel, z), runs in sorted(groups.items()):
+        rates = [num((sweep_row(rows[0]["run"]) or {}).get("rearrangement_rate", "nan"))
+                 for rows in runs]
+        rate = mean_se(rates)[0]
+        cells = [vel, f"{z:g}", str(len(runs)), sig(rate, 3),
+                 "" if not math.isfinite(rate) else "jammed" if rate < 0.15 else "liquid"]
+        for col, level in (("C_vv_less_mean", 0.0), ("C_vv_less_mean", 0.1), ("C_ww", 0.0)):
+            cells.append(pm(*mean_se(zero_crossing(rows, col, level) for rows in runs)[:2]))
+        body.append(cells)
+    return table(["formulation", "zeta", "seeds", "rate", "by the rate",
+                  "C_vv less the mean: first zero (diameters)", "C_vv less the mean at 0.1",
+                  "C_ww first zero"], body)
 
 
 def zero_crossing(rows, col, level=0.0):
@@ -815,29 +848,46 @@ def c_fig3():
     return text("cell"), text("local")
 
 
-def c_fig3_independent():
-    """Fig. 3's "largely independent of the details or strength of the active forces":
-    the spread of C_vv's (less the mean) and C_ww's first zeros over the liquid runs of
-    the two families; agrees if each varies by less than a factor 1.5."""
-    fam = fig3_lines()
-    liquid = {}
-    for rows in [rows for pairs in fam.values() for _, rows in pairs]:
-        r = sweep_row(rows[0]["run"])
-        if r is not None and r["state"] == "liquid":
-            liquid[rows[0]["run"]] = rows
-    if len(liquid) < 2:
-        return "", ""
+def _spread(runs, label):
+    """The spread of C_ww's first zero and of C_vv's (less the mean) first zero and fall
+    to 0.1 over ``runs`` (each a run's rows), each agreeing if within a factor 1.5."""
     parts = []
     for col, what, level in (("C_ww", "C_ww", 0.0), ("C_vv_less_mean", "C_vv less the mean", 0.0),
                              ("C_vv_less_mean", "C_vv less the mean", 0.1)):
-        zs = [zero_crossing(rows, col, level) for rows in liquid.values()]
-        zs = [z for z in zs if math.isfinite(z)]
+        zs = [z for z in (zero_crossing(rows, col, level) for rows in runs) if math.isfinite(z)]
         if not zs:
-            return "", ""
+            return ""
         parts.append(f"{what} {level:g} at {sig(min(zs), 2)}-{sig(max(zs), 2)} diameters"
                      + yes(max(zs) / min(zs) < 1.5))
-    return "", (f"{len(liquid)} liquid layers (233 cells, Voronoi fields, alpha = 0 by zeta "
-                "and zeta = 0 by alpha): " + "; ".join(parts))
+    return f"{len(runs)} liquid layers ({label}): " + "; ".join(parts)
+
+
+def c_fig3_independent():
+    """Fig. 3's "largely independent of the details or strength of the active forces":
+    over the liquid runs of panels c-f's two families (233 cells, Voronoi fields), or
+    of the formulation's zeta line where those are not run."""
+    def liquid(rows_list):
+        out = []
+        for rows in rows_list:
+            r = sweep_row(rows[0]["run"])
+            if r is not None and r["state"] == "liquid":
+                out.append(rows)
+        return out
+
+    fam = fig3_lines()
+    panels = liquid(list({rows[0]["run"]: rows for pairs in fam.values()
+                          for _, rows in pairs}.values()))
+    text = {}
+    for vel in ("cell", "local"):
+        mine = [rows for rows in panels if rows[0]["model.velocity"] == vel]
+        if len(mine) >= 2:
+            text[vel] = _spread(mine, "panels c-f's alpha = 0 and zeta = 0 families")
+            continue
+        line = liquid([rows for (run, field), rows in fig3_runs(PAPER_CELLS).items()
+                       if field == "voronoi" and FIG3_ZETA_LINES.get(run.split("/")[0]) == vel])
+        if len(line) >= 2:
+            text[vel] = _spread(line, "the zeta line, alpha = omega = 0.01, seeds together")
+    return text.get("cell", ""), text.get("local", "")
 
 
 def t_fig3_lines(_):
@@ -1008,7 +1058,8 @@ CLAIMS = [
     ("3", "velocity and vorticity correlations \"persist over ~ 4 cell diameters\" "
      "(800 cells; C_vv's first zero within a factor 1.5 of 4)", c_fig3),
     ("3", "correlations \"largely independent of the details or strength of the active "
-     "forces\" (each length within a factor 1.5 over the liquid runs of panels c-f)",
+     "forces\" (233 cells, Voronoi fields; each length within a factor 1.5 over the liquid "
+     "runs of panels c-f's families, or of the zeta line where those are not run)",
      c_fig3_independent),
 ]
 
@@ -1031,7 +1082,7 @@ TABLES = {"zeta_line": t_zeta_line, "discrepancy": t_discrepancy, "fig4ab": t_fi
           "box_check": t_box_check, "dpol": t_dpol, "window_check": t_window_check,
           "crossover": t_crossover, "size": t_size, "relax": t_relax,
           "fig2c_axes": t_fig2c_axes, "claims": t_claims, "alpha_line": t_alpha_line,
-          "fig3": t_fig3, "fig3_lines": t_fig3_lines, "box_check_local": t_box_check_local, "stabilised": t_stabilised,
+          "fig3": t_fig3, "fig3_lines": t_fig3_lines, "fig3_zeta_lines": t_fig3_zeta_lines, "box_check_local": t_box_check_local, "stabilised": t_stabilised,
           "movies": t_movies, "polar": t_polar, "diagrams": t_diagrams}
 
 
