@@ -766,7 +766,7 @@ def fig3_lines():
     at ``zeta = 0`` by ``alpha`` (e, f); the passive run ``alpha = zeta = 0`` is in
     both."""
     runs = [rows for (run, field), rows in fig3_runs(PAPER_CELLS).items()
-            if field == "voronoi" and run.split("/")[0] not in FIG3_ZETA_LINES]
+            if field == "voronoi" and run.split("/")[0] not in FIG3_LINES]
     fam = {"zeta": [], "alpha": []}
     for rows in runs:
         a, z = num(rows[0]["model.alpha"]), num(rows[0]["model.zeta"])
@@ -792,31 +792,44 @@ def sweep_row(run):
     return None
 
 
-#: the zeta lines whose runs runs/fig3.py has read (Voronoi fields): sweep -> formulation
-FIG3_ZETA_LINES = {"zeta_line": "cell", "zeta_line_local": "local"}
+#: the lines whose runs runs/fig3.py has read (Voronoi fields, shape rule): sweep ->
+#: (formulation, the key the line varies)
+FIG3_LINES = {"zeta_line": ("cell", "model.zeta"), "zeta_line_local": ("local", "model.zeta"),
+              "alpha_line_zeta0.005": ("cell", "model.alpha"),
+              "alpha_line_local_zeta0.005": ("local", "model.alpha")}
 
 
-def t_fig3_zeta_lines(_):
-    """Fig. 3's lengths on the zeta line of each formulation (alpha = 0.01, omega =
-    0.01, shape rule), mean ± standard error over seeds."""
+def fig3_line_runs(sweeps=None):
+    """``{(formulation, key, value): [rows of each seed's run]}`` of :data:`FIG3_LINES`
+    (``sweeps``: only these)."""
     groups = defaultdict(list)
     for (run, field), rows in fig3_runs(PAPER_CELLS).items():
         sweep = run.split("/")[0]
-        if field == "voronoi" and sweep in FIG3_ZETA_LINES:
-            groups[(FIG3_ZETA_LINES[sweep], num(rows[0]["model.zeta"]))].append(rows)
+        if field == "voronoi" and sweep in FIG3_LINES and (sweeps is None or sweep in sweeps):
+            vel, key = FIG3_LINES[sweep]
+            groups[(vel, key, num(rows[0][key]))].append(rows)
+    return dict(sorted(groups.items()))
+
+
+def t_fig3_zeta_lines(_):
+    """Fig. 3's lengths on the zeta line (alpha = omega = 0.01) and the alpha line
+    (zeta = 0.005, omega = 0.01) of each formulation, shape rule, mean ± standard error
+    over seeds."""
+    groups = fig3_line_runs()
     if not groups:
         return "(not run yet)\n"
     body = []
-    for (vel, z), runs in sorted(groups.items()):
+    for (vel, key, x), runs in groups.items():
         rates = [num((sweep_row(rows[0]["run"]) or {}).get("rearrangement_rate", "nan"))
                  for rows in runs]
         rate = mean_se(rates)[0]
-        cells = [vel, f"{z:g}", str(len(runs)), sig(rate, 3),
+        line = "zeta (alpha = 0.01)" if key == "model.zeta" else "alpha (zeta = 0.005)"
+        cells = [vel, line, f"{x:g}", str(len(runs)), sig(rate, 3),
                  "" if not math.isfinite(rate) else "jammed" if rate < 0.15 else "liquid"]
         for col, level in (("C_vv_less_mean", 0.0), ("C_vv_less_mean", 0.1), ("C_ww", 0.0)):
             cells.append(pm(*mean_se(zero_crossing(rows, col, level) for rows in runs)[:2]))
         body.append(cells)
-    return table(["formulation", "zeta", "seeds", "rate", "by the rate",
+    return table(["formulation", "line", "value", "seeds", "rate", "by the rate",
                   "C_vv less the mean: first zero (diameters)", "C_vv less the mean at 0.1",
                   "C_ww first zero"], body)
 
@@ -883,10 +896,11 @@ def c_fig3_independent():
         if len(mine) >= 2:
             text[vel] = _spread(mine, "panels c-f's alpha = 0 and zeta = 0 families")
             continue
-        line = liquid([rows for (run, field), rows in fig3_runs(PAPER_CELLS).items()
-                       if field == "voronoi" and FIG3_ZETA_LINES.get(run.split("/")[0]) == vel])
+        line = liquid([rows for (v, _, _), runs in fig3_line_runs().items() if v == vel
+                       for rows in runs])
         if len(line) >= 2:
-            text[vel] = _spread(line, "the zeta line, alpha = omega = 0.01, seeds together")
+            text[vel] = _spread(line, "the zeta line at alpha = 0.01 and the alpha line at "
+                                      "zeta = 0.005, omega = 0.01, seeds together")
     return text.get("cell", ""), text.get("local", "")
 
 
@@ -1059,7 +1073,8 @@ CLAIMS = [
      "(800 cells; C_vv's first zero within a factor 1.5 of 4)", c_fig3),
     ("3", "correlations \"largely independent of the details or strength of the active "
      "forces\" (233 cells, Voronoi fields; each length within a factor 1.5 over the liquid "
-     "runs of panels c-f's families, or of the zeta line where those are not run)",
+     "runs of panels c-f's families, or of the zeta and alpha lines at omega = 0.01 where "
+     "those are not run)",
      c_fig3_independent),
 ]
 
