@@ -628,8 +628,8 @@ def _register_accessor():
 
 _ACCESSOR_FUNCS = {f.__name__: f for f in (
     deformation, speed, vicsek, vicsek_series, trajectories, mean_square_displacement,
-    neighbours, rearrangement_rate, velocity_field, pointwise_velocity_field, correlations,
-    summary, field_times)}
+    neighbours, rearrangement_rate, velocity_field, pointwise_velocity_field,
+    voronoi_velocity_field, correlations, summary, field_times)}
 
 try:
     _register_accessor()

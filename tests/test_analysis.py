@@ -295,6 +295,8 @@ def test_correlations_in_blocks_equal_all_frames_at_once(rng):
     v = an.voronoi_velocity_field(ds)
     r, c = an.radial_correlation(np.stack([v.vx.values, v.vy.values], 1), an.box_size(ds), True)
     np.testing.assert_allclose(one.C_vv.values, c, rtol=1e-12, atol=1e-14)
+    via = ds.cells.correlations(field="voronoi", subtract_mean=True)   # the accessor
+    np.testing.assert_array_equal(via.C_vv.values, one.C_vv.values)
     with pytest.raises(ValueError, match="no frames"):
         an.correlations(ds, t_min=100.0, field="voronoi")
     with pytest.raises(ValueError, match="'phi' or 'voronoi'"):
