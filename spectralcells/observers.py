@@ -60,7 +60,7 @@ class NetCDFWriter(Observer):
     one call, ``time`` last, then a sync), and always on the frame before a checkpoint,
     on the last frame and when the run stops for any reason (:meth:`finish`). Written
     and synced frame by frame, the paper's monolayer sampled every 10 steps spent 2-3 ms
-    a frame in netCDF calls, a twentieth of its stepping; a run killed outright
+    a frame in netCDF calls, about 3 % of its run; a run killed outright
     (SIGKILL) loses at most the frames after its last checkpoint, which ``--resume``
     computes again.
 
