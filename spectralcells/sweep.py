@@ -323,6 +323,7 @@ def csv_rows(sweep: Sweep, results: dict[int, dict]) -> list[dict]:
     (``model.velocity``), ``seed``, ``cells``, ``duration``, ``t_min``, the observables,
     the run's ``status`` and ``wall`` seconds. Runs that diverged keep a row with
     ``state = diverged``."""
+    from . import scene as scene_mod
     from .scene import flat_items
 
     points = sweep.points()
@@ -333,6 +334,20 @@ def csv_rows(sweep: Sweep, results: dict[int, dict]) -> list[dict]:
         row = {k: v for k, v in point.items()}
         if sweep.where_keys:               # what a [[where]] may change, run by run
             flat = dict(flat_items(sc))
+            done = res.get("where")
+            if done is not None:
+                # a run taken from the table keeps the values it ran with; where the
+                # table had no column for a key, no [[where]] set it then, so the run
+                # had the value of [set] and the grid: a [[where]] added later must
+                # not relabel it
+                before = None
+                for k in sweep.where_keys:
+                    if k not in done:
+                        if before is None:
+                            before = dict(flat_items(scene_mod.loads(
+                                sweep.base_toml, {**sweep.set, **point}, name=sweep.name)))
+                        done = {**done, k: before.get(k, "")}
+                flat = done
             row.update((k, flat.get(k, "")) for k in sweep.where_keys)
         row.setdefault("model.velocity", sc.model.velocity)
         row.setdefault("seed", sc.seed)
@@ -417,7 +432,8 @@ def recorded(sweep: Sweep, rows: dict[int, dict] | None = None) -> dict[int, dic
             continue
         res = {k: (r[k] if k == "state" else float(r[k])) for k in CSV_OBSERVABLES}
         res.update(status="recorded", wall=float(r.get("wall") or 0.0),
-                   t_min=float(r["t_min"]), cells=int(r["cells"]))
+                   t_min=float(r["t_min"]), cells=int(r["cells"]),
+                   where={k: r[k] for k in sweep.where_keys if k in r})
         out[i] = res
     return out
 
@@ -581,12 +597,19 @@ def _cmd(args):
     sweep = load(args.sweep, reduced=args.reduced, out=args.out)
     n = len(sweep.points())
     if args.dry_run:
-        for point in sweep.points():
-            done = sweep.run_path(point).exists()
-            # what a [[where]] changes for this run, so that the listing shows it
+        table = recorded(sweep)
+        rows = csv_rows(sweep, table) if table else []
+        ran_with = {i: r for i, r in zip(sorted(table), rows)}
+        for i, point in enumerate(sweep.points()):
+            done = sweep.run_path(point).exists() or i in table
+            # what a [[where]] changes for this run, so that the listing shows it (a
+            # recorded run: what it ran with, which a [[where]] added later does not set)
             over = sweep.overrides(point)
+            if i in ran_with:
+                over = {**over, **{k: ran_with[i][k] for k in sweep.where_keys}}
             extra = ", ".join(f"{k} = {over[k]!r}" for k in sweep.where_keys
-                              if k in over and (k not in sweep.set or over[k] != sweep.set[k]))
+                              if k in over and (k not in sweep.set
+                                                or not same_value(over[k], sweep.set[k])))
             print(f"{'done ' if done else 'to do'}  {sweep.run_path(point)}"
                   + (f"  ({extra})" if extra else ""))
         print(f"{n} runs")

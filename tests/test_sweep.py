@@ -215,3 +215,28 @@ def test_where_errors_name_the_problem(tmp_path, clause, message):
     p.write_text(SWEEP.replace("[reduced]", f"[[where]]\n{clause}\n[reduced]"))
     with pytest.raises(SceneError, match=message):
         sweep_mod.load(p)
+
+
+def test_a_where_added_later_does_not_relabel_recorded_runs(tmp_path):
+    """Rows taken from the results table keep the values they were run with: a
+    [[where]] added after them labels the runs it changes, not the finished ones (whose
+    table had no column for its key: they ran with [set]'s value, not the new one)."""
+    import dataclasses
+
+    csv_path = tmp_path / "table.csv"
+    plain = tmp_path / "two.toml"
+    plain.write_text(SWEEP)
+    sw = dataclasses.replace(sweep_mod.load(plain), csv=csv_path)
+    sweep_mod.write_csv(sw, {0: {"state": "jammed"}, 1: {"state": "liquid"}})
+    later = tmp_path / "where.toml"
+    later.write_text(WHERE)
+    sw2 = dataclasses.replace(sweep_mod.load(later), csv=csv_path)
+    recorded = sweep_mod.recorded(sw2)
+    assert sorted(recorded) == [0, 1]
+    again = sweep_mod.csv_rows(sw2, recorded)
+    assert [r["time.dt"] for r in again] == [0.5, 0.5]        # ran before the clause
+    fresh = sweep_mod.csv_rows(sw2, {1: {"state": "liquid"}})  # a run made with it
+    assert fresh[0]["time.dt"] == 0.25
+    sweep_mod.write_csv(sw2, {1: {"state": "liquid"}, 0: recorded[0]})
+    again = sweep_mod.csv_rows(sw2, sweep_mod.recorded(sw2))  # and it stays so
+    assert [r["time.dt"] for r in again] == ["0.5", "0.25"]

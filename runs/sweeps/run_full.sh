@@ -16,7 +16,11 @@ sweep() {
     nice -n 10 $PY -m spectralcells sweep runs/sweeps/$name.toml --workers 2 --no-plot "$@" \
         >> out/logs/$name.log 2>&1
 }
-for s in zeta_line_rules zeta_line_local_w48 fig2c_local; do sweep $s "$@"; done
+# the rigid zeta lines' points the window guard stopped on 32, again on 48 (their
+# [[where]]), then the rest
+sweep zeta_line_rules --retry-failed "$@"
+sweep zeta_line --retry-failed "$@"
+for s in zeta_line_local_w48 fig2c_local; do sweep $s "$@"; done
 # Fig. 3c-f from the shape diagram's alpha = 0 column and zeta = 0 row (Voronoi fields
 # from the per-cell series; the run files must still be on this machine)
 runs=$(ls out/sweeps/fig2c_local/seed=*_zeta=0_alpha=*.nc \
