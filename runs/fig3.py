@@ -62,8 +62,7 @@ def rows_of(path: Path, t_min: float, field: str = "com", stride: int = 1) -> li
                                        stride=stride)
             r, cvv, cww = c.r.values, c.C_vv.values, c.C_ww.values
             cvv0, cww0 = c0.C_vv.values, c0.C_ww.values
-            t = ds.time.values
-            times = t[np.isfinite(t) & (t >= t_min)][::stride]
+            times = ds.time.values[analysis.series_index(ds, t_min, stride)]
         else:
             if field == "pointwise":
                 v = analysis.pointwise_velocity_field(ds, t_min, progress=True)

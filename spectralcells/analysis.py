@@ -312,12 +312,7 @@ def voronoi_velocity_field(ds, t_min=None, time_index=None, stride=1, width=None
     ``stride``-th frame after ``t_min``. Same Dataset as :func:`velocity_field`."""
     from scipy.spatial import cKDTree
 
-    if time_index is None:
-        t = ds.time.values
-        idx = np.nonzero(np.isfinite(t) & (t >= (t_min if t_min is not None else -np.inf)))[0]
-        idx = idx[::max(1, int(stride))]
-    else:
-        idx = np.atleast_1d(time_index)
+    idx = series_index(ds, t_min, stride) if time_index is None else np.atleast_1d(time_index)
     L = box_size(ds)
     if width is None:
         width = np.pi * float(read_param(ds.attrs, "model.lam")) / np.sqrt(12.0)
@@ -337,6 +332,14 @@ def voronoi_velocity_field(ds, t_min=None, time_index=None, stride=1, width=None
         for out, v in ((vx, vx_c[k]), (vy, vy_c[k])):
             out[k] = np.fft.irfft2(np.fft.rfft2(v[near]) * blur, s=(ny, nx))
     return _velocity_dataset(ds, idx, vx, vy, field="voronoi", width=width)
+
+
+def series_index(ds, t_min=None, stride=1):
+    """Indices of every ``stride``-th written frame of the per-cell series at or after
+    ``t_min`` (frames whose ``time`` is missing were cut short and are skipped)."""
+    t = ds.time.values
+    idx = np.nonzero(np.isfinite(t) & (t >= (t_min if t_min is not None else -np.inf)))[0]
+    return idx[::max(1, int(stride))]
 
 
 def _in_box(points, L):
@@ -482,9 +485,7 @@ def correlations(ds, t_min=None, subtract_mean=False, field="phi", stride=1, blo
     if field == "phi":
         blocks = [velocity_field(ds, t_min)]
     elif field == "voronoi":
-        t = ds.time.values
-        idx = np.nonzero(np.isfinite(t) & (t >= (t_min if t_min is not None else -np.inf)))[0]
-        idx = idx[::max(1, int(stride))]
+        idx = series_index(ds, t_min, stride)
         blocks = (voronoi_velocity_field(ds, time_index=idx[i:i + block])
                   for i in range(0, len(idx), block))
     else:

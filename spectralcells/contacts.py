@@ -164,7 +164,6 @@ class ContactRecord:
         self.dropped = 0
         self.work = {}          # contact_pairs' tables, kept between frames
         self.next = None        # (frame, offset of its first pair) after the last record
-        self.ds = None          # the file written to (set by the writer)
 
     def create(self, ds):
         ds.createDimension("contact", None)
@@ -185,17 +184,17 @@ class ContactRecord:
         ds.contact_min = self.contact_min
         ds.contact_tail = TAIL
 
-    def pairs(self, k, frame):
+    def pairs(self, ds, k, frame):
         """Frame ``k``'s record ``(k, start, i, j, l)``: its pairs and the offset of its
         first along the ``contact`` dimension, the end of frame ``k - 1``'s (kept from
-        the last call, read from the file ``ds`` of :meth:`write` after a resume)."""
+        the last call; after a resume read from ``ds``, the file written to)."""
         i, j, l, dropped = contact_pairs(frame.phi, frame.state.origin, self.box_shape, self.dA,
                                          self.lam, self.contact_min, self.work)
         self.dropped += dropped
         if self.next is not None and self.next[0] == k:
             start = self.next[1]
         elif k > 0:                  # the first frame after a resume: from the file
-            start = int(self.ds["contact_start"][k - 1]) + int(self.ds["contact_count"][k - 1])
+            start = int(ds["contact_start"][k - 1]) + int(ds["contact_count"][k - 1])
         else:
             start = 0
         self.next = (k + 1, start + i.size)

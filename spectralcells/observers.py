@@ -109,8 +109,6 @@ class NetCDFWriter(Observer):
             self.contacts = ContactRecord(o.contact_min, self.scene.model.lam, g.shape, g.dA)
         if self.mode == "a" and self.path.exists():
             self.ds = netCDF4.Dataset(self.path, "a")
-            if self.contacts is not None:
-                self.contacts.ds = self.ds
             self.frames = len(self.ds.dimensions["time"])
             self.start_step = int(getattr(self.ds, "start_step", 0))
             # a longer time.duration on resume: keep the file's parameters truthful
@@ -125,8 +123,6 @@ class NetCDFWriter(Observer):
         self.start_step = state.step
         ds = netCDF4.Dataset(self.path, "w", format="NETCDF4")
         self.ds = ds
-        if self.contacts is not None:
-            self.contacts.ds = ds
         ds.createDimension("time", None)
         ds.createDimension("cell", n)
         ds.createDimension("y", g.ny)
@@ -219,7 +215,7 @@ class NetCDFWriter(Observer):
         if self.accuracy is not None:
             rec["step_error"] = self.accuracy.estimate_at(frame.step)
         if self.contacts is not None and "contact_start" in ds.variables:
-            rec["contacts"] = self.contacts.pairs(k, frame)
+            rec["contacts"] = self.contacts.pairs(ds, k, frame)
         if "phi" in ds.variables:
             fe = max(1, self.scene.output.field_every)
             if ds["phi"].dimensions[0] == "time":   # every frame, or an older thinned file

@@ -64,9 +64,27 @@ def _model_terms(n, lam, gamma, kappa, mu, omega, R):
 # ----------------------------------------------------------------------------------------
 # free energy and its full functional derivative (tests, diagnostics, local velocity)
 
+def one_cell_integrals(phi, phih, grid, wk2=None):
+    """``(well, grad2)``: ``sum_i int 4 phi_i^2 (1-phi_i)^2`` and ``sum_i int |grad
+    phi_i|^2`` of fields ``phi`` with spectra ``phih`` on ``grid`` (the box or each
+    cell's window), by the fused :func:`spectralcells.kernels.one_cell_terms` when
+    numba is there (``wk2``: its ``interleave(parseval_w k^2)`` when the caller keeps
+    it), else NumPy."""
+    from . import kernels
+
+    if not kernels.AVAILABLE:
+        grad2 = float(np.sum(grid.parseval_w * grid.k2 * (phih.real ** 2 + phih.imag ** 2)))
+        return 4.0 * float(np.sum((phi * (1 - phi)) ** 2)) * grid.dA, grad2
+    if wk2 is None:
+        wk2 = kernels.interleave((grid.parseval_w * grid.k2).astype(np.float64))
+    well, grad2 = kernels.one_cell_terms(phi, np.ascontiguousarray(phih).view(grid.dtype), wk2)
+    return well * grid.dA, grad2
+
+
 def energy_integrals(phi, phih, area, grid):
     """The :class:`spectralcells.terms.Integrals` of box fields ``phi`` with spectra
-    ``phih`` (gradients spectral, the Nyquist modes included)."""
+    ``phih`` (gradients spectral, the Nyquist modes included), in NumPy expressions
+    (the reference the fused paths are tested against)."""
     dA = grid.dA
     grad2 = float(np.sum(grid.parseval_w * grid.k2 * (phih.real ** 2 + phih.imag ** 2)))
     well = 4.0 * float(np.sum((phi * (1 - phi)) ** 2)) * dA

@@ -323,32 +323,13 @@ def csv_rows(sweep: Sweep, results: dict[int, dict]) -> list[dict]:
     (``model.velocity``), ``seed``, ``cells``, ``duration``, ``t_min``, the observables,
     the run's ``status`` and ``wall`` seconds. Runs that diverged keep a row with
     ``state = diverged``."""
-    from . import scene as scene_mod
-    from .scene import flat_items
-
     points = sweep.points()
     rows = []
     for i in sorted(results):
         point, res = points[i], results[i]
         sc = sweep.scene(point)
         row = {k: v for k, v in point.items()}
-        if sweep.where_keys:               # what a [[where]] may change, run by run
-            flat = dict(flat_items(sc))
-            done = res.get("where")
-            if done is not None:
-                # a run taken from the table keeps the values it ran with; where the
-                # table had no column for a key, no [[where]] set it then, so the run
-                # had the value of [set] and the grid: a [[where]] added later must
-                # not relabel it
-                before = None
-                for k in sweep.where_keys:
-                    if k not in done:
-                        if before is None:
-                            before = dict(flat_items(scene_mod.loads(
-                                sweep.base_toml, {**sweep.set, **point}, name=sweep.name)))
-                        done = {**done, k: before.get(k, "")}
-                flat = done
-            row.update((k, flat.get(k, "")) for k in sweep.where_keys)
+        row.update(ran_with(sweep, point, res))   # what a [[where]] may change, run by run
         row.setdefault("model.velocity", sc.model.velocity)
         row.setdefault("seed", sc.seed)
         row["cells"] = sc.cells.count
@@ -360,6 +341,28 @@ def csv_rows(sweep: Sweep, results: dict[int, dict]) -> list[dict]:
         row["wall"] = round(float(res.get("wall", 0.0)), 1)
         rows.append(row)
     return rows
+
+
+def ran_with(sweep: Sweep, point: dict, res: dict | None = None) -> dict:
+    """``{key: value}`` of the keys a ``[[where]]`` sets, as run ``point`` ran (or will
+    run) with. A run taken from the results table (``res`` of :func:`recorded`) keeps
+    the values its row has; where the table had no column for a key, no ``[[where]]``
+    set it then, so the run had the value of ``[set]`` and the grid: a ``[[where]]``
+    added later does not relabel it."""
+    from . import scene as scene_mod
+    from .scene import flat_items
+
+    if not sweep.where_keys:
+        return {}
+    done = (res or {}).get("where")
+    if done is None:
+        flat = dict(flat_items(sweep.scene(point)))
+    elif all(k in done for k in sweep.where_keys):
+        return {k: done[k] for k in sweep.where_keys}
+    else:
+        flat = {**dict(flat_items(scene_mod.loads(sweep.base_toml, {**sweep.set, **point},
+                                                   name=sweep.name))), **done}
+    return {k: flat.get(k, "") for k in sweep.where_keys}
 
 
 def write_csv(sweep: Sweep, results: dict[int, dict], path=None,
@@ -598,15 +601,13 @@ def _cmd(args):
     n = len(sweep.points())
     if args.dry_run:
         table = recorded(sweep)
-        rows = csv_rows(sweep, table) if table else []
-        ran_with = {i: r for i, r in zip(sorted(table), rows)}
         for i, point in enumerate(sweep.points()):
             done = sweep.run_path(point).exists() or i in table
             # what a [[where]] changes for this run, so that the listing shows it (a
             # recorded run: what it ran with, which a [[where]] added later does not set)
             over = sweep.overrides(point)
-            if i in ran_with:
-                over = {**over, **{k: ran_with[i][k] for k in sweep.where_keys}}
+            if i in table:
+                over = {**over, **ran_with(sweep, point, table[i])}
             extra = ", ".join(f"{k} = {over[k]!r}" for k in sweep.where_keys
                               if k in over and (k not in sweep.set
                                                 or not same_value(over[k], sweep.set[k])))

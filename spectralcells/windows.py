@@ -256,15 +256,9 @@ class Windows:
         (``terms``: the layer's :class:`spectralcells.terms.Terms`): the one-cell
         integrals on each window, the pair integrals through sums on the grid."""
         cg = self.cell_grid
-        if _kernels.AVAILABLE:     # one pass each over fields and spectra, no temporaries
-            if self._wk2 is None:
-                self._wk2 = _kernels.interleave((cg.parseval_w * cg.k2).astype(np.float64))
-            well, grad2 = _kernels.one_cell_terms(
-                phi, np.ascontiguousarray(phih).view(cg.dtype), self._wk2)
-            well *= cg.dA
-        else:
-            grad2 = float(np.sum(cg.parseval_w * cg.k2 * (phih.real ** 2 + phih.imag ** 2)))
-            well = 4.0 * float(np.sum((phi * (1 - phi)) ** 2)) * cg.dA
+        if self._wk2 is None and _kernels.AVAILABLE:
+            self._wk2 = _kernels.interleave((cg.parseval_w * cg.k2).astype(np.float64))
+        well, grad2 = physics.one_cell_integrals(phi, phih, cg, self._wk2)
         pairs = gS = 0.0
         if phi.shape[0] > 1:
             Q, Q4, S = self._sums(phi, origin)
