@@ -11,10 +11,11 @@ The integrator (:mod:`spectralcells.timestepping`) writes one IMEX step; what it
 of the arrays is three operations on half spectra ``(cell, ny, nkx)``:
 
 - ``shift(dx, dy)``: the exact translation of field ``i`` by ``(dx_i, dy_i)``, in the
-  form :meth:`translate` and :meth:`combine` take;
+  form :meth:`combine` takes;
 - ``combine(terms, shift)``: the right-hand side ``sum_t c_t E_t a_t`` of a step, each
   term a level's spectrum, explicit rate or implicit part with its coefficient, carried
-  to the new level's frame (``E_t`` the shift) on the way when it is not there yet;
+  to the new level's frame (``E_t`` the shift) on the way when it is not there yet, and
+  the levels the history keeps written out in the new frame in the same pass;
 - ``solve(rhs, d, e, total)``: ``(d + e 1 1^T) x = rhs`` per wavenumber (the implicit
   operator, diagonal plus the rank-one adhesion coupling across cells), the Nyquist
   modes zeroed.
@@ -56,19 +57,18 @@ class NumpyBackend:
         ``(cell, ny, nkx)``."""
         return self.grid.shift_factors(dx, dy)
 
-    def translate(self, a, shift):
-        """``E a`` as a new array."""
-        return a * shift
-
     def combine(self, terms, shift, out=None, want_total=False):
         """``(rhs, total)``: ``rhs = sum_t c_t E_t a_t`` over ``terms``, tuples ``(a, c,
         N, cN, move)`` that stand for ``c a + cN N`` (``N`` may be ``None``), shifted by
-        ``shift`` when ``move`` (and ``shift`` is not ``None``). The rates are summed
-        first, then the levels, in the order given. ``out`` and ``want_total`` are
-        hints this backend does not need (``total`` is ``None``)."""
+        ``shift`` when ``move`` (and ``shift`` is not ``None``), or ``(a, c, N, cN,
+        True, (a_out, N_out))``: a level the history keeps, whose ``E a`` and ``E N``
+        are written to ``a_out, N_out`` too (the carry into the new level's frame). The
+        rates are summed first, then the levels, in the order given. ``out`` and
+        ``want_total`` are hints this backend does not need (``total`` is ``None``)."""
         def moved(a, move):
             return a * shift if move and shift is not None else a
 
+        terms = [_carried(t, shift) for t in terms]
         rhs = None
         for a, c, N, cN, move in terms:
             if N is not None and cN:
@@ -128,32 +128,48 @@ class NumbaBackend(NumpyBackend):
         self.kernels.phase_powers(dy, self._ky1, self._my, ey)
         return ex, ey
 
-    def translate(self, a, shift):
-        out = np.empty_like(a)
-        self.kernels.shift_into(out, a, shift[0], shift[1])
-        return out
-
     def combine(self, terms, shift, out=None, want_total=False):
-        """One pass per term: ``rhs (=|+=) E (c a + cN N)``; ``out``: the first term's
-        ``a`` to overwrite with the rhs (one-step schemes, whose old level nothing
-        keeps); ``want_total``: ``sum_i rhs_i`` too, accumulated in the last pass."""
+        """One pass per term, ``rhs (=|+=) E (c a + cN N)``, except that a kept level is
+        carried into the new frame in the pass of the term after it
+        (:func:`kernels.carry_axpy`: a second-order step's carry and rhs in one pass);
+        ``out``: the first term's ``a`` to overwrite with the rhs (one-step schemes,
+        whose old level nothing keeps); ``want_total``: ``sum_i rhs_i`` too,
+        accumulated in the last pass."""
         first = terms[0][0]
         rhs = out if out is not None else np.empty_like(first)
         total = np.empty(rhs.shape[1:], rhs.dtype)
         ex, ey = shift if shift is not None else (_ONE2, _ONE2)
-        last = len(terms) - 1
         rt = self.grid.dtype.type    # single-precision coefficients keep the pass single
-        for j, (a, c, N, cN, move) in enumerate(terms):
-            c, cN = rt(c), rt(cN)
-            move = move and shift is not None
-            args = (ex if move else _ONE2, ey if move else _ONE2, move, total,
-                    want_total and j == last)
+
+        def term(t):
+            a, c, N, cN, move = t[:5]
             if N is None:
                 N, cN = a, 0.0
-            if rhs is a:
-                self.kernels.shift_axpy_inplace(rhs, c, N, cN, *args)
-            else:
-                self.kernels.shift_axpy(rhs, j == 0, a, c, N, cN, *args)
+            return a, rt(c), N, rt(cN), move and shift is not None, \
+                (t[5] if len(t) > 5 else None)
+
+        terms = [term(t) for t in terms]
+        j = 0
+        while j < len(terms):
+            a, c, N, cN, move, into = terms[j]
+            if into is None:
+                args = (ex if move else _ONE2, ey if move else _ONE2, move, total,
+                        want_total and j + 1 == len(terms))
+                if rhs is a:
+                    self.kernels.shift_axpy_inplace(rhs, c, N, cN, *args)
+                else:
+                    self.kernels.shift_axpy(rhs, j == 0, a, c, N, cN, *args)
+                j += 1
+                continue
+            assert rhs is not a, "a level the history keeps cannot be overwritten"
+            # the next term joins the carry's pass unless it carries a level of its own;
+            # a carried level alone gets a zero second term
+            pair = j + 1 < len(terms) and terms[j + 1][5] is None
+            b, d, M, dM, move1, _ = terms[j + 1] if pair else (a, rt(0.0), N, rt(0.0),
+                                                               False, None)
+            self.kernels.carry_axpy(rhs, j == 0, a, c, N, cN, *into, b, d, M, dM, move1,
+                                    ex, ey, total, want_total and j + 1 + pair == len(terms))
+            j += 1 + pair
         return rhs, total if want_total else None
 
     def solve(self, rhs, d, e=None, total=None):
@@ -169,6 +185,17 @@ class NumbaBackend(NumpyBackend):
                              g.ny // 2 if g.ny % 2 == 0 else -1,
                              g.nx // 2 if g.nx % 2 == 0 else -1)
         return rhs
+
+
+def _carried(term, shift):
+    """A combine term with its kept level carried (``E a``, ``E N`` written to its
+    targets, the term then in the new frame), as the plain five-tuple."""
+    if len(term) < 6 or term[5] is None:
+        return term[:5]
+    a, c, N, cN, _, (a_out, N_out) = term
+    a_out[...] = a * shift
+    N_out[...] = N * shift
+    return a_out, c, N_out, cN, False
 
 
 def _multiples(k, L):

@@ -225,6 +225,51 @@ def shift_axpy(out, first, u, cu, N, cN, ex, ey, shift, total, want_total):
 shift_axpy, _shift_axpy_parallel = _both(shift_axpy)
 
 
+def carry_axpy(out, first, u0, cu0, N0, cN0, u0_out, N0_out, u1, cu1, N1, cN1, move1,
+               ex, ey, total, want_total):
+    """A kept level carried into the new frame and the next term, in one pass:
+    ``u0_out = E u0``, ``N0_out = E N0`` and ``out (=|+=) cu0 u0_out + cN0 N0_out + E1
+    (cu1 u1 + cN1 N1)``, ``E1 = E`` where ``move1``, else 1 (``E`` as in
+    :func:`shift_axpy`). A second-order step's carry of level n and its rhs with level
+    n-1 read each input once and write three arrays, where the carry and two one-term
+    passes read seven and wrote five. (Two terms without a carry do not gain from one
+    pass: each one-term pass is bound by what it writes, and the pair ran 2-4 % slower,
+    ``validation/ab_step.py``.)"""
+    n, ny, nk = u0.shape
+    if want_total:
+        total[:, :] = 0.0
+    for i in prange(n):
+        for j in range(ny):
+            eyj = ey[i, j]
+            # one inner loop per case, without branches: a branch there keeps it scalar
+            if move1:
+                for k in range(nk):
+                    e = eyj * ex[i, k]
+                    a = u0[i, j, k] * e
+                    b = N0[i, j, k] * e
+                    u0_out[i, j, k] = a
+                    N0_out[i, j, k] = b
+                    v = cu0 * a + cN0 * b
+                    v = v if first else out[i, j, k] + v
+                    out[i, j, k] = v + (cu1 * u1[i, j, k] + cN1 * N1[i, j, k]) * e
+            else:
+                for k in range(nk):
+                    e = eyj * ex[i, k]
+                    a = u0[i, j, k] * e
+                    b = N0[i, j, k] * e
+                    u0_out[i, j, k] = a
+                    N0_out[i, j, k] = b
+                    v = cu0 * a + cN0 * b
+                    v = v if first else out[i, j, k] + v
+                    out[i, j, k] = v + (cu1 * u1[i, j, k] + cN1 * N1[i, j, k])
+            if want_total:
+                for k in range(nk):
+                    total[j, k] += out[i, j, k]
+
+
+carry_axpy, _carry_axpy_parallel = _both(carry_axpy)
+
+
 def shift_axpy_inplace(u, cu, N, cN, ex, ey, shift, total, want_total):
     """:func:`shift_axpy` with ``out = u``, ``first`` true (one-step schemes): ``u <- E
     (cu u + cN N)`` in place, one complex value at a time."""
@@ -285,18 +330,6 @@ def phase_powers(d, k1, m, out):
 
 
 phase_powers = _jit(phase_powers)   # serial at every thread count (Kernels.phase_powers)
-
-
-def shift_into(out, u, ex, ey):
-    """``out = E u`` (see :func:`shift_axpy`)."""
-    n, ny, nk = u.shape
-    for i in prange(n):
-        for j in range(ny):
-            for k in range(nk):
-                out[i, j, k] = u[i, j, k] * (ey[i, j] * ex[i, k])
-
-
-shift_into, _shift_into_parallel = _both(shift_into)
 
 
 def solve_rank1(x, d, e, total, rank1, nyq_row, nyq_col):
@@ -636,7 +669,8 @@ def _inline(fn):
 
 
 @_inline
-def _sum_row(phi, lap, i, j, gj, o, NX, dxx, dxy, adh, stress, Q, Q4, S, LS, T, SXX, SXY):
+def _sum_row(phi, lap, i, j, gj, o, NX, dxx, dxy, adh, stress, pressure, Q, Q4, S, LS, T,
+             SXX, SXY):
     """Adds row ``j`` of cell ``i`` (box row ``gj``, first box column ``o``) to the sums
     of :func:`cell_sums`; the serial pass and the one partitioned by rows share it."""
     wx = phi.shape[2]
@@ -644,17 +678,25 @@ def _sum_row(phi, lap, i, j, gj, o, NX, dxx, dxy, adh, stress, Q, Q4, S, LS, T, 
     for piece in range(2):
         k0, k1 = (0, split) if piece == 0 else (split, wx)
         off = o if piece == 0 else o - NX
-        for k in range(k0, k1):
-            gk = np.uintp(k + off)
-            f = phi[i, j, k]
-            f2 = f * f
-            Q[gj, gk] += f2
-            Q4[gj, gk] += f2 * f2
-            if adh:
-                lp = lap[i, j, k]
-                S[gj, gk] += f
-                LS[gj, gk] += lp
-                T[gj, gk] += f * lp
+        if pressure:
+            for k in range(k0, k1):
+                gk = np.uintp(k + off)
+                f = phi[i, j, k]
+                f2 = f * f
+                Q[gj, gk] += f2
+                Q4[gj, gk] += f2 * f2
+                if adh:
+                    lp = lap[i, j, k]
+                    S[gj, gk] += f
+                    LS[gj, gk] += lp
+                    T[gj, gk] += f * lp
+        else:     # what the pointwise rate reads: sum phi^2 (and sum lap phi)
+            for k in range(k0, k1):
+                gk = np.uintp(k + off)
+                f = phi[i, j, k]
+                Q[gj, gk] += f * f
+                if adh:
+                    LS[gj, gk] += lap[i, j, k]
         if stress:
             # a loop of its own: in the one above it costs the box's scatter a sixth
             # more, although never taken there
@@ -666,22 +708,26 @@ def _sum_row(phi, lap, i, j, gj, o, NX, dxx, dxy, adh, stress, Q, Q4, S, LS, T, 
 
 
 @_jit
-def cell_sums(phi, lap, oy, ox, order, Dxx, Dxy, adh, stress, NY, NX):
+def cell_sums(phi, lap, oy, ox, order, Dxx, Dxy, adh, stress, pressure, NY, NX):
     """The sums over cells that the interactions need, scattered onto the ``NY x NX``
-    box: returns ``(Q, Q4, S, LS, T, SXX, SXY)``, ``Q = sum phi^2``, ``Q4 = sum phi^4``;
-    with ``adh``: ``S = sum phi``, ``LS = sum lap phi``, ``T = sum phi lap phi``; with
+    box: returns ``(Q, Q4, S, LS, T, SXX, SXY)``, ``Q = sum phi^2``; with ``pressure``
+    (what :func:`pressure` reads) ``Q4 = sum phi^4``; with ``adh``: ``LS = sum lap
+    phi``, and with ``pressure`` ``S = sum phi``, ``T = sum phi lap phi``; with
     ``stress``: ``SXX = sum D_xx,i phi_i``, ``SXY = sum D_xy,i phi_i`` (the arrays not
-    asked for are ``Q``). Cells are visited in ``order`` (a permutation; on windows
+    asked for are ``Q``). Without ``pressure`` (the pointwise formulation reads ``Q``
+    and ``LS`` only) the pass adds two sums per point instead of five. Cells are visited in ``order`` (a permutation; on windows
     neighbours in space one after the other keep the box arrays' lines in cache on large
     boxes). The sums are allocated here: arrays the compiler knows to overlap nothing
     make the box's scatter a sixth faster than arrays passed in."""
     n, wy, wx = phi.shape
     Q = np.zeros((NY, NX), dtype=phi.dtype)
-    Q4 = np.zeros((NY, NX), dtype=phi.dtype)
-    S = LS = T = SXX = SXY = Q
+    Q4 = S = LS = T = SXX = SXY = Q
+    if pressure:
+        Q4 = np.zeros((NY, NX), dtype=phi.dtype)
     if adh:
-        S = np.zeros((NY, NX), dtype=phi.dtype)
         LS = np.zeros((NY, NX), dtype=phi.dtype)
+    if adh and pressure:
+        S = np.zeros((NY, NX), dtype=phi.dtype)
         T = np.zeros((NY, NX), dtype=phi.dtype)
     if stress:
         SXX = np.zeros((NY, NX), dtype=phi.dtype)
@@ -692,7 +738,7 @@ def cell_sums(phi, lap, oy, ox, order, Dxx, Dxy, adh, stress, NY, NX):
         dxy = Dxy[i]
         for j in range(wy):
             _sum_row(phi, lap, i, j, np.uintp(_wrap(oy[i], j, NY)), ox[i], NX, dxx, dxy,
-                     adh, stress, Q, Q4, S, LS, T, SXX, SXY)
+                     adh, stress, pressure, Q, Q4, S, LS, T, SXX, SXY)
     return Q, Q4, S, LS, T, SXX, SXY
 
 
@@ -730,18 +776,20 @@ def _row_cells(oy, order, wy, NY):
 
 
 @_rows
-def _cell_sums_rows(phi, lap, oy, ox, order, Dxx, Dxy, adh, stress, NY, NX):
+def _cell_sums_rows(phi, lap, oy, ox, order, Dxx, Dxy, adh, stress, pressure, NY, NX):
     """:func:`cell_sums` partitioned by box rows, for several threads: each thread owns
     rows of the sums and adds to them the rows of the cells that cover them, in
     ``order``, so every point gets its terms in the serial kernel's order (the same
     numbers, bit for bit)."""
     n, wy, wx = phi.shape
     Q = np.zeros((NY, NX), dtype=phi.dtype)
-    Q4 = np.zeros((NY, NX), dtype=phi.dtype)
-    S = LS = T = SXX = SXY = Q
+    Q4 = S = LS = T = SXX = SXY = Q
+    if pressure:
+        Q4 = np.zeros((NY, NX), dtype=phi.dtype)
     if adh:
-        S = np.zeros((NY, NX), dtype=phi.dtype)
         LS = np.zeros((NY, NX), dtype=phi.dtype)
+    if adh and pressure:
+        S = np.zeros((NY, NX), dtype=phi.dtype)
         T = np.zeros((NY, NX), dtype=phi.dtype)
     if stress:
         SXX = np.zeros((NY, NX), dtype=phi.dtype)
@@ -752,7 +800,7 @@ def _cell_sums_rows(phi, lap, oy, ox, order, Dxx, Dxy, adh, stress, NY, NX):
         for c in range(start[row], start[row + 1]):
             i = np.uintp(order[cells[c]])
             j = _window_row(row, oy[i], wy, NY)
-            _sum_row(phi, lap, i, j, gj, ox[i], NX, Dxx[i], Dxy[i], adh, stress,
+            _sum_row(phi, lap, i, j, gj, ox[i], NX, Dxx[i], Dxy[i], adh, stress, pressure,
                      Q, Q4, S, LS, T, SXX, SXY)
     return Q, Q4, S, LS, T, SXX, SXY
 
@@ -966,11 +1014,12 @@ class Kernels:
         self._go()
         return _gradient_inputs_parallel(*args)
 
-    def cell_sums(self, phi, lap, oy, ox, order, Dxx, Dxy, adh, stress, NY, NX):
+    def cell_sums(self, phi, lap, oy, ox, order, Dxx, Dxy, adh, stress, pressure, NY, NX):
+        args = (phi, lap, oy, ox, order, Dxx, Dxy, adh, stress, pressure, NY, NX)
         if not self.parallel:
-            return cell_sums(phi, lap, oy, ox, order, Dxx, Dxy, adh, stress, NY, NX)
+            return cell_sums(*args)
         self._go()
-        return _cell_sums_rows(phi, lap, oy, ox, order, Dxx, Dxy, adh, stress, NY, NX)
+        return _cell_sums_rows(*args)
 
     @staticmethod
     def pressure(*args):
@@ -1012,6 +1061,17 @@ class Kernels:
         if want_total:
             _sum_rows(out, total)
 
+    def carry_axpy(self, out, first, u0, cu0, N0, cN0, u0_out, N0_out, u1, cu1, N1, cN1,
+                   move1, ex, ey, total, want_total):
+        args = (out, first, u0, cu0, N0, cN0, u0_out, N0_out, u1, cu1, N1, cN1, move1,
+                ex, ey, total)
+        if not self.parallel:
+            return carry_axpy(*args, want_total)
+        self._go()
+        _carry_axpy_parallel(*args, False)
+        if want_total:
+            _sum_rows(out, total)
+
     def shift_axpy_inplace(self, u, cu, N, cN, ex, ey, shift, total, want_total):
         if not self.parallel:
             return shift_axpy_inplace(u, cu, N, cN, ex, ey, shift, total, want_total)
@@ -1026,12 +1086,6 @@ class Kernels:
         # one thread, 0.15 on two, where starting the threads is the time
         # (validation/step_profile.py)
         return phase_powers(d, k1, m, out)
-
-    def shift_into(self, *args):
-        if not self.parallel:
-            return shift_into(*args)
-        self._go()
-        return _shift_into_parallel(*args)
 
     def solve_rank1(self, *args):
         if not self.parallel:

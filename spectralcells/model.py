@@ -10,7 +10,7 @@ Cahn-Hilliard gradient term ``d = 2 gamma lam`` and, when ``numerics.adhesion =
 lam``: rank one across cells, so its solve is two divisions per wavenumber).
 Everything else is explicit: the double well, area and repulsion terms (and adhesion on
 windows), the forces, and advection (unless cells move by exact translation,
-:meth:`CellLayer.carry`).
+:meth:`CellLayer.translation`).
 
 Terms whose coefficients are zero are skipped, and a one-cell scene computes no
 interactions.
@@ -65,7 +65,7 @@ class CellLayer:
 
     ``model`` is a :class:`spectralcells.scene.Model` (possibly with ``alpha = zeta = 0``
     for passive relaxation), ``advect``: ``"translate"`` (cells move by an exact
-    translation of their spectra over each step, :meth:`carry`; no advection term in
+    translation of their spectra over each step, :meth:`translation`; no advection term in
     the rates), ``"explicit"`` or ``"none"``. ``grid`` is the grid of each cell's field;
     ``geometry`` where those fields sit on the box (:mod:`spectralcells.geometry`;
     default: the whole box ``grid``, per-cell windows in
@@ -209,19 +209,15 @@ class CellLayer:
                     dt * ((1 + w / 2) * lv.vy - w / 2 * p.vy))
         return dt * lv.vx, dt * lv.vy
 
-    def carry(self, levels, keep: int, order: int, dt: float, ratio: float = 1.0):
-        """The translation hook of the step: with ``advect = "translate"``, carries the
-        first ``keep`` of ``levels`` (the ones the history keeps; their spectra and
-        rates are replaced by new arrays) into the frame of the new level, moved by
-        :meth:`displacement`, and returns the shift (of :attr:`ops`) that carries the
-        others in the rhs; ``None``, and nothing moved, without translation."""
+    def translation(self, levels, order: int, dt: float, ratio: float = 1.0):
+        """The translation hook of the step: with ``advect = "translate"``, the shift
+        (of :attr:`ops`) that carries the stored levels into the frame of the new
+        level, moved by :meth:`displacement`; ``None`` without translation. The
+        integrator applies it to the terms of the rhs and to the levels it keeps, in
+        the same pass (:meth:`spectralcells.backend.NumbaBackend.combine`)."""
         if self.advect != "translate":
             return None
-        shift = self.ops.shift(*self.displacement(levels, order, dt, ratio))
-        for lev in levels[:keep]:
-            lev.uh = self.ops.translate(lev.uh, shift)
-            lev.Nh = self.ops.translate(lev.Nh, shift)
-        return shift
+        return self.ops.shift(*self.displacement(levels, order, dt, ratio))
 
     # ---- explicit part ------------------------------------------------------------------
     def explicit(self, phih, theta, v_prev=None, origin=None) -> Rates:
@@ -303,12 +299,13 @@ class CellLayer:
         t = self._tick("transforms", t)
         return inv_phi.output_array, lap, area, Dxx, Dxy, t
 
-    def _sums(self, phi, lap, Dxx, Dxy, frames, b):
+    def _sums(self, phi, lap, Dxx, Dxy, frames, b, want_pressure=True):
         """The fused scatter of the sums over cells onto the box (:func:`kernels.
         cell_sums`) and the pressure from them; returns ``(P, stress_hat, sums, t)``:
-        ``P`` (``None`` without pair terms), the spectra of the active stress (summed on
-        the box from windows; from the spectra pass on the box; ``None`` without),
-        ``sums["Q"], sums["LS"]`` for the local pass (zeros where unread)."""
+        ``P`` (``None`` without pair terms or without ``want_pressure``), the spectra of
+        the active stress (summed on the box from windows; from the spectra pass on the
+        box; ``None`` without), ``sums["Q"], sums["LS"]`` for the local pass (zeros
+        where unread)."""
         T, box = self.terms, b["box"]
         adh = self.has_adhesion
         stress = self.has_active_stress and not self.stress_from_spectra
@@ -317,11 +314,12 @@ class CellLayer:
         sums = {"Q": box["zeros"], "LS": box["zeros"]}    # unread without pair terms
         if self.interacting or stress:
             NY, NX = self.box.shape
+            pressure = self.interacting and want_pressure
             Q, Q4, S, LS, Tt, SXX, SXY = self.ops.kernels.cell_sums(
                 phi, lap if lap is not None else phi, *frames, *self._real(Dxx, Dxy), adh,
-                stress, NY, NX)
+                stress, pressure, NY, NX)
             sums = {"Q": Q, "LS": LS if adh else box["zeros"], "SXX": SXX, "SXY": SXY}
-            if self.interacting:
+            if pressure:
                 self.ops.kernels.pressure(Q, Q4, S, LS, Tt, *self._real(*T.pressure()), adh,
                                           box["P"])
                 P = box["P"]
@@ -461,8 +459,8 @@ class CellLayer:
         gx_plan.execute()
         gy_plan.execute()
         t = self._tick("transforms", t)
-        # the pressure is not used here, only the sums
-        _, sh, sums, t = self._sums(phi, lap, Dxx, Dxy, frames, b)
+        # the pressure is not used here, only the sums (Q and LS)
+        _, sh, sums, t = self._sums(phi, lap, Dxx, Dxy, frames, b, want_pressure=False)
         F = (box["zeros"], box["zeros"])     # unread without active stress
         if sh is not None:
             F = self._box_transforms().irfft2(T.stress.divergence_hat(*sh, self.box))

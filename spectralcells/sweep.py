@@ -379,7 +379,16 @@ def write_csv(sweep: Sweep, results: dict[int, dict], path=None,
     rows = csv_rows(sweep, results)
     if kept:
         points = sweep.points()
-        rows += [r for r in kept if _point_index(r, points) not in results]
+        for r in kept:
+            i = _point_index(r, points)
+            if i in results:
+                continue
+            if i < len(points) and any(k not in r for k in sweep.where_keys):
+                # a column added since the row was written: what that run ran with
+                r = {**r, **ran_with(sweep, points[i],
+                                     {"where": {k: r[k] for k in sweep.where_keys
+                                                if k in r}})}
+            rows.append(r)
         # in point order; rows of no point last, in their old order (the sort is stable)
         rows.sort(key=lambda r: _point_index(r, points))
     path.parent.mkdir(parents=True, exist_ok=True)
@@ -454,12 +463,17 @@ def committed_rows(sweep: Sweep, rows: list[dict] | None = None) -> dict[int, di
     return out
 
 
-def _keep_history(res: dict, row: dict | None) -> dict:
+def _keep_history(res: dict, row: dict | None, where_keys=()) -> dict:
     """A run found complete (or found failed) on this machine is analysed again, which
-    takes seconds: keep the compute and status its committed row records."""
-    if row is None or res["status"] not in ("done", "failed") or not row.get("wall"):
+    takes seconds: keep the compute and status its committed row records, and the
+    ``[[where]]`` values it ran with (those the row has; :func:`ran_with` fills the
+    others from ``[set]``, not from a ``[[where]]`` added since)."""
+    if row is None or res["status"] not in ("done", "failed"):
         return res
     if res["status"] == "failed" and row.get("status") != "failed":
+        return res
+    res = {**res, "where": {k: row[k] for k in where_keys if k in row}}
+    if not row.get("wall"):
         return res
     return {**res, "wall": float(row["wall"]), "status": row.get("status") or res["status"]}
 
@@ -498,7 +512,7 @@ def run(sweep: Sweep, scheduler: str | None = None, workers: int = 1,
         for n, fut in enumerate(as_completed(futures), done + 1):
             i = futures[fut]
             res = fut.result()
-            results[i] = _keep_history(res, committed.get(i))
+            results[i] = _keep_history(res, committed.get(i), sweep.where_keys)
             write_csv(sweep, results, kept=table)
             log(f"[{n}/{len(points)}] {sweep.run_path(points[i]).name}: {res['status']}"
                 + (f" {res.get('state', '')} ({res['wall']:.1f} s)"

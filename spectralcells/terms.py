@@ -319,7 +319,7 @@ class Friction:
 class Advection:
     """The advection of each cell's field by its velocity, in both formulations
     (``model.velocity``): rigid cells move with one velocity ``V_i`` each (``"cell"``,
-    :meth:`rigid`; or by exact translation, :meth:`spectralcells.model.CellLayer.carry`),
+    :meth:`rigid`; or by exact translation, :meth:`spectralcells.model.CellLayer.translation`),
     the pointwise velocity is eq. 2's ``xi v_i = dF/dphi_i grad phi_i + alpha phi_i p_i
     + div sigma_D`` (``"local"``, :meth:`pointwise`)."""
 

@@ -24,14 +24,15 @@ coefficients (:meth:`IMEXScheme.coefficients`).
 rhs ``sum_j (-a_{j+1} u^{n-j} + dt b_j N^{n-j} + dt c_{j+1} L u^{n-j})`` from the table
 (:meth:`IMEXScheme.coefficients`), then the solve. What it needs of the model is the
 layer's (:class:`spectralcells.model.CellLayer`): ``apply_L``, ``solve_level``, and the
-translation hook ``carry``; of the arrays, the layer's backend
+translation hook ``translation``; of the arrays, the layer's backend
 (:mod:`spectralcells.backend`: NumPy reference or numba-fused) sums the terms.
 
-Cells advected by exact translation (the integrating-factor form of the scheme) are
-the layer's business: ``carry`` moves the stored levels into the frame of the new level
-(each spectrum times ``exp(-i k . d_i)``, ``d_i`` the step's displacement the layer
-extrapolates from the recent cell velocities at the scheme's order) and returns the
-shift for the terms used once, which the backend applies on the fly.
+Cells advected by exact translation (the integrating-factor form of the scheme): the
+layer's ``translation`` hook gives the shift into the frame of the new level (each
+spectrum times ``exp(-i k . d_i)``, ``d_i`` the step's displacement the layer
+extrapolates from the recent cell velocities at the scheme's order); the backend
+applies it on the fly to the terms of the rhs, and writes the levels the history keeps
+in the new frame in the same pass.
 """
 from __future__ import annotations
 
@@ -177,15 +178,26 @@ class Integrator:
         # (L (E u))_i (the latter made CNAB2 first order)
         Lu = [layer.apply_L(levels[j].uh) if cL else None
               for j, (_, _, cL) in enumerate(coeffs)]
-        shift = layer.carry(levels, keep, s.order, dt, self.ratio)
-        terms = []
+        shift = layer.translation(levels, s.order, dt, self.ratio)
+        # every level the history keeps has a term (the tables give each stored level
+        # a coefficient), which carries it into the new frame on the way
+        assert min(keep, len(levels)) <= len(coeffs)
+        xp = layer.ops.xp
+        terms, carried = [], []
         for j, (cu, cN, cL) in enumerate(coeffs):
             lev = levels[j]
-            terms.append((lev.uh, cu, lev.Nh, cN, j >= keep))   # kept: already carried
+            if j < keep and shift is not None:
+                into = (xp.empty_like(lev.uh), xp.empty_like(lev.Nh))
+                carried.append((lev, into))
+                terms.append((lev.uh, cu, lev.Nh, cN, True, into))
+            else:
+                terms.append((lev.uh, cu, lev.Nh, cN, j >= keep))
             if cL:
                 terms.append((Lu[j], cL, None, 0.0, True))
         rhs, total = layer.ops.combine(terms, shift, out=uh if self.in_place else None,
                                        want_total=layer.rank_one)
+        for lev, (u_new, N_new) in carried:
+            lev.uh, lev.Nh = u_new, N_new
         new = layer.solve_level(s.a[0] + s.c[0] * dt * self.stabiliser, s.c[0] * dt, rhs,
                                 total)
         history.levels = levels[:keep]

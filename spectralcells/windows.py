@@ -277,7 +277,7 @@ class Windows:
                     self.scatter(phi, origin))
         d = np.zeros(phi.shape[0])
         Q, Q4, S = _kernels.cell_sums(phi, phi, *self.frames(origin), d, d, True, False,
-                                      *self.grid.shape)[:3]
+                                      True, *self.grid.shape)[:3]
         return Q, Q4, S
 
 

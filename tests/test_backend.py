@@ -50,8 +50,31 @@ def test_combine_and_translate_agree(grid, spectra, rng, moved):
         first = terms[0][0]
         again, _ = be.combine(terms, shift, out=first if name == "numba" else None)
         assert_close(again, want)
-        if moved:
-            assert_close(be.translate(u1, shift), grid.shift_factors(dx, dy) * u1)
+
+
+@pytest.mark.parametrize("implicit_part", [True, False])
+def test_combine_carries_the_kept_level(grid, spectra, rng, implicit_part):
+    """A kept level's term writes the level in the new frame (``E u``, ``E N``) and
+    adds ``E (c u + cN N)``, alone, paired with the next term, or before an implicit
+    part and a moved level (the terms of SBDF1's start, SBDF2 and CNAB2)."""
+    dx, dy = rng.uniform(-3, 3, 4), rng.uniform(-3, 3, 4)
+    u0, N0, u1, N1, Lu = (spectra() for _ in range(5))
+    E = grid.shift_factors(dx, dy)
+    for rest in ([], [(u1, -0.5, N1, -0.25, True)]):
+        extra = [(Lu, 0.3, None, 0.0, True)] if implicit_part else []
+        want = E * (2.0 * u0 + 0.5 * N0)
+        want = want + sum(c * E * a + (cN * E * N if N is not None else 0)
+                          for a, c, N, cN, _ in extra + rest)
+        for name in ("numpy", "numba"):
+            be = grid.backend(name)
+            into = (np.empty_like(u0), np.empty_like(N0))
+            terms = [(u0, 2.0, N0, 0.5, True, into)] + extra + rest
+            rhs, total = be.combine(terms, be.shift(dx, dy), want_total=True)
+            assert_close(into[0], E * u0)
+            assert_close(into[1], E * N0)
+            assert_close(rhs, want)
+            if total is not None:
+                assert_close(total, rhs.sum(axis=0))
 
 
 @pytest.mark.parametrize("rank_one", [True, False])

@@ -73,12 +73,18 @@ def test_cell_sums_and_pressure_match_physics(grid, fields, omega):
     z = np.zeros(n, np.int64)
     Dxx, Dxy = np.linspace(-1, 1, n), np.linspace(2, 3, n)
     Q, Q4, S, LS, T, SXX, SXY = kernels.cell_sums(phi, lap, z, z, np.arange(n), Dxx, Dxy,
-                                                  True, True, *grid.shape)
+                                                  True, True, True, *grid.shape)
     close(Q, np.sum(phi * phi, axis=0))
     close(LS, lap.sum(axis=0))
     close(SXX, np.einsum("i,ijk->jk", Dxx, phi))
     kernels.pressure(Q, Q4, S, LS, T, *_terms(omega=omega).pressure(), omega != 0.0, P)
     close(P, physics.interaction_pressure(phi, lap, 0.4, 1.5, omega))
+    # without the pressure's sums (the pointwise formulation): the same Q, LS, SXX (to
+    # round-off: the lean loop may fuse phi^2 into its sum)
+    Q_, _, _, LS_, _, SXX_, _ = kernels.cell_sums(phi, lap, z, z, np.arange(n), Dxx, Dxy,
+                                                  True, True, False, *grid.shape)
+    for got, want in ((Q_, Q), (LS_, LS), (SXX_, SXX)):
+        close(got, want)
 
 
 @pytest.mark.parametrize("coupled", [True, False])
@@ -119,9 +125,29 @@ def test_shift_axpy_is_the_exact_translation(grid, fields, rng):
     expected = E * (1.5 * phih + 0.25 * N) - 0.5 * phih
     close(out, expected)
     close(total, expected.sum(axis=0))
-    moved = np.empty_like(phih)
-    kernels.shift_into(moved, phih, ex, ey)
-    close(moved, E * phih)
+
+
+@pytest.mark.parametrize("first", [True, False])
+@pytest.mark.parametrize("move1", [True, False])
+def test_carry_axpy_carries_the_level_and_adds_both_terms(grid, fields, rng, first, move1):
+    """The kept level comes out as ``E u``, ``E N``, and the rhs is ``cu E u + cN E N +
+    E1 (cu1 u1 + cN1 N1)``."""
+    _, phih = fields
+    N, u1, N1 = phih * (0.3 + 0.1j) + 0.01, 0.7 * phih - 0.02, phih * (0.1 - 0.2j)
+    dx, dy = rng.uniform(-2, 2, 5), rng.uniform(-2, 2, 5)
+    ex, ey = grid.shift_axes(dx, dy)
+    E = grid.shift_factors(dx, dy)
+    start = rng.standard_normal(phih.shape) + 1j * rng.standard_normal(phih.shape)
+    u_out, N_out = np.empty_like(phih), np.empty_like(phih)
+    out, total = start.copy(), np.empty(grid.fshape, complex)
+    kernels.carry_axpy(out, first, phih, 1.5, N, 0.25, u_out, N_out, u1, -0.5, N1, 0.3,
+                       move1, ex, ey, total, True)
+    close(u_out, E * phih)
+    close(N_out, E * N)
+    expected = ((0 if first else start) + E * (1.5 * phih + 0.25 * N)
+                + (E if move1 else 1) * (-0.5 * u1 + 0.3 * N1))
+    close(out, expected)
+    close(total, expected.sum(axis=0))
 
 
 @pytest.mark.parametrize("omega", [0.005, 0.0])
@@ -208,32 +234,39 @@ def test_fused_step_equals_numpy_step(grid, fields, rng, scheme, translate, reus
     close(runs[0], runs[1], rtol=1e-11)
 
 
-def test_carry_translates_the_kept_levels_exactly(grid, fields, rng):
-    """The translation hook moves the levels the history keeps by the step's
-    displacement (second order: the velocity extrapolated to the step's midpoint) and
-    hands back the same shift for the rest; without translation it moves nothing."""
-    from spectralcells.timestepping import Level
+def test_translation_is_the_displacement_extrapolated(grid, fields, rng):
+    """The translation hook's shift is the step's displacement (second order: the
+    velocity extrapolated to the step's midpoint); the step carries the level its
+    history keeps by it (``E u``, ``E N``) and drops the older one; without translation
+    there is no shift."""
+    from spectralcells.timestepping import History, Integrator, Level, get_scheme
 
     _, phih = fields
     v0, v1 = rng.standard_normal((2, 5)), rng.standard_normal((2, 5))
     dt = 0.5
+    dx, dy = dt * (1.5 * v0[0] - 0.5 * v1[0]), dt * (1.5 * v0[1] - 0.5 * v1[1])
+    E = grid.shift_factors(dx, dy)
     for backend in ("numba", "numpy"):
         layer = CellLayer(Model(), grid, 5, 4.0, advect="translate", kernels=backend)
         levels = [Level(phih.copy(), 2 * phih, v0[0], v0[1]),
                   Level(3 * phih, 4 * phih, v1[0], v1[1])]
-        shift = layer.carry(levels, 1, 2, dt)
-        dx, dy = dt * (1.5 * v0[0] - 0.5 * v1[0]), dt * (1.5 * v0[1] - 0.5 * v1[1])
-        E = grid.shift_factors(dx, dy)
-        close(levels[0].uh, E * phih)
-        close(levels[0].Nh, E * 2 * phih)
-        assert np.array_equal(levels[1].uh, 3 * phih)      # not kept: left to the rhs
-        close(layer.ops.translate(phih, shift), E * phih)
+        shift = layer.translation(levels, 2, dt)
+        if backend == "numba":       # the separable factors (exp(-i kx dx), exp(-i ky dy))
+            shift = shift[1][:, :, None] * shift[0][:, None, :]
+        close(shift, E)
+        # a step: level n carried into the new frame, level n-1 dropped
+        integ = Integrator(get_scheme("sbdf2"), layer, dt)
+        rates = type("Rates", (), {"Nh": 2 * phih, "vx": v0[0], "vy": v0[1]})
+        hist = History([Level(3 * phih, 4 * phih, v1[0], v1[1])])
+        integ.step(hist, phih.copy(), rates)
+        assert len(hist.levels) == 1
+        close(hist.levels[0].uh, E * phih)
+        close(hist.levels[0].Nh, E * 2 * phih)
         # the accuracy guard's step of 2 dt extrapolates at the step ratio 2
         d2 = layer.displacement(levels, 2, 2 * dt, ratio=2.0)
         close(d2[0], 2 * dt * (2.0 * v0[0] - 1.0 * v1[0]))
         still = CellLayer(Model(), grid, 5, 4.0, advect="explicit", kernels=backend)
-        lv = [Level(phih.copy(), phih, v0[0], v0[1])]
-        assert still.carry(lv, 1, 1, dt) is None and np.array_equal(lv[0].uh, phih)
+        assert still.translation([Level(phih, phih, v0[0], v0[1])], 1, dt) is None
 
 
 @pytest.mark.parametrize("velocity", ["cell", "local"])

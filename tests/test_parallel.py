@@ -64,7 +64,9 @@ def test_parallel_scatter_and_cover_equal_serial_bit_for_bit(rng, geometry):
     lap = rng.standard_normal(phi.shape)
     Dxx, Dxy = rng.standard_normal(n), rng.standard_normal(n)
     par = kernels.Kernels(THREADS)
-    ref = kernels.cell_sums(phi, lap, oy, ox, order, Dxx, Dxy, True, True, NY, NX)
+    ref = kernels.cell_sums(phi, lap, oy, ox, order, Dxx, Dxy, True, True, True, NY, NX)
+    ref_local = kernels.cell_sums(phi, lap, oy, ox, order, Dxx, Dxy, True, True, False,
+                                  NY, NX)
     poly = rng.standard_normal((n, 4))
     G = rng.standard_normal((2, NY, NX))
 
@@ -82,8 +84,11 @@ def test_parallel_scatter_and_cover_equal_serial_bit_for_bit(rng, geometry):
     want = rate(kernels.Kernels(1))
     assert want[3] > 0 and want[4].max() == MAX_OVERLAP   # the cover's overflow is hit
     for _ in range(10):
-        got = par.cell_sums(phi, lap, oy, ox, order, Dxx, Dxy, True, True, NY, NX)
+        got = par.cell_sums(phi, lap, oy, ox, order, Dxx, Dxy, True, True, True, NY, NX)
         for a, b in zip(got, ref):
+            assert np.array_equal(a, b)
+        got = par.cell_sums(phi, lap, oy, ox, order, Dxx, Dxy, True, True, False, NY, NX)
+        for a, b in zip(got, ref_local):
             assert np.array_equal(a, b)
         r = rate(par)
         for a, b in zip(r[3:], want[3:]):      # the cover, bit for bit
@@ -108,7 +113,11 @@ def test_parallel_sums_over_cells_in_fourier_space_equal_serial(rng):
             k.shift_axpy(out, True, u, 0.7, N, 0.3, ex, ey, shift, total, True)
             v, total2 = u.copy(), np.empty((ny, nk), complex)
             k.shift_axpy_inplace(v, 0.7, N, 0.3, ex, ey, shift, total2, True)
-            outs.append((out, total, v, total2))
+            w, total3 = np.empty_like(u), np.empty((ny, nk), complex)
+            w_u, w_N = np.empty_like(u), np.empty_like(u)
+            k.carry_axpy(w, True, u, 0.7, N, 0.3, w_u, w_N, N, -0.2, u, 0.1, shift, ex, ey,
+                         total3, True)
+            outs.append((out, total, v, total2, w, total3, w_u, w_N))
         for a, b in zip(*outs):
             assert np.array_equal(a, b)
     a = u.view(float)

@@ -12,7 +12,7 @@ from spectralcells.timestepping import History, Integrator, get_scheme
 class StiffMode:
     """``du/dt = -K (u - c)``, all explicit (``L = 0``): the model of a stiff explicit
     term such as the area constraint, as a layer of the integrator (the operations
-    :class:`spectralcells.model.CellLayer` provides: ``apply_L``, ``carry``,
+    :class:`spectralcells.model.CellLayer` provides: ``apply_L``, ``translation``,
     ``solve_level``, a backend)."""
 
     rank_one = False
@@ -24,7 +24,7 @@ class StiffMode:
     def apply_L(self, uh):
         return np.zeros_like(uh)
 
-    def carry(self, levels, keep, order, dt, ratio=1.0):
+    def translation(self, levels, order, dt, ratio=1.0):
         return None                   # nothing moves
 
     def solve_level(self, a0, c0dt, rhs, total=None):

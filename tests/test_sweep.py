@@ -240,3 +240,37 @@ def test_a_where_added_later_does_not_relabel_recorded_runs(tmp_path):
     sweep_mod.write_csv(sw2, {1: {"state": "liquid"}, 0: recorded[0]})
     again = sweep_mod.csv_rows(sw2, sweep_mod.recorded(sw2))  # and it stays so
     assert [r["time.dt"] for r in again] == ["0.5", "0.25"]
+
+
+def test_a_where_added_later_does_not_relabel_runs_found_on_disk_or_kept(tmp_path):
+    """The two other ways a finished run's row is written again: its run file is found
+    complete on this machine and analysed afresh (status ``done``), or the pass has not
+    reached it yet and its row is kept as it was. Both keep the value it ran with
+    ([set]'s where the table had no column), never the [[where]]'s."""
+    import csv
+    import dataclasses
+
+    csv_path = tmp_path / "table.csv"
+    plain = tmp_path / "two.toml"
+    plain.write_text(SWEEP)
+    sw = dataclasses.replace(sweep_mod.load(plain), csv=csv_path)
+    sweep_mod.write_csv(sw, {0: {"state": "jammed", "status": "ran", "wall": 3.0},
+                             1: {"state": "liquid", "status": "ran", "wall": 4.0}})
+    later = tmp_path / "where.toml"
+    later.write_text(WHERE)
+    sw2 = dataclasses.replace(sweep_mod.load(later), csv=csv_path)
+    table = sweep_mod.table_rows(sw2)
+    committed = sweep_mod.committed_rows(sw2, table)
+    # point 1 (the one the clause matches) found complete on disk, point 0 not reached
+    found = sweep_mod._keep_history({"state": "liquid", "status": "done", "wall": 0.1},
+                                    committed[1], sw2.where_keys)
+    sweep_mod.write_csv(sw2, {1: found}, kept=table)
+    with open(csv_path, newline="") as fh:
+        rows = list(csv.DictReader(fh))
+    assert [r["time.dt"] for r in rows] == ["0.5", "0.5"]
+    assert [float(r["wall"]) for r in rows] == [3.0, 4.0]      # their compute, kept
+    # a rerun of point 1 (a retry) is labelled with the clause's value
+    sweep_mod.write_csv(sw2, {1: {"state": "liquid", "status": "ran", "wall": 5.0}},
+                        kept=sweep_mod.table_rows(sw2))
+    with open(csv_path, newline="") as fh:
+        assert [r["time.dt"] for r in csv.DictReader(fh)] == ["0.5", "0.25"]
