@@ -640,9 +640,11 @@ def t_ab_step(results):
     """Alternated fresh-process A/B of the windowed step between two commits
     (ab_step.csv, ``validation/ab_step.py --csv``)."""
     rows = read_csv(results, "ab_step.csv")
-    return table(["case", "A", "B", "ms/step A", "ms/step B", "B against A", "runs"],
+    return table(["case", "A", "B", "ms/step A", "ms/step B", "B against A", "runs",
+                  "steps a run", "clock"],
                  [[r["case"], r["tree_a"], r["tree_b"], r["ms_a"], r["ms_b"],
-                   f"{float(r['ms_a']) / float(r['ms_b']):.2f}x faster", r["runs"]]
+                   f"{float(r['ms_a']) / float(r['ms_b']):.2f}x faster", r["runs"],
+                   r.get("steps", ""), r.get("clock", "")]
                   for r in rows])
 
 
