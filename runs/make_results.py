@@ -227,6 +227,69 @@ def t_window_check(_):
         if body else "(not run yet)\n"
 
 
+def t_fd_deformation(_):
+    """``runs/fd_deformation.py``: D of the spectral solver and of the FD reference from
+    the same layer, each at ``h``, at 10 time units and averaged over the run's second
+    half, measured spectrally and by central differences."""
+    rows = read("fd_deformation")
+    if not rows:
+        return "(not run yet)\n"
+    groups = defaultdict(lambda: defaultdict(list))
+    for r in rows:
+        groups[(num(r["model.zeta"]), num(r["h"]))][r["solver"]].append(r)
+    body = []
+    for (zeta, h), by in sorted(groups.items()):
+        if set(by) != {"spectral", "fd"}:
+            continue
+        T = max(num(r["time"]) for r in by["fd"])
+
+        def at(solver, col, early):
+            rs = by[solver]
+            if early:
+                return next(num(r[col]) for r in rs if num(r["time"]) == 10.0)
+            return statistics.fmean(num(r[col]) for r in rs if num(r["time"]) >= T / 2)
+
+        cells = [f"{zeta:g}", f"{h:g}", f"{T:g}", dt_str(by["fd"][0]["dt"])]
+        for col in ("D_spectral", "D_central"):
+            sp, fd = at("spectral", col, False), at("fd", col, False)
+            cells += [f"{sp:.3f}", f"{fd:.3f}", f"{fd / sp:.2f}"]
+        cells.append(f"{at('fd', 'D_spectral', True) / at('spectral', 'D_spectral', True):.2f}")
+        cells.append(f"{num(by['fd'][0]['wall']):.0f}")
+        body.append(cells)
+    return table(["zeta", "h", "run", "FD dt", "D spectral solver", "D FD reference",
+                  "FD / spectral", "D spectral solver (central)", "D FD (central)",
+                  "FD / spectral (central)", "FD / spectral at t = 10", "FD wall s"], body)
+
+
+def figure_fd_deformation(path):
+    """D against time, both solvers, each zeta and h of runs/fd_deformation.py."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    rows = read("fd_deformation")
+    if not rows:
+        return None
+    fig, ax = plt.subplots(figsize=(5.5, 3.6))
+    keys = sorted({(num(r["model.zeta"]), num(r["h"])) for r in rows})
+    for n, (zeta, h) in enumerate(keys):
+        for solver, ls in (("spectral", "-"), ("fd", "--")):
+            rs = [r for r in rows if num(r["model.zeta"]) == zeta and num(r["h"]) == h
+                  and r["solver"] == solver]
+            if rs:
+                ax.plot([num(r["time"]) for r in rs], [num(r["D_spectral"]) for r in rs],
+                        ls=ls, color=f"C{n}", label=f"{solver}, zeta {zeta:g}, h {h:g}")
+    ax.set_xlabel("time after the relaxed layer")
+    ax.set_ylabel("deformation D (spectral measure)")
+    ax.set_title("58 cells, alpha = omega = 0.01, velocity rule", fontsize=9)
+    ax.legend(fontsize=7)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
+
+
 def crossover(rows, x="model.zeta", threshold=0.15):
     """Where the seed-mean rate first crosses ``threshold`` along ``x``, interpolated
     linearly in ``log rate`` between the two points that bracket it (``nan`` where no
@@ -1098,7 +1161,8 @@ TABLES = {"zeta_line": t_zeta_line, "discrepancy": t_discrepancy, "fig4ab": t_fi
           "crossover": t_crossover, "size": t_size, "relax": t_relax,
           "fig2c_axes": t_fig2c_axes, "claims": t_claims, "alpha_line": t_alpha_line,
           "fig3": t_fig3, "fig3_lines": t_fig3_lines, "fig3_zeta_lines": t_fig3_zeta_lines, "box_check_local": t_box_check_local, "stabilised": t_stabilised,
-          "movies": t_movies, "polar": t_polar, "diagrams": t_diagrams}
+          "movies": t_movies, "polar": t_polar, "diagrams": t_diagrams,
+          "fd_deformation": t_fd_deformation}
 
 
 def figure_line(rows, x, path, title, paper_x=None):
@@ -1218,6 +1282,9 @@ def main(argv=None) -> int:
     lines = figure_fig3_lines(FIGURES / "fig3_lines.png")
     if lines:
         print(lines)
+    fd = figure_fd_deformation(FIGURES / "fd_deformation.png")
+    if fd:
+        print(fd)
     print(f"wrote {md}")
     return 0
 

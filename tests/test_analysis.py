@@ -411,3 +411,39 @@ def test_pointwise_velocity_field_of_a_run_is_eq2s_velocity(tmp_path):
               progress=False, png=False)
     with xr.open_dataset(rigid) as ds, pytest.raises(ValueError, match="velocity_field"):
         an.pointwise_velocity_field(ds)
+
+
+def test_fd_deformation_study_measures_d_as_the_solver_does():
+    """runs/fd_deformation.py's per-frame D: spectrally the solver's own deformation
+    tensor (Parseval, eq. 9) on the same field; by central differences the same to
+    second order in h (the error falls by about four when h halves)."""
+    import sys
+    from pathlib import Path
+
+    sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "runs"))
+    import fd_deformation as fdd
+
+    from spectralcells import physics
+    from spectralcells.grid import Grid
+
+    def ellipses(n):
+        h = 24.0 / n
+        x = np.arange(n) * h
+        X, Y = np.meshgrid(x, x)
+        a = [(12.0, 11.0, 5.0, 3.0, 0.4), (6.0, 17.0, 3.5, 2.5, -1.0)]
+        phi = [0.5 * (1 + np.tanh((1 - np.sqrt((((X - cx) * np.cos(t) + (Y - cy) *
+                                                   np.sin(t)) / rx) ** 2 +
+                                                 ((-(X - cx) * np.sin(t) + (Y - cy) *
+                                                   np.cos(t)) / ry) ** 2)) * 3.0))
+               for cx, cy, rx, ry, t in a]
+        return np.array(phi)
+
+    g = Grid((24.0, 24.0), 0.5, planner="estimate", wisdom=False)
+    phi = ellipses(48)
+    Dxx, Dxy = physics.deformation_tensor(g.rfft2(phi), g)
+    spectral = fdd.deformation_per_frame([phi], 24.0, "spectral")[0]
+    # (1e-8 apart: the real-space gradient keeps half of the Nyquist mode Parseval drops)
+    assert spectral == pytest.approx(float(np.mean(np.hypot(Dxx, Dxy))), rel=1e-6)
+    errs = [abs(fdd.deformation_per_frame([ellipses(n)], 24.0, "central")[0] - spectral)
+            for n in (48, 96)]
+    assert errs[1] < errs[0] / 3.0
