@@ -76,23 +76,56 @@ def states(rs):
     return ", ".join(f"{k} {v}" if len(c) > 1 else k for k, v in sorted(c.items()))
 
 
+def windows_of(rs):
+    """The windows the finished seeds of a point ran on, ``"32"`` or ``"32, 32, 48"``
+    where they differ (blank without a ``numerics.window`` column)."""
+    w = [num(r["numerics.window"]) for r in rs
+         if r.get("state") != "diverged" and r.get("numerics.window")]
+    if not w:
+        return ""
+    return f"{w[0]:g}" if len(set(w)) == 1 else ", ".join(f"{v:g}" for v in sorted(w))
+
+
 def t_line(rows, x, xlabel):
     body = []
+    show_windows = any(r.get("numerics.window") for r in rows)
     for (group, xv), rs in points(rows, x).items():
         ran = [r for r in rs if r.get("state") != "diverged"]
         cells = [group[0], group[1], f"{xv:g}", str(len(ran))]
+        if show_windows:
+            cells.append(windows_of(rs))
         for o in OBS:
             cells.append(pm(*mean_se(r[o] for r in rs)[:2]))
         rate = mean_se(r["rearrangement_rate"] for r in rs)[0]
         cells.append("" if not math.isfinite(rate) else "jammed" if rate < 0.15 else "liquid")
         cells.append(states(rs))
         body.append(cells)
-    return table(["velocity", "polarity", xlabel, "seeds", "rate (cells/time)", "D", "V",
-                  "V_a", "by the rate", "state label"], body)
+    return table(["velocity", "polarity", xlabel, "seeds"] + (["windows"] if show_windows
+                                                              else [])
+                 + ["rate (cells/time)", "D", "V", "V_a", "by the rate", "state label"], body)
+
+
+def set_value(sweep: str, key: str):
+    """``key``'s value in the ``[set]`` of ``runs/sweeps/SWEEP.toml`` (``None``)."""
+    from spectralcells._toml import tomllib
+
+    p = ROOT / "runs" / "sweeps" / f"{sweep}.toml"
+    if not p.is_file():
+        return None
+    return tomllib.loads(p.read_text()).get("set", {}).get(key)
 
 
 def zeta_rows():
-    return read_all(ZETA_SWEEPS)
+    """The zeta lines' rows, each with the window it ran on (``numerics.window``: its
+    row's where a ``[[where]]`` set it, else its sweep's ``[set]``)."""
+    out = []
+    for name in ZETA_SWEEPS:
+        window = set_value(name, "numerics.window")
+        for r in read(name):
+            if not r.get("numerics.window") and window is not None:
+                r = {**r, "numerics.window": f"{window:g}"}
+            out.append(r)
+    return out
 
 
 def t_zeta_line(_):
