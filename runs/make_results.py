@@ -260,6 +260,32 @@ def t_window_check(_):
         if body else "(not run yet)\n"
 
 
+def t_window_size(_):
+    """The rigid zeta lines' points run on windows of 32 (``zeta_line_w32.csv``: the
+    runs that finished there before the lines' ``[[where]]`` moved ``zeta >= 0.02`` to
+    48) against the same points on 48, seeds averaged."""
+    small = ran(read("zeta_line_w32"))
+    if not small:
+        return "(not run yet)\n"
+    large = [r for r in ran(zeta_rows()) if r.get("numerics.window") == "48"
+             and r["model.velocity"] == "cell"]
+    body = []
+    for (group, zeta), rs in points(small, "model.zeta").items():
+        big = [r for r in large if r["model.polarity.mode"] == group[1]
+               and num(r["model.zeta"]) == zeta]
+        cells = [group[1], f"{zeta:g}", f"{len(rs)} / {len(big)}"]
+        for o in OBS:
+            a, sa, _ = mean_se(r[o] for r in rs)
+            b, sb, _ = mean_se(r[o] for r in big)
+            cells += [pm(a, sa), pm(b, sb),
+                      f"{b / a - 1:+.1%}" if big and math.isfinite(b) else ""]
+        body.append(cells)
+    heads = ["polarity", "zeta", "seeds: 32 / 48"]
+    for o in ("rate", "D", "V", "V_a"):
+        heads += [f"{o}: 32", f"{o}: 48", f"{o}: 48 against 32"]
+    return table(heads, body)
+
+
 def t_fd_deformation(_):
     """``runs/fd_deformation.py``: D of the spectral solver and of the FD reference from
     the same layer, each at ``h``, at 10 time units and averaged over the run's second
@@ -1195,7 +1221,7 @@ TABLES = {"zeta_line": t_zeta_line, "discrepancy": t_discrepancy, "fig4ab": t_fi
           "fig2c_axes": t_fig2c_axes, "claims": t_claims, "alpha_line": t_alpha_line,
           "fig3": t_fig3, "fig3_lines": t_fig3_lines, "fig3_zeta_lines": t_fig3_zeta_lines, "box_check_local": t_box_check_local, "stabilised": t_stabilised,
           "movies": t_movies, "polar": t_polar, "diagrams": t_diagrams,
-          "fd_deformation": t_fd_deformation}
+          "fd_deformation": t_fd_deformation, "window_size": t_window_size}
 
 
 def figure_line(rows, x, path, title, paper_x=None):
