@@ -76,9 +76,13 @@ def known_error(scene) -> tuple[float, str]:
     want = {"scheme": t.scheme, "dt": t.dt}
     if scene.model.velocity == "local":
         if nu.stabiliser:
-            found, measure = [r for r in _rows("stabiliser.csv")
+            # stabiliser.csv is float64 (no dtype column); stabiliser_float32.csv the
+            # settings measured in single precision
+            found, measure = [r for r in _rows("stabiliser.csv") + _rows(
+                                  "stabiliser_float32.csv")
                               if r["velocity"] == "local" and _same(r["stabiliser"],
                                                                      nu.stabiliser)
+                              and r.get("dtype", "float64") == nu.dtype
                               and nu.window == 32.0], "stabiliser"
         elif nu.dtype == "float64":
             found, measure = [r for r in _rows("local_dt.csv") if _same(r["window"], nu.window)],\
@@ -443,10 +447,16 @@ def suite(quick: bool, threads=(1, 2), relax_paper=PAPER_RELAX):
                             window=WINDOW, reps=20, overrides=local))
     cases.append(paper_case(scene="paper-local-window", dt=IMPLICIT_DT, scheme="sbdf2",
                             relax=SCALING_RELAX, window=WINDOW, reps=20, overrides=local))
-    # its fastest setting below the FD reference's error: the stabilised SBDF2 at dt = 2
+    # its fastest setting below the FD reference's error: the stabilised SBDF2 at dt = 2,
+    # in float64 and in float32 (the same error to six digits: stabiliser_float32.csv),
+    # the latter at every thread count (the whole protocol's setting)
+    stab = {**local, "numerics.stabiliser": 0.5}
     cases.append(paper_case(scene="paper-local-window", dt=2.0, scheme="sbdf2",
-                            relax=SCALING_RELAX, window=WINDOW, reps=20,
-                            overrides={**local, "numerics.stabiliser": 0.5}))
+                            relax=SCALING_RELAX, window=WINDOW, reps=20, overrides=stab))
+    for th in threads:
+        cases.append(paper_case(scene="paper-local-window", dt=2.0, scheme="sbdf2",
+                                dtype="float32", threads=th, relax=SCALING_RELAX,
+                                window=WINDOW, reps=20, overrides=stab))
     if quick:
         return cases
     for th in threads:

@@ -108,5 +108,13 @@ def test_error_column_reads_the_study_that_measured_the_setting():
     e, measure = err(**{"model.velocity": "local", "time.dt": 2.0, "time.scheme": "sbdf2",
                         "numerics.window": 32, "numerics.stabiliser": 0.5})
     assert measure == "stabiliser" and 1e-3 < e < 0.0439   # below the FD reference's
+    # in single precision: its own measurement (stabiliser_float32.csv), not float64's
+    e32, m32 = err(**{"model.velocity": "local", "time.dt": 2.0, "time.scheme": "sbdf2",
+                      "numerics.window": 32, "numerics.stabiliser": 0.5,
+                      "numerics.dtype": "float32"})
+    assert m32 == "stabiliser" and e32 != e and abs(e32 - e) < 1e-4 * e
+    assert math.isnan(err(**{"model.velocity": "local", "time.dt": 1.0,
+                             "time.scheme": "sbdf2", "numerics.window": 32,
+                             "numerics.stabiliser": 0.5, "numerics.dtype": "float32"})[0])
     assert math.isnan(err(**{"time.dt": 0.1})[0])            # never measured
     assert math.isnan(bench.known_error(bench.bench_scene(58, 54.0))[0])   # not the paper's

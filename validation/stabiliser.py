@@ -3,6 +3,8 @@ and the largest accurate ``dt`` against ``S``, in both formulations, on windows 
 
     python validation/stabiliser.py            # results/stabiliser.csv
     python validation/stabiliser.py --quick    # the local formulation, SBDF2 only
+    python validation/stabiliser.py --quick --dtype float32 --stabilisers 0.5 --dts 2 \
+        --csv stabiliser_float32.csv           # one setting in single precision
 
 The stabiliser moves ``S u`` from the explicit to the implicit side of the IMEX scheme
 (:mod:`spectralcells.timestepping`). Without it the step is bounded by the stiff
@@ -37,6 +39,12 @@ STABILISERS = (0.0, 0.5, 1.0, 2.0)
 def main(argv=None):
     p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     p.add_argument("--quick", action="store_true", help="local formulation, SBDF2 only")
+    p.add_argument("--dtype", default="float64", choices=["float64", "float32"],
+                   help="the runs' precision (the reference stays float64)")
+    p.add_argument("--dts", type=float, nargs="+", default=list(DTS))
+    p.add_argument("--stabilisers", type=float, nargs="+", default=list(STABILISERS))
+    p.add_argument("--csv", help="file name in validation/results (default "
+                                 "stabiliser.csv, stabiliser_quick.csv with --quick)")
     a = p.parse_args(argv)
     formulations = ("local",) if a.quick else ("local", "cell")
     schemes = ("sbdf2",) if a.quick else ("sbdf1", "sbdf2")
@@ -50,9 +58,10 @@ def main(argv=None):
         ref = cached(CACHE / f"{velocity}-reference-W32-T24.pkl",
                      lambda: run_spectral(ref_s, phi0, theta0, frames=1))
         for scheme in schemes:
-            for S in STABILISERS:
-                for dt in DTS:
-                    over = {"time.dt": dt, "time.scheme": scheme, "numerics.stabiliser": S}
+            for S in a.stabilisers:
+                for dt in a.dts:
+                    over = {"time.dt": dt, "time.scheme": scheme, "numerics.stabiliser": S,
+                            "numerics.dtype": a.dtype}
                     r = run_spectral(base.with_overrides(over), phi0, theta0, frames=1)
                     e = phi_error(r, ref) if r.stable else math.nan
                     ok, note, _ = holds(base.with_overrides(
@@ -60,12 +69,12 @@ def main(argv=None):
                         phi0, theta0)
                     rows.append(dict(velocity=velocity, scheme=scheme, stabiliser=S, dt=dt,
                                      error=e, held=ok, guard=note,
-                                     wall_s_per_time=r.wall_per_time))
+                                     wall_s_per_time=r.wall_per_time, dtype=a.dtype))
                     print(f"{velocity:5s} {scheme} S = {S:<4g} dt = {dt:<4g} error {e:.3e} "
                           f"{'holds' if ok else 'fails: ' + note}", flush=True)
                     if not ok:
                         break
-    name = "stabiliser_quick.csv" if a.quick else "stabiliser.csv"
+    name = a.csv or ("stabiliser_quick.csv" if a.quick else "stabiliser.csv")
     print(f"wrote {write_rows(RESULTS / name, rows)}")
 
 
