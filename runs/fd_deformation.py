@@ -10,14 +10,15 @@ in a second column, so that the measure itself is not what differs).
 
 The layer: the quarter box (58 cells in 54 x 54, R = 4, the paper's packing, relaxed for
 300 time units by the spectral solver), rigid cells, ``alpha = omega = 0.01``, ``J_pol =
-0.12``, the velocity rule without polarity noise (the issue's comparison row), at
+0.12``, the velocity rule without polarity noise (the published-code comparison of
+runs/RESULTS.md, item 7 of the zeta discrepancy), at
 ``zeta`` = 0 and 0.005. Both solvers on the whole box. D is intensive, so the quarter
 box keeps the FD runs to minutes.
 
     python runs/fd_deformation.py                 # about 3 min on one core
-    python runs/fd_deformation.py --spacing 0.5 --duration 50 --zeta 0 --append
+    python runs/fd_deformation.py --spacing 0.5 --duration 50 --zeta 0 --append  # ~6 min
 
-Writes ``runs/results/fd_deformation.csv`` (one row per solver, zeta and frame) and
+Writes ``runs/results/fd_deformation.csv`` (one row per solver, h, zeta and frame) and
 prints the ratio FD / spectral of D averaged over the second half of the run.
 """
 from __future__ import annotations
