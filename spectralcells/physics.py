@@ -64,6 +64,15 @@ def _model_terms(n, lam, gamma, kappa, mu, omega, R):
 # ----------------------------------------------------------------------------------------
 # free energy and its full functional derivative (tests, diagnostics, local velocity)
 
+def parseval_k2_table(grid):
+    """``interleave(parseval_w k^2)`` of ``grid`` in double precision: the table by
+    which the fused free-energy kernels (:func:`spectralcells.kernels.one_cell_terms`,
+    ``free_energy_terms``) take ``int |grad phi|^2`` from the spectra."""
+    from . import kernels
+
+    return kernels.interleave((grid.parseval_w * grid.k2).astype(np.float64))
+
+
 def one_cell_integrals(phi, phih, grid, wk2=None):
     """``(well, grad2)``: ``sum_i int 4 phi_i^2 (1-phi_i)^2`` and ``sum_i int |grad
     phi_i|^2`` of fields ``phi`` with spectra ``phih`` on ``grid`` (the box or each
@@ -76,7 +85,7 @@ def one_cell_integrals(phi, phih, grid, wk2=None):
         grad2 = float(np.sum(grid.parseval_w * grid.k2 * (phih.real ** 2 + phih.imag ** 2)))
         return 4.0 * float(np.sum((phi * (1 - phi)) ** 2)) * grid.dA, grad2
     if wk2 is None:
-        wk2 = kernels.interleave((grid.parseval_w * grid.k2).astype(np.float64))
+        wk2 = parseval_k2_table(grid)
     well, grad2 = kernels.one_cell_terms(phi, np.ascontiguousarray(phih).view(grid.dtype), wk2)
     return well * grid.dA, grad2
 
@@ -116,7 +125,7 @@ def free_energy_fused(phi, phih, area, grid, terms):
 
     if not kernels.AVAILABLE:
         return terms.free_energy(energy_integrals(phi, phih, area, grid))
-    wk2 = kernels.interleave((grid.parseval_w * grid.k2).astype(np.float64))
+    wk2 = parseval_k2_table(grid)
     a = np.ascontiguousarray(phih).view(grid.dtype)
     well, grad2, gS, rep = kernels.free_energy_terms(phi, a, wk2)
     many = phi.shape[0] > 1

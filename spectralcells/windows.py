@@ -257,7 +257,7 @@ class Windows:
         integrals on each window, the pair integrals through sums on the grid."""
         cg = self.cell_grid
         if self._wk2 is None and _kernels.AVAILABLE:
-            self._wk2 = _kernels.interleave((cg.parseval_w * cg.k2).astype(np.float64))
+            self._wk2 = physics.parseval_k2_table(cg)
         well, grad2 = physics.one_cell_integrals(phi, phih, cg, self._wk2)
         pairs = gS = 0.0
         if phi.shape[0] > 1:
