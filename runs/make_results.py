@@ -32,7 +32,7 @@ LABELS = {"rearrangement_rate": "rearrangement rate", "deformation": "deformatio
 PAPER_CELLS = 233
 # the sweeps of the zeta line (Figs. 4c, 5a, 6b, 6d): both formulations, all polarity rules
 ZETA_SWEEPS = ("zeta_line", "zeta_line_rules", "zeta_line_local", "zeta_line_local_w48",
-               "zeta_line_local_strong", "zeta_line_local_rules")
+               "zeta_line_local_strong", "zeta_line_local_rules", "zeta_line_local_rules_w48")
 # the alpha line at zeta = 0.005 (Figs. 5c, 6a, 6c): rigid cells; the local formulation at
 # dt = 1 and 0.5
 ALPHA_SWEEPS = ("alpha_line_zeta0.005", "alpha_line_local_zeta0.005", "alpha_line_local_strong")
@@ -374,6 +374,8 @@ def read_all(names):
 
 # the local formulation's zeta line (shape rule) on 233 cells, and on 58
 LOCAL_LINE = ("zeta_line_local", "zeta_line_local_w48", "zeta_line_local_strong")
+# its velocity and Brownian rules (windows of 32 to zeta = 0.02, of 48 above)
+LOCAL_RULES = ("zeta_line_local_rules", "zeta_line_local_rules_w48")
 SMALL_LINE = ("size_local_58", "size_local_58_box")
 
 
@@ -392,9 +394,9 @@ def t_crossover(_):
              ("cell", "brownian", 233, [r for r in read("zeta_line_rules")
                                         if r["model.polarity.mode"] == "brownian"]),
              ("local", "shape", 233, local_line()),
-             ("local", "velocity", 233, [r for r in ran(read("zeta_line_local_rules"))
+             ("local", "velocity", 233, [r for r in ran(read_all(LOCAL_RULES))
                                          if r["model.polarity.mode"] == "velocity"]),
-             ("local", "brownian", 233, [r for r in ran(read("zeta_line_local_rules"))
+             ("local", "brownian", 233, [r for r in ran(read_all(LOCAL_RULES))
                                          if r["model.polarity.mode"] == "brownian"]),
              ("local", "shape, stabilised SBDF2 at dt = 2", 233,
               ran(read("zeta_line_local_s05"))),
@@ -625,7 +627,7 @@ def rigid_zeta(mode="shape"):
 
 
 def local_zeta(mode="shape"):
-    return local_line() if mode == "shape" else rule_rows(read("zeta_line_local_rules"), mode)
+    return local_line() if mode == "shape" else rule_rows(read_all(LOCAL_RULES), mode)
 
 
 def both(text):

@@ -20,7 +20,7 @@ sweep() {
 # [[where]]), then the rest
 sweep zeta_line_rules --retry-failed "$@"
 sweep zeta_line --retry-failed "$@"
-for s in zeta_line_local_w48 fig2c_local; do sweep $s "$@"; done
+for s in zeta_line_local_w48 zeta_line_local_rules_w48 fig2c_local; do sweep $s "$@"; done
 # Fig. 3c-f from the shape diagram's alpha = 0 column and zeta = 0 row (Voronoi fields
 # from the per-cell series; the run files must still be on this machine)
 runs=$(ls out/sweeps/fig2c_local/seed=*_zeta=0_alpha=*.nc \
