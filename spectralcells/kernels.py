@@ -672,7 +672,7 @@ def _inline(fn):
 def _sum_row(phi, lap, i, j, gj, o, NX, dxx, dxy, adh, stress, pressure, Q, Q4, S, LS, T,
              SXX, SXY):
     """Adds row ``j`` of cell ``i`` (box row ``gj``, first box column ``o``) to the sums
-    of :func:`cell_sums`; the serial pass and the one partitioned by rows share it."""
+    of :func:`cell_sums`; the serial pass and the one partitioned into bands share it."""
     wx = phi.shape[2]
     split = _pieces(o, wx, NX)
     for piece in range(2):
@@ -743,44 +743,22 @@ def cell_sums(phi, lap, oy, ox, order, Dxx, Dxy, adh, stress, pressure, NY, NX):
 
 
 @_jit
-def _window_row(gj, o, w, n):
-    """The row of a window from box row ``o`` that is box row ``gj`` (``-1``: none)."""
-    j = gj - o
-    j = j + n if j < 0 else j
-    return j if j < w else -1
-
-
-@_jit
-def _row_cells(oy, order, wy, NY):
-    """Which cells cover each box row, in ``order``: row ``r``'s are
-    ``cells[start[r]:start[r + 1]]`` (positions in ``order``), so that a pass
-    partitioned by rows visits only those (``cells x window rows`` entries, not ``cells
-    x box rows``)."""
-    n = order.shape[0]
-    start = np.zeros(NY + 1, np.int64)
-    for ii in range(n):
-        o = oy[order[ii]]
-        for j in range(wy):
-            start[_wrap(o, j, NY) + 1] += 1
-    for r in range(NY):
-        start[r + 1] += start[r]
-    fill = start[:NY].copy()
-    cells = np.empty(start[NY], np.int64)
-    for ii in range(n):
-        o = oy[order[ii]]
-        for j in range(wy):
-            r = _wrap(o, j, NY)
-            cells[fill[r]] = ii
-            fill[r] += 1
-    return start, cells
+def _band(b, nb, NY):
+    """Box rows ``[r0, r1)`` of band ``b`` of ``nb``."""
+    return (b * NY) // nb, ((b + 1) * NY) // nb
 
 
 @_rows
-def _cell_sums_rows(phi, lap, oy, ox, order, Dxx, Dxy, adh, stress, pressure, NY, NX):
-    """:func:`cell_sums` partitioned by box rows, for several threads: each thread owns
-    rows of the sums and adds to them the rows of the cells that cover them, in
-    ``order``, so every point gets its terms in the serial kernel's order (the same
-    numbers, bit for bit)."""
+def _cell_sums_bands(phi, lap, oy, ox, order, Dxx, Dxy, adh, stress, pressure, NY, NX,
+                     nb):
+    """:func:`cell_sums` partitioned into ``nb`` bands of box rows, one per thread: each
+    thread owns a band of the sums and visits every cell in ``order``, adding the rows
+    of its window that fall in the band, so every point gets its terms in the serial
+    kernel's order (the same numbers, bit for bit). A thread reads each window's rows
+    one after the other, as the serial pass does; visiting box row after box row
+    instead (each row's covering cells) read 233 windows a row at a time and gained
+    1.0-1.3 times at two threads where the bands gain 1.3-1.7
+    (validation/pass_costs.py --scatter)."""
     n, wy, wx = phi.shape
     Q = np.zeros((NY, NX), dtype=phi.dtype)
     Q4 = S = LS = T = SXX = SXY = Q
@@ -794,33 +772,37 @@ def _cell_sums_rows(phi, lap, oy, ox, order, Dxx, Dxy, adh, stress, pressure, NY
     if stress:
         SXX = np.zeros((NY, NX), dtype=phi.dtype)
         SXY = np.zeros((NY, NX), dtype=phi.dtype)
-    start, cells = _row_cells(oy, order, wy, NY)
-    for row in prange(NY):
-        gj = np.uintp(row)
-        for c in range(start[row], start[row + 1]):
-            i = np.uintp(order[cells[c]])
-            j = _window_row(row, oy[i], wy, NY)
-            _sum_row(phi, lap, i, j, gj, ox[i], NX, Dxx[i], Dxy[i], adh, stress, pressure,
-                     Q, Q4, S, LS, T, SXX, SXY)
+    for b in prange(nb):
+        r0, r1 = _band(b, nb, NY)
+        for ii in range(n):
+            i = np.uintp(order[ii])
+            for j in range(wy):
+                gj = _wrap(oy[i], j, NY)
+                if r0 <= gj < r1:
+                    _sum_row(phi, lap, i, j, np.uintp(gj), ox[i], NX, Dxx[i], Dxy[i], adh,
+                             stress, pressure, Q, Q4, S, LS, T, SXX, SXY)
     return Q, Q4, S, LS, T, SXX, SXY
 
 
 @_rows
-def _cover_rows(phi, oy, ox, order, thr, cnt, occ):
-    """The point cover of :func:`local_rate` (``cover``) partitioned by box rows, for
-    several threads: each point lists its cells in ``order``, as the serial pass does.
-    Returns the count of ignored entries."""
+def _cover_bands(phi, oy, ox, order, thr, cnt, occ, nb):
+    """The point cover of :func:`local_rate` (``cover``) partitioned into ``nb`` bands
+    of box rows, as :func:`_cell_sums_bands`: each point lists its cells in ``order``,
+    as the serial pass does. Returns the count of ignored entries."""
     n, wy, wx = phi.shape
     NY, NX = cnt.shape
     dropped = 0
-    start, cells = _row_cells(oy, order, wy, NY)
-    for row in prange(NY):
-        for k in range(NX):
-            cnt[row, k] = 0
-        for c in range(start[row], start[row + 1]):
-            i = order[cells[c]]
-            j = _window_row(row, oy[i], wy, NY)
-            dropped += _cover_row(phi, i, j, row, ox[i], NX, thr, cnt, occ)
+    for b in prange(nb):
+        r0, r1 = _band(b, nb, NY)
+        for row in range(r0, r1):
+            for k in range(NX):
+                cnt[row, k] = 0
+        for ii in range(n):
+            i = order[ii]
+            for j in range(wy):
+                gj = _wrap(oy[i], j, NY)
+                if r0 <= gj < r1:
+                    dropped += _cover_row(phi, i, j, gj, ox[i], NX, thr, cnt, occ)
     return dropped
 
 
@@ -981,8 +963,9 @@ class Kernels:
     One thread: the module's serial kernels themselves. More: each kernel's loop over
     cells runs on numba's threads, and what sums over cells into one array (the box's
     sums, the point cover, the active-stress spectra, the rank-one solve's total) runs as
-    a pass of its own partitioned by rows, each thread owning rows of the result and
-    adding the cells in the serial order, so nothing races and those sums are the
+    a pass of its own partitioned by rows (the box's sums and the cover: by bands of
+    rows, one per thread), each thread owning rows of the result and adding the cells
+    in the serial order, so nothing races and those sums are the
     serial ones bit for bit; per-cell integrals (areas, ``D``, forces) may be
     vectorised differently, to round-off (``tests/test_parallel.py``). The number of numba threads is set, for the calling
     thread, to ``threads`` (at most ``NUMBA_NUM_THREADS``, the cores by default) before
@@ -1019,7 +1002,7 @@ class Kernels:
         if not self.parallel:
             return cell_sums(*args)
         self._go()
-        return _cell_sums_rows(*args)
+        return _cell_sums_bands(*args, self._n)
 
     @staticmethod
     def pressure(*args):
@@ -1034,7 +1017,7 @@ class Kernels:
         self._go()
         dropped = 0
         if cover and coupled:
-            dropped = _cover_rows(phi, oy, ox, order, thr, cnt, occ)
+            dropped = _cover_bands(phi, oy, ox, order, thr, cnt, occ, self._n)
         elif cover:
             cnt[:, :] = 0      # as the serial pass: an empty cover
         _local_rate_parallel(phi, lap, oy, ox, order, poly, q, ls, l, Q, LS, Gx, Gy,

@@ -67,14 +67,14 @@ def profile_one(steps: int, threads: int, sets) -> dict:
 
 def key(path: str, name: str) -> str:
     """A function's row: ``module:function``, a kernel's parallel compilation under its
-    serial name (``kernels:_local_rate_parallel`` and ``kernels:_cell_sums_rows`` are
+    serial name (``kernels:_local_rate_parallel`` and ``kernels:_cell_sums_bands`` are
     ``kernels:local_rate`` and ``kernels:cell_sums``). FFTW's transforms (compiled
     Cython, which the profiler does not see) count in the Python function that calls
     them (``model:_fields``: the inverse ones, ``model:_forward``: the forward)."""
     if path == "~":
         return name.strip("<>").replace("built-in method ", "")
     if Path(path).stem == "kernels":
-        for suffix in ("_parallel", "_rows"):
+        for suffix in ("_parallel", "_rows", "_bands"):
             if name.startswith("_") and name.endswith(suffix):
                 name = name[1:-len(suffix)]
     return f"{Path(path).stem}:{name}"
