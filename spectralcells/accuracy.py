@@ -55,19 +55,24 @@ from .timestepping import History, IMEXScheme, Level
 # to 0.75. The pointwise formulation has not been measured apart; its shipped sweep
 # (runs/sweeps/zeta_line_local.toml) runs SBDF2 at 1, so it takes the same limits.
 ACCURATE_DT = {"sbdf1": 1.0, "sbdf2": 1.0, "cnab2": 0.75}
-# SBDF2 with numerics.stabiliser >= 0.5: the largest dt whose error stays below the FD
-# reference's, by formulation (validation/stabiliser.py, docs/numerics.md).
-ACCURATE_DT_STABILISED = {("sbdf2", "local"): 2.0, ("sbdf2", "cell"): 3.0}
+# SBDF2 with numerics.stabiliser S: the largest dt whose error stays below the FD
+# reference's, by formulation and S (validation/stabiliser.py, docs/numerics.md's
+# table; the error grows with S). Below S = 0.5 the plain scheme's limit holds (at
+# S = 0 it rings beyond dt = 1).
+ACCURATE_DT_STABILISED = {("sbdf2", "local"): {0.5: 2.5, 1.0: 2.0, 2.0: 1.5},
+                          ("sbdf2", "cell"): {0.5: 3.0, 1.0: 2.0, 2.0: 2.0}}
 
 
 def accurate_dt(scene) -> float | None:
     """The largest accurate ``time.dt`` for the scene's scheme, formulation and
-    stabiliser (``None``: not measured)."""
-    scheme = scene.time.scheme
-    if scene.numerics.stabiliser >= 0.5:
-        found = ACCURATE_DT_STABILISED.get((scheme, scene.model.velocity))
-        if found is not None:
-            return found
+    stabiliser (``None``: not measured). A stabiliser between two measured ones takes
+    the larger one's limit (the smaller step), one beyond the last measured the plain
+    scheme's."""
+    scheme, S = scene.time.scheme, scene.numerics.stabiliser
+    table = ACCURATE_DT_STABILISED.get((scheme, scene.model.velocity), {})
+    above = [s for s in table if s >= S]
+    if S >= min(table, default=float("inf")) and above:
+        return table[min(above)]
     return ACCURATE_DT.get(scheme)
 
 

@@ -45,6 +45,9 @@ COLUMNS = ["scene", "cells", "grid", "threads", "dtype", "scheme", "dt", "ms_per
 WINDOW = 32.0
 # the recommended step with the implicit velocity coupling (docs/performance.md)
 IMPLICIT_DT = 1.0
+# the local formulation's largest step below the FD reference's error, stabilised SBDF2
+# with S = 0.5 (accuracy.ACCURATE_DT_STABILISED, docs/numerics.md)
+FASTEST_LOCAL_DT = 2.5
 
 
 # the committed studies that measured the error of a setting (a source checkout has them)
@@ -57,6 +60,21 @@ def _rows(name):
         return []
     with open(path, newline="") as fh:
         return list(csv.DictReader(fh))
+
+
+def _stabiliser_rows():
+    """validation/stabiliser.py's rows: stabiliser.csv (float64, no dtype column) and
+    stabiliser_float32.csv (settings measured in single precision), and the rungs that
+    do not divide their 24 time units (``*_dt2.5.csv``, over 20) where those lack them."""
+    rows = _rows("stabiliser.csv") + _rows("stabiliser_float32.csv")
+
+    def key(r):
+        return (r["velocity"], r["scheme"], float(r["stabiliser"]), float(r["dt"]),
+                r.get("dtype", "float64"))
+
+    have = {key(r) for r in rows}
+    return rows + [r for r in _rows("stabiliser_dt2.5.csv") + _rows(
+        "stabiliser_float32_dt2.5.csv") if key(r) not in have]
 
 
 def known_error(scene) -> tuple[float, str]:
@@ -76,10 +94,7 @@ def known_error(scene) -> tuple[float, str]:
     want = {"scheme": t.scheme, "dt": t.dt}
     if scene.model.velocity == "local":
         if nu.stabiliser:
-            # stabiliser.csv is float64 (no dtype column); stabiliser_float32.csv the
-            # settings measured in single precision
-            found, measure = [r for r in _rows("stabiliser.csv") + _rows(
-                                  "stabiliser_float32.csv")
+            found, measure = [r for r in _stabiliser_rows()
                               if r["velocity"] == "local" and _same(r["stabiliser"],
                                                                      nu.stabiliser)
                               and r.get("dtype", "float64") == nu.dtype
@@ -447,14 +462,15 @@ def suite(quick: bool, threads=(1, 2), relax_paper=PAPER_RELAX):
                             window=WINDOW, reps=20, overrides=local))
     cases.append(paper_case(scene="paper-local-window", dt=IMPLICIT_DT, scheme="sbdf2",
                             relax=SCALING_RELAX, window=WINDOW, reps=20, overrides=local))
-    # its fastest setting below the FD reference's error: the stabilised SBDF2 at dt = 2,
-    # in float64 and in float32 (the same error to six digits: stabiliser_float32.csv),
-    # the latter at every thread count (the whole protocol's setting)
+    # its fastest setting below the FD reference's error: the stabilised SBDF2 at
+    # dt = 2.5, in float64 and in float32 (the same error to four digits:
+    # stabiliser_float32_dt2.5.csv), the latter at every thread count (the whole
+    # protocol's setting)
     stab = {**local, "numerics.stabiliser": 0.5}
-    cases.append(paper_case(scene="paper-local-window", dt=2.0, scheme="sbdf2",
+    cases.append(paper_case(scene="paper-local-window", dt=FASTEST_LOCAL_DT, scheme="sbdf2",
                             relax=SCALING_RELAX, window=WINDOW, reps=20, overrides=stab))
     for th in threads:
-        cases.append(paper_case(scene="paper-local-window", dt=2.0, scheme="sbdf2",
+        cases.append(paper_case(scene="paper-local-window", dt=FASTEST_LOCAL_DT, scheme="sbdf2",
                                 dtype="float32", threads=th, relax=SCALING_RELAX,
                                 window=WINDOW, reps=20, overrides=stab))
     if quick:

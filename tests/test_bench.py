@@ -116,5 +116,12 @@ def test_error_column_reads_the_study_that_measured_the_setting():
     assert math.isnan(err(**{"model.velocity": "local", "time.dt": 1.0,
                              "time.scheme": "sbdf2", "numerics.window": 32,
                              "numerics.stabiliser": 0.5, "numerics.dtype": "float32"})[0])
+    # a rung measured apart (dt = 2.5 over 20 time units), in both precisions; its
+    # run of dt = 2 does not make that setting's number ambiguous
+    for dtype in ("float64", "float32"):
+        e25, m25 = err(**{"model.velocity": "local", "time.dt": bench.FASTEST_LOCAL_DT,
+                          "time.scheme": "sbdf2", "numerics.window": 32,
+                          "numerics.stabiliser": 0.5, "numerics.dtype": dtype})
+        assert m25 == "stabiliser" and e < e25 < 0.0439
     assert math.isnan(err(**{"time.dt": 0.1})[0])            # never measured
     assert math.isnan(bench.known_error(bench.bench_scene(58, 54.0))[0])   # not the paper's

@@ -1,5 +1,7 @@
 """The scheme's stabiliser (``numerics.stabiliser``): consistent, of the scheme's order,
 stable where the plain scheme is not, the same on the fused and the NumPy paths."""
+from pathlib import Path
+
 import numpy as np
 import pytest
 
@@ -7,6 +9,8 @@ from conftest import assert_close, make_scene
 from spectralcells.backend import NumpyBackend
 from spectralcells.scene import SceneError
 from spectralcells.timestepping import History, Integrator, get_scheme
+
+ROOT = Path(__file__).resolve().parents[1]
 
 
 class StiffMode:
@@ -116,8 +120,42 @@ def test_accurate_dt_follows_the_stabiliser():
         return accurate_dt(make_scene("", **over))
 
     assert lim(**{"time.scheme": "sbdf2"}) == 1.0
-    assert lim(**{"time.scheme": "sbdf2", "numerics.stabiliser": 0.5,
-                  "model.velocity": "local"}) == 2.0
+    local = {"time.scheme": "sbdf2", "model.velocity": "local"}
+    assert lim(**local, **{"numerics.stabiliser": 0.5}) == 2.5
+    # between two measured stabilisers, the larger one's (smaller) step
+    assert lim(**local, **{"numerics.stabiliser": 0.7}) == 2.0
+    assert lim(**local, **{"numerics.stabiliser": 2.0}) == 1.5
+    # beyond the last measured one, the plain scheme's
+    assert lim(**local, **{"numerics.stabiliser": 3.0}) == 1.0
     assert lim(**{"time.scheme": "sbdf2", "numerics.stabiliser": 0.5}) == 3.0
     assert lim(**{"time.scheme": "sbdf1", "numerics.stabiliser": 0.5}) == 1.0
     assert lim(**{"time.scheme": "sbdf2", "numerics.stabiliser": 0.25}) == 1.0
+
+
+def test_accurate_dt_table_is_the_measured_one():
+    """The accuracy guard's limits are the committed measurement's: for each
+    formulation and stabiliser, the largest held rung of validation/stabiliser.py whose
+    error is below the FD reference's (docs/numerics.md's table)."""
+    import csv
+
+    from spectralcells.accuracy import ACCURATE_DT_STABILISED
+
+    res = ROOT / "validation" / "results"
+
+    def rows(name):
+        with open(res / name, newline="") as fh:
+            return list(csv.DictReader(fh))
+
+    fd = {"local": float(next(r for r in rows("local_dt.csv") if r["window"] == "fd")["error"]),
+          "cell": float(next(r for r in rows("throughput.csv") if r["method"] == "fd"
+                             and r["dtype"] == "float64" and r["coupling"] == "implicit")["error"])}
+    best = {}
+    for r in rows("stabiliser.csv") + rows("stabiliser_dt2.5.csv"):
+        S = float(r["stabiliser"])
+        if r["scheme"] != "sbdf2" or S < 0.5 or r["held"] != "True":
+            continue
+        if float(r["error"]) < fd[r["velocity"]]:
+            key = (r["scheme"], r["velocity"])
+            best.setdefault(key, {})
+            best[key][S] = max(best[key].get(S, 0.0), float(r["dt"]))
+    assert best == ACCURATE_DT_STABILISED

@@ -5,6 +5,8 @@ and the largest accurate ``dt`` against ``S``, in both formulations, on windows 
     python validation/stabiliser.py --quick    # the local formulation, SBDF2 only
     python validation/stabiliser.py --quick --dtype float32 --stabilisers 0.5 --dts 2 \
         --csv stabiliser_float32.csv           # one setting in single precision
+    python validation/stabiliser.py --quick --stabilisers 0.5 --dts 2 2.5 --duration 20 \
+        --csv stabiliser_dt2.5.csv             # a rung that does not divide 24
 
 The stabiliser moves ``S u`` from the explicit to the implicit side of the IMEX scheme
 (:mod:`spectralcells.timestepping`). Without it the step is bounded by the stiff
@@ -14,9 +16,10 @@ bound moves out and the price is an error ``S`` times the scheme's extrapolation
 For each formulation, scheme and ``S`` the same two measures as validation/local.py,
 from the same cached relaxed layer:
 
-* accuracy: the validation monolayer over 24 time units (a multiple of every rung), relative L2 error of ``phi``
-  against SBDF2 at ``dt = 1/32`` without stabiliser on the same geometry;
-* stability: 96 time units at the paper's parameters (``zeta = 0.02, alpha = 0.05``)
+* accuracy: the validation monolayer over 24 time units (a multiple of every rung;
+  ``--duration`` for others), relative L2 error of ``phi`` against SBDF2 at ``dt =
+  1/32`` without stabiliser on the same geometry;
+* stability: 96 time units (the nearest whole number of steps) at the paper's parameters (``zeta = 0.02, alpha = 0.05``)
   under the solver's guards. The ``dt`` ladder stops at the first rung that fails.
 """
 from __future__ import annotations
@@ -43,19 +46,25 @@ def main(argv=None):
                    help="the runs' precision (the reference stays float64)")
     p.add_argument("--dts", type=float, nargs="+", default=list(DTS))
     p.add_argument("--stabilisers", type=float, nargs="+", default=list(STABILISERS))
+    p.add_argument("--duration", type=float, default=24.0,
+                   help="time units of the accuracy runs (a multiple of every dt)")
     p.add_argument("--csv", help="file name in validation/results (default "
                                  "stabiliser.csv, stabiliser_quick.csv with --quick)")
     a = p.parse_args(argv)
+    T = a.duration
+    for dt in a.dts:
+        if abs(T / dt - round(T / dt)) > 1e-9:
+            p.error(f"--duration {T:g} is not a multiple of dt = {dt:g}")
     formulations = ("local",) if a.quick else ("local", "cell")
     schemes = ("sbdf2",) if a.quick else ("sbdf1", "sbdf2")
     rows = []
     for velocity in formulations:
-        base = load_scene("monolayer", {"model.velocity": velocity, "time.duration": 24.0,
-                                        "time.output_interval": 24.0,
+        base = load_scene("monolayer", {"model.velocity": velocity, "time.duration": T,
+                                        "time.output_interval": T,
                                         "numerics.window": 32.0})
         phi0, theta0 = initial_fields(base)
         ref_s = base.with_overrides({"time.dt": 1 / 32, "time.scheme": "sbdf2"})
-        ref = cached(CACHE / f"{velocity}-reference-W32-T24.pkl",
+        ref = cached(CACHE / f"{velocity}-reference-W32-T{T:g}.pkl",
                      lambda: run_spectral(ref_s, phi0, theta0, frames=1))
         for scheme in schemes:
             for S in a.stabilisers:
@@ -64,12 +73,15 @@ def main(argv=None):
                             "numerics.dtype": a.dtype}
                     r = run_spectral(base.with_overrides(over), phi0, theta0, frames=1)
                     e = phi_error(r, ref) if r.stable else math.nan
+                    # 96 time units, or the nearest whole number of steps
+                    t_hold = dt * round(96.0 / dt)
                     ok, note, _ = holds(base.with_overrides(
-                        {**over, "time.duration": 96.0, "time.output_interval": 96.0}),
+                        {**over, "time.duration": t_hold, "time.output_interval": t_hold}),
                         phi0, theta0)
                     rows.append(dict(velocity=velocity, scheme=scheme, stabiliser=S, dt=dt,
                                      error=e, held=ok, guard=note,
-                                     wall_s_per_time=r.wall_per_time, dtype=a.dtype))
+                                     wall_s_per_time=r.wall_per_time, dtype=a.dtype,
+                                     duration=T))
                     print(f"{velocity:5s} {scheme} S = {S:<4g} dt = {dt:<4g} error {e:.3e} "
                           f"{'holds' if ok else 'fails: ' + note}", flush=True)
                     if not ok:

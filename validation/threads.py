@@ -16,8 +16,9 @@
    frames off unless ``--fields``) at the fastest settings whose error is below the FD
    reference's (``validation/results/throughput_windows.csv``, ``bench_local_quick.csv``):
 
-   - ``local``: ``model.velocity = "local"``, SBDF2, ``dt = 2``, stabiliser 0.5, windows
-     of 32 (error 2.29e-2; FD reference 6.28e-2);
+   - ``local``: ``model.velocity = "local"``, SBDF2, ``dt = 2.5``, stabiliser 0.5,
+     windows of 32 (error 3.37e-2 against the FD reference's 4.4e-2,
+     ``results/stabiliser_dt2.5.csv``; at ``dt = 3``, 4.59e-2, above it);
    - ``cell``: the default formulation, SBDF1, ``dt = 1``, windows of 32 (3.36e-2; at
      ``dt = 1.25``, 3.77e-2, the accuracy guard warns that the step is beyond SBDF1's
      largest accurate one);
@@ -59,7 +60,7 @@ import ab_step  # noqa: E402
 from _common import append_row  # noqa: E402
 
 PROTOCOLS = {
-    "local": {"model.velocity": "local", "time.scheme": "sbdf2", "time.dt": 2.0,
+    "local": {"model.velocity": "local", "time.scheme": "sbdf2", "time.dt": 2.5,
               "numerics.stabiliser": 0.5, "numerics.window": 32.0},
     "cell": {"time.scheme": "sbdf1", "time.dt": 1.0, "numerics.window": 32.0},
     "cell-stabilised": {"time.scheme": "sbdf2", "time.dt": 2.0, "numerics.stabiliser": 0.5,
