@@ -2,6 +2,8 @@
 kernels' numbers: the sums over cells, partitioned by rows, bit for bit; per-cell
 integrals, the layer and the step to round-off (a parallel kernel's sums may be
 vectorised differently, FFTW's threaded plans may round differently)."""
+import sys
+
 import numpy as np
 import pytest
 
@@ -221,18 +223,34 @@ def test_gradient_inputs_are_numpys_products(dtype, rng):
         assert np.array_equal(gx, phih * ikx) and np.array_equal(gy, phih * iky)
 
 
-@pytest.mark.parametrize("given, expected", [(None, "10000"), ("123", "123")])
-def test_openmp_spin_is_short_unless_the_user_sets_it(given, expected):
-    """pyFFTW's and numba's OpenMP runtimes both read GOMP_SPINCOUNT when they load:
-    the package shortens their spinning before pyFFTW's import (docs/performance.md,
-    "Threads"), and leaves a user's own value alone."""
+def _child(code, **env_over):
+    """``code`` run in a fresh interpreter with ``env_over`` (``None``: unset); its
+    stdout."""
     import os
     import subprocess
     import sys
 
-    env = {k: v for k, v in os.environ.items() if k != "GOMP_SPINCOUNT"}
-    if given is not None:
-        env["GOMP_SPINCOUNT"] = given
+    env = dict(os.environ)
+    for k, v in env_over.items():
+        env.pop(k, None)
+        if v is not None:
+            env[k] = v
+    return subprocess.run([sys.executable, "-c", code], env=env, capture_output=True,
+                          text=True, check=True).stdout.strip()
+
+
+SHARED = None if sys.platform.startswith("linux") else "0"
+
+
+@pytest.mark.parametrize("shared, given, expected", [
+    (SHARED, None, "100000" if SHARED is None else "10000"), ("0", None, "10000"),
+    (SHARED, "123", "123"), ("0", "123", "123")])
+def test_openmp_spin_follows_the_runtimes_unless_the_user_sets_it(shared, given, expected):
+    """pyFFTW's and numba's OpenMP runtimes read GOMP_SPINCOUNT when they load: with
+    one runtime for both (the package's default on Linux) the threads may spin between
+    the step's passes; with two (``SPECTRALCELLS_SHARED_OPENMP=0``) the spin is short,
+    so that one pool's spinning does not take the cores the other needs
+    (docs/performance.md, "Threads"); a user's own value is left alone."""
     # what GOMP_SPINCOUNT holds at the moment pyFFTW (and its OpenMP runtime) loads
     code = "\n".join([
         "import importlib.abc, os, sys",
@@ -244,6 +262,28 @@ def test_openmp_spin_is_short_unless_the_user_sets_it(given, expected):
         "sys.meta_path.insert(0, Spy())",
         "import spectralcells.grid",
         "print(seen[0] if seen else 'pyfftw not imported')"])
-    out = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True,
-                         text=True, check=True)
-    assert out.stdout.strip() == expected
+    assert _child(code, GOMP_SPINCOUNT=given, SPECTRALCELLS_SHARED_OPENMP=shared) == expected
+
+
+@pytest.mark.skipif(not sys.platform.startswith("linux"), reason="libgomp.so.1, /proc")
+@pytest.mark.skipif(not kernels.AVAILABLE, reason="numba")
+def test_fftw_and_numba_share_one_pool_of_threads():
+    """With the shared runtime FFTW's threads are numba's: a process that ran a
+    two-thread transform and a two-thread kernel has one thread fewer than with two
+    runtimes (each runtime's pool keeps a worker)."""
+    code = "\n".join([
+        "import os, numpy as np, numba, spectralcells",
+        "from spectralcells.grid import Grid",
+        "from spectralcells import kernels",
+        "g = Grid((32, 32), 1.0, threads=2)",
+        "p = g.new_plan(64, False)",
+        "k = kernels.Kernels(2)",
+        "a = np.zeros((64, 32, 17), np.complex128)",
+        "for _ in range(3):",
+        "    p.execute()",
+        "    k.solve_rank1(a, np.ones((32, 17)), np.ones((32, 17)), a[0], False, -1, -1)",
+        "print(spectralcells.SHARED_OPENMP, len(os.listdir('/proc/self/task')))"])
+    shared, n_shared = _child(code, SPECTRALCELLS_SHARED_OPENMP=None).split()
+    separate, n_separate = _child(code, SPECTRALCELLS_SHARED_OPENMP="0").split()
+    assert (shared, separate) == ("True", "False")
+    assert int(n_shared) == int(n_separate) - 1
