@@ -7,9 +7,10 @@ as the step has between its passes (FFTW's transforms, box fields, bookkeeping).
 
 The paper's layer on windows of 32 (:mod:`ab_step`'s cached relaxed state, 233 cells),
 the sums the local formulation's step asks for (``sum phi^2`` and ``sum lap phi``), in
-this process. With the package's short spin (``GOMP_SPINCOUNT=10000``, set on import)
-the threads sleep within microseconds of a region's end; a pause longer than that
-makes the next region wake them. Meaningless on a busy machine: stop other runs first.
+this process. With two OpenMP runtimes and their short spin
+(``SPECTRALCELLS_SHARED_OPENMP=0``) the threads sleep soon after a region's end, and a
+pause longer than that makes the next region wake them; with the package's one runtime
+they spin ten times as long. Meaningless on a busy machine: stop other runs first.
 """
 from __future__ import annotations
 

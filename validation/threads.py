@@ -3,9 +3,10 @@
 1. **Scaling**: the paper scene's step (:mod:`ab_step`'s runs: 233 cells, float64, the
    bench's cached relaxed states, fresh processes) on the whole box and on windows of
    32, at one thread and at ``--threads`` (default 2) under each of numba's threading
-   layers ``--layers`` (``omp``; ``omp-libgomp``, ``omp-spin``, ``omp-passive``: OpenMP's
-   threads spinning after each pass as GNU OpenMP does by default, for good, or not at
-   all; ``workqueue``; ``--set`` for the local formulation), alternated ``--runs``
+   layers ``--layers`` (``omp``; ``omp-separate``: FFTW on its own OpenMP runtime;
+   ``omp-libgomp``, ``omp-spin``, ``omp-passive``: OpenMP's threads spinning after each
+   pass as GNU OpenMP does by default, for good, or not at all; ``workqueue``; ``--set``
+   for the local formulation), alternated ``--runs``
    times so that a
    change of load hits all alike; prints the median ms/step per setting and the ratios.
    Meaningless on a machine whose cores are busy (a thread that waits for a descheduled
@@ -71,7 +72,7 @@ PROTOCOLS = {
 # the OpenMP waiting of each ``omp`` variant: (GOMP_SPINCOUNT, OMP_WAIT_POLICY); None:
 # the package's default (spectralcells/__init__.py: a spin count of 10000)
 WAIT = {"": (None, None), "libgomp": ("300000", None), "spin": (None, "ACTIVE"),
-        "passive": (None, "PASSIVE")}
+        "passive": (None, "PASSIVE"), "separate": (None, None)}
 
 
 def _put(values):
@@ -85,13 +86,16 @@ def _put(values):
 
 def _with_layer(layer, fn, *args):
     """``fn(*args)`` under numba's threading layer ``layer``: ``omp`` (the package's
-    short spin of OpenMP's threads after each parallel region), ``omp-libgomp`` (GNU
-    OpenMP's own default, 300000 spins), ``omp-spin`` (spinning for good,
-    ``OMP_WAIT_POLICY=ACTIVE``), ``omp-passive`` (sleeping at once, ``PASSIVE``),
-    ``workqueue``."""
+    setting: FFTW and numba on one OpenMP runtime, its threads spinning 100000 times
+    after each parallel region), ``omp-separate`` (FFTW on pyFFTW's own copy of the
+    runtime, ``SPECTRALCELLS_SHARED_OPENMP=0``, with the short spin that two runtimes
+    need), ``omp-libgomp`` (GNU OpenMP's own default, 300000 spins), ``omp-spin``
+    (spinning for good, ``OMP_WAIT_POLICY=ACTIVE``), ``omp-passive`` (sleeping at once,
+    ``PASSIVE``), ``workqueue``."""
     name, _, wait = layer.partition("-")
     spin, policy = WAIT[wait]
-    env = {"NUMBA_THREADING_LAYER": name, "GOMP_SPINCOUNT": spin, "OMP_WAIT_POLICY": policy}
+    env = {"NUMBA_THREADING_LAYER": name, "GOMP_SPINCOUNT": spin, "OMP_WAIT_POLICY": policy,
+           "SPECTRALCELLS_SHARED_OPENMP": "0" if wait == "separate" else None}
     old = {k: os.environ.get(k) for k in env}
     try:
         _put(env)
@@ -186,7 +190,8 @@ def main(argv=None):
     p.add_argument("--relax", type=float, help="with --protocol: a shorter relaxation")
     p.add_argument("--layers", nargs="+", default=["omp", "omp-libgomp", "omp-passive",
                                                    "workqueue"],
-                   choices=["omp", "omp-libgomp", "omp-spin", "omp-passive", "workqueue"],
+                   choices=["omp", "omp-separate", "omp-libgomp", "omp-spin", "omp-passive",
+                            "workqueue"],
                    help="numba threading layers to time the thread count under "
                         "(NUMBA_THREADING_LAYER; the omp variants differ in how OpenMP's "
                         "threads wait; default: omp omp-libgomp omp-passive workqueue)")
