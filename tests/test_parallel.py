@@ -239,7 +239,20 @@ def _child(code, **env_over):
                           text=True, check=True).stdout.strip()
 
 
-SHARED = None if sys.platform.startswith("linux") else "0"
+def _libgomp() -> bool:
+    """Whether the system's GNU OpenMP runtime can be loaded (the shared runtime's
+    condition, besides pyFFTW not being imported first)."""
+    import ctypes
+
+    try:
+        ctypes.CDLL("libgomp.so.1")
+    except OSError:
+        return False
+    return True
+
+
+HAVE_LIBGOMP = _libgomp()
+SHARED = None if HAVE_LIBGOMP else "0"
 
 
 @pytest.mark.parametrize("shared, given, expected", [
@@ -265,7 +278,8 @@ def test_openmp_spin_follows_the_runtimes_unless_the_user_sets_it(shared, given,
     assert _child(code, GOMP_SPINCOUNT=given, SPECTRALCELLS_SHARED_OPENMP=shared) == expected
 
 
-@pytest.mark.skipif(not sys.platform.startswith("linux"), reason="libgomp.so.1, /proc")
+@pytest.mark.skipif(not (HAVE_LIBGOMP and sys.platform.startswith("linux")),
+                    reason="libgomp.so.1, /proc")
 @pytest.mark.skipif(not kernels.AVAILABLE, reason="numba")
 def test_fftw_and_numba_share_one_pool_of_threads():
     """With the shared runtime FFTW's threads are numba's: a process that ran a
