@@ -173,7 +173,8 @@ def t_bench_runs(results):
     out = []
     for name in ("bench_run1.csv", "bench_run2.csv", "bench_run3.csv", "bench.csv",
                  "bench_quick_run1.csv", "bench_quick_run2.csv", "bench_quick_run3.csv",
-                 "bench_zorder_run1.csv", "bench_zorder_run2.csv", "bench_quick_run4.csv"):
+                 "bench_zorder_run1.csv", "bench_zorder_run2.csv", "bench_quick_run4.csv",
+                 "bench_quick_run5.csv"):
         if not (results / name).exists():
             continue
         rows = read_csv(results, name)
@@ -626,9 +627,9 @@ def t_pass_costs(results):
 
 
 def t_windows_quick(results):
-    """The windowed rows of the latest quick bench (bench_quick_run4.csv), with the error
+    """The windowed rows of the latest quick bench (bench_quick_run5.csv), with the error
     of each setting where a study measured it."""
-    rows = [r for r in read_csv(results, "bench_quick_run4.csv") if r["window"] != "box"]
+    rows = [r for r in read_csv(results, "bench_quick_run5.csv") if r["window"] != "box"]
     out = []
     for r in rows:
         S = num(r.get("stabiliser", 0))
