@@ -181,7 +181,7 @@ def t_bench_runs(results):
         r = pick(rows, scene="paper", threads=1, dtype="float64")
         f32 = pick(rows, scene=PAPER_DT1, threads=1, dtype="float32")
         try:
-            w = sig(pick(rows, scene="paper-window", dtype="float64")["ms_per_step"])
+            w = sig(pick(rows, scene="paper-window", dtype="float64", threads=1)["ms_per_step"])
         except LookupError:
             w = ""
         out.append([f"`{name}`", sig(r["ms_per_step"]), sig(r["ms_fft_pair"]),
