@@ -640,14 +640,23 @@ def c_crossover(get):
 
 
 def c_rules(get):
-    got = {m: crossover(get(m)) for m in ("shape", "velocity", "brownian") if get(m)}
-    got = {m: c for m, c in got.items() if math.isfinite(c)}
-    if len(got) < 2:
-        return ("crossover (rate 0.15): " + ", ".join(f"{m} {sig(c, 2)}" for m, c in got.items())
-                + "; one rule only") if got else ""
-    spread = max(got.values()) / min(got.values()) - 1
-    return ("crossover (rate 0.15): " + ", ".join(f"{m} {sig(c, 2)}" for m, c in got.items())
-            + f"; spread {100 * spread:.0f} %" + yes(spread < 0.25))
+    """The rules' crossovers at the paper's threshold and at ten times it (as the
+    crossover row reads both), and their spread."""
+    out = []
+    for t in (0.15, 1.5):
+        got = {m: crossover(get(m), threshold=t) for m in ("shape", "velocity", "brownian")
+               if get(m)}
+        got = {m: c for m, c in got.items() if math.isfinite(c)}
+        if not got:
+            continue
+        head = f"crossover (rate {t:g}): " + ", ".join(f"{m} {sig(c, 2)}"
+                                                       for m, c in got.items())
+        if len(got) < 2:
+            out.append(head + "; one rule only")
+            continue
+        spread = max(got.values()) / min(got.values()) - 1
+        out.append(head + f"; spread {100 * spread:.0f} %" + yes(spread < 0.25))
+    return "; ".join(out)
 
 
 def c_d_steepest(get):
