@@ -755,10 +755,10 @@ def _cell_sums_bands(phi, lap, oy, ox, order, Dxx, Dxy, adh, stress, pressure, N
     thread owns a band of the sums and visits every cell in ``order``, adding the rows
     of its window that fall in the band, so every point gets its terms in the serial
     kernel's order (the same numbers, bit for bit). A thread reads each window's rows
-    one after the other, as the serial pass does; visiting box row after box row
-    instead (each row's covering cells) read 233 windows a row at a time and gained
-    1.0-1.3 times at two threads where the bands gain 1.3-1.7
-    (validation/pass_costs.py --scatter)."""
+    one after the other, as the serial pass does, where visiting box row after box row
+    (each row's covering cells) read 233 windows a row at a time: alone, at two threads,
+    the bands ran 1.3-1.9 times as fast as the serial pass and the rows 1.0-1.3; in the
+    step both gain little (docs/performance.md, "Where the two-thread step loses")."""
     n, wy, wx = phi.shape
     Q = np.zeros((NY, NX), dtype=phi.dtype)
     Q4 = S = LS = T = SXX = SXY = Q
