@@ -34,6 +34,8 @@ from pathlib import Path
 import numpy as np
 import pyfftw
 
+from .accuracy import ACCURATE_DT_STABILISED
+
 PAPER_RELAX = 2000.0      # the paper's passive relaxation (time units)
 SCALING_RELAX = 100.0     # cell-count scaling scenes: the step cost does not depend on it
 COLUMNS = ["scene", "cells", "grid", "threads", "dtype", "scheme", "dt", "ms_per_step",
@@ -46,8 +48,8 @@ WINDOW = 32.0
 # the recommended step with the implicit velocity coupling (docs/performance.md)
 IMPLICIT_DT = 1.0
 # the local formulation's largest step below the FD reference's error, stabilised SBDF2
-# with S = 0.5 (accuracy.ACCURATE_DT_STABILISED, docs/numerics.md)
-FASTEST_LOCAL_DT = 2.5
+# with S = 0.5 (docs/numerics.md)
+FASTEST_LOCAL_DT = ACCURATE_DT_STABILISED[("sbdf2", "local")][0.5]
 
 
 # the committed studies that measured the error of a setting (a source checkout has them)
