@@ -153,6 +153,19 @@ def _history(command: str | None, scene) -> str:
     return f"{stamp} spectralcells {__version__}: {what}"
 
 
+def _thread_warnings(scene) -> list[str]:
+    """What a run on several threads should know: without the shared OpenMP runtime
+    (spectralcells/__init__.py) two threads gain less on windows."""
+    import spectralcells
+
+    if scene.numerics.threads > 1 and not spectralcells.SHARED_OPENMP:
+        return [f"numerics.threads = {scene.numerics.threads} with FFTW and numba on two "
+                "OpenMP runtimes (pyFFTW imported before spectralcells, no libgomp.so.1, "
+                "or SPECTRALCELLS_SHARED_OPENMP=0): threads gain less, 1.1-1.3x against "
+                "1.3-1.6x on windows (docs/performance.md, Threads)"]
+    return []
+
+
 def _run_locked(scene, out: Path, force, progress, png, quiet, resume, checkpoint,
                 overrides, command):
     from . import checkpoint as ck
@@ -164,6 +177,8 @@ def _run_locked(scene, out: Path, force, progress, png, quiet, resume, checkpoin
     ckpt_path = ck.checkpoint_path(out)
     t0 = _time.perf_counter()
     guards_on = scene.guards.every > 0
+    for line in _thread_warnings(scene):
+        sys.stderr.write(f"spectralcells: warning: {line}\n")
 
     with ck.StopOnSignal() as stop:
         relaxation = None

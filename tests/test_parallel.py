@@ -301,3 +301,19 @@ def test_fftw_and_numba_share_one_pool_of_threads():
     separate, n_separate = _child(code, SPECTRALCELLS_SHARED_OPENMP="0").split()
     assert (shared, separate) == ("True", "False")
     assert int(n_shared) == int(n_separate) - 1
+
+
+def test_a_threaded_run_without_the_shared_runtime_is_told(monkeypatch):
+    """A run on several threads whose FFTW and numba use two OpenMP runtimes gets a
+    warning that says why threads gain less; one thread, or the shared runtime, none."""
+    import spectralcells
+    from conftest import make_scene
+    from spectralcells.runner import _thread_warnings
+
+    two = make_scene("", **{"numerics.threads": 2})
+    monkeypatch.setattr(spectralcells, "SHARED_OPENMP", False)
+    (line,) = _thread_warnings(two)
+    assert "two OpenMP runtimes" in line and "SPECTRALCELLS_SHARED_OPENMP" in line
+    assert _thread_warnings(make_scene("", **{"numerics.threads": 1})) == []
+    monkeypatch.setattr(spectralcells, "SHARED_OPENMP", True)
+    assert _thread_warnings(two) == []
