@@ -317,3 +317,47 @@ def test_a_threaded_run_without_the_shared_runtime_is_told(monkeypatch):
     assert _thread_warnings(make_scene("", **{"numerics.threads": 1})) == []
     monkeypatch.setattr(spectralcells, "SHARED_OPENMP", True)
     assert _thread_warnings(two) == []
+
+
+@pytest.mark.parametrize("geometry", ["box", "windows"])
+def test_parallel_pair_stiffness_is_the_serial_one(rng, geometry):
+    """The pair stiffnesses on several threads (point terms in bands of rows, summed in
+    the serial order): the same pairs in the same order, the same sums to round-off
+    (a product the serial kernel fuses into its sum is rounded first), and the same
+    overflow when the pair buffers are too small."""
+    if geometry == "windows":
+        phi, origin = _crowd(rng)
+        NY, NX = 24, 28
+        oy, ox = np.ascontiguousarray(origin[:, 0]), np.ascontiguousarray(origin[:, 1])
+    else:
+        NY, NX = 20, 18
+        phi = rng.uniform(0.0, 1.0, (30, NY, NX))
+        phi[:, ::3, ::2] = 0.0
+        oy = ox = np.zeros(30, np.int64)
+    n = len(phi)
+    cnt = np.zeros((NY, NX), np.int32)
+    occ = np.zeros((NY, NX, MAX_OVERLAP), np.int32)
+    order = np.arange(n)
+    out, fx, fy = np.empty_like(phi), np.zeros(n), np.zeros(n)
+    G = np.zeros((2, NY, NX))
+    kernels.Kernels(1).local_rate(phi, phi, oy, ox, order, np.zeros((n, 4)), 0.0, 0.0, 0.0,
+                                  G[0], G[0], G[0], G[1], True, 1.0, out, fx, fy, True,
+                                  THRESHOLD, cnt, occ)
+    assert (cnt >= 2).sum() > 10
+
+    def run(k, cap):
+        slot = np.full((n, n), -1, np.int32)
+        pa, pb, T = np.zeros(cap, np.int64), np.zeros(cap, np.int64), np.zeros((cap, 3))
+        npair = k.pair_stiffness(phi, cnt, occ, 0.7, 1.0, 1.0, slot, pa, pb, T, oy, ox)
+        assert (slot == -1).all()          # left as found
+        return npair, pa[:max(npair, 0)], pb[:max(npair, 0)], T[:max(npair, 0)]
+
+    par = kernels.Kernels(THREADS)
+    want = run(kernels.Kernels(1), 4 * n * n)
+    assert want[0] > 20
+    for _ in range(5):
+        got = run(par, 4 * n * n)
+        assert got[0] == want[0]
+        assert np.array_equal(got[1], want[1]) and np.array_equal(got[2], want[2])
+        assert_close(got[3], want[3])
+    assert run(par, want[0] - 1)[0] == run(kernels.Kernels(1), want[0] - 1)[0] == -1
