@@ -103,14 +103,12 @@ class RigidCoupling:
     docstring).
 
     ``kappa, lam, xi``: model parameters; ``h = (hx, hy)`` the grid spacings; ``dA``
-    the area element; ``dt`` the time step; ``kernels``: the layer's
-    :class:`spectralcells.kernels.Kernels` (its threads; default the serial kernels).
-    ``cnt, occ`` are the buffers of
+    the area element; ``dt`` the time step. ``cnt, occ`` are the buffers of
     :func:`spectralcells.kernels.cover_points`, which the fused explicit pass fills
     (then ``velocities(..., covered=True)``)."""
 
     def __init__(self, n_cells: int, kappa: float, lam: float, xi: float, dA: float,
-                 h, dt: float, shape=None, kernels=None):
+                 h, dt: float, shape=None):
         self.n = int(n_cells)
         self.c = 4.0 * kappa / lam * dA
         self.xi = float(xi)
@@ -120,9 +118,6 @@ class RigidCoupling:
         self.dropped = 0        # point entries beyond MAX_OVERLAP cells (ignored)
         self.iterations = 0     # conjugate-gradient iterations of the last solve
         self.cnt = self.occ = None
-        # the pair stiffnesses on the layer's threads (spectralcells.kernels.Kernels),
-        # else the serial kernel
-        self._kernels = kernels if kernels is not None else _kernels
         # where each cell's field starts on the grid of the cover when the caller does
         # not say (fields on the whole grid)
         self._zero_origin = np.zeros((self.n, 2), np.int64)
@@ -145,10 +140,10 @@ class RigidCoupling:
             if not covered:
                 self.dropped = int(_kernels.cover_points(phi, THRESHOLD, self.cnt, self.occ))
             o = self._zero_origin if origin is None else origin
-            npair = self._kernels.pair_stiffness(
-                phi, self.cnt, self.occ, self.c, self.hx, self.hy, self._slot, self._pa,
-                self._pb, self._T, np.ascontiguousarray(o[:, 0]),
-                np.ascontiguousarray(o[:, 1]))
+            npair = _kernels.pair_stiffness(phi, self.cnt, self.occ, self.c, self.hx, self.hy,
+                                            self._slot, self._pa, self._pb, self._T,
+                                            np.ascontiguousarray(o[:, 0]),
+                                            np.ascontiguousarray(o[:, 1]))
             if npair < 0:          # more pairs than the buffers hold: grow and redo
                 cap = 2 * len(self._pa)
                 self._pa, self._pb = np.zeros(cap, np.int64), np.zeros(cap, np.int64)

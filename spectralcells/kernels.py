@@ -72,14 +72,6 @@ def _both(fn):
 prange = numba.prange if numba is not None else range
 
 
-def _inline(fn):
-    """A helper compiled into each kernel that calls it (numba inlines its IR), so it
-    takes the caller's flags and costs nothing over the loop written out in place."""
-    if numba is None:
-        return fn
-    return numba.njit(inline="always")(fn)
-
-
 # ----------------------------------------------------------------------------------------
 # Fourier space, before the inverse transforms
 
@@ -401,59 +393,6 @@ def cover_points(phi, thr, cnt, occ):
     return dropped
 
 
-@_inline
-def _point_cells(phi, occ, j, k, m, oy, ox, sx, sy, f, gx, gy):
-    """``phi`` and its central-difference gradient at box point ``(j, k)`` in each of
-    the ``m`` cells that cover it (``occ[j, k, :m]``), into ``f, gx, gy``."""
-    n, wy, wx = phi.shape
-    ny, nx = occ.shape[0], occ.shape[1]
-    for q in range(m):
-        i = occ[j, k, q]
-        # the point in cell i's own field, and its neighbours there
-        lj = j - oy[i]
-        lj = lj + ny if lj < 0 else lj
-        lk = k - ox[i]
-        lk = lk + nx if lk < 0 else lk
-        jp = lj + 1 if lj + 1 < wy else 0
-        jm = lj - 1 if lj > 0 else wy - 1
-        kp = lk + 1 if lk + 1 < wx else 0
-        km = lk - 1 if lk > 0 else wx - 1
-        f[q] = phi[i, lj, lk]
-        gx[q] = (phi[i, lj, kp] - phi[i, lj, km]) * sx
-        gy[q] = (phi[i, jp, lk] - phi[i, jm, lk]) * sy
-
-
-@_inline
-def _pair_terms(c, f, gx, gy, q, r):
-    """The point's terms ``(xx, xy, yy)`` of the stiffness of the pair of its cells
-    ``q, r`` (:func:`pair_stiffness`)."""
-    w = c * f[q] * f[r] * (f[q] + f[r])
-    return (w * gx[q] * gx[r], 0.5 * w * (gx[q] * gy[r] + gy[q] * gx[r]),
-            w * gy[q] * gy[r])
-
-
-@_inline
-def _add_pair(lo, hi, txx, txy, tyy, slot, pa, pb, T, npair):
-    """Adds a point's terms to the pair ``(lo, hi)``, giving it the next index if it is
-    new. Returns the pair count, or ``-1`` when the pair does not fit ``pa``."""
-    p = slot[lo, hi]
-    if p < 0:
-        if npair == pa.shape[0]:
-            return -1
-        p = npair
-        slot[lo, hi] = p
-        pa[p] = lo
-        pb[p] = hi
-        T[p, 0] = 0.0
-        T[p, 1] = 0.0
-        T[p, 2] = 0.0
-        npair += 1
-    T[p, 0] += txx
-    T[p, 1] += txy
-    T[p, 2] += tyy
-    return npair
-
-
 @_jit
 def pair_stiffness(phi, cnt, occ, c, hx, hy, slot, pa, pb, T, oy, ox):
     """For every pair ``a < b`` of cells covering a common point (``cnt, occ`` of
@@ -465,7 +404,9 @@ def pair_stiffness(phi, cnt, occ, c, hx, hy, slot, pa, pb, T, oy, ox):
     on return. ``oy, ox``: where each cell's field starts on the grid of ``cnt`` (zeros
     for fields on the whole grid; :mod:`spectralcells.windows`). Returns the number of
     pairs, or ``-1`` when more than ``len(pa)``."""
+    n, wy, wx = phi.shape
     ny, nx = cnt.shape
+    cap = pa.shape[0]
     maxk = occ.shape[2]
     npair = 0
     overflow = False
@@ -479,80 +420,42 @@ def pair_stiffness(phi, cnt, occ, c, hx, hy, slot, pa, pb, T, oy, ox):
             m = cnt[j, k]
             if m < 2:
                 continue
-            _point_cells(phi, occ, j, k, m, oy, ox, sx, sy, f, gx, gy)
+            for q in range(m):
+                i = occ[j, k, q]
+                # the point in cell i's own field, and its neighbours there
+                lj = j - oy[i]
+                lj = lj + ny if lj < 0 else lj
+                lk = k - ox[i]
+                lk = lk + nx if lk < 0 else lk
+                jp = lj + 1 if lj + 1 < wy else 0
+                jm = lj - 1 if lj > 0 else wy - 1
+                kp = lk + 1 if lk + 1 < wx else 0
+                km = lk - 1 if lk > 0 else wx - 1
+                f[q] = phi[i, lj, lk]
+                gx[q] = (phi[i, lj, kp] - phi[i, lj, km]) * sx
+                gy[q] = (phi[i, jp, lk] - phi[i, jm, lk]) * sy
             for q in range(m):
                 a = occ[j, k, q]
                 for r in range(q + 1, m):
                     b = occ[j, k, r]
                     lo, hi = (a, b) if a < b else (b, a)
-                    txx, txy, tyy = _pair_terms(c, f, gx, gy, q, r)
-                    got = _add_pair(lo, hi, txx, txy, tyy, slot, pa, pb, T, npair)
-                    if got < 0:
-                        overflow = True
-                    else:
-                        npair = got
-    for p in range(npair):
-        slot[pa[p], pb[p]] = -1
-    return -1 if overflow else npair
-
-
-@_rows
-def _pair_counts(cnt, nb, counts):
-    """Point terms of :func:`pair_stiffness` in each of ``nb`` bands of rows of ``cnt``:
-    ``m (m - 1) / 2`` at a point ``m`` cells cover."""
-    ny, nx = cnt.shape
-    for b in prange(nb):
-        r0, r1 = _band(b, nb, ny)
-        total = 0
-        for j in range(r0, r1):
-            for k in range(nx):
-                m = cnt[j, k]
-                total += m * (m - 1) // 2
-        counts[b] = total
-
-
-@_rows
-def _pair_terms_bands(phi, cnt, occ, c, hx, hy, oy, ox, nb, start, lo_e, hi_e, t_e):
-    """The point terms of :func:`pair_stiffness`, one band of rows per thread, listed
-    from ``start[b]`` in the serial kernel's order (points row by row, pairs as it
-    takes them): ``lo_e, hi_e`` the pair, ``t_e`` its ``(xx, xy, yy)``."""
-    ny, nx = cnt.shape
-    maxk = occ.shape[2]
-    sx = 0.5 / hx
-    sy = 0.5 / hy
-    for b in prange(nb):
-        r0, r1 = _band(b, nb, ny)
-        gx = np.empty(maxk, dtype=np.float64)
-        gy = np.empty(maxk, dtype=np.float64)
-        f = np.empty(maxk, dtype=np.float64)
-        e = start[b]
-        for j in range(r0, r1):
-            for k in range(nx):
-                m = cnt[j, k]
-                if m < 2:
-                    continue
-                _point_cells(phi, occ, j, k, m, oy, ox, sx, sy, f, gx, gy)
-                for q in range(m):
-                    a = occ[j, k, q]
-                    for r in range(q + 1, m):
-                        bb = occ[j, k, r]
-                        lo_e[e], hi_e[e] = (a, bb) if a < bb else (bb, a)
-                        t_e[e, 0], t_e[e, 1], t_e[e, 2] = _pair_terms(c, f, gx, gy, q, r)
-                        e += 1
-
-
-@_jit
-def _pair_merge(lo_e, hi_e, t_e, slot, pa, pb, T):
-    """:func:`pair_stiffness`'s sums from the listed point terms, in their order."""
-    npair = 0
-    overflow = False
-    for e in range(lo_e.shape[0]):
-        got = _add_pair(lo_e[e], hi_e[e], t_e[e, 0], t_e[e, 1], t_e[e, 2], slot, pa, pb,
-                        T, npair)
-        if got < 0:
-            overflow = True
-        else:
-            npair = got
+                    p = slot[lo, hi]
+                    if p < 0:
+                        if npair == cap:
+                            overflow = True
+                            continue
+                        p = npair
+                        slot[lo, hi] = p
+                        pa[p] = lo
+                        pb[p] = hi
+                        T[p, 0] = 0.0
+                        T[p, 1] = 0.0
+                        T[p, 2] = 0.0
+                        npair += 1
+                    w = c * f[q] * f[r] * (f[q] + f[r])
+                    T[p, 0] += w * gx[q] * gx[r]
+                    T[p, 1] += 0.5 * w * (gx[q] * gy[r] + gy[q] * gx[r])
+                    T[p, 2] += w * gy[q] * gy[r]
     for p in range(npair):
         slot[pa[p], pb[p]] = -1
     return -1 if overflow else npair
@@ -755,6 +658,14 @@ def _pieces(o, w, n):
     signed index (which numba checks for negative values), does not; on the paper's
     box the scatter took 2.3 times as long with either."""
     return min(w, n - o)
+
+
+def _inline(fn):
+    """A helper compiled into each kernel that calls it (numba inlines its IR), so it
+    takes the caller's flags and costs nothing over the loop written out in place."""
+    if numba is None:
+        return fn
+    return numba.njit(inline="always")(fn)
 
 
 @_inline
@@ -1112,24 +1023,6 @@ class Kernels:
         _local_rate_parallel(phi, lap, oy, ox, order, poly, q, ls, l, Q, LS, Gx, Gy,
                              coupled, dA, rate, fx, fy, False, thr, cnt, occ)
         return dropped
-
-    def pair_stiffness(self, phi, cnt, occ, c, hx, hy, slot, pa, pb, T, oy, ox):
-        if not self.parallel:
-            return pair_stiffness(phi, cnt, occ, c, hx, hy, slot, pa, pb, T, oy, ox)
-        # the point terms on the threads, a band of rows each, then their sums in the
-        # serial kernel's order (the terms to round-off: a product the serial kernel
-        # fuses into its sum is rounded here first)
-        self._go()
-        nb = self._n
-        counts = np.zeros(nb, np.int64)
-        _pair_counts(cnt, nb, counts)
-        start = np.zeros(nb, np.int64)
-        start[1:] = np.cumsum(counts)[:-1]
-        total = int(counts.sum())
-        lo_e, hi_e = np.empty(total, np.int64), np.empty(total, np.int64)
-        t_e = np.empty((total, 3))
-        _pair_terms_bands(phi, cnt, occ, c, hx, hy, oy, ox, nb, start, lo_e, hi_e, t_e)
-        return _pair_merge(lo_e, hi_e, t_e, slot, pa, pb, T)
 
     def local_rate_pointwise(self, *args):
         if not self.parallel:
