@@ -60,7 +60,9 @@ def main(argv=None):
     per = []
     for d in dirs:
         for p in sorted(d.glob("*.nc")):
-            if p.name.endswith((".part.nc", ".failed.nc")) or p.name == "observables.nc":
+            # .w32.nc: the runs a window of 48 replaced (zeta_line_w32.csv), kept aside
+            if p.name.endswith((".part.nc", ".failed.nc", ".w32.nc")) \
+                    or p.name == "observables.nc":
                 continue
             per.append(run_rates(p))
             print(p.name, {k: round(v, 3) for k, v in per[-1].items() if k in VARIANTS},
