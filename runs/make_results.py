@@ -491,22 +491,25 @@ DIAGRAMS = (("fig2c_local", "Fig. 2c, shape rule"),
 FLOCKING_DIAGRAMS = ("fig2d_local",)
 
 
-def diagram_state(r, flocking):
+def diagram_state(r, flocking, threshold=0.15):
     """One run's state in a diagram: the sweep's label, or, without a flocking state,
-    jammed or liquid by the rate (0.15 for 233 cells)."""
-    if r.get("state") == "diverged" or flocking:
+    jammed or liquid by the rate (0.15 for 233 cells). At another rate ``threshold``
+    a flocking run stays flocking and the others are read by that rate."""
+    if r.get("state") == "diverged" or (flocking and (threshold == 0.15
+                                                      or r.get("state") == "flocking")):
         return r.get("state", "")
-    return "jammed" if num(r["rearrangement_rate"]) < 0.15 else "liquid"
+    return "jammed" if num(r["rearrangement_rate"]) < threshold else "liquid"
 
 
-def diagram_states(rows, flocking=True):
+def diagram_states(rows, flocking=True, threshold=0.15):
     """``{(alpha, zeta): label}``: the state of each point by its seeds (the label all
     its finished seeds share, else their labels with counts; ``stopped`` for a point a
     guard stopped in every seed)."""
     out = {}
     by = defaultdict(list)
     for r in rows:
-        by[(num(r["model.alpha"]), num(r["model.zeta"]))].append(diagram_state(r, flocking))
+        by[(num(r["model.alpha"]), num(r["model.zeta"]))].append(
+            diagram_state(r, flocking, threshold))
     for key, states in by.items():
         done = [x for x in states if x != "diverged"]
         if not done:
@@ -538,7 +541,9 @@ def t_diagrams(_):
 
 
 def figure_diagram(name, title, path):
-    """A diagram's points as the paper draws them: a marker per state."""
+    """A diagram's points as the paper draws them, a marker per state: by the paper's
+    rate threshold (0.15 for 233 cells) and by ten times it (the paper's count read per
+    sub-step of 0.1 time units, section "The zeta discrepancy")."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -549,23 +554,28 @@ def figure_diagram(name, title, path):
         return None
     style = {"jammed": ("s", "tab:blue"), "liquid": ("o", "tab:orange"),
              "flocking": ("^", "tab:red"), "stopped": ("X", "k")}
-    fig, ax = plt.subplots(figsize=(5.4, 3.8))
-    for (a, z), label in diagram_states(rows, name in FLOCKING_DIAGRAMS).items():
-        marker, colour = style.get(label, ("D", "0.5"))   # mixed seeds: grey diamonds
-        ax.scatter([a], [z], marker=marker, color=colour, s=70)
-    for label, (marker, colour) in list(style.items()) + [("seeds differ", ("D", "0.5"))]:
-        ax.scatter([], [], marker=marker, color=colour, label=label)
     # the whole grid of the sweep file, so that the figure fills in as points land
     from spectralcells import sweep as sweep_mod
 
     grid = sweep_mod.load(ROOT / "runs" / "sweeps" / f"{name}.toml").grid
-    for lim, key in ((ax.set_xlim, "model.alpha"), (ax.set_ylim, "model.zeta")):
-        lo, hi = min(grid[key]), max(grid[key])
-        lim(lo - 0.06 * (hi - lo), hi + 0.06 * (hi - lo))
-    ax.set_xlabel("alpha")
-    ax.set_ylabel("zeta")
-    ax.set_title(f"{title}, local formulation, 233 cells", fontsize=9)
-    ax.legend(fontsize=7, loc="upper left", bbox_to_anchor=(1.02, 1.0), frameon=False)
+    fig, axes = plt.subplots(1, 2, figsize=(9.0, 3.8), sharey=True)
+    for ax, threshold in zip(axes, (0.15, 1.5)):
+        for (a, z), label in diagram_states(rows, name in FLOCKING_DIAGRAMS,
+                                            threshold).items():
+            marker, colour = style.get(label, ("D", "0.5"))   # mixed seeds: grey diamonds
+            ax.scatter([a], [z], marker=marker, color=colour, s=70)
+        for lim, key in ((ax.set_xlim, "model.alpha"), (ax.set_ylim, "model.zeta")):
+            lo, hi = min(grid[key]), max(grid[key])
+            lim(lo - 0.06 * (hi - lo), hi + 0.06 * (hi - lo))
+        ax.set_xlabel("alpha")
+        ax.set_title(f"rate threshold {threshold:g}" + (" (the paper's)" if threshold == 0.15
+                                                         else " (per sub-step of 0.1)"),
+                     fontsize=9)
+    axes[0].set_ylabel("zeta")
+    for label, (marker, colour) in list(style.items()) + [("seeds differ", ("D", "0.5"))]:
+        axes[1].scatter([], [], marker=marker, color=colour, label=label)
+    fig.suptitle(f"{title}, local formulation, 233 cells", fontsize=9)
+    axes[1].legend(fontsize=7, loc="upper left", bbox_to_anchor=(1.02, 1.0), frameon=False)
     fig.tight_layout()
     FIGURES.mkdir(parents=True, exist_ok=True)
     fig.savefig(path, dpi=100)
