@@ -140,3 +140,27 @@ def test_every_numerics_option_has_one_line_with_its_default_and_purpose():
         default, purpose = rows[f.name]
         assert default == _shown(f.default), (f.name, default, f.default)
         assert len(purpose) >= 10, f"numerics.{f.name}: no purpose given"
+
+
+def test_a_diagram_point_is_read_at_either_rate_threshold():
+    """runs/make_results.py's diagram states: jammed or liquid by the rate at the
+    threshold asked for; a flocking diagram keeps its flocking runs and, at the paper's
+    threshold, the sweep's own label; a stopped run stays stopped."""
+    import importlib.util
+
+    spec = importlib.util.spec_from_file_location("make_results",
+                                                  ROOT / "runs" / "make_results.py")
+    mr = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mr)
+    rate = {"rearrangement_rate": "0.5", "state": "liquid"}
+    assert mr.diagram_state(rate, False) == "liquid"
+    assert mr.diagram_state(rate, False, 1.5) == "jammed"
+    assert mr.diagram_state({**rate, "state": "flocking"}, True, 1.5) == "flocking"
+    assert mr.diagram_state({**rate, "state": "liquid"}, True) == "liquid"
+    assert mr.diagram_state({**rate, "state": "liquid"}, True, 1.5) == "jammed"
+    assert mr.diagram_state({**rate, "state": "diverged"}, False, 1.5) == "diverged"
+    rows = [{"model.alpha": "0", "model.zeta": "0.02", **rate},
+            {"model.alpha": "0", "model.zeta": "0.02", "rearrangement_rate": "2.0",
+             "state": "liquid"}]
+    assert mr.diagram_states(rows, False) == {(0.0, 0.02): "liquid"}
+    assert mr.diagram_states(rows, False, 1.5) == {(0.0, 0.02): "jammed 1, liquid 1"}
