@@ -30,6 +30,8 @@ OBS = ("rearrangement_rate", "deformation", "speed", "vicsek")
 LABELS = {"rearrangement_rate": "rearrangement rate", "deformation": "deformation D",
           "speed": "speed V", "vicsek": "Vicsek order V_a"}
 PAPER_CELLS = 233
+# the rate thresholds for 233 cells: the paper's, and its count read per sub-step of 0.1
+THRESHOLDS = (0.15, 1.5)
 # the sweeps of the zeta line (Figs. 4c, 5a, 6b, 6d): both formulations, all polarity rules
 ZETA_SWEEPS = ("zeta_line", "zeta_line_rules", "zeta_line_local", "zeta_line_local_w48",
                "zeta_line_local_strong", "zeta_line_local_rules", "zeta_line_local_rules_w48")
@@ -411,7 +413,7 @@ def t_crossover(_):
             continue
         zs = sorted({num(r["model.zeta"]) for r in rows})
         scale = n / PAPER_CELLS
-        c1, c10 = (crossover(rows, threshold=t * scale) for t in (0.15, 1.5))
+        c1, c10 = (crossover(rows, threshold=t * scale) for t in THRESHOLDS)
         body.append([vel, mode, str(n), ", ".join(f"{z:g}" for z in zs),
                      "" if not math.isfinite(c1) else sig(c1, 3),
                      "" if not math.isfinite(c10) else sig(c10, 3)])
@@ -476,7 +478,7 @@ def t_fig2c_axes(_):
         body.append([f"{a:g}", f"{z:g}", PAPER_FIG2C.get((a, z), "")]
                     + [sig(r[o]) if ok else "" for o in OBS]
                     + [(("jammed" if num(r["rearrangement_rate"]) < t else "liquid")
-                        if ok else "stopped by a guard") for t in (0.15, 1.5)])
+                        if ok else "stopped by a guard") for t in THRESHOLDS])
     return table(["alpha", "zeta", "the paper", "rate", "D", "V", "V_a", "by the rate (0.15)",
                   "by the rate per sub-step (1.5)"], body)
 
@@ -491,17 +493,17 @@ DIAGRAMS = (("fig2c_local", "Fig. 2c, shape rule"),
 FLOCKING_DIAGRAMS = ("fig2d_local",)
 
 
-def diagram_state(r, flocking, threshold=0.15):
+def diagram_state(r, flocking, threshold=THRESHOLDS[0]):
     """One run's state in a diagram: the sweep's label, or, without a flocking state,
     jammed or liquid by the rate (0.15 for 233 cells). At another rate ``threshold``
     a flocking run stays flocking and the others are read by that rate."""
-    if r.get("state") == "diverged" or (flocking and (threshold == 0.15
+    if r.get("state") == "diverged" or (flocking and (threshold == THRESHOLDS[0]
                                                       or r.get("state") == "flocking")):
         return r.get("state", "")
     return "jammed" if num(r["rearrangement_rate"]) < threshold else "liquid"
 
 
-def diagram_states(rows, flocking=True, threshold=0.15):
+def diagram_states(rows, flocking=True, threshold=THRESHOLDS[0]):
     """``{(alpha, zeta): label}``: the state of each point by its seeds (the label all
     its finished seeds share, else their labels with counts; ``stopped`` for a point a
     guard stopped in every seed)."""
@@ -559,7 +561,7 @@ def figure_diagram(name, title, path):
 
     grid = sweep_mod.load(ROOT / "runs" / "sweeps" / f"{name}.toml").grid
     fig, axes = plt.subplots(1, 2, figsize=(9.0, 3.8), sharey=True)
-    for ax, threshold in zip(axes, (0.15, 1.5)):
+    for ax, threshold in zip(axes, THRESHOLDS):
         for (a, z), label in diagram_states(rows, name in FLOCKING_DIAGRAMS,
                                             threshold).items():
             marker, colour = style.get(label, ("D", "0.5"))   # mixed seeds: grey diamonds
@@ -568,9 +570,8 @@ def figure_diagram(name, title, path):
             lo, hi = min(grid[key]), max(grid[key])
             lim(lo - 0.06 * (hi - lo), hi + 0.06 * (hi - lo))
         ax.set_xlabel("alpha")
-        ax.set_title(f"rate threshold {threshold:g}" + (" (the paper's)" if threshold == 0.15
-                                                         else " (per sub-step of 0.1)"),
-                     fontsize=9)
+        which = " (the paper's)" if threshold == THRESHOLDS[0] else " (per sub-step of 0.1)"
+        ax.set_title(f"rate threshold {threshold:g}{which}", fontsize=9)
     axes[0].set_ylabel("zeta")
     for label, (marker, colour) in list(style.items()) + [("seeds differ", ("D", "0.5"))]:
         axes[1].scatter([], [], marker=marker, color=colour, label=label)
@@ -625,7 +626,7 @@ def fmt_cross(rows, scale=1.0):
     if not rows:
         return ""
     out = []
-    for t in (0.15, 1.5):
+    for t in THRESHOLDS:
         c = crossover(rows, threshold=t * scale)
         out.append(f"{sig(c, 2)} (rate {t:g})" + yes(abs(c / 0.025 - 1) < 0.25)
                    if math.isfinite(c) else f"none in range (rate {t:g})")
@@ -653,7 +654,7 @@ def c_rules(get):
     """The rules' crossovers at the paper's threshold and at ten times it (as the
     crossover row reads both), and their spread."""
     out = []
-    for t in (0.15, 1.5):
+    for t in THRESHOLDS:
         got = {m: crossover(get(m), threshold=t) for m in ("shape", "velocity", "brownian")
                if get(m)}
         got = {m: c for m, c in got.items() if math.isfinite(c)}
@@ -692,9 +693,6 @@ def fig2c_rows(vel):
         rows += [dict(r, **{"model.alpha": "0"}) for r in read("fig2c_local_zeta")]
         rows += [dict(r, **{"model.zeta": "0"}) for r in read("fig2c_local_alpha")]
     return rows
-
-
-THRESHOLDS = (0.15, 1.5)   # the paper's rate threshold, and read per sub-step of 0.1
 
 
 def agreeing_thresholds(rate, paper):
@@ -1310,7 +1308,7 @@ def figure_crossover(path):
         ax.errorbar([p[0] for p in pts], [max(p[1][0], 1e-4) for p in pts],
                     yerr=[p[1][1] if math.isfinite(p[1][1]) else 0.0 for p in pts],
                     fmt=style, ms=4, capsize=2, label=label)
-    for t in (0.15, 1.5):
+    for t in THRESHOLDS:
         ax.axhline(t, color="0.5", ls=":", lw=1)
     ax.axvline(0.025, color="C3", ls=":", lw=1, label="the paper's crossover (Fig. 4c)")
     ax.axvline(0.034, color="C4", ls=":", lw=1, label="Movie 1: near the boundary")
