@@ -534,13 +534,11 @@ def t_local_bench(results):
 def t_stabiliser(results):
     """Error against dt for each stabiliser S, up to the first rung that failed
     (validation/stabiliser.py), and the largest dt whose error is below the FD
-    reference's (local_dt.csv's and throughput.csv's FD rows). Rungs that do not divide
-    the ladder's 24 time units come from stabiliser_dt2.5.csv (over 20), where
-    stabiliser.csv lacks them."""
-    rows = read_csv(results, "stabiliser.csv")
-    have = {(r["velocity"], r["scheme"], num(r["stabiliser"]), num(r["dt"])) for r in rows}
-    rows += [r for r in read_csv(results, "stabiliser_dt2.5.csv")
-             if (r["velocity"], r["scheme"], num(r["stabiliser"]), num(r["dt"])) not in have]
+    reference's (local_dt.csv's and throughput.csv's FD rows); float64, with the rungs
+    measured apart (:func:`spectralcells.bench.stabiliser_rows`)."""
+    from spectralcells.bench import stabiliser_rows
+
+    rows = [r for r in stabiliser_rows(results) if r.get("dtype", "float64") == "float64"]
     fd = {"local": num(pick(read_csv(results, "local_dt.csv"), window="fd")["error"]),
           "cell": num(pick(read_csv(results, "throughput.csv"), method="fd", dtype="float64",
                            coupling="implicit")["error"])}

@@ -56,27 +56,29 @@ FASTEST_LOCAL_DT = ACCURATE_DT_STABILISED[("sbdf2", "local")][0.5]
 STUDIES = Path(__file__).resolve().parents[1] / "validation" / "results"
 
 
-def _rows(name):
-    path = STUDIES / name
+def _rows(name, studies=None):
+    path = (STUDIES if studies is None else Path(studies)) / name
     if not path.is_file():
         return []
     with open(path, newline="") as fh:
         return list(csv.DictReader(fh))
 
 
-def _stabiliser_rows():
-    """validation/stabiliser.py's rows: stabiliser.csv (float64, no dtype column) and
-    stabiliser_float32.csv (settings measured in single precision), and the rungs that
-    do not divide their 24 time units (``*_dt2.5.csv``, over 20) where those lack them."""
-    rows = _rows("stabiliser.csv") + _rows("stabiliser_float32.csv")
+def stabiliser_rows(studies=None):
+    """validation/stabiliser.py's rows (in ``studies``, default :data:`STUDIES`):
+    stabiliser.csv (float64, no dtype column) and stabiliser_float32.csv (settings
+    measured in single precision), and the rungs that do not divide their 24 time units
+    (``*_dt2.5.csv``, over 20) where those lack them. The bench's error column, the
+    docs' stabiliser table and the accuracy guard's test all read them here."""
+    rows = _rows("stabiliser.csv", studies) + _rows("stabiliser_float32.csv", studies)
 
     def key(r):
         return (r["velocity"], r["scheme"], float(r["stabiliser"]), float(r["dt"]),
                 r.get("dtype", "float64"))
 
     have = {key(r) for r in rows}
-    return rows + [r for r in _rows("stabiliser_dt2.5.csv") + _rows(
-        "stabiliser_float32_dt2.5.csv") if key(r) not in have]
+    return rows + [r for r in _rows("stabiliser_dt2.5.csv", studies) + _rows(
+        "stabiliser_float32_dt2.5.csv", studies) if key(r) not in have]
 
 
 def known_error(scene) -> tuple[float, str]:
@@ -96,7 +98,7 @@ def known_error(scene) -> tuple[float, str]:
     want = {"scheme": t.scheme, "dt": t.dt}
     if scene.model.velocity == "local":
         if nu.stabiliser:
-            found, measure = [r for r in _stabiliser_rows()
+            found, measure = [r for r in stabiliser_rows()
                               if r["velocity"] == "local" and _same(r["stabiliser"],
                                                                      nu.stabiliser)
                               and r.get("dtype", "float64") == nu.dtype

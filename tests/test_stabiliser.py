@@ -139,6 +139,7 @@ def test_accurate_dt_table_is_the_measured_one():
     import csv
 
     from spectralcells.accuracy import ACCURATE_DT_STABILISED
+    from spectralcells.bench import stabiliser_rows
 
     res = ROOT / "validation" / "results"
 
@@ -150,9 +151,10 @@ def test_accurate_dt_table_is_the_measured_one():
           "cell": float(next(r for r in rows("throughput.csv") if r["method"] == "fd"
                              and r["dtype"] == "float64" and r["coupling"] == "implicit")["error"])}
     best = {}
-    for r in rows("stabiliser.csv") + rows("stabiliser_dt2.5.csv"):
+    for r in stabiliser_rows(res):
         S = float(r["stabiliser"])
-        if r["scheme"] != "sbdf2" or S < 0.5 or r["held"] != "True":
+        if r["scheme"] != "sbdf2" or S < 0.5 or r["held"] != "True" \
+                or r.get("dtype", "float64") != "float64":
             continue
         if float(r["error"]) < fd[r["velocity"]]:
             key = (r["scheme"], r["velocity"])
