@@ -19,8 +19,8 @@ from the same cached relaxed layer:
 * accuracy: the validation monolayer over 24 time units (a multiple of every rung;
   ``--duration`` for others), relative L2 error of ``phi`` against SBDF2 at ``dt =
   1/32`` without stabiliser on the same geometry;
-* stability: 96 time units (the nearest whole number of steps) at the paper's parameters (``zeta = 0.02, alpha = 0.05``)
-  under the solver's guards. The ``dt`` ladder stops at the first rung that fails.
+* stability: 96 time units (the nearest whole number of steps) at the paper's
+  parameters (``zeta = 0.02, alpha = 0.05``) under the solver's guards. The ``dt`` ladder stops at the first rung that fails.
 """
 from __future__ import annotations
 
