@@ -38,6 +38,11 @@ ZETA_SWEEPS = ("zeta_line", "zeta_line_rules", "zeta_line_local", "zeta_line_loc
 # the alpha line at zeta = 0.005 (Figs. 5c, 6a, 6c): rigid cells; the local formulation at
 # dt = 1 and 0.5
 ALPHA_SWEEPS = ("alpha_line_zeta0.005", "alpha_line_local_zeta0.005", "alpha_line_local_strong")
+# zeta = 0.06: the alpha line (Figs. 4d, 5d) and the omega line (Fig. 5b), rigid cells
+STRONG_ALPHA_SWEEPS = ("alpha_line_zeta0.06",)
+OMEGA_SWEEPS = ("omega_line",)
+# why the local formulation has no zeta = 0.06 lines (RESULTS.md, "Not yet at full size")
+LOCAL_STRONG = "not run at full size (needs dt = 0.25 and windows of 72)"
 
 
 def read(name: str) -> list[dict]:
@@ -881,8 +886,48 @@ def c_jammed_vicsek(get):
     return f"V_a {sig(va, 2)} at rate {sig(mean(rs, 'rearrangement_rate'), 2)}" + yes(va < 0.15)
 
 
-def c_not_run():
-    return "not run at full size", "not run at full size"
+def strong_rows(sweeps, vel):
+    """The finished shape-rule runs at zeta = 0.06 of ``sweeps`` in formulation ``vel``."""
+    return rule_rows([r for r in read_all(sweeps) if r.get("model.velocity") == vel], "shape")
+
+
+def strong_evidence(sweeps, text):
+    """``text`` of the shape rule's zeta = 0.06 line (``sweeps``) in each formulation."""
+    def f():
+        rigid = strong_rows(sweeps, "cell")
+        local = strong_rows(sweeps, "local")
+        return (text(rigid) if rigid else "not run at full size",
+                text(local) if local else LOCAL_STRONG)
+    return f
+
+
+def rate_alpha_smooth(rows):
+    """Fig. 4d: the rate rises with alpha at every step and never crosses the threshold
+    (no jammed-liquid crossover along the line, as there is along zeta in Fig. 4c)."""
+    pts = line(rows, "model.alpha", "rearrangement_rate")
+    if len(pts) < 2:
+        return ", ".join(f"rate {sig(v)} at alpha = {a:g}" for a, v in pts)
+    rises = all(b[1] > a[1] for a, b in zip(pts, pts[1:]))
+    liquid = all(v >= 0.15 for _, v in pts)
+    return (", ".join(f"rate {sig(v)} at alpha = {a:g}" for a, v in pts)
+            + f"; rises at every step: {'yes' if rises else 'no'}, liquid throughout: "
+            + ("yes" if liquid else "no") + yes(rises and liquid))
+
+
+def d_omega_rises(rows):
+    """Fig. 5b: D rises with omega at every step."""
+    pts = line(rows, "model.omega", "deformation")
+    rise = len(pts) > 1 and all(b[1] > a[1] for a, b in zip(pts, pts[1:]))
+    return (", ".join(f"D {sig(d)} at omega = {o:g}" for o, d in pts)
+            + (yes(rise) if len(pts) > 1 else ""))
+
+
+def d_alpha_falls(rows):
+    """Fig. 5d: D at the largest alpha below D at alpha = 0."""
+    pts = line(rows, "model.alpha", "deformation")
+    falls = len(pts) > 1 and pts[-1][1] < pts[0][1]
+    return (", ".join(f"D {sig(d)} at alpha = {a:g}" for a, d in pts)
+            + (yes(falls) if len(pts) > 1 else ""))
 
 
 FIG3_FIELDS = {"com": "centre-of-mass", "pointwise": "pointwise (eq. 2)",
@@ -1188,15 +1233,15 @@ CLAIMS = [
     ("Movies 1, 3", "\"the clear increase in cell extension with the active inter-cellular "
      "force\" (alpha = 0, zeta = 0.034 and 0.044; D up by 10 % or more)", c_movie_extension),
     ("4d", "\"a much smoother increase in the rearrangement rate\" with alpha at zeta = 0.06",
-     c_not_run),
+     strong_evidence(STRONG_ALPHA_SWEEPS, rate_alpha_smooth)),
     ("5a", "\"the increase of D with zeta is particularly pronounced around zeta = 0.025\"",
      both(c_d_steepest)),
     ("5b", "D \"steadily increases\" with omega at zeta = 0.06, \"to a lesser extent\"",
-     c_not_run),
+     strong_evidence(OMEGA_SWEEPS, d_omega_rises)),
     ("5c", "at zeta = 0.005 \"the polar forces can themselves cause significant elongations\"",
      alpha_evidence(d_alpha)),
     ("5d", "at zeta = 0.06 \"adding polar forces has the opposite effect of reducing D\"",
-     c_not_run),
+     strong_evidence(STRONG_ALPHA_SWEEPS, d_alpha_falls)),
     ("6a", "\"the cell speed increases linearly with the strength of the polar force\" "
      "(V / alpha constant within 25 %)", alpha_evidence(v_alpha)),
     ("6b", "speed rises with zeta, \"a sharp change in the rate of increase around zeta ~ "
@@ -1234,13 +1279,24 @@ def t_alpha_line(_):
     return t_line(rows, "model.alpha", "alpha") if rows else "(no runs yet)\n"
 
 
+def t_strong_alpha_line(_):
+    rows = read_all(STRONG_ALPHA_SWEEPS)
+    return t_line(rows, "model.alpha", "alpha") if rows else "(no runs yet)\n"
+
+
+def t_omega_line(_):
+    rows = read_all(OMEGA_SWEEPS)
+    return t_line(rows, "model.omega", "omega") if rows else "(no runs yet)\n"
+
+
 TABLES = {"zeta_line": t_zeta_line, "discrepancy": t_discrepancy, "fig4ab": t_fig4ab,
           "box_check": t_box_check, "dpol": t_dpol, "window_check": t_window_check,
           "crossover": t_crossover, "size": t_size, "relax": t_relax,
           "fig2c_axes": t_fig2c_axes, "claims": t_claims, "alpha_line": t_alpha_line,
           "fig3": t_fig3, "fig3_lines": t_fig3_lines, "fig3_zeta_lines": t_fig3_zeta_lines, "box_check_local": t_box_check_local, "stabilised": t_stabilised,
           "movies": t_movies, "polar": t_polar, "diagrams": t_diagrams,
-          "fd_deformation": t_fd_deformation, "window_size": t_window_size}
+          "fd_deformation": t_fd_deformation, "window_size": t_window_size,
+          "strong_alpha_line": t_strong_alpha_line, "omega_line": t_omega_line}
 
 
 def figure_line(rows, x, path, title, paper_x=None):
@@ -1349,6 +1405,16 @@ def main(argv=None) -> int:
         print(figure_line(rows, "model.alpha", FIGURES / "alpha_line_full.png",
                           "233 cells, 108 x 108, relax 2000, t = 10000-30000; zeta = 0.005, "
                           "omega = 0.01, J_pol = 0.12 (Figs. 5c, 6a, 6c)"))
+    rows = read_all(STRONG_ALPHA_SWEEPS)
+    if rows:
+        print(figure_line(rows, "model.alpha", FIGURES / "alpha_line_zeta0.06_full.png",
+                          "233 cells, 108 x 108, relax 2000, t = 10000-30000; zeta = 0.06, "
+                          "omega = 0.01, J_pol = 0.1 (Figs. 4d, 5d)"))
+    rows = read_all(OMEGA_SWEEPS)
+    if rows:
+        print(figure_line(rows, "model.omega", FIGURES / "omega_line_full.png",
+                          "233 cells, 108 x 108, relax 2000, t = 10000-30000; zeta = 0.06, "
+                          "alpha = 0.01, J_pol = D_pol = 0.12 (Fig. 5b)"))
     print(figure_crossover(FIGURES / "crossover.png"))
     for name, title in DIAGRAMS:
         drawn = figure_diagram(name, title, FIGURES / f"{name}_full.png")

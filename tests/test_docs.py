@@ -164,3 +164,40 @@ def test_a_diagram_point_is_read_at_either_rate_threshold():
              "state": "liquid"}]
     assert mr.diagram_states(rows, False) == {(0.0, 0.02): "liquid"}
     assert mr.diagram_states(rows, False, 1.5) == {(0.0, 0.02): "jammed 1, liquid 1"}
+
+
+def test_the_strong_zeta_claims_read_their_lines():
+    """runs/make_results.py's readings of Figs. 4d, 5b, 5d: a rate rising at every step
+    of alpha and liquid throughout is the paper's "smoother increase" (a jammed point or a
+    fall is not); D rising at every step of omega is "steadily increases"; D at the
+    largest alpha below D at alpha = 0 is "reducing D"; seeds are averaged first."""
+    import importlib.util
+
+    spec = importlib.util.spec_from_file_location("make_results",
+                                                  ROOT / "runs" / "make_results.py")
+    mr = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mr)
+
+    def rows(x, pairs, col):
+        return [{x: str(a), col: str(v), "state": "liquid"} for a, v in pairs]
+
+    rate = "rearrangement_rate"
+    assert mr.rate_alpha_smooth(rows("model.alpha", [(0, 1.0), (0.05, 2.0), (0.1, 3.0)],
+                                     rate)).endswith("**agrees**")
+    # rising, but jammed at alpha = 0: a crossover along the line
+    assert mr.rate_alpha_smooth(rows("model.alpha", [(0, 0.1), (0.05, 2.0)],
+                                     rate)).endswith("**disagrees**")
+    # two seeds at alpha = 0.05 whose mean (1.5) falls below alpha = 0's 2.0
+    assert mr.rate_alpha_smooth(rows("model.alpha", [(0, 2.0), (0.05, 1.0), (0.05, 2.0)],
+                                     rate)).endswith("**disagrees**")
+    d = "deformation"
+    assert mr.d_omega_rises(rows("model.omega", [(0, 1.0), (0.01, 1.1)], d)).endswith(
+        "**agrees**")
+    assert mr.d_omega_rises(rows("model.omega", [(0, 1.0), (0.005, 1.2), (0.01, 1.1)],
+                                 d)).endswith("**disagrees**")
+    assert mr.d_alpha_falls(rows("model.alpha", [(0, 1.4), (0.05, 1.45), (0.1, 1.3)],
+                                 d)).endswith("**agrees**")
+    assert mr.d_alpha_falls(rows("model.alpha", [(0, 1.4), (0.1, 1.5)], d)).endswith(
+        "**disagrees**")
+    # one point: its value, no reading
+    assert "agrees" not in mr.d_alpha_falls(rows("model.alpha", [(0, 1.4)], d))
