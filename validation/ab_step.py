@@ -33,6 +33,24 @@ def cache_dir() -> Path:
     return Path(base) / "spectralcells"
 
 
+def state_file(geometry: str) -> Path:
+    """The cached relaxed state the timings start from (233 cells relaxed for 100 time
+    units, on the box or on windows of 32), made by ``spectralcells.bench`` of the tree
+    running this script when it is not there yet (a fresh machine), so that the timed
+    runs, of whatever tree, only read it."""
+    from spectralcells import bench
+
+    name = "bench-233cells-108L-relax100-seed0" + ("-window32" if geometry == "windows"
+                                                    else "")
+    path = cache_dir() / f"{name}.npz"
+    if not path.is_file():
+        if geometry == "windows":
+            bench.relaxed_windows(233, 108.0, 100.0, 32.0)
+        else:
+            bench.relaxed_fields(233, 108.0, 100.0)
+    return path
+
+
 def one_run(geometry: str, steps: int, threads: int = 1, sets=(), clock="wall") -> list[float]:
     """Seconds per step of ``steps`` timed steps in this process, on ``threads``
     threads (FFTW's and the fused kernels'); ``sets``: further ``KEY=VALUE``
@@ -51,11 +69,11 @@ def one_run(geometry: str, steps: int, threads: int = 1, sets=(), clock="wall") 
     sim = Simulation(scene)
     rng = np.random.default_rng(1)
     if geometry == "windows":
-        with np.load(cache_dir() / "bench-233cells-108L-relax100-seed0-window32.npz") as f:
+        with np.load(state_file("windows")) as f:
             state = fields_to_state(sim.cell_grid, f["phi"], f["theta"], rng)
             state.origin = f["origin"].copy()
     else:
-        with np.load(cache_dir() / "bench-233cells-108L-relax100-seed0.npz") as f:
+        with np.load(state_file("box")) as f:
             state = sim.state_from_fields(f["phi"], f["theta"], rng)
     now = time.process_time if clock == "cpu" else time.perf_counter
     times = []
@@ -111,6 +129,7 @@ def main(argv=None):
     if len(args.trees) != 2:
         p.error("give two source trees")
     for geometry in args.geometry:
+        state_file(geometry)    # made once here, not by the first timed run
         medians = {t: [] for t in args.trees}
         for r in range(args.runs):
             for tree in args.trees:

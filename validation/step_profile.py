@@ -46,7 +46,7 @@ def profile_one(steps: int, threads: int, sets) -> dict:
     ov.update(scene_mod.parse_override(s) for s in sets)
     scene = scene_mod.load(ab_step.ROOT / "runs" / "paper.toml", ov)
     sim = Simulation(scene)
-    with np.load(ab_step.cache_dir() / "bench-233cells-108L-relax100-seed0-window32.npz") as f:
+    with np.load(ab_step.state_file("windows")) as f:
         state = fields_to_state(sim.cell_grid, f["phi"], f["theta"], np.random.default_rng(1))
         state.origin = f["origin"].copy()
     for _ in range(3):
@@ -93,6 +93,8 @@ def main(argv=None) -> int:
         print(json.dumps(profile_one(a.steps, a.one, a.set)))
         return 0
     print(f"# load average {os.getloadavg()[0]:.2f}, {os.cpu_count()} CPUs", flush=True)
+    import ab_step
+    ab_step.state_file("windows")   # made once here, before the timed processes
     res = {}
     for t in (1, a.threads):
         env = dict(os.environ, NUMBA_NUM_THREADS=str(t))

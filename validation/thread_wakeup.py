@@ -42,7 +42,7 @@ def main(argv=None) -> int:
     import ab_step
     from spectralcells import kernels
 
-    with np.load(ab_step.cache_dir() / "bench-233cells-108L-relax100-seed0-window32.npz") as f:
+    with np.load(ab_step.state_file("windows")) as f:
         phi = np.ascontiguousarray(f["phi"], dtype=np.float64)
         origin = f["origin"].astype(np.int64)
     lap = np.ascontiguousarray(phi[:, ::-1, :])          # any field: only the time counts
