@@ -443,7 +443,9 @@ def recorded(sweep: Sweep, rows: dict[int, dict] | None = None) -> dict[int, dic
         if r.get("state") in ("", "diverged"):
             continue
         res = {k: (r[k] if k == "state" else float(r[k])) for k in CSV_OBSERVABLES}
-        res.update(status="recorded", wall=float(r.get("wall") or 0.0),
+        # the row's status (ran, resumed) and compute stay what the run that made it
+        # recorded: a fresh machine taking the table must not relabel its history
+        res.update(status=r.get("status") or "recorded", wall=float(r.get("wall") or 0.0),
                    t_min=float(r["t_min"]), cells=int(r["cells"]),
                    where={k: r[k] for k in sweep.where_keys if k in r})
         out[i] = res

@@ -101,6 +101,16 @@ def test_two_point_sweep_on_a_local_cluster_and_restart(sweep_file, tmp_path):
     assert sum(m.startswith("[recorded]") for m in logs) == 2
     assert not any("ran" in m for m in logs)
     np.testing.assert_allclose(ds3.speed.values, ds.speed.values, rtol=1e-5)
+    # a pass that runs one point again rewrites the table: the row it took from the
+    # table keeps the status and compute of the pass that ran it, not "recorded"
+    with open(out / "two.csv", newline="") as fh:
+        header = fh.readline()
+    (out / "two.csv").write_text(header + ",".join(rows[0][k] for k in rows[0]) + "\n")
+    sweep_mod.run(sw, workers=1, log=lambda m: None, plots=False)
+    with open(out / "two.csv", newline="") as fh:
+        again = list(csv.DictReader(fh))
+    assert (again[0]["status"], again[0]["wall"]) == ("ran", rows[0]["wall"])
+    assert again[1]["status"] == "ran"
 
 
 def test_sweep_file_errors_name_the_problem(tmp_path):
