@@ -892,12 +892,17 @@ def strong_rows(sweeps, vel):
 
 
 def strong_evidence(sweeps, text):
-    """``text`` of the shape rule's zeta = 0.06 line (``sweeps``) in each formulation."""
+    """``text`` of the shape rule's zeta = 0.06 line (``sweeps``) in each formulation;
+    where its runs were all stopped by a guard, how many."""
     def f():
-        rigid = strong_rows(sweeps, "cell")
-        local = strong_rows(sweeps, "local")
-        return (text(rigid) if rigid else "not run at full size",
-                text(local) if local else LOCAL_STRONG)
+        out = []
+        for vel, none in (("cell", "not run at full size"), ("local", LOCAL_STRONG)):
+            rows = strong_rows(sweeps, vel)
+            tried = [r for r in read_all(sweeps) if r.get("model.velocity") == vel]
+            out.append(text(rows) if rows else
+                       f"{len(tried)} runs, each stopped by a guard (section \"The "
+                       "`zeta = 0.06` lines\")" if tried else none)
+        return tuple(out)
     return f
 
 
