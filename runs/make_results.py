@@ -235,17 +235,39 @@ def t_polar(_):
                          ("alpha = 0.01", "alpha = 0.0213"))
 
 
+def dpol_numerics(r):
+    """The step a D_pol run took: its row's ``time.dt``, ``numerics.stabiliser`` where a
+    ``[[where]]`` recorded them, else its sweep's ``[set]``."""
+    dt = r.get("time.dt") or set_value("zeta_line_local_dpol", "time.dt")
+    s = r.get("numerics.stabiliser") or set_value("zeta_line_local_dpol",
+                                                  "numerics.stabiliser")
+    return f"SBDF2, dt = {num(dt):g}" + (f", S = {num(s):g}" if num(s) else "")
+
+
 def t_dpol(_):
     rows = read("zeta_line_local_dpol")
     if not rows:
         return "(not run yet)\n"
+    state = lambda m: ("" if not math.isfinite(m) else  # noqa: E731
+                       "jammed" if m < 0.15 else "liquid")
     body = []
     for (group, zeta), rs in points(rows, "model.zeta", by=("model.polarity.D_pol",)).items():
         r = rs[0]
-        body.append([group[0], f"{zeta:g}"] + [sig(r[o]) for o in OBS] +
-                    ["" if r.get("state") == "diverged" else
-                     "jammed" if num(r["rearrangement_rate"]) < 0.15 else "liquid"])
-    return table(["D_pol", "zeta", "rate", "D", "V", "V_a", "by the rate"], body)
+        body.append([group[0], f"{zeta:g}", dpol_numerics(r),
+                     "stopped" if r.get("state") == "diverged" else "1"]
+                    + [sig(r[o]) if r.get("state") != "diverged" else "" for o in OBS]
+                    + ["" if r.get("state") == "diverged" else
+                       state(num(r["rearrangement_rate"]))])
+    # the control of a point the [[where]] moved to SBDF2 at dt = 1: the local line on
+    # windows of 48 with the same numerics, at D_pol = 0.005
+    moved = {num(r["model.zeta"]) for r in rows if r.get("time.dt") and num(r["time.dt"]) == 1}
+    for (_, zeta), rs in points(ran(read("zeta_line_local_w48")), "model.zeta", by=()).items():
+        if zeta in moved:
+            body.append(["0.005 (`zeta_line_local_w48`)", f"{zeta:g}", "SBDF2, dt = 1",
+                         str(len(rs))] + [pm(*mean_se(r[o] for r in rs)[:2]) for o in OBS]
+                        + [state(mean(rs, "rearrangement_rate"))])
+    return table(["D_pol", "zeta", "step", "seeds", "rate", "D", "V", "V_a", "by the rate"],
+                 body)
 
 
 def t_window_check(_):
