@@ -93,6 +93,12 @@ def windows_of(rs):
     return f"{w[0]:g}" if len(set(w)) == 1 else ", ".join(f"{v:g}" for v in sorted(w))
 
 
+def by_rate(rate, threshold=THRESHOLDS[0]):
+    """``"jammed"`` or ``"liquid"`` by a (mean) rate against ``threshold``; ``""`` for no
+    rate (every seed stopped)."""
+    return "" if not math.isfinite(rate) else "jammed" if rate < threshold else "liquid"
+
+
 def t_line(rows, x, xlabel):
     body = []
     show_windows = any(r.get("numerics.window") for r in rows)
@@ -104,7 +110,7 @@ def t_line(rows, x, xlabel):
         for o in OBS:
             cells.append(pm(*mean_se(r[o] for r in rs)[:2]))
         rate = mean_se(r["rearrangement_rate"] for r in rs)[0]
-        cells.append("" if not math.isfinite(rate) else "jammed" if rate < 0.15 else "liquid")
+        cells.append(by_rate(rate))
         cells.append(states(rs))
         body.append(cells)
     return table(["velocity", "polarity", xlabel, "seeds"] + (["windows"] if show_windows
@@ -248,8 +254,6 @@ def t_dpol(_):
     rows = read("zeta_line_local_dpol")
     if not rows:
         return "(not run yet)\n"
-    state = lambda m: ("" if not math.isfinite(m) else  # noqa: E731
-                       "jammed" if m < 0.15 else "liquid")
     body = []
     for (group, zeta), rs in points(rows, "model.zeta", by=("model.polarity.D_pol",)).items():
         r = rs[0]
@@ -257,15 +261,17 @@ def t_dpol(_):
                      "stopped" if r.get("state") == "diverged" else "1"]
                     + [sig(r[o]) if r.get("state") != "diverged" else "" for o in OBS]
                     + ["" if r.get("state") == "diverged" else
-                       state(num(r["rearrangement_rate"]))])
-    # the control of a point the [[where]] moved to SBDF2 at dt = 1: the local line on
-    # windows of 48 with the same numerics, at D_pol = 0.005
-    moved = {num(r["model.zeta"]) for r in rows if r.get("time.dt") and num(r["time.dt"]) == 1}
+                       by_rate(num(r["rearrangement_rate"]))])
+    # the control of a point a [[where]] moved to the step of the local line on windows
+    # of 48 (SBDF2, no stabiliser): that line at D_pol = 0.005, the same numerics
+    w48_dt = set_value("zeta_line_local_w48", "time.dt")
+    moved = {num(r["model.zeta"]) for r in rows if r.get("time.dt")
+             and num(r["time.dt"]) == w48_dt and not num(r.get("numerics.stabiliser") or 0)}
     for (_, zeta), rs in points(ran(read("zeta_line_local_w48")), "model.zeta", by=()).items():
         if zeta in moved:
-            body.append(["0.005 (`zeta_line_local_w48`)", f"{zeta:g}", "SBDF2, dt = 1",
+            body.append(["0.005 (`zeta_line_local_w48`)", f"{zeta:g}", f"SBDF2, dt = {w48_dt:g}",
                          str(len(rs))] + [pm(*mean_se(r[o] for r in rs)[:2]) for o in OBS]
-                        + [state(mean(rs, "rearrangement_rate"))])
+                        + [by_rate(mean(rs, "rearrangement_rate"))])
     return table(["D_pol", "zeta", "step", "seeds", "rate", "D", "V", "V_a", "by the rate"],
                  body)
 
@@ -908,19 +914,15 @@ def c_jammed_vicsek(get):
     return f"V_a {sig(va, 2)} at rate {sig(mean(rs, 'rearrangement_rate'), 2)}" + yes(va < 0.15)
 
 
-def strong_rows(sweeps, vel):
-    """The finished shape-rule runs at zeta = 0.06 of ``sweeps`` in formulation ``vel``."""
-    return rule_rows([r for r in read_all(sweeps) if r.get("model.velocity") == vel], "shape")
-
-
 def strong_evidence(sweeps, text):
-    """``text`` of the shape rule's zeta = 0.06 line (``sweeps``) in each formulation;
-    where its runs were all stopped by a guard, how many."""
+    """``text`` of the shape rule's finished runs on a zeta = 0.06 line (``sweeps``) in
+    each formulation; where a guard stopped every one of them, how many there were."""
     def f():
-        out = []
+        out, lines = [], read_all(sweeps)
         for vel, none in (("cell", "not run at full size"), ("local", LOCAL_STRONG)):
-            rows = strong_rows(sweeps, vel)
-            tried = [r for r in read_all(sweeps) if r.get("model.velocity") == vel]
+            tried = [r for r in lines if r.get("model.velocity") == vel
+                     and r.get("model.polarity.mode", "shape") == "shape"]
+            rows = ran(tried)
             out.append(text(rows) if rows else
                        f"{len(tried)} runs, each stopped by a guard (section \"The "
                        "`zeta = 0.06` lines\")" if tried else none)
@@ -932,13 +934,13 @@ def rate_alpha_smooth(rows):
     """Fig. 4d: the rate rises with alpha at every step and never crosses the threshold
     (no jammed-liquid crossover along the line, as there is along zeta in Fig. 4c)."""
     pts = line(rows, "model.alpha", "rearrangement_rate")
+    values = ", ".join(f"rate {sig(v)} at alpha = {a:g}" for a, v in pts)
     if len(pts) < 2:
-        return ", ".join(f"rate {sig(v)} at alpha = {a:g}" for a, v in pts)
+        return values
     rises = all(b[1] > a[1] for a, b in zip(pts, pts[1:]))
-    liquid = all(v >= 0.15 for _, v in pts)
-    return (", ".join(f"rate {sig(v)} at alpha = {a:g}" for a, v in pts)
-            + f"; rises at every step: {'yes' if rises else 'no'}, liquid throughout: "
-            + ("yes" if liquid else "no") + yes(rises and liquid))
+    liquid = all(v >= THRESHOLDS[0] for _, v in pts)
+    return (values + f"; rises at every step: {'yes' if rises else 'no'}, liquid "
+            f"throughout: {'yes' if liquid else 'no'}" + yes(rises and liquid))
 
 
 def d_omega_rises(rows):
@@ -1037,8 +1039,7 @@ def t_fig3_zeta_lines(_):
                  for rows in runs]
         rate = mean_se(rates)[0]
         line = "zeta (alpha = 0.01)" if key == "model.zeta" else "alpha (zeta = 0.005)"
-        cells = [vel, line, f"{x:g}", str(len(runs)), sig(rate, 3),
-                 "" if not math.isfinite(rate) else "jammed" if rate < 0.15 else "liquid"]
+        cells = [vel, line, f"{x:g}", str(len(runs)), sig(rate, 3), by_rate(rate)]
         for col, level in (("C_vv_less_mean", 0.0), ("C_vv_less_mean", 0.1), ("C_ww", 0.0)):
             cells.append(pm(*mean_se(zero_crossing(rows, col, level) for rows in runs)[:2]))
         body.append(cells)
@@ -1301,29 +1302,24 @@ def t_claims(_):
                   "local formulation (`local`), 233 cells"], body)
 
 
-def t_alpha_line(_):
-    rows = alpha_rows()
-    return t_line(rows, "model.alpha", "alpha") if rows else "(no runs yet)\n"
-
-
-def t_strong_alpha_line(_):
-    rows = read_all(STRONG_ALPHA_SWEEPS)
-    return t_line(rows, "model.alpha", "alpha") if rows else "(no runs yet)\n"
-
-
-def t_omega_line(_):
-    rows = read_all(OMEGA_SWEEPS)
-    return t_line(rows, "model.omega", "omega") if rows else "(no runs yet)\n"
+def line_table(sweeps, x, xlabel):
+    """The table of :func:`t_line` over the runs of ``sweeps`` along ``x``."""
+    def t(_):
+        rows = read_all(sweeps)
+        return t_line(rows, x, xlabel) if rows else "(no runs yet)\n"
+    return t
 
 
 TABLES = {"zeta_line": t_zeta_line, "discrepancy": t_discrepancy, "fig4ab": t_fig4ab,
           "box_check": t_box_check, "dpol": t_dpol, "window_check": t_window_check,
           "crossover": t_crossover, "size": t_size, "relax": t_relax,
-          "fig2c_axes": t_fig2c_axes, "claims": t_claims, "alpha_line": t_alpha_line,
+          "fig2c_axes": t_fig2c_axes, "claims": t_claims,
+          "alpha_line": line_table(ALPHA_SWEEPS, "model.alpha", "alpha"),
           "fig3": t_fig3, "fig3_lines": t_fig3_lines, "fig3_zeta_lines": t_fig3_zeta_lines, "box_check_local": t_box_check_local, "stabilised": t_stabilised,
           "movies": t_movies, "polar": t_polar, "diagrams": t_diagrams,
           "fd_deformation": t_fd_deformation, "window_size": t_window_size,
-          "strong_alpha_line": t_strong_alpha_line, "omega_line": t_omega_line}
+          "strong_alpha_line": line_table(STRONG_ALPHA_SWEEPS, "model.alpha", "alpha"),
+          "omega_line": line_table(OMEGA_SWEEPS, "model.omega", "omega")}
 
 
 def figure_line(rows, x, path, title, paper_x=None):
