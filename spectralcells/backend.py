@@ -18,7 +18,9 @@ of the arrays is three operations on half spectra ``(cell, ny, nkx)``:
   the levels the history keeps written out in the new frame in the same pass;
 - ``solve(rhs, d, e, total)``: ``(d + e 1 1^T) x = rhs`` per wavenumber (the implicit
   operator, diagonal plus the rank-one adhesion coupling across cells), the Nyquist
-  modes zeroed.
+  modes zeroed. Without the coupling (``e`` none: per-cell windows, or no adhesion
+  term) the solve is a product per wavenumber, and ``combine(..., diagonal=d)`` does
+  it in the rhs's own last pass.
 
 :class:`NumpyBackend` is the reference: plain array expressions, new arrays.
 :class:`NumbaBackend` does the same in the fused kernels of :mod:`spectralcells.kernels`:
@@ -57,14 +59,16 @@ class NumpyBackend:
         ``(cell, ny, nkx)``."""
         return self.grid.shift_factors(dx, dy)
 
-    def combine(self, terms, shift, out=None, want_total=False):
+    def combine(self, terms, shift, out=None, want_total=False, diagonal=None):
         """``(rhs, total)``: ``rhs = sum_t c_t E_t a_t`` over ``terms``, tuples ``(a, c,
         N, cN, move)`` that stand for ``c a + cN N`` (``N`` may be ``None``), shifted by
         ``shift`` when ``move`` (and ``shift`` is not ``None``), or ``(a, c, N, cN,
         True, (a_out, N_out))``: a level the history keeps, whose ``E a`` and ``E N``
         are written to ``a_out, N_out`` too (the carry into the new level's frame). The
-        rates are summed first, then the levels, in the order given. ``out`` and
-        ``want_total`` are hints this backend does not need (``total`` is ``None``)."""
+        rates are summed first, then the levels, in the order given. ``diagonal``:
+        ``d`` of an implicit operator without the rank-one coupling; ``rhs`` then comes
+        back solved, ``solve(rhs, d)``. ``out`` and ``want_total`` are hints this
+        backend does not need (``total`` is ``None``)."""
         def moved(a, move):
             return a * shift if move and shift is not None else a
 
@@ -84,6 +88,8 @@ class NumpyBackend:
                     rhs = x
                 else:
                     rhs += x
+        if diagonal is not None:
+            rhs = self.solve(rhs, diagonal)
         return rhs, None
 
     def solve(self, rhs, d, e=None, total=None):
@@ -128,17 +134,20 @@ class NumbaBackend(NumpyBackend):
         self.kernels.phase_powers(dy, self._ky1, self._my, ey)
         return ex, ey
 
-    def combine(self, terms, shift, out=None, want_total=False):
+    def combine(self, terms, shift, out=None, want_total=False, diagonal=None):
         """One pass per term, ``rhs (=|+=) E (c a + cN N)``, except that a kept level is
         carried into the new frame in the pass of the term after it
         (:func:`kernels.carry_axpy`: a second-order step's carry and rhs in one pass);
         ``out``: the first term's ``a`` to overwrite with the rhs (one-step schemes,
         whose old level nothing keeps); ``want_total``: ``sum_i rhs_i`` too,
-        accumulated in the last pass."""
+        accumulated in the last pass; ``diagonal``: the solve by ``d`` in the last pass
+        too, each row while it is in cache (it had been a pass of its own over the
+        spectra, as long as a one-term pass)."""
         first = terms[0][0]
         rhs = out if out is not None else np.empty_like(first)
         total = np.empty(rhs.shape[1:], rhs.dtype)
         ex, ey = shift if shift is not None else (_ONE2, _ONE2)
+        inv_d = self._inverse(diagonal) if diagonal is not None else None
         rt = self.grid.dtype.type    # single-precision coefficients keep the pass single
 
         def term(t):
@@ -153,8 +162,9 @@ class NumbaBackend(NumpyBackend):
         while j < len(terms):
             a, c, N, cN, move, into = terms[j]
             if into is None:
+                last = j + 1 == len(terms)
                 args = (ex if move else _ONE2, ey if move else _ONE2, move, total,
-                        want_total and j + 1 == len(terms))
+                        want_total and last, inv_d if last else None)
                 if rhs is a:
                     self.kernels.shift_axpy_inplace(rhs, c, N, cN, *args)
                 else:
@@ -167,10 +177,18 @@ class NumbaBackend(NumpyBackend):
             pair = j + 1 < len(terms) and terms[j + 1][5] is None
             b, d, M, dM, move1, _ = terms[j + 1] if pair else (a, rt(0.0), N, rt(0.0),
                                                                False, None)
+            last = j + 1 + pair == len(terms)
             self.kernels.carry_axpy(rhs, j == 0, a, c, N, cN, *into, b, d, M, dM, move1,
-                                    ex, ey, total, want_total and j + 1 + pair == len(terms))
+                                    ex, ey, total, want_total and last,
+                                    inv_d if last else None)
             j += 1 + pair
         return rhs, total if want_total else None
+
+    def _inverse(self, d):
+        """``1/d`` with the Nyquist modes 0, in the grid's precision: the solve by a
+        diagonal operator as the product the rhs's last pass applies."""
+        inv = np.ascontiguousarray(1.0 / d, dtype=self.grid.dtype)
+        return self.grid.drop_nyquist(inv)
 
     def solve(self, rhs, d, e=None, total=None):
         """:meth:`NumpyBackend.solve` in place on ``rhs``."""

@@ -198,11 +198,24 @@ def advect_explicit(Nh, phih, ikx, iky, vx, vy):
 advect_explicit, _advect_explicit_parallel = _both(advect_explicit)
 
 
-def shift_axpy(out, first, u, cu, N, cN, ex, ey, shift, total, want_total):
+@_jit
+def _solve_row(x, i, j, inv_d):
+    """Row ``j`` of cell ``i`` times the inverse of a diagonal implicit operator (its
+    Nyquist modes 0, :func:`diagonal_inverse`), while the row is still in cache: the
+    solve of a step without the rank-one coupling, in the rhs's last pass instead of a
+    pass of its own over all spectra (:func:`solve_rank1`)."""
+    for k in range(x.shape[2]):
+        x[i, j, k] = x[i, j, k] * inv_d[j, k]
+
+
+def shift_axpy(out, first, u, cu, N, cN, ex, ey, shift, total, want_total, inv_d,
+               solve):
     """``out (=|+=) E (cu u + cN N)``, ``E_i = ey_i[:, None] ex_i[None, :]`` the exact
     translation ``exp(-i k . d_i)`` of :meth:`Grid.shift_factors`, built on the fly
     (``shift`` false: ``E = 1``). With ``want_total``, ``total = sum_i out_i`` (the
-    rank-one solve's sum) on return."""
+    rank-one solve's sum) on return. With ``solve`` (the last term of a step whose
+    implicit operator is diagonal), ``out`` then times ``inv_d`` ``(ny, nk)``: the
+    solve in the same pass (:func:`_solve_row`)."""
     n, ny, nk = u.shape
     if want_total:
         total[:, :] = 0.0
@@ -217,6 +230,8 @@ def shift_axpy(out, first, u, cu, N, cN, ex, ey, shift, total, want_total):
                 for k in range(nk):
                     v = cu * u[i, j, k] + cN * N[i, j, k]
                     out[i, j, k] = v if first else out[i, j, k] + v
+            if solve:
+                _solve_row(out, i, j, inv_d)
             if want_total:
                 for k in range(nk):
                     total[j, k] += out[i, j, k]
@@ -226,7 +241,7 @@ shift_axpy, _shift_axpy_parallel = _both(shift_axpy)
 
 
 def carry_axpy(out, first, u0, cu0, N0, cN0, u0_out, N0_out, u1, cu1, N1, cN1, move1,
-               ex, ey, total, want_total):
+               ex, ey, total, want_total, inv_d, solve):
     """A kept level carried into the new frame and the next term, in one pass:
     ``u0_out = E u0``, ``N0_out = E N0`` and ``out (=|+=) cu0 u0_out + cN0 N0_out + E1
     (cu1 u1 + cN1 N1)``, ``E1 = E`` where ``move1``, else 1 (``E`` as in
@@ -234,7 +249,7 @@ def carry_axpy(out, first, u0, cu0, N0, cN0, u0_out, N0_out, u1, cu1, N1, cN1, m
     n-1 read each input once and write three arrays, where the carry and two one-term
     passes read seven and wrote five. (Two terms without a carry do not gain from one
     pass: each one-term pass is bound by what it writes, and the pair ran 2-4 % slower,
-    ``validation/ab_step.py``.)"""
+    ``validation/ab_step.py``.) ``solve``: as in :func:`shift_axpy`."""
     n, ny, nk = u0.shape
     if want_total:
         total[:, :] = 0.0
@@ -262,6 +277,8 @@ def carry_axpy(out, first, u0, cu0, N0, cN0, u0_out, N0_out, u1, cu1, N1, cN1, m
                     v = cu0 * a + cN0 * b
                     v = v if first else out[i, j, k] + v
                     out[i, j, k] = v + (cu1 * u1[i, j, k] + cN1 * N1[i, j, k])
+            if solve:
+                _solve_row(out, i, j, inv_d)
             if want_total:
                 for k in range(nk):
                     total[j, k] += out[i, j, k]
@@ -270,9 +287,10 @@ def carry_axpy(out, first, u0, cu0, N0, cN0, u0_out, N0_out, u1, cu1, N1, cN1, m
 carry_axpy, _carry_axpy_parallel = _both(carry_axpy)
 
 
-def shift_axpy_inplace(u, cu, N, cN, ex, ey, shift, total, want_total):
+def shift_axpy_inplace(u, cu, N, cN, ex, ey, shift, total, want_total, inv_d, solve):
     """:func:`shift_axpy` with ``out = u``, ``first`` true (one-step schemes): ``u <- E
-    (cu u + cN N)`` in place, one complex value at a time."""
+    (cu u + cN N)`` in place, one complex value at a time (then solved, with
+    ``solve``)."""
     n, ny, nk = u.shape
     if want_total:
         total[:, :] = 0.0
@@ -285,6 +303,8 @@ def shift_axpy_inplace(u, cu, N, cN, ex, ey, shift, total, want_total):
             else:
                 for k in range(nk):
                     u[i, j, k] = cu * u[i, j, k] + cN * N[i, j, k]
+            if solve:
+                _solve_row(u, i, j, inv_d)
             if want_total:
                 for k in range(nk):
                     total[j, k] += u[i, j, k]
@@ -956,6 +976,15 @@ local_rate_pointwise, _local_rate_pointwise_parallel = _both(local_rate_pointwis
 # ----------------------------------------------------------------------------------------
 # the kernels for a number of threads
 
+_NO_SOLVE = np.ones((1, 1))
+
+
+def _solving(inv_d):
+    """``(solve, inv_d)`` for the rhs kernels' last pass: a placeholder when the pass
+    does not solve (one type for numba either way)."""
+    return (False, _NO_SOLVE) if inv_d is None else (True, inv_d)
+
+
 class Kernels:
     """The fused kernels of the step for ``threads`` threads, under the names and
     signatures of the module's functions (the numba backend's :attr:`kernels`).
@@ -1036,30 +1065,39 @@ class Kernels:
         self._go()
         return _advect_explicit_parallel(*args)
 
-    def shift_axpy(self, out, first, u, cu, N, cN, ex, ey, shift, total, want_total):
+    def shift_axpy(self, out, first, u, cu, N, cN, ex, ey, shift, total, want_total,
+                   inv_d=None):
+        solve, inv_d = _solving(inv_d)
         if not self.parallel:
-            return shift_axpy(out, first, u, cu, N, cN, ex, ey, shift, total, want_total)
+            return shift_axpy(out, first, u, cu, N, cN, ex, ey, shift, total, want_total,
+                              inv_d, solve)
         self._go()
-        _shift_axpy_parallel(out, first, u, cu, N, cN, ex, ey, shift, total, False)
+        _shift_axpy_parallel(out, first, u, cu, N, cN, ex, ey, shift, total, False, inv_d,
+                             solve)
         if want_total:
             _sum_rows(out, total)
 
     def carry_axpy(self, out, first, u0, cu0, N0, cN0, u0_out, N0_out, u1, cu1, N1, cN1,
-                   move1, ex, ey, total, want_total):
+                   move1, ex, ey, total, want_total, inv_d=None):
+        solve, inv_d = _solving(inv_d)
         args = (out, first, u0, cu0, N0, cN0, u0_out, N0_out, u1, cu1, N1, cN1, move1,
                 ex, ey, total)
         if not self.parallel:
-            return carry_axpy(*args, want_total)
+            return carry_axpy(*args, want_total, inv_d, solve)
         self._go()
-        _carry_axpy_parallel(*args, False)
+        _carry_axpy_parallel(*args, False, inv_d, solve)
         if want_total:
             _sum_rows(out, total)
 
-    def shift_axpy_inplace(self, u, cu, N, cN, ex, ey, shift, total, want_total):
+    def shift_axpy_inplace(self, u, cu, N, cN, ex, ey, shift, total, want_total,
+                           inv_d=None):
+        solve, inv_d = _solving(inv_d)
         if not self.parallel:
-            return shift_axpy_inplace(u, cu, N, cN, ex, ey, shift, total, want_total)
+            return shift_axpy_inplace(u, cu, N, cN, ex, ey, shift, total, want_total,
+                                      inv_d, solve)
         self._go()
-        _shift_axpy_inplace_parallel(u, cu, N, cN, ex, ey, shift, total, False)
+        _shift_axpy_inplace_parallel(u, cu, N, cN, ex, ey, shift, total, False, inv_d,
+                                     solve)
         if want_total:
             _sum_rows(u, total)
 

@@ -188,13 +188,13 @@ class CellLayer:
         """Whether the implicit operator couples the cells (its solve needs ``sum_i``)."""
         return self.lin_rank1 is not None
 
-    def solve_level(self, a0: float, c0dt: float, rhs, total=None):
-        """The new level of a step: :meth:`solve` on the layer's backend, Nyquist modes
-        zeroed; may overwrite ``rhs``. ``total``: ``sum_i rhs_i`` when the caller
-        already has it."""
+    def implicit_operator(self, a0: float, c0dt: float):
+        """``(d, e)``: the step's implicit operator ``a0 - c0dt L`` as ``d + e 1 1^T``
+        per wavenumber, ``e`` ``None`` without the rank-one coupling (the backend's
+        ``solve`` and ``combine(..., diagonal=d)``; :meth:`solve` is the reference)."""
         d = a0 + c0dt * self.lin_diag
         e = c0dt * self.lin_rank1 if self.lin_rank1 is not None else None
-        return self.ops.solve(rhs, d, e, total)
+        return d, e
 
     # ---- advection by translation ---------------------------------------------------
     def displacement(self, levels, order: int, dt: float, ratio: float = 1.0):

@@ -23,9 +23,10 @@ coefficients (:meth:`IMEXScheme.coefficients`).
 :class:`Integrator` writes the step once, for every scheme, layer and backend: the
 rhs ``sum_j (-a_{j+1} u^{n-j} + dt b_j N^{n-j} + dt c_{j+1} L u^{n-j})`` from the table
 (:meth:`IMEXScheme.coefficients`), then the solve. What it needs of the model is the
-layer's (:class:`spectralcells.model.CellLayer`): ``apply_L``, ``solve_level``, and the
-translation hook ``translation``; of the arrays, the layer's backend
-(:mod:`spectralcells.backend`: NumPy reference or numba-fused) sums the terms.
+layer's (:class:`spectralcells.model.CellLayer`): ``apply_L``, ``implicit_operator``
+(the solve's ``d + e 1 1^T``), and the translation hook ``translation``; of the arrays,
+the layer's backend (:mod:`spectralcells.backend`: NumPy reference or numba-fused) sums
+the terms and solves, in the rhs's last pass where the operator is diagonal.
 
 Cells advected by exact translation (the integrating-factor form of the scheme): the
 layer's ``translation`` hook gives the shift into the frame of the new level (each
@@ -194,12 +195,14 @@ class Integrator:
                 terms.append((lev.uh, cu, lev.Nh, cN, j >= keep))
             if cL:
                 terms.append((Lu[j], cL, None, 0.0, True))
+        d, e = layer.implicit_operator(s.a[0] + s.c[0] * dt * self.stabiliser, s.c[0] * dt)
+        coupled = e is not None
         rhs, total = layer.ops.combine(terms, shift, out=uh if self.in_place else None,
-                                       want_total=layer.rank_one)
+                                       want_total=coupled, diagonal=None if coupled else d)
         for lev, (u_new, N_new) in carried:
             lev.uh, lev.Nh = u_new, N_new
-        new = layer.solve_level(s.a[0] + s.c[0] * dt * self.stabiliser, s.c[0] * dt, rhs,
-                                total)
+        # the rank-one solve needs the whole rhs (its sum over cells): a pass of its own
+        new = layer.ops.solve(rhs, d, e, total) if coupled else rhs
         history.levels = levels[:keep]
         if self._timings is not None:
             self._timings["integrator"] = (self._timings.get("integrator", 0.0)

@@ -77,6 +77,40 @@ def test_combine_carries_the_kept_level(grid, spectra, rng, implicit_part):
                 assert_close(total, rhs.sum(axis=0))
 
 
+@pytest.mark.parametrize("form", ["in place", "two terms", "carry and pair",
+                                  "carry, implicit part"])
+def test_combine_solves_in_its_last_pass(grid, spectra, rng, form):
+    """``combine(..., diagonal=d)`` is ``solve(combine(...), d)`` on both backends, in
+    every kind of last pass (one-term in place, one-term, a carry with its pair, an
+    implicit part after a carry), and leaves the earlier passes unsolved."""
+    dx, dy = rng.uniform(-3, 3, 4), rng.uniform(-3, 3, 4)
+    u0, N0, u1, N1, Lu = (spectra() for _ in range(5))
+    d = 1.5 + 0.8 * grid.k2
+    for name in ("numpy", "numba"):
+        be = grid.backend(name)
+        shift = be.shift(dx, dy)
+
+        def terms():
+            into = (np.empty_like(u0), np.empty_like(N0))
+            return {"in place": [(u0.copy(), 2.0, N0, 0.5, True)],
+                    "two terms": [(u0, 2.0, N0, 0.5, False), (u1, -0.5, N1, -0.25, True)],
+                    "carry and pair": [(u0, 2.0, N0, 0.5, True, into),
+                                       (u1, -0.5, N1, -0.25, True)],
+                    "carry, implicit part": [(u0, 2.0, N0, 0.5, True, into),
+                                             (Lu, 0.3, None, 0.0, True)]}[form]
+        t = terms()
+        out = t[0][0] if form == "in place" and name == "numba" else None
+        plain, _ = be.combine(t, shift, out=out)
+        want = grid.backend("numpy").solve(plain.copy(), d)
+        t = terms()
+        out = t[0][0] if form == "in place" and name == "numba" else None
+        got, _ = be.combine(t, shift, out=out, diagonal=d)
+        assert_close(got, want)
+        assert np.abs(got - plain).max() > 0.1 * np.abs(plain).max()   # it did solve
+        if len(t[0]) > 5:   # the carried level is written unsolved
+            assert_close(t[0][5][0], grid.shift_factors(dx, dy) * u0)
+
+
 @pytest.mark.parametrize("rank_one", [True, False])
 def test_solve_agrees(grid, spectra, rank_one):
     rhs = spectra()

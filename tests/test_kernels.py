@@ -14,6 +14,7 @@ from spectralcells.model import CellLayer  # noqa: E402
 from spectralcells.scene import Model  # noqa: E402
 from spectralcells.timestepping import History, Integrator, get_scheme  # noqa: E402
 
+UNSOLVED = (kernels._NO_SOLVE, False)   # the rhs kernels' last two arguments: no solve
 CENTRES = [(10.0, 12.0), (15.5, 11.0), (12.5, 16.0), (25.0, 6.0), (3.0, 20.0)]
 RADII = [4.0, 3.5, 4.5, 3.0, 4.0]
 
@@ -120,8 +121,8 @@ def test_shift_axpy_is_the_exact_translation(grid, fields, rng):
     E = grid.shift_factors(dx, dy)
     out = np.empty_like(phih)
     total = np.empty(grid.fshape, complex)
-    kernels.shift_axpy(out, True, phih, 1.5, N, 0.25, ex, ey, True, total, False)
-    kernels.shift_axpy(out, False, phih, -0.5, N, 0.0, ex, ey, False, total, True)
+    kernels.shift_axpy(out, True, phih, 1.5, N, 0.25, ex, ey, True, total, False, *UNSOLVED)
+    kernels.shift_axpy(out, False, phih, -0.5, N, 0.0, ex, ey, False, total, True, *UNSOLVED)
     expected = E * (1.5 * phih + 0.25 * N) - 0.5 * phih
     close(out, expected)
     close(total, expected.sum(axis=0))
@@ -141,7 +142,7 @@ def test_carry_axpy_carries_the_level_and_adds_both_terms(grid, fields, rng, fir
     u_out, N_out = np.empty_like(phih), np.empty_like(phih)
     out, total = start.copy(), np.empty(grid.fshape, complex)
     kernels.carry_axpy(out, first, phih, 1.5, N, 0.25, u_out, N_out, u1, -0.5, N1, 0.3,
-                       move1, ex, ey, total, True)
+                       move1, ex, ey, total, True, *UNSOLVED)
     close(u_out, E * phih)
     close(N_out, E * N)
     expected = ((0 if first else start) + E * (1.5 * phih + 0.25 * N)
@@ -152,16 +153,22 @@ def test_carry_axpy_carries_the_level_and_adds_both_terms(grid, fields, rng, fir
 
 @pytest.mark.parametrize("omega", [0.005, 0.0])
 @pytest.mark.parametrize("backend", ["numba", "numpy"])
-def test_solve_level_matches_layer_solve(grid, fields, omega, backend):
-    """The step's solve on either backend is the layer's reference solve with the
-    Nyquist modes zeroed (the fused one in place)."""
+def test_step_solve_matches_layer_solve(grid, fields, omega, backend):
+    """The step's solve on either backend (the operator of ``implicit_operator``) is the
+    layer's reference solve with the Nyquist modes zeroed: a pass of its own with the
+    rank-one coupling, the rhs's last pass without it."""
     _, phih = fields
     layer = CellLayer(Model(omega=omega), grid, 5, 4.0, kernels=backend)
     assert layer.ops.name == backend and layer.rank_one == (omega != 0.0)
     a0, c0dt = 1.5, 0.7
     expected = grid.drop_nyquist(layer.solve(a0, c0dt, phih))
-    got = layer.solve_level(a0, c0dt, phih.copy())
-    close(got, expected)
+    d, e = layer.implicit_operator(a0, c0dt)
+    assert (e is not None) == layer.rank_one
+    close(layer.ops.solve(phih.copy(), d, e), expected)
+    if e is None:
+        got, _ = layer.ops.combine([(phih.copy(), 1.0, None, 0.0, False)], None,
+                                   diagonal=d)
+        close(got, expected)
 
 
 def test_advect_explicit_matches_gradient(grid, fields, rng):

@@ -108,17 +108,19 @@ def test_parallel_sums_over_cells_in_fourier_space_equal_serial(rng):
     ex = np.exp(1j * rng.uniform(0, 6, (n, nk)))
     ey = np.exp(1j * rng.uniform(0, 6, (n, ny)))
     par, ser = kernels.Kernels(THREADS), kernels.Kernels(1)
-    for shift in (True, False):
+    inv_d = 1.0 / (1.0 + rng.uniform(0, 3, (ny, nk)))
+    for shift, solve in ((True, None), (False, None), (True, inv_d)):
+        total_too = solve is None       # the sum over cells is the rank-one solve's
         outs = []
         for k in (ser, par):
-            out, total = np.empty_like(u), np.empty((ny, nk), complex)
-            k.shift_axpy(out, True, u, 0.7, N, 0.3, ex, ey, shift, total, True)
-            v, total2 = u.copy(), np.empty((ny, nk), complex)
-            k.shift_axpy_inplace(v, 0.7, N, 0.3, ex, ey, shift, total2, True)
-            w, total3 = np.empty_like(u), np.empty((ny, nk), complex)
+            out, total = np.empty_like(u), np.zeros((ny, nk), complex)
+            k.shift_axpy(out, True, u, 0.7, N, 0.3, ex, ey, shift, total, total_too, solve)
+            v, total2 = u.copy(), np.zeros((ny, nk), complex)
+            k.shift_axpy_inplace(v, 0.7, N, 0.3, ex, ey, shift, total2, total_too, solve)
+            w, total3 = np.empty_like(u), np.zeros((ny, nk), complex)
             w_u, w_N = np.empty_like(u), np.empty_like(u)
             k.carry_axpy(w, True, u, 0.7, N, 0.3, w_u, w_N, N, -0.2, u, 0.1, shift, ex, ey,
-                         total3, True)
+                         total3, total_too, solve)
             outs.append((out, total, v, total2, w, total3, w_u, w_N))
         for a, b in zip(*outs):
             assert np.array_equal(a, b)

@@ -17,10 +17,14 @@ class StiffMode:
     """``du/dt = -K (u - c)``, all explicit (``L = 0``): the model of a stiff explicit
     term such as the area constraint, as a layer of the integrator (the operations
     :class:`spectralcells.model.CellLayer` provides: ``apply_L``, ``translation``,
-    ``solve_level``, a backend)."""
+    ``implicit_operator``, a backend)."""
 
-    rank_one = False
-    ops = NumpyBackend(grid=None)     # combine needs no grid
+    class _Scalar:                    # a "grid" of one mode, without a Nyquist mode
+        @staticmethod
+        def drop_nyquist(f):
+            return f
+
+    ops = NumpyBackend(grid=_Scalar())
 
     def __init__(self, K, c=0.0):
         self.K, self.c = K, c
@@ -31,8 +35,8 @@ class StiffMode:
     def translation(self, levels, order, dt, ratio=1.0):
         return None                   # nothing moves
 
-    def solve_level(self, a0, c0dt, rhs, total=None):
-        return rhs / a0
+    def implicit_operator(self, a0, c0dt):
+        return a0, None               # L = 0: the solve divides by a0
 
     def rates(self, u):
         class R:
