@@ -615,10 +615,10 @@ def t_threads(results):
                    r["units_per_s"]] for r in rows])
 
 
-def t_pass_costs(results):
+def t_pass_costs(results, name="pass_costs.csv"):
     """The windowed step's passes alone and in the step, cold and hot, from one sitting
     (pass_costs.csv, ``validation/pass_costs.py``)."""
-    rows = read_csv(results, "pass_costs.csv")
+    rows = read_csv(results, name)
     return table(["measured", "pass", "formulation", "us", "us, repeated at once (hot)"],
                  [[r["study"], r["pass"], r["formulation"], r["us_median"], r["us_hot"]]
                   for r in rows])
@@ -654,6 +654,7 @@ def t_ab_step(results):
 
 TABLES = {
     "pass-costs": t_pass_costs,
+    "pass-costs-solve": lambda results: t_pass_costs(results, "pass_costs_solve.csv"),
     "windows-quick": t_windows_quick,
     "ab-step": t_ab_step,
     "threads": t_threads,

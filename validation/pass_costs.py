@@ -13,7 +13,10 @@ rounds of medians over ``--reps`` calls:
   ``phi`` and ``lap phi`` transforms and the Parseval integrals) and the gradient
   inputs (:func:`spectralcells.kernels.gradient_inputs`, the local formulation) as two
   passes, against the two fused into one pass over the spectra (a prototype here, not
-  in the package), which reads each spectrum once instead of twice.
+  in the package), which reads each spectrum once instead of twice;
+* the step's rhs (one SBDF1 term with the translation, in place) followed by the
+  diagonal solve as a pass of its own, against the solve in the rhs's pass
+  (``combine(..., diagonal=d)``, the package's windowed step).
 
 A pass that only reads less does not get faster when its time goes into writing its
 outputs: the fused pass writes the same four arrays.
@@ -24,6 +27,9 @@ kernel timed as the step calls it and again at once on copies of its arrays, fre
 in cache (``us_hot``): if the passes waited on memory, the repeat would be much faster
 and blocking the step over groups of cells (each group's passes one after the other,
 in cache) would pay. The in-place kernels of the time step are timed once.
+
+``--only TEXT`` times only the variants whose name contains ``TEXT`` and skips the
+step, e.g. ``--only solve --csv validation/results/pass_costs_solve.csv``.
 """
 from __future__ import annotations
 
@@ -123,6 +129,24 @@ def cases():
     def gradient():
         K.gradient_inputs(a, kxs, kys, gx, gy)
 
+    # the step's rhs and its diagonal solve (windows: no rank-one coupling)
+    from spectralcells.grid import Grid
+
+    g = Grid((W, W), 1.0)
+    be = g.backend("numba")
+    u = rng.standard_normal((CELLS, W, nk)) + 1j * rng.standard_normal((CELLS, W, nk))
+    N = 1e-3 * (rng.standard_normal(u.shape) + 1j * rng.standard_normal(u.shape))
+    d = 1.0 + 0.5 * g.k2
+    shift = be.shift(rng.uniform(-0.1, 0.1, CELLS), rng.uniform(-0.1, 0.1, CELLS))
+    one_term = [(u, 1.0, N, 1.0, True)]
+
+    def rhs_then_solve():
+        rhs, _ = be.combine(one_term, shift, out=u)
+        be.solve(rhs, d)
+
+    out["rhs pass, then the solve's pass"] = rhs_then_solve
+    out["rhs pass with the solve"] = lambda: be.combine(one_term, shift, out=u, diagonal=d)
+
     fused = _fused_prototype()
     out["spectra pass"] = spectra
     out["gradient inputs pass"] = gradient
@@ -181,8 +205,9 @@ def main(argv=None) -> int:
     p.add_argument("--rounds", type=int, default=3)
     p.add_argument("--reps", type=int, default=300)
     p.add_argument("--csv", default=str(RESULTS / "pass_costs.csv"))
+    p.add_argument("--only", help="only the variants alone whose name contains this")
     a = p.parse_args(argv)
-    fns = cases()
+    fns = {k: f for k, f in cases().items() if a.only is None or a.only in k}
     times = {k: [] for k in fns}
     for _ in range(a.rounds):
         for k, fn in fns.items():
@@ -190,7 +215,8 @@ def main(argv=None) -> int:
     rows = [{"study": "alone", "pass": k, "formulation": "", "us_median": f"{np.median(v):.0f}",
              "us_hot": "", "us_min_round": f"{min(v):.0f}", "us_max_round": f"{max(v):.0f}",
              "rounds": a.rounds} for k, v in times.items()]
-    rows += in_step("cell") + in_step("local")
+    if a.only is None:
+        rows += in_step("cell") + in_step("local")
     for r in rows:
         print(f"{r['study']:12s} {r['pass']:40s} {r['formulation']:6s} {r['us_median']:>6s} us"
               f"  hot {r.get('us_hot', '')}")
