@@ -164,7 +164,7 @@ def t_fig4ab(_):
                  [[r["model.velocity"], r["case"], r["model.alpha"], r["model.zeta"],
                    sig(r["rearrangement_rate"]), sig(r["deformation"]), sig(r["speed"]),
                    sig(r["vicsek"], 2),
-                   "jammed" if num(r["rearrangement_rate"]) < 0.15 else "liquid",
+                   by_rate(num(r["rearrangement_rate"])),
                    sig(r["net_displacement_diameters"]),
                    sig(r["max_net_displacement_diameters"])] for r in rows])
 
@@ -510,8 +510,8 @@ def t_fig2c_axes(_):
         ok = r.get("state") != "diverged"
         body.append([f"{a:g}", f"{z:g}", PAPER_FIG2C.get((a, z), "")]
                     + [sig(r[o]) if ok else "" for o in OBS]
-                    + [(("jammed" if num(r["rearrangement_rate"]) < t else "liquid")
-                        if ok else "stopped by a guard") for t in THRESHOLDS])
+                    + [by_rate(num(r["rearrangement_rate"]), t) if ok else "stopped by a guard"
+                       for t in THRESHOLDS])
     return table(["alpha", "zeta", "the paper", "rate", "D", "V", "V_a", "by the rate (0.15)",
                   "by the rate per sub-step (1.5)"], body)
 
@@ -533,7 +533,7 @@ def diagram_state(r, flocking, threshold=THRESHOLDS[0]):
     if r.get("state") == "diverged" or (flocking and (threshold == THRESHOLDS[0]
                                                       or r.get("state") == "flocking")):
         return r.get("state", "")
-    return "jammed" if num(r["rearrangement_rate"]) < threshold else "liquid"
+    return by_rate(num(r["rearrangement_rate"]), threshold)
 
 
 def diagram_states(rows, flocking=True, threshold=THRESHOLDS[0]):
@@ -730,10 +730,11 @@ def fig2c_rows(vel):
 
 def agreeing_thresholds(rate, paper):
     """The thresholds at which a rate gives the paper's state: ``"jammed"``,
-    ``"liquid"``, or ``"border"`` (liquid within a factor of three of the threshold)."""
+    ``"liquid"``, or ``"border"`` (liquid within a factor of three of the threshold);
+    none for no rate."""
     good = []
     for t in THRESHOLDS:
-        got = "jammed" if rate < t else "liquid"
+        got = by_rate(rate, t)
         if got == paper or (paper == "border" and got == "liquid" and rate < 3 * t):
             good.append(f"{t:g}")
     return good
@@ -751,7 +752,7 @@ def c_point(a, z, paper):
         if not rs:
             return ""
         r = mean(rs, "rearrangement_rate")
-        states = [f"{'jammed' if r < t else 'liquid'} by {t:g}" for t in THRESHOLDS]
+        states = [f"{by_rate(r, t) or 'no rate'} by {t:g}" for t in THRESHOLDS]
         return f"rate {sig(r)}: " + ", ".join(states) + agrees_at(agreeing_thresholds(r, paper))
     return lambda: (text("cell"), text("local"))
 

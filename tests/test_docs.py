@@ -145,7 +145,8 @@ def test_every_numerics_option_has_one_line_with_its_default_and_purpose():
 def test_a_diagram_point_is_read_at_either_rate_threshold():
     """runs/make_results.py's diagram states: jammed or liquid by the rate at the
     threshold asked for; a flocking diagram keeps its flocking runs and, at the paper's
-    threshold, the sweep's own label; a stopped run stays stopped."""
+    threshold, the sweep's own label; a stopped run stays stopped, and no rate reads
+    as no state."""
     import importlib.util
 
     spec = importlib.util.spec_from_file_location("make_results",
@@ -159,6 +160,11 @@ def test_a_diagram_point_is_read_at_either_rate_threshold():
     assert mr.diagram_state({**rate, "state": "liquid"}, True) == "liquid"
     assert mr.diagram_state({**rate, "state": "liquid"}, True, 1.5) == "jammed"
     assert mr.diagram_state({**rate, "state": "diverged"}, False, 1.5) == "diverged"
+    # a run without a rate (a stopped one whose label is not "diverged") is neither
+    # state; NaN < threshold is false, and had read as liquid
+    assert mr.diagram_state({"rearrangement_rate": "nan", "state": ""}, False) == ""
+    assert mr.agreeing_thresholds(float("nan"), "liquid") == []
+    assert mr.agreeing_thresholds(0.5, "liquid") == ["0.15"]
     rows = [{"model.alpha": "0", "model.zeta": "0.02", **rate},
             {"model.alpha": "0", "model.zeta": "0.02", "rearrangement_rate": "2.0",
              "state": "liquid"}]
