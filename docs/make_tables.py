@@ -652,8 +652,31 @@ def t_ab_step(results):
                   for r in rows])
 
 
+def t_range_check(results):
+    """A squeezed cell's phi against its bulk value, per restarted run and step
+    (range_check.csv, ``validation/range_check.py``)."""
+    import statistics
+
+    rows = read_csv(results, "range_check.csv")
+    out = []
+    for key in dict.fromkeys((r["run"], r["dt"]) for r in rows):
+        rs = [r for r in rows if (r["run"], r["dt"]) == key]
+        pm = [num(r["phi_max"]) for r in rs]
+        gap = [num(r["phi_max"]) - num(r["bulk_value_of_that_cell"]) for r in rs]
+        out.append([key[0], dt_str(key[1]), f"{rs[0]['time']}-{rs[-1]['time']}", str(len(rs)),
+                    fixed(max(pm), 3), str(sum(p > 1.5 for p in pm)),
+                    f"{statistics.mean(gap):+.3f} +- {statistics.pstdev(gap):.3f}",
+                    fixed(max(abs(g) for g in gap), 3),
+                    fixed(min(num(r["area_min"]) for r in rs), 3),
+                    fixed(min(num(r["phi_min"]) for r in rs), 3)])
+    return table(["run (stopped at dt = 0.5)", "dt", "t", "frames", "largest phi",
+                  "frames above 1.5", "largest phi less its cell's bulk value, mean +- sd",
+                  "largest gap", "smallest area / pi R^2", "smallest phi"], out)
+
+
 TABLES = {
     "pass-costs": t_pass_costs,
+    "range-check": t_range_check,
     "pass-costs-solve": lambda results: t_pass_costs(results, "pass_costs_solve.csv"),
     "windows-quick": t_windows_quick,
     "ab-step": t_ab_step,

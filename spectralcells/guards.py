@@ -10,7 +10,13 @@ checks, in the order they run:
 
 ``finite``       NaN or Inf anywhere in ``phi``.
 ``range``        ``phi`` outside ``[-0.5, 1.5]`` (the double well keeps a healthy field
-                 within a few per cent of ``[0, 1]``).
+                 within a few per cent of ``[0, 1]``), the upper bound raised by as
+                 much as the area constraint lifts a squeezed cell's bulk above 1
+                 (:func:`spectralcells.terms.bulk_value`: 1.43 at half its area, 1.5
+                 at 38 %, at the paper's parameters). Strong activity squeezes cells
+                 that far (the rigid layer at ``zeta = 0.06``), and the largest ``phi``
+                 of such a layer is that bulk value, 0.01-0.035 below it on average, at
+                 any step (``validation/range_check.py``, docs/reliability.md).
 ``leak``         more than half of a cell's area ``int phi^2`` lies where ``phi < 1/2``:
                  the cell has dissolved into the background.
 ``area``         a cell's area ``A_i`` grew more than 20 % above ``pi R^2``, or collapsed
@@ -76,6 +82,7 @@ import numpy as np
 
 from . import kernels as _kernels
 from .simulation import Observer
+from .terms import bulk_value
 from .windows import WINDOW_EDGE_WIDTH
 
 PHI_RANGE = (-0.5, 1.5)
@@ -286,13 +293,22 @@ class DivergenceGuard(Observer):
                        f"{where}: the time step is too large for this scene; {smaller}")
         if self.phi_range is not None:
             a, b = self.phi_range
-            out = np.maximum(a - lo, hi - b)
+            m, R = scene.model, scene.cells.radius
+            # a squeezed cell's bulk sits above 1 (the area constraint): the same margin
+            # above that value
+            lift = bulk_value(m.gamma, m.lam, m.mu, R, frame.rates.area) - 1.0
+            top = b + lift
+            out = np.maximum(a - lo, hi - top)
             if out.max() > 0:
                 i = int(np.argmax(out))
+                squeezed = (f" (guards.phi_max {b:g} above the bulk value {1 + lift[i]:.3g} "
+                            f"of a cell squeezed to {area_drift(frame.rates.area, R)[i] + 1:.2f}"
+                            " pi R^2)") if lift[i] > 0.005 else ""
                 self._fail("range", i, t,
                            f"check 'range' failed: phi of cell {i} spans [{lo[i]:.3g}, "
-                           f"{hi[i]:.3g}], outside [{a:g}, {b:g}], {where}: the double well "
-                           "keeps a healthy field near [0, 1], so this is a numerical "
+                           f"{hi[i]:.3g}], outside [{a:g}, {top[i]:.3g}]{squeezed}, {where}: "
+                           "the double well and the area constraint keep a healthy field "
+                           "near [0, 1] and its bulk value, so this is a numerical "
                            f"blow-up or an unresolved interface (domain.spacing); {halve}")
         if self.leak is not None:
             f = leak_fraction(phi, frame.rates.area / frame.sim.grid.dA, outside)

@@ -200,6 +200,18 @@ class Area(Term):
         return float(np.sum(self.mu * (1.0 - np.asarray(s.area) / self.a0) ** 2))
 
 
+def bulk_value(gamma, lam, mu, R, area):
+    """The uniform ``phi`` of a lone cell's bulk at area ``A_i`` (``area``, per cell):
+    where the double well's ``dF/dphi`` balances the area constraint's,
+    ``8 gamma/lam (1 - phi)(1 - 2 phi) = (4 mu/(pi R^2)) (1 - A_i/(pi R^2))``, the root
+    ``(3 + sqrt(1 + 8 c))/4`` above 1 of a cell squeezed below its area (``c`` the right
+    side over ``8 gamma/lam``); 1 for a cell at or above it. A cell that its neighbours
+    squeeze to half its area holds ``phi`` near 1.43 at the paper's parameters, 1.5 at
+    38 %: the range check's bound follows it (:mod:`spectralcells.guards`)."""
+    c = -Area(mu, R).coefficient(area) / CahnHilliardBulk(gamma, lam).c
+    return (3.0 + np.sqrt(1.0 + 8.0 * np.maximum(c, 0.0))) / 4.0
+
+
 class Repulsion(Term):
     """Eq. 5, each pair once: ``F = (kappa/lam) sum_{i<j} int phi_i^2 phi_j^2``."""
 

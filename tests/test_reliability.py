@@ -1,6 +1,7 @@
 """Reliability: checkpoints and bit-identical resume (after SIGKILL and SIGTERM), and
 guards that stop a broken run naming the check, the cell, the time and a remedy."""
 import os
+import re
 import signal
 import subprocess
 import sys
@@ -453,6 +454,42 @@ def test_each_guard_names_check_cell_time_and_remedy(healthy, edit, check, cell)
     msg = str(e)
     assert f"'{check}'" in msg and f"cell {cell}" in msg and "t = 12.5" in msg
     assert "time.dt" in msg and "\n" not in msg
+
+
+def _squeeze(healthy, r, s):
+    """Cell 7 as a small disc of radius ``r R`` at its centre, ``phi`` lifted to ``s``."""
+    from spectralcells.initial import disc_fields
+    sim, st, _ = healthy
+    x, y = sim.centres(st)
+
+    def edit(phi):
+        phi[7] = s * disc_fields(sim.grid, [(x[7], y[7])], r * 4.0, 1.5)[0]
+    return edit
+
+
+def test_the_range_check_allows_a_squeezed_cell_its_bulk_value(healthy):
+    """A cell squeezed to about half its area holds phi near 1.5 in its bulk (the area
+    constraint, :func:`spectralcells.terms.bulk_value`): the range check's bound rises
+    with it, so the state passes (the runs of the rigid zeta = 0.06 line); a cell far
+    above its bulk value still fails, and the message says it is squeezed."""
+    from spectralcells import terms
+    sim = healthy[0]
+    m = sim.scene.model
+    guard = DivergenceGuard.from_scene(sim.scene)
+    guard.check(_frame(healthy))
+    squeezed = _frame(healthy, _squeeze(healthy, 0.5, 1.72))
+    area = squeezed.rates.area[7]
+    bulk = terms.bulk_value(m.gamma, m.lam, m.mu, 4.0, area)
+    peak = squeezed.phi[7].max()
+    assert area / (np.pi * 16) < 0.55 and peak > 1.5 and abs(peak - bulk) < 0.12
+    guard.check(squeezed)                      # passes: phi at its bulk value
+    guard = DivergenceGuard.from_scene(sim.scene)   # (a guard checks a step once)
+    guard.check(_frame(healthy))
+    with pytest.raises(SimulationDiverged) as exc:
+        guard.check(_frame(healthy, _squeeze(healthy, 0.4, 2.6)))
+    e = exc.value
+    assert (e.check, e.cell) == ("range", 7)
+    assert re.search(r"bulk value 1\.\d+ of a cell squeezed to 0\.\d\d pi R\^2", str(e))
 
 
 def test_guard_measures_on_healthy_fields(healthy):

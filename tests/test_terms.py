@@ -166,3 +166,19 @@ def test_the_active_stress_reference_on_real_fields_equals_its_sum_on_the_spectr
     dF = rng.standard_normal(phi.shape)
     v = ((dF * gx + polar[0]) * gx + (dF * gy + polar[1]) * gy) / 2.0
     assert_close(adv.pointwise(dF, gx, gy, phi, polar), v)
+
+
+def test_bulk_value_balances_the_double_well_and_the_area_constraint():
+    """``terms.bulk_value``: a uniform field at the bulk value of a cell of area ``A_i``
+    has ``dF/dphi = 0`` under the double well and the area constraint (their own NumPy
+    references); 1 at or above the target area; 1.5 near 38 % of it at the paper's
+    parameters, the squeezing the range check allows for."""
+    gamma, lam, mu, R = 0.055, 1.5, 6.0, 4.0
+    a0 = np.pi * R * R
+    area = a0 * np.array([0.2, 0.38, 0.5, 0.8, 1.0, 1.2])
+    phi_b = terms.bulk_value(gamma, lam, mu, R, area)
+    f = terms.Fields(phi=phi_b[:, None, None] * np.ones((1, 2, 2)), area=area)
+    dF = terms.CahnHilliardBulk(gamma, lam).reference(f) + terms.Area(mu, R).reference(f)
+    assert np.abs(dF[:4]).max() < 1e-14
+    assert np.all(phi_b[4:] == 1.0) and np.all(np.diff(phi_b) <= 0)
+    assert abs(phi_b[1] - 1.5) < 0.01 and abs(phi_b[2] - 1.435) < 0.01
