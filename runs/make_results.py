@@ -14,6 +14,7 @@ from __future__ import annotations
 import argparse
 import csv
 import math
+import re
 import statistics
 import sys
 from collections import defaultdict
@@ -42,7 +43,24 @@ ALPHA_SWEEPS = ("alpha_line_zeta0.005", "alpha_line_local_zeta0.005", "alpha_lin
 STRONG_ALPHA_SWEEPS = ("alpha_line_zeta0.06",)
 OMEGA_SWEEPS = ("omega_line",)
 # why the local formulation has no zeta = 0.06 lines (RESULTS.md, "Not yet at full size")
-LOCAL_STRONG = "not run at full size (needs dt = 0.25 and windows of 72)"
+
+
+def local_strong():
+    """The local formulation's zeta = 0.06 point where it has not run at full size:
+    the guard that stops it at each step tried (runs/guard_check.py's rows)."""
+    rows = [r for r in read("guard_check") if r["sweep"] == "zeta_line_local_strong"
+            and "model.zeta=0.06" in r["point"].split()]
+    if not rows:
+        return "not run at full size"
+    stops = []
+    for r in rows:
+        dt = r["set"].replace("time.dt=", "dt = ") or "the file's step"
+        m = re.search(r"is (-?\d+) % off", r["message"])
+        what = f"a cell at {100 + int(m.group(1))} % of pi R^2, " if m else ""
+        stops.append(f"{what}t = {r['time']} at {dt}" if r["check"] else f"ran at {dt}")
+    checks = "/".join(sorted({r["check"] for r in rows if r["check"]}))
+    return (f"not run at full size: the {checks} check stops it ({'; '.join(stops)}; "
+            "runs/guard_check.py)")
 
 
 def read(name: str) -> list[dict]:
@@ -920,7 +938,7 @@ def strong_evidence(sweeps, text):
     each formulation; where a guard stopped every one of them, how many there were."""
     def f():
         out, lines = [], read_all(sweeps)
-        for vel, none in (("cell", "not run at full size"), ("local", LOCAL_STRONG)):
+        for vel, none in (("cell", "not run at full size"), ("local", local_strong())):
             tried = [r for r in lines if r.get("model.velocity") == vel
                      and r.get("model.polarity.mode", "shape") == "shape"]
             rows = ran(tried)

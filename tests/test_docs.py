@@ -207,3 +207,27 @@ def test_the_strong_zeta_claims_read_their_lines():
         "**disagrees**")
     # one point: its value, no reading
     assert "agrees" not in mr.d_alpha_falls(rows("model.alpha", [(0, 1.4)], d))
+
+
+def test_the_local_strong_claim_names_the_guard_that_stops_it(monkeypatch):
+    """The local formulation's zeta = 0.06 column of the claims: the guard and the stop
+    of each step tried, from runs/guard_check.py's rows (other points and sweeps
+    ignored); without rows, plainly not run."""
+    import importlib.util
+
+    spec = importlib.util.spec_from_file_location("make_results",
+                                                  ROOT / "runs" / "make_results.py")
+    mr = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mr)
+    msg = "the area of cell 140 is -84 % off pi R^2 = 50.27 (allowed ...) at t = 230"
+    rows = [{"sweep": "zeta_line_local_strong", "point": "seed=1 model.zeta=0.06",
+             "set": "time.dt=0.5", "check": "area", "time": "230", "message": msg},
+            {"sweep": "zeta_line_local_strong", "point": "seed=1 model.zeta=0.04",
+             "set": "", "check": "window", "time": "99", "message": ""},
+            {"sweep": "other", "point": "model.zeta=0.06", "set": "", "check": "range",
+             "time": "1", "message": ""}]
+    monkeypatch.setattr(mr, "read", lambda name: rows if name == "guard_check" else [])
+    assert mr.local_strong() == ("not run at full size: the area check stops it (a cell at "
+                                 "16 % of pi R^2, t = 230 at dt = 0.5; runs/guard_check.py)")
+    monkeypatch.setattr(mr, "read", lambda name: [])
+    assert mr.local_strong() == "not run at full size"
