@@ -201,9 +201,9 @@ advect_explicit, _advect_explicit_parallel = _both(advect_explicit)
 @_jit
 def _solve_row(x, i, j, inv_d):
     """Row ``j`` of cell ``i`` times the inverse of a diagonal implicit operator (its
-    Nyquist modes 0, :func:`diagonal_inverse`), while the row is still in cache: the
-    solve of a step without the rank-one coupling, in the rhs's last pass instead of a
-    pass of its own over all spectra (:func:`solve_rank1`)."""
+    Nyquist modes 0, :meth:`spectralcells.backend.NumbaBackend._inverse`), while the row
+    is still in cache: the solve of a step without the rank-one coupling, in the rhs's
+    last pass instead of a pass of its own over all spectra (:func:`solve_rank1`)."""
     for k in range(x.shape[2]):
         x[i, j, k] = x[i, j, k] * inv_d[j, k]
 
