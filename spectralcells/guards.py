@@ -301,9 +301,10 @@ class DivergenceGuard(Observer):
             out = np.maximum(a - lo, hi - top)
             if out.max() > 0:
                 i = int(np.argmax(out))
-                squeezed = (f" (guards.phi_max {b:g} above the bulk value {1 + lift[i]:.3g} "
-                            f"of a cell squeezed to {area_drift(frame.rates.area, R)[i] + 1:.2f}"
-                            " pi R^2)") if lift[i] > 0.005 else ""
+                squeezed = (f" (guards.phi_max {b:g} raised by the lift of the bulk value to "
+                            f"{1 + lift[i]:.3g} of a cell squeezed to "
+                            f"{area_drift(frame.rates.area, R)[i] + 1:.2f} pi R^2)"
+                            ) if lift[i] > 0.005 else ""
                 self._fail("range", i, t,
                            f"check 'range' failed: phi of cell {i} spans [{lo[i]:.3g}, "
                            f"{hi[i]:.3g}], outside [{a:g}, {top[i]:.3g}]{squeezed}, {where}: "

@@ -489,7 +489,7 @@ def test_the_range_check_allows_a_squeezed_cell_its_bulk_value(healthy):
         guard.check(_frame(healthy, _squeeze(healthy, 0.4, 2.6)))
     e = exc.value
     assert (e.check, e.cell) == ("range", 7)
-    assert re.search(r"bulk value 1\.\d+ of a cell squeezed to 0\.\d\d pi R\^2", str(e))
+    assert re.search(r"bulk value to 1\.\d+ of a cell squeezed to 0\.\d\d pi R\^2", str(e))
 
 
 def test_guard_measures_on_healthy_fields(healthy):
