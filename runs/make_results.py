@@ -472,9 +472,9 @@ def t_crossover(_):
                   "crossover (rate 1.5: per sub-step of 0.1)"], body)
 
 
-def t_size(_):
-    """58 cells against 233 at the same zeta: the rate per cell (scaled to 233)."""
-    small = read_all(SMALL_LINE)
+def size_table(small, cells):
+    """``small`` (a line of ``cells`` cells) against 233 at the same zeta: the rate per
+    cell (scaled to 233)."""
     if not small:
         return "(not run yet)\n"
     big = points(local_line(), "model.zeta", by=())
@@ -483,15 +483,26 @@ def t_size(_):
         done = ran(rs)
         bs = big.get(((), zeta), [])
         line = [f"{zeta:g}", str(len(done)), str(len(bs))]
-        m, se, _ = mean_se(num(r["rearrangement_rate"]) * PAPER_CELLS / 58 for r in done)
+        m, se, _ = mean_se(num(r["rearrangement_rate"]) * PAPER_CELLS / cells for r in done)
         line += [pm(m, se), pm(*mean_se(r["rearrangement_rate"] for r in bs)[:2])]
         for o in OBS[1:]:
             line += [pm(*mean_se(r[o] for r in done)[:2]), pm(*mean_se(r[o] for r in bs)[:2])]
         body.append(line)
-    head = ["zeta", "seeds: 58", "seeds: 233", "rate x 233/58: 58 cells", "rate: 233 cells"]
+    head = ["zeta", f"seeds: {cells}", "seeds: 233", f"rate x 233/{cells}: {cells} cells",
+            "rate: 233 cells"]
     for o in ("D", "V", "V_a"):
-        head += [f"{o}: 58", f"{o}: 233"]
+        head += [f"{o}: {cells}", f"{o}: 233"]
     return table(head, body)
+
+
+def t_size(_):
+    """58 cells against 233 (runs/sweeps/size_local_58*.toml)."""
+    return size_table(read_all(SMALL_LINE), 58)
+
+
+def t_size_800(_):
+    """800 cells in 200 x 200 against 233 (runs/sweeps/size_local_800.toml)."""
+    return size_table(read("size_local_800"), 800)
 
 
 def t_relax(_):
@@ -1331,7 +1342,8 @@ def line_table(sweeps, x, xlabel):
 
 TABLES = {"zeta_line": t_zeta_line, "discrepancy": t_discrepancy, "fig4ab": t_fig4ab,
           "box_check": t_box_check, "dpol": t_dpol, "window_check": t_window_check,
-          "crossover": t_crossover, "size": t_size, "relax": t_relax,
+          "crossover": t_crossover, "size": t_size, "size_800": t_size_800,
+          "relax": t_relax,
           "fig2c_axes": t_fig2c_axes, "claims": t_claims,
           "alpha_line": line_table(ALPHA_SWEEPS, "model.alpha", "alpha"),
           "fig3": t_fig3, "fig3_lines": t_fig3_lines, "fig3_zeta_lines": t_fig3_zeta_lines, "box_check_local": t_box_check_local, "stabilised": t_stabilised,
