@@ -23,15 +23,6 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT / "validation"))
 
 
-def _value(text: str):
-    for cast in (int, float):
-        try:
-            return cast(text)
-        except ValueError:
-            pass
-    return text
-
-
 def main(argv=None) -> int:
     from spectralcells import scene as sc
     from spectralcells import sweep as sw
@@ -47,10 +38,10 @@ def main(argv=None) -> int:
     p.add_argument("--csv", default=str(ROOT / "runs" / "results" / "guard_check.csv"))
     a = p.parse_args(argv)
     s = sw.load(Path(a.sweep))
-    point = dict(kv.split("=", 1) for kv in a.point)
-    sets = dict(kv.split("=", 1) for kv in a.set)
-    over = {**s.set, **{k: _value(v) for k, v in point.items()},
-            **{k: _value(v) for k, v in sets.items()}, "time.duration": a.duration}
+    point = dict(sc.parse_override(kv) for kv in a.point)
+    sets = dict(sc.parse_override(kv) for kv in a.set)
+    # the sweep's own overrides of the point ([set], its [[where]], the point), then ours
+    over = {**s.overrides(point), **sets, "time.duration": a.duration}
     label = "_".join(f"{k.split('.')[-1]}{v}" for k, v in {**point, **sets}.items())
     scene = sc.loads(s.base_toml, over, name=f"guard_check_{label}")
     out = ROOT / "out" / "guard_check" / f"{s.name}_{label}.nc"

@@ -42,12 +42,11 @@ ALPHA_SWEEPS = ("alpha_line_zeta0.005", "alpha_line_local_zeta0.005", "alpha_lin
 # zeta = 0.06: the alpha line (Figs. 4d, 5d) and the omega line (Fig. 5b), rigid cells
 STRONG_ALPHA_SWEEPS = ("alpha_line_zeta0.06",)
 OMEGA_SWEEPS = ("omega_line",)
-# why the local formulation has no zeta = 0.06 lines (RESULTS.md, "Not yet at full size")
 
 
 def local_strong():
-    """The local formulation's zeta = 0.06 point where it has not run at full size:
-    the guard that stops it at each step tried (runs/guard_check.py's rows)."""
+    """Why the local formulation has no zeta = 0.06 lines: the guard that stops its
+    point at each step tried (runs/guard_check.py's rows)."""
     rows = [r for r in read("guard_check") if r["sweep"] == "zeta_line_local_strong"
             and "model.zeta=0.06" in r["point"].split()]
     if not rows:
