@@ -674,9 +674,32 @@ def t_range_check(results):
                   "largest gap", "smallest area / pi R^2", "smallest phi"], out)
 
 
+def t_leak_check(results):
+    """The leak check's measure and the most squeezed cell, per restarted run and step
+    (leak_check.csv, ``validation/range_check.py --csv``)."""
+    rows = read_csv(results, "leak_check.csv")
+    out = []
+    for key in dict.fromkeys((r["run"], r["dt"]) for r in rows):
+        rs = [r for r in rows if (r["run"], r["dt"]) == key]
+        worst = max(rs, key=lambda r: num(r["leak_max"]))
+        small = min(rs, key=lambda r: num(r["area_min"]))
+        out.append([key[0], dt_str(key[1]), f"{rs[0]['time']}-{rs[-1]['time']}", str(len(rs)),
+                    f"{fixed(worst['leak_max'], 3)} (t = {worst['time']}, cell "
+                    f"{worst['cell_of_leak_max']} at {fixed(worst['area_of_leak_cell'], 2)} pi R^2)",
+                    fixed(statistics.median(num(r["leak_max"]) for r in rs), 3),
+                    str(sum(num(r["leak_max"]) > 0.2 for r in rs)),
+                    f"{fixed(small['area_min'], 3)} (t = {small['time']})",
+                    fixed(statistics.median(num(r["area_min"]) for r in rs), 3),
+                    str(sum(num(r["area_min"]) < 0.3 for r in rs))])
+    return table(["run", "dt", "t", "frames", "largest leak fraction", "median leak fraction",
+                  "frames above 0.2", "smallest area / pi R^2", "median smallest area",
+                  "frames below 0.3"], out)
+
+
 TABLES = {
     "pass-costs": t_pass_costs,
     "range-check": t_range_check,
+    "leak-check": t_leak_check,
     "pass-costs-solve": lambda results: t_pass_costs(results, "pass_costs_solve.csv"),
     "windows-quick": t_windows_quick,
     "ab-step": t_ab_step,

@@ -12,8 +12,8 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT / "validation"))
 
 import fd_reference as fd  # noqa: E402
-from _common import (com_error, fourier_resample, initial_fields, load_scene,  # noqa: E402
-                     order, phi_error, run_fd, run_spectral)
+from _common import (append_row, com_error, fourier_resample, initial_fields,  # noqa: E402
+                     load_scene, order, phi_error, run_fd, run_spectral)
 
 QUICK = {"numerics.planner": "estimate", "numerics.wisdom": False}
 
@@ -41,6 +41,15 @@ def test_fd_reference_shares_no_physics_with_the_solver():
                          text=True, check=True).stdout.split()
     # the TOML reader (tomllib or tomli) is no physics
     assert set(out) <= {"spectralcells", "spectralcells.scene", "spectralcells._toml"}, out
+
+
+def test_append_row_refuses_a_row_that_would_shift_the_columns(tmp_path):
+    path = tmp_path / "rows.csv"
+    append_row(path, {"a": 1, "b": 2})
+    append_row(path, {"a": 3, "b": 4})
+    with pytest.raises(ValueError, match="columns"):
+        append_row(path, {"a": 5, "b": 6, "c": 7})
+    assert path.read_text() == "a,b\n1,2\n3,4\n"
 
 
 def test_fourier_resample_is_exact_for_band_limited_fields():

@@ -47,10 +47,17 @@ def write_rows(path, rows, fieldnames=None, lineterminator="\r\n") -> Path:
 
 def append_row(path, row) -> Path:
     """``row`` (a dict) appended to the CSV file at ``path``, the header written with the
-    file's first row; lines ended by LF, as the files it grows are."""
+    file's first row; lines ended by LF, as the files it grows are. A row whose columns
+    are not the file's header is refused (it would shift the file's columns)."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     new = not path.exists()
+    if not new:
+        with open(path, newline="") as fh:
+            header = next(csv.reader(fh), [])
+        if header and header != list(row):
+            raise ValueError(f"{path} has the columns {header}, the row {list(row)}: "
+                             "write the row to a new file (--csv)")
     with open(path, "a", newline="") as fh:
         w = csv.DictWriter(fh, fieldnames=list(row), lineterminator="\n")
         if new:

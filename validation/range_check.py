@@ -9,7 +9,8 @@ writes them). Each ``DT`` restarts the checkpoint's state (fields, polarities, t
 coupling's velocities, its random stream) with that step, guards off, to ``--until``;
 every 10 time units a row: the largest phi of any cell, which cell, that cell's area
 ``int phi^2 / (pi R^2)``, the bulk value that area gives and its deformation ``|D|``,
-and the smallest area of the layer. A numerical blow-up is a step's artefact: a smaller step removes it or delays it
+the smallest area of the layer, and the leak check's measure (the largest fraction of a
+cell's ``int phi^2`` where ``phi < 1/2``, its cell and that cell's area). A numerical blow-up is a step's artefact: a smaller step removes it or delays it
 far. Phi that rises with the same path at every step is the model's own field: a cell
 squeezed below its area, whose area constraint ``mu (1 - A/pi R^2)`` lifts phi above
 the double well's 1 (:func:`spectralcells.terms.bulk_value`; docs/reliability.md, the
@@ -34,6 +35,7 @@ def follow(ckpt_path: Path, dt: float, until: float, every: float = 10.0):
     from spectralcells import checkpoint as ck
     from spectralcells import scene as sc
     from spectralcells.simulation import Simulation
+    from spectralcells.guards import leak_fraction
     from spectralcells.terms import bulk_value
 
     ck_ = ck.load(ckpt_path)
@@ -58,12 +60,15 @@ def follow(ckpt_path: Path, dt: float, until: float, every: float = 10.0):
             rates = sim.evaluate(st)
             D = np.hypot(rates.Dxx, rates.Dxy)
             bulk = bulk_value(m.gamma, m.lam, m.mu, R, area[i] * R2)
+            leak = leak_fraction(phi)
+            j = int(np.argmax(leak))
             rows.append({"dt": dt, "time": f"{st.time:g}", "phi_max": f"{pmax[i]:.5f}",
                          "cell": i, "area_of_that_cell": f"{area[i]:.4f}",
                          "bulk_value_of_that_cell": f"{bulk:.5f}",
                          "D_of_that_cell": f"{D[i]:.3f}", "area_min": f"{area.min():.4f}",
                          "cell_of_area_min": int(np.argmin(area)),
-                         "phi_min": f"{phi.min():.5f}"})
+                         "phi_min": f"{phi.min():.5f}", "leak_max": f"{leak[j]:.4f}",
+                         "cell_of_leak_max": j, "area_of_leak_cell": f"{area[j]:.4f}"})
             if st.time >= until or not np.isfinite(pmax[i]) or pmax[i] > 3:
                 break
         else:
