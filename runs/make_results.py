@@ -557,9 +557,15 @@ FLOCKING_DIAGRAMS = ("fig2d_local",)
 def diagram_state(r, flocking, threshold=THRESHOLDS[0]):
     """One run's state in a diagram: the sweep's label, or, without a flocking state,
     jammed or liquid by the rate (0.15 for 233 cells). At another rate ``threshold``
-    a flocking run stays flocking and the others are read by that rate."""
-    if r.get("state") == "diverged" or (flocking and (threshold == THRESHOLDS[0]
-                                                      or r.get("state") == "flocking")):
+    a flocking run stays flocking and the others are read by that rate. A flock is
+    named by section 3.4's two kinds, liquid-like (the rate at or above ``threshold``)
+    or solid-like."""
+    if r.get("state") == "diverged":
+        return "diverged"
+    if flocking and r.get("state") == "flocking":
+        rate = num(r["rearrangement_rate"])
+        return f"flocking, {'liquid' if rate >= threshold else 'solid'}-like"
+    if flocking and threshold == THRESHOLDS[0]:
         return r.get("state", "")
     return by_rate(num(r["rearrangement_rate"]), threshold)
 
@@ -616,7 +622,8 @@ def figure_diagram(name, title, path):
     if not rows:
         return None
     style = {"jammed": ("s", "tab:blue"), "liquid": ("o", "tab:orange"),
-             "flocking": ("^", "tab:red"), "stopped": ("X", "k")}
+             "flocking, liquid-like": ("^", "tab:red"),
+             "flocking, solid-like": ("v", "tab:purple"), "stopped": ("X", "k")}
     # the whole grid of the sweep file, so that the figure fills in as points land
     from spectralcells import sweep as sweep_mod
 

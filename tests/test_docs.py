@@ -144,8 +144,9 @@ def test_every_numerics_option_has_one_line_with_its_default_and_purpose():
 
 def test_a_diagram_point_is_read_at_either_rate_threshold():
     """runs/make_results.py's diagram states: jammed or liquid by the rate at the
-    threshold asked for; a flocking diagram keeps its flocking runs and, at the paper's
-    threshold, the sweep's own label; a stopped run stays stopped, and no rate reads
+    threshold asked for; a flocking diagram keeps its flocking runs, liquid-like or
+    solid-like by that rate, and, at the paper's threshold, the sweep's own label for
+    the others; a stopped run stays stopped, and no rate reads
     as no state."""
     import importlib.util
 
@@ -156,7 +157,9 @@ def test_a_diagram_point_is_read_at_either_rate_threshold():
     rate = {"rearrangement_rate": "0.5", "state": "liquid"}
     assert mr.diagram_state(rate, False) == "liquid"
     assert mr.diagram_state(rate, False, 1.5) == "jammed"
-    assert mr.diagram_state({**rate, "state": "flocking"}, True, 1.5) == "flocking"
+    # a flock is one of section 3.4's two kinds, by the rate at the threshold asked for
+    assert mr.diagram_state({**rate, "state": "flocking"}, True) == "flocking, liquid-like"
+    assert mr.diagram_state({**rate, "state": "flocking"}, True, 1.5) == "flocking, solid-like"
     assert mr.diagram_state({**rate, "state": "liquid"}, True) == "liquid"
     assert mr.diagram_state({**rate, "state": "liquid"}, True, 1.5) == "jammed"
     assert mr.diagram_state({**rate, "state": "diverged"}, False, 1.5) == "diverged"
