@@ -966,33 +966,72 @@ def strong_evidence(sweeps, text):
     return f
 
 
+def steps(rows, x, o):
+    """Each step along ``x`` of the seed mean of ``o``: ``(x, mean, change)`` with
+    ``change`` +1 for a rise, -1 for a fall, 0 where the two points differ by less than
+    twice their combined standard error, None where either has one seed (no error to
+    tell a change from the seeds' spread); the first point's change is None."""
+    pts = [(xv, *mean_se(r[o] for r in rs)) for (_, xv), rs in
+           points(ran(rows), x, by=()).items()]
+    out = []
+    for k, (xv, m, se, n) in enumerate(pts):
+        change = None
+        if k and n > 1 and pts[k - 1][3] > 1:
+            d, err = m - pts[k - 1][1], math.hypot(se, pts[k - 1][2])
+            change = 0 if abs(d) < 2 * err else (1 if d > 0 else -1)
+        out.append((xv, m, change))
+    return out
+
+
+def resolved(changes, want):
+    """The reading of a line's steps (:func:`steps`) against the ``want`` of each:
+    agrees, disagrees, or, where a step has one seed, not resolved (the means alone
+    are quoted; a difference within the seeds' spread reads as no change)."""
+    if any(c is None for c in changes):
+        return " (one seed at a point) **not resolved**"
+    return yes(all(c == want for c in changes))
+
+
+def seeds_text(rows, x):
+    n = [len(rs) for rs in points(ran(rows), x, by=()).values()]
+    return f"; seeds {'/'.join(map(str, n))}"
+
+
 def rate_alpha_smooth(rows):
-    """Fig. 4d: the rate rises with alpha at every step and never crosses the threshold
-    (no jammed-liquid crossover along the line, as there is along zeta in Fig. 4c)."""
-    pts = line(rows, "model.alpha", "rearrangement_rate")
-    values = ", ".join(f"rate {sig(v)} at alpha = {a:g}" for a, v in pts)
+    """Fig. 4d: the rate rises with alpha at every step, beyond the seeds' spread, and
+    never crosses the threshold (no jammed-liquid crossover along the line, as there is
+    along zeta in Fig. 4c)."""
+    pts = steps(rows, "model.alpha", "rearrangement_rate")
+    values = ", ".join(f"rate {sig(v)} at alpha = {a:g}" for a, v, _ in pts)
     if len(pts) < 2:
         return values
-    rises = all(b[1] > a[1] for a, b in zip(pts, pts[1:]))
-    liquid = all(v >= THRESHOLDS[0] for _, v in pts)
-    return (values + f"; rises at every step: {'yes' if rises else 'no'}, liquid "
-            f"throughout: {'yes' if liquid else 'no'}" + yes(rises and liquid))
+    changes = [c for _, _, c in pts[1:]]
+    word = {1: "yes", 0: "within the seeds' spread", -1: "no", None: "one seed"}
+    liquid = all(v >= THRESHOLDS[0] for _, v, _ in pts)
+    reading = resolved(changes, 1) if liquid else yes(False)
+    return (values + seeds_text(rows, "model.alpha") + "; rises at every step: "
+            + ", ".join(word[c] for c in changes)
+            + f"; liquid throughout: {'yes' if liquid else 'no'}" + reading)
 
 
 def d_omega_rises(rows):
-    """Fig. 5b: D rises with omega at every step."""
-    pts = line(rows, "model.omega", "deformation")
-    rise = len(pts) > 1 and all(b[1] > a[1] for a, b in zip(pts, pts[1:]))
-    return (", ".join(f"D {sig(d)} at omega = {o:g}" for o, d in pts)
-            + (yes(rise) if len(pts) > 1 else ""))
+    """Fig. 5b: D rises with omega at every step, beyond the seeds' spread."""
+    pts = steps(rows, "model.omega", "deformation")
+    return (", ".join(f"D {sig(d)} at omega = {o:g}" for o, d, _ in pts)
+            + (seeds_text(rows, "model.omega") + resolved([c for _, _, c in pts[1:]], 1)
+               if len(pts) > 1 else ""))
 
 
 def d_alpha_falls(rows):
-    """Fig. 5d: D at the largest alpha below D at alpha = 0."""
-    pts = line(rows, "model.alpha", "deformation")
-    falls = len(pts) > 1 and pts[-1][1] < pts[0][1]
-    return (", ".join(f"D {sig(d)} at alpha = {a:g}" for a, d in pts)
-            + (yes(falls) if len(pts) > 1 else ""))
+    """Fig. 5d: D at the largest alpha below D at alpha = 0, beyond the seeds' spread."""
+    pts = steps([r for r in ran(rows) if num(r["model.alpha"]) in
+                 (min(num(q["model.alpha"]) for q in ran(rows)),
+                  max(num(q["model.alpha"]) for q in ran(rows)))],
+                "model.alpha", "deformation")
+    everything = line(rows, "model.alpha", "deformation")
+    return (", ".join(f"D {sig(d)} at alpha = {a:g}" for a, d in everything)
+            + (seeds_text(rows, "model.alpha") + resolved([pts[-1][2]], -1)
+               if len(pts) > 1 else ""))
 
 
 FIG3_FIELDS = {"com": "centre-of-mass", "pointwise": "pointwise (eq. 2)",

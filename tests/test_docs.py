@@ -179,7 +179,9 @@ def test_the_strong_zeta_claims_read_their_lines():
     """runs/make_results.py's readings of Figs. 4d, 5b, 5d: a rate rising at every step
     of alpha and liquid throughout is the paper's "smoother increase" (a jammed point or a
     fall is not); D rising at every step of omega is "steadily increases"; D at the
-    largest alpha below D at alpha = 0 is "reducing D"; seeds are averaged first."""
+    largest alpha below D at alpha = 0 is "reducing D". Seeds are averaged first, a
+    change counts only beyond twice the two points' combined standard error, and a
+    point with one seed leaves the reading unresolved."""
     import importlib.util
 
     spec = importlib.util.spec_from_file_location("make_results",
@@ -187,8 +189,10 @@ def test_the_strong_zeta_claims_read_their_lines():
     mr = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(mr)
 
-    def rows(x, pairs, col):
-        return [{x: str(a), col: str(v), "state": "liquid"} for a, v in pairs]
+    def rows(x, pairs, col, spread=0.01):
+        """Two seeds a point, ``v -+ spread`` (standard error ``spread``)."""
+        return [{x: str(a), col: str(v + e), "state": "liquid"} for a, v in pairs
+                for e in (-spread, spread)]
 
     rate = "rearrangement_rate"
     assert mr.rate_alpha_smooth(rows("model.alpha", [(0, 1.0), (0.05, 2.0), (0.1, 3.0)],
@@ -196,9 +200,16 @@ def test_the_strong_zeta_claims_read_their_lines():
     # rising, but jammed at alpha = 0: a crossover along the line
     assert mr.rate_alpha_smooth(rows("model.alpha", [(0, 0.1), (0.05, 2.0)],
                                      rate)).endswith("**disagrees**")
-    # two seeds at alpha = 0.05 whose mean (1.5) falls below alpha = 0's 2.0
-    assert mr.rate_alpha_smooth(rows("model.alpha", [(0, 2.0), (0.05, 1.0), (0.05, 2.0)],
+    # a fall
+    assert mr.rate_alpha_smooth(rows("model.alpha", [(0, 2.0), (0.05, 1.5)],
                                      rate)).endswith("**disagrees**")
+    # a rise of 0.02 with standard errors of 0.01 at each end: within the seeds' spread
+    flat = mr.rate_alpha_smooth(rows("model.alpha", [(0, 20.8), (0.1, 20.82)], rate))
+    assert flat.endswith("**disagrees**") and "within the seeds' spread" in flat
+    # one seed at a point: the means, and no reading either way
+    one = mr.rate_alpha_smooth(rows("model.alpha", [(0, 1.0)], rate)
+                               + [{"model.alpha": "0.1", rate: "3.0", "state": "liquid"}])
+    assert one.endswith("**not resolved**")
     d = "deformation"
     assert mr.d_omega_rises(rows("model.omega", [(0, 1.0), (0.01, 1.1)], d)).endswith(
         "**agrees**")
@@ -207,6 +218,8 @@ def test_the_strong_zeta_claims_read_their_lines():
     assert mr.d_alpha_falls(rows("model.alpha", [(0, 1.4), (0.05, 1.45), (0.1, 1.3)],
                                  d)).endswith("**agrees**")
     assert mr.d_alpha_falls(rows("model.alpha", [(0, 1.4), (0.1, 1.5)], d)).endswith(
+        "**disagrees**")
+    assert mr.d_alpha_falls(rows("model.alpha", [(0, 1.37), (0.1, 1.36)], d)).endswith(
         "**disagrees**")
     # one point: its value, no reading
     assert "agrees" not in mr.d_alpha_falls(rows("model.alpha", [(0, 1.4)], d))
