@@ -27,9 +27,11 @@ runs=$(ls out/sweeps/fig2c_local/seed=*_zeta=0_alpha=*.nc \
           out/sweeps/fig2c_local/seed=*_zeta=*_alpha=0.nc 2>/dev/null \
        | grep -v -e '\.part\.' -e '\.failed\.' | sort -u)
 [ -z "$runs" ] || nice -n 10 $PY runs/fig3.py --field voronoi --t-min 10000 $runs
-# (alpha_line_zeta0.06 and omega_line are not here: the range check stops their runs at
-# dt = 1 and 0.5; runs/RESULTS.md, "The zeta = 0.06 lines")
 for s in fig2d_local fig2c_local_brownian zeta_line_local_polar size_local_800 \
          zeta_line_box; do sweep $s "$@"; done
+# the rigid zeta = 0.06 lines (Figs. 4d, 5b, 5d), now that the range check follows a
+# squeezed cell's bulk value (runs/RESULTS.md, "The zeta = 0.06 lines"); the local
+# formulation loses cells there and has no such lines
+for s in alpha_line_zeta0.06 omega_line; do sweep $s "$@"; done
 # the D_pol run the ringing check stopped before its floor for jammed layers existed
 sweep zeta_line_local_dpol --retry-failed "$@"
