@@ -338,6 +338,30 @@ def t_window_size(_):
     return table(heads, body)
 
 
+def t_window_size_strong(_):
+    """The rigid zeta = 0.06 line's alpha = 0 on windows of 48 (alpha_line_zeta0.06.csv)
+    against 64 (alpha_line_zeta0.06_w64.csv), per seed and seeds averaged; a seed a
+    guard stopped reads "stopped"."""
+    big = read("alpha_line_zeta0.06_w64")
+    if not big:
+        return "(not run yet)\n"
+    small = [r for r in read("alpha_line_zeta0.06") if num(r["model.alpha"]) == 0.0
+             and r.get("model.polarity.mode", "shape") == "shape"]
+    sizes = (("48", small), ("64", big))
+    body = []
+    for seed in sorted({int(r["seed"]) for r in small + big}):
+        for w, rows in sizes:
+            for r in (r for r in rows if int(r["seed"]) == seed):
+                values = ([sig(num(r[o]), 4) for o in OBS] if r.get("status") != "failed"
+                          else ["stopped"] + [""] * (len(OBS) - 1))
+                body.append([f"seed {seed}", w, "1"] + values)
+    for w, rows in sizes:
+        done = ran(rows)
+        body.append(["seeds averaged", w, str(len(done))]
+                    + [pm(*mean_se(r[o] for r in done)[:2], digits=4) for o in OBS])
+    return table(["run", "window", "seeds", "rate", "D", "V", "V_a"], body)
+
+
 def t_fd_deformation(_):
     """``runs/fd_deformation.py``: D of the spectral solver and of the FD reference from
     the same layer, each at ``h``, at 10 time units and averaged over the run's second
@@ -1394,6 +1418,7 @@ TABLES = {"zeta_line": t_zeta_line, "discrepancy": t_discrepancy, "fig4ab": t_fi
           "fig3": t_fig3, "fig3_lines": t_fig3_lines, "fig3_zeta_lines": t_fig3_zeta_lines, "box_check_local": t_box_check_local, "stabilised": t_stabilised,
           "movies": t_movies, "polar": t_polar, "diagrams": t_diagrams,
           "fd_deformation": t_fd_deformation, "window_size": t_window_size,
+          "window_size_strong": t_window_size_strong,
           "strong_alpha_line": line_table(STRONG_ALPHA_SWEEPS, "model.alpha", "alpha"),
           "omega_line": line_table(OMEGA_SWEEPS, "model.omega", "omega")}
 
