@@ -1033,8 +1033,9 @@ def rate_alpha_smooth(rows):
     word = {1: "yes", 0: "within the seeds' spread", -1: "no", None: "one seed"}
     liquid = all(v >= THRESHOLDS[0] for _, v, _ in pts)
     reading = resolved(changes, 1) if liquid else yes(False)
-    return (values + seeds_text(rows, "model.alpha") + "; rises at every step: "
-            + ", ".join(word[c] for c in changes)
+    whole = pts[-1][1] / pts[0][1] - 1
+    return (values + f" ({whole:+.1%} over the line)" + seeds_text(rows, "model.alpha")
+            + "; rises at every step: " + ", ".join(word[c] for c in changes)
             + f"; liquid throughout: {'yes' if liquid else 'no'}" + reading)
 
 
