@@ -327,3 +327,22 @@ def test_pointwise_velocity_is_refused_for_rigid_cells():
     sim, st = initial_state(s)
     with pytest.raises(ValueError, match="local formulation"):
         sim.layer.pointwise_velocity(st.phih, st.theta, st.origin)
+
+
+@pytest.mark.parametrize("velocity", ["cell", "local"])
+def test_without_a_polar_force_the_polarity_rule_does_not_enter_the_fields(velocity):
+    """At ``alpha = 0`` the polarity moves nothing, so the three rules give the same
+    fields bit for bit, noise and all (the stability diagrams' ``alpha = 0`` column is
+    one set of runs for the shape, velocity and Brownian diagrams); at ``alpha > 0``
+    they differ (the control)."""
+    fields = {}
+    for alpha in (0.0, 0.05):
+        for mode in ("shape", "velocity", "brownian"):
+            s = make_scene(SMALL, **{"model.velocity": velocity, "model.alpha": alpha,
+                                     "model.zeta": 0.02, "model.polarity.mode": mode,
+                                     "model.polarity.D_pol": 0.1})
+            sim, st = initial_state(s)
+            fields[alpha, mode] = _run_from(s, sim.grid.irfft2(st.phih), st.theta, 20)[0]
+    for mode in ("velocity", "brownian"):
+        assert np.array_equal(fields[0.0, mode], fields[0.0, "shape"])
+        assert np.abs(fields[0.05, mode] - fields[0.05, "shape"]).max() > 1e-6
