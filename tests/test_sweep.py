@@ -284,3 +284,42 @@ def test_a_where_added_later_does_not_relabel_runs_found_on_disk_or_kept(tmp_pat
                         kept=sweep_mod.table_rows(sw2))
     with open(csv_path, newline="") as fh:
         assert [r["time.dt"] for r in csv.DictReader(fh)] == ["0.5", "0.25"]
+
+
+def test_rows_copied_from_another_sweep_are_recorded_not_run(tmp_path):
+    """runs/copy_rows.py appends the matching rows of one sweep's table to another's,
+    marked as copied with no compute; the second sweep then records those points (its
+    restart takes them like its own rows) and leaves the others to run."""
+    import csv
+    import importlib.util
+    from pathlib import Path
+
+    spec = importlib.util.spec_from_file_location(
+        "copy_rows", Path(__file__).parents[1] / "runs" / "copy_rows.py")
+    cr = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(cr)
+    for name, mode in (("src", "shape"), ("dst", "velocity")):
+        text = SWEEP.replace('name = "two"', f'name = "{name}"\ncsv = "{name}.csv"')
+        (tmp_path / f"{name}.toml").write_text(
+            text.replace('"model.polarity.mode" = "velocity"', f'"model.polarity.mode" = "{mode}"'))
+    cols = ["model.alpha", "model.zeta", "cells", "duration", "t_min", "rearrangement_rate",
+            "deformation", "speed", "vicsek", "state", "status", "wall"]
+    with open(tmp_path / "src.csv", "w", newline="") as fh:
+        w = csv.writer(fh, lineterminator="\n")
+        w.writerow(cols)
+        w.writerow(["0", "0", "8", "12", "4", "0.1", "0.6", "0.001", "0.3", "jammed", "ran", "5"])
+        w.writerow(["0.08", "0", "8", "12", "4", "0.9", "0.9", "0.05", "0.9", "flocking", "ran", "6"])
+    assert cr.main([str(tmp_path / "src.toml"), str(tmp_path / "dst.toml"),
+                    "--match", "model.alpha=0", "--why", "no polar force"]) == 0
+    dst = sweep_mod.load(tmp_path / "dst.toml")
+    with open(tmp_path / "dst.csv", newline="") as fh:
+        rows = list(csv.DictReader(fh))
+    assert [r["model.alpha"] for r in rows] == ["0"]
+    assert rows[0]["status"] == "copied from src: no polar force" and rows[0]["wall"] == "0"
+    rec = sweep_mod.recorded(dst)
+    assert list(rec) == [0] and rec[0]["speed"] == 0.001
+    assert rec[0]["status"].startswith("copied from src")
+    # a second copy finds the point recorded and appends nothing
+    cr.main([str(tmp_path / "src.toml"), str(tmp_path / "dst.toml"),
+             "--match", "model.alpha=0", "--why", "no polar force"])
+    assert (tmp_path / "dst.csv").read_text().count("\n") == 2
