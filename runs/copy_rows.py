@@ -36,25 +36,25 @@ def main(argv=None) -> int:
     a = p.parse_args(argv)
     src, dst = sw.load(Path(a.src)), sw.load(Path(a.dst))
     match = dict(sc.parse_override(kv) for kv in a.match)
-    have = sw.committed_rows(dst)
     rows = sw.table_rows(dst)
+    have = sw.committed_rows(dst, rows)
+    # SRC's rows with the --match values, read once
+    source = [r for r in sw.table_rows(src)
+              if all(sw.same_value(r.get(k, ""), v) for k, v in match.items())]
     if rows:
         columns = list(rows[0])
     else:   # the columns write_csv gives DST's first row
-        columns = list(sw.table_rows(src)[0])
+        columns = list(source[0]) if source else []
         missing = set(dst.grid) - set(columns)
         if missing:
             raise SystemExit(f"{a.src}'s table has no column {sorted(missing)}")
     new = []
     for i, point in enumerate(dst.points()):
-        if i in have or not all(sw.same_value(point[k], v) for k, v in match.items()
-                                if k in point):
+        if i in have:
             continue
-        found = [r for r in sw.table_rows(src) if sw._row_is(r, point)
-                 and all(sw.same_value(r.get(k, ""), v) for k, v in match.items())]
-        if not found or found[0].get("status") == "failed":
+        r = next((r for r in source if sw._row_is(r, point)), None)
+        if r is None or r.get("status") == "failed":
             continue
-        r = found[0]
         lacking = [c for c in columns if c not in r and c not in ("status", "wall")]
         if lacking:
             raise SystemExit(f"{a.src}'s row for {point} lacks {lacking}")

@@ -1049,14 +1049,14 @@ def d_omega_rises(rows):
 
 def d_alpha_falls(rows):
     """Fig. 5d: D at the largest alpha below D at alpha = 0, beyond the seeds' spread."""
-    pts = steps([r for r in ran(rows) if num(r["model.alpha"]) in
-                 (min(num(q["model.alpha"]) for q in ran(rows)),
-                  max(num(q["model.alpha"]) for q in ran(rows)))],
-                "model.alpha", "deformation")
-    everything = line(rows, "model.alpha", "deformation")
-    return (", ".join(f"D {sig(d)} at alpha = {a:g}" for a, d in everything)
-            + (seeds_text(rows, "model.alpha") + resolved([pts[-1][2]], -1)
-               if len(pts) > 1 else ""))
+    pts = steps(rows, "model.alpha", "deformation")
+    values = ", ".join(f"D {sig(d)} at alpha = {a:g}" for a, d, _ in pts)
+    if len(pts) < 2:
+        return values
+    # the two ends alone, as one step
+    ends = steps([r for r in ran(rows) if num(r["model.alpha"]) in (pts[0][0], pts[-1][0])],
+                 "model.alpha", "deformation")
+    return values + seeds_text(rows, "model.alpha") + resolved([ends[-1][2]], -1)
 
 
 FIG3_FIELDS = {"com": "centre-of-mass", "pointwise": "pointwise (eq. 2)",
