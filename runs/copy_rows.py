@@ -52,7 +52,7 @@ def main(argv=None) -> int:
     for i, point in enumerate(dst.points()):
         if i in have:
             continue
-        r = next((r for r in source if sw._row_is(r, point)), None)
+        r = next((r for r in source if sw.row_is(r, point)), None)
         if r is None or r.get("status") == "failed":
             continue
         lacking = [c for c in columns if c not in r and c not in ("status", "wall")]

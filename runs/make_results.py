@@ -528,6 +528,12 @@ def t_size_800(_):
     return size_table(read("size_local_800"), 800)
 
 
+def t_size_3728(_):
+    """3728 cells in 432 x 432 against 233 (runs/sweeps/size_local_3728.toml; sampled
+    from t = 2000, the 233-cell line from 10000)."""
+    return size_table(read("size_local_3728"), 3728)
+
+
 def t_relax(_):
     rows = read("relax_local")
     if not rows:
@@ -1412,7 +1418,7 @@ def line_table(sweeps, x, xlabel):
 
 TABLES = {"zeta_line": t_zeta_line, "discrepancy": t_discrepancy, "fig4ab": t_fig4ab,
           "box_check": t_box_check, "dpol": t_dpol, "window_check": t_window_check,
-          "crossover": t_crossover, "size": t_size, "size_800": t_size_800,
+          "crossover": t_crossover, "size": t_size, "size_800": t_size_800, "size_3728": t_size_3728,
           "relax": t_relax,
           "fig2c_axes": t_fig2c_axes, "claims": t_claims,
           "alpha_line": line_table(ALPHA_SWEEPS, "model.alpha", "alpha"),

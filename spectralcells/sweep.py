@@ -403,13 +403,15 @@ def write_csv(sweep: Sweep, results: dict[int, dict], path=None,
     return path
 
 
-def _row_is(row: dict, point: dict) -> bool:
+def row_is(row: dict, point: dict) -> bool:
+    """Whether results-table ``row`` holds grid ``point`` (every key of the point, values
+    compared by :func:`same_value`)."""
     return all(k in row and same_value(row[k], v) for k, v in point.items())
 
 
 def _point_index(row: dict, points: list[dict]) -> int:
     """The index of the grid point ``row`` belongs to; rows of no point sort last."""
-    return next((i for i, p in enumerate(points) if _row_is(row, p)), len(points))
+    return next((i for i, p in enumerate(points) if row_is(row, p)), len(points))
 
 
 def table_rows(sweep: Sweep) -> list[dict]:
@@ -459,7 +461,7 @@ def committed_rows(sweep: Sweep, rows: list[dict] | None = None) -> dict[int, di
     out = {}
     for i, point in enumerate(sweep.points()):
         for r in rows:
-            if _row_is(r, point):
+            if row_is(r, point):
                 out[i] = r
                 break
     return out

@@ -135,7 +135,8 @@ def test_shipped_sweep_files_are_valid():
     for f in files:
         for reduced in (False, True):
             sw = sweep_mod.load(f, reduced=reduced)
-            assert len(sw.points()) >= 2 and sw.plots
+            # a one-point check (a single large box) has nothing to draw against
+            assert sw.points() and (sw.plots or len(sw.points()) == 1), f
 
 
 def test_results_table_keeps_every_row_while_a_sweep_runs(sweep_file, tmp_path):

@@ -60,7 +60,7 @@ def follow(ckpt_path: Path, dt: float, until: float, every: float = 10.0):
             rates = sim.evaluate(st)
             D = np.hypot(rates.Dxx, rates.Dxy)
             bulk = bulk_value(m.gamma, m.lam, m.mu, R, area[i] * R2)
-            leak = leak_fraction(phi)
+            leak = leak_fraction(phi, area * R2 / h2)   # sum phi^2, already summed
             j = int(np.argmax(leak))
             rows.append({"dt": dt, "time": f"{st.time:g}", "phi_max": f"{pmax[i]:.5f}",
                          "cell": i, "area_of_that_cell": f"{area[i]:.4f}",
