@@ -561,15 +561,33 @@ def flock_kind(rearrangement_rate, vicsek_, n_cells=PAPER_CELLS, jammed_below=0.
     return "liquid-like" if rearrangement_rate * scale >= jammed_below else "solid-like"
 
 
+def until(ds, t_max=None):
+    """``ds`` without the output times after ``t_max`` (all of it for ``None``): every
+    observable of the result is read over ``t <= t_max``. The contact record and a thinned
+    ``phi`` keep their own dimensions and are read through the kept times, so slicing
+    ``time`` is enough."""
+    if t_max is None:
+        return ds
+    if t_max < float(ds.time[0]):
+        raise ValueError(f"t_max = {t_max:g} is before the first output time "
+                         f"(t = {float(ds.time[0]):g})")
+    return ds.sel(time=slice(None, float(t_max)))
+
+
 def summary(ds_or_path, t_min=None, on=0.3, off=0.15, jammed_below=0.15, flocking_above=0.15,
-            reference_cells=PAPER_CELLS, source="auto", stride=1) -> dict:
+            reference_cells=PAPER_CELLS, source="auto", stride=1, t_max=None) -> dict:
     """All scalar observables of one run as a dict: ``rearrangement_rate``,
     ``rearrangement_rate_per_cell``, ``deformation``, ``speed``, ``vicsek``, ``state`` and
-    the bookkeeping that says what they were computed from. The rearrangement rate is
-    NaN when the run stored fewer than two sampling times after ``t_min``. ``source``
-    and ``stride`` as in :func:`neighbours`."""
-    ds = _open(ds_or_path)
+    the bookkeeping that says what they were computed from, over the output times in
+    ``[t_min, t_max]`` (either end open when ``None``: a stretch of a run, to see whether
+    its observables are stationary or to compare runs of different lengths). The
+    rearrangement rate is NaN when the run stored fewer than two sampling times in
+    that stretch. ``source`` and ``stride`` as in :func:`neighbours`."""
+    if t_min is not None and t_max is not None and t_max < t_min:
+        raise ValueError(f"t_max = {t_max:g} is before t_min = {t_min:g}")
+    ds0 = _open(ds_or_path)
     try:
+        ds = until(ds0, t_max)
         n = ds.sizes["cell"]
         src = "none"
         try:
@@ -599,7 +617,7 @@ def summary(ds_or_path, t_min=None, on=0.3, off=0.15, jammed_below=0.15, flockin
         }
     finally:
         if isinstance(ds_or_path, (str, Path)):
-            ds.close()
+            ds0.close()
     return out
 
 
@@ -645,7 +663,7 @@ def _cmd(args):
     from .datasets import finite, open_output, read_errors
     from .scene import SceneError
 
-    for opt in ("t_min", "on", "off", "jammed_below", "flocking_above"):
+    for opt in ("t_min", "t_max", "on", "off", "jammed_below", "flocking_above"):
         finite(getattr(args, opt), "--" + opt.replace("_", "-"))
     if not 0 <= args.off <= args.on:
         raise SceneError(f"--off {args.off:g} and --on {args.on:g} must satisfy "
@@ -656,10 +674,15 @@ def _cmd(args):
         if args.t_min is not None and args.t_min > last:
             raise SceneError(f"--t-min {args.t_min:g} is after the last frame of "
                              f"{str(args.dataset)!r} (t = {last:g})")
+        if args.t_max is not None and args.t_min is not None and args.t_max < args.t_min:
+            raise SceneError(f"--t-max {args.t_max:g} is before --t-min {args.t_min:g}")
+        if args.t_max is not None and args.t_max < float(ds.time[0]):
+            raise SceneError(f"--t-max {args.t_max:g} is before the first frame of "
+                             f"{str(args.dataset)!r} (t = {float(ds.time[0]):g})")
         try:
             res = summary(ds, t_min=args.t_min, on=args.on, off=args.off,
                           jammed_below=args.jammed_below, flocking_above=args.flocking_above,
-                          source=args.neighbours, stride=args.stride)
+                          source=args.neighbours, stride=args.stride, t_max=args.t_max)
         except ValueError as exc:   # the data cannot give an observable (too few frames)
             raise SceneError(f"cannot analyze {str(args.dataset)!r}: {exc}") from None
     if args.json:
@@ -693,6 +716,8 @@ def add_parser(sub):
     p.add_argument("dataset", help="netCDF file written by spectralcells run")
     p.add_argument("--t-min", type=float, default=None,
                    help="drop frames before this time (the transient)")
+    p.add_argument("--t-max", type=float, default=None,
+                   help="drop frames after this time (a stretch of the run)")
     p.add_argument("--json", action="store_true", help="print JSON instead of a table")
     p.add_argument("--on", type=float, default=0.3,
                    help="contact measure above which two cells become neighbours (default 0.3)")

@@ -366,6 +366,42 @@ def test_summary_accessor_and_cli(tmp_path, capsys):
     assert "Vicsek" in capsys.readouterr().out
 
 
+def test_a_stretch_of_a_run_is_read_between_t_min_and_t_max(tmp_path, capsys):
+    """The swap of cells 2 and 3 happens between t = 2 and 4: read up to t = 2 the
+    layer has not rearranged, up to 4 it has (4 cells in 4 time units), and the speed
+    is that of the frames kept; the stretch's two counts add up to the whole run's."""
+    from spectralcells.cli import main
+
+    a, L = 8.0, (48.0, 16.0)
+    before = partition(row([0, 1, 2, 3, 4, 5], a, L), L, (16, 48))
+    after = partition(row([0, 1, 3, 2, 4, 5], a, L), L, (16, 48))
+    speeds = np.array([1.0, 1.0, 3.0, 5.0])[:, None] * np.ones((1, 6))
+    ds = dataset([0.0, 2.0, 4.0, 6.0], 6, L=L, phi=np.stack([before, before, after, after]),
+                 vel_x=speeds)
+    early, late = an.summary(ds, t_max=2.0), an.summary(ds, t_max=4.0)
+    assert early["rearrangement_rate"] == 0.0 and early["t_max"] == 2.0
+    assert early["speed"] == pytest.approx(1.0)
+    assert late["rearrangement_rate"] == pytest.approx(1.0)
+    assert late["speed"] == pytest.approx(5.0 / 3.0)
+    rest = an.summary(ds, t_min=4.0)
+    whole = an.summary(ds)
+    assert late["rearrangement_rate"] * 4 + rest["rearrangement_rate"] * 2 == \
+        pytest.approx(whole["rearrangement_rate"] * 6)
+    with pytest.raises(ValueError, match="before t_min"):
+        an.summary(ds, t_min=4.0, t_max=2.0)
+    with pytest.raises(ValueError, match="first output time"):
+        an.until(ds, -1.0)
+    path = tmp_path / "run.nc"
+    ds.to_netcdf(path)
+    assert main(["analyze", str(path), "--t-max", "2", "--json"]) == 0
+    assert json.loads(capsys.readouterr().out)["rearrangement_rate"] == 0.0
+    for bad, why in ((["--t-min", "4", "--t-max", "2"], "before --t-min"),
+                     (["--t-max", "-1"], "before the first frame"),
+                     (["--t-max", "nan"], "finite")):
+        assert main(["analyze", str(path), *bad]) != 0
+        assert why in capsys.readouterr().err
+
+
 def test_pictures_of_a_run(tmp_path):
     from spectralcells import plotting
 
