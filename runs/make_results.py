@@ -53,13 +53,17 @@ def local_strong():
         return "not run at full size"
     stops = []
     for r in rows:
-        dt = r["set"].replace("time.dt=", "dt = ") or "the file's step"
+        sets = dict(kv.split("=", 1) for kv in r["set"].split())
+        dt = f"dt = {sets['time.dt']}" if "time.dt" in sets else "the file's step"
+        where = ("the whole box" if sets.get("numerics.window") == "0"
+                 else f"windows of {sets.get('numerics.window', '48')}")
+        if "numerics.dtype" in sets:
+            where += f" in {sets['numerics.dtype']}"
         m = re.search(r"is (-?\d+) % off", r["message"])
         what = f"a cell at {100 + int(m.group(1))} % of pi R^2, " if m else ""
-        stops.append(f"{what}t = {r['time']} at {dt}" if r["check"] else f"ran at {dt}")
-    checks = "/".join(sorted({r["check"] for r in rows if r["check"]}))
-    return (f"not run at full size: the {checks} check stops it ({'; '.join(stops)}; "
-            "runs/guard_check.py)")
+        stops.append(f"{where}, {dt}: {r['check']} check, {what}t = {r['time']}"
+                     if r["check"] else f"{where}, {dt}: ran")
+    return f"not run at full size: {'; '.join(stops)} (runs/guard_check.py)"
 
 
 def read(name: str) -> list[dict]:
@@ -360,6 +364,36 @@ def t_window_size_strong(_):
         body.append(["seeds averaged", w, str(len(done))]
                     + [pm(*mean_se(r[o] for r in done)[:2], digits=4) for o in OBS])
     return table(["run", "window", "seeds", "rate", "D", "V", "V_a"], body)
+
+
+def t_box_check_strong(_):
+    """The rigid zeta = 0.06, alpha = 0 point over t = 2000-10000 on the whole box
+    (box_check_zeta0.06.csv, one run of that length) against the windows of 48 and 64
+    read over the same stretch (stretch_zeta0.06.csv, runs/stretch_rows.py), and each
+    window's difference from the box."""
+    stretch = read("stretch_zeta0.06")
+    if not stretch:
+        return "(not run yet)\n"
+    box = ran(read("box_check_zeta0.06"))
+    sizes = [("whole box", box)] + [
+        (f"windows of {w}", [r for r in stretch if r["numerics.window"] == w])
+        for w in sorted({r["numerics.window"] for r in stretch}, key=int)]
+    ref = {o: mean_se(r[o] for r in box)[0] for o in OBS}
+    body = []
+    for name, rows in sizes:
+        line = [name, str(len(rows))]
+        for o in OBS:
+            m, se, _ = mean_se(r[o] for r in rows)
+            line.append(pm(m, se, digits=4))
+            if name != "whole box":
+                line.append(f"{100 * (m / ref[o] - 1):+.1f} %" if math.isfinite(ref[o])
+                            and math.isfinite(m) else "")
+        body.append(line if name != "whole box" else
+                    [line[0], line[1]] + [x for v in line[2:] for x in (v, "")])
+    head = ["geometry", "runs"]
+    for o in ("rate", "D", "V", "V_a"):
+        head += [o, f"{o} against the box"]
+    return table(head, body)
 
 
 def t_fd_deformation(_):
@@ -1418,7 +1452,7 @@ def line_table(sweeps, x, xlabel):
 
 TABLES = {"zeta_line": t_zeta_line, "discrepancy": t_discrepancy, "fig4ab": t_fig4ab,
           "box_check": t_box_check, "dpol": t_dpol, "window_check": t_window_check,
-          "crossover": t_crossover, "size": t_size, "size_800": t_size_800, "size_3728": t_size_3728,
+          "crossover": t_crossover, "size": t_size, "size_800": t_size_800, "box_check_strong": t_box_check_strong, "size_3728": t_size_3728,
           "relax": t_relax,
           "fig2c_axes": t_fig2c_axes, "claims": t_claims,
           "alpha_line": line_table(ALPHA_SWEEPS, "model.alpha", "alpha"),

@@ -226,8 +226,8 @@ def test_the_strong_zeta_claims_read_their_lines():
 
 
 def test_the_local_strong_claim_names_the_guard_that_stops_it(monkeypatch):
-    """The local formulation's zeta = 0.06 column of the claims: the guard and the stop
-    of each step tried, from runs/guard_check.py's rows (other points and sweeps
+    """The local formulation's zeta = 0.06 column of the claims: the geometry, step,
+    guard and stop of each try, from runs/guard_check.py's rows (other points and sweeps
     ignored); without rows, plainly not run."""
     import importlib.util
 
@@ -238,12 +238,17 @@ def test_the_local_strong_claim_names_the_guard_that_stops_it(monkeypatch):
     msg = "the area of cell 140 is -84 % off pi R^2 = 50.27 (allowed ...) at t = 230"
     rows = [{"sweep": "zeta_line_local_strong", "point": "seed=1 model.zeta=0.06",
              "set": "time.dt=0.5", "check": "area", "time": "230", "message": msg},
+            {"sweep": "zeta_line_local_strong", "point": "seed=1 model.zeta=0.06",
+             "set": "time.dt=0.5 numerics.window=0 numerics.dtype=float32",
+             "check": "spike", "time": "252", "message": "the velocity of cell 224 ..."},
             {"sweep": "zeta_line_local_strong", "point": "seed=1 model.zeta=0.04",
              "set": "", "check": "window", "time": "99", "message": ""},
             {"sweep": "other", "point": "model.zeta=0.06", "set": "", "check": "range",
              "time": "1", "message": ""}]
     monkeypatch.setattr(mr, "read", lambda name: rows if name == "guard_check" else [])
-    assert mr.local_strong() == ("not run at full size: the area check stops it (a cell at "
-                                 "16 % of pi R^2, t = 230 at dt = 0.5; runs/guard_check.py)")
+    assert mr.local_strong() == (
+        "not run at full size: windows of 48, dt = 0.5: area check, a cell at 16 % of pi R^2, "
+        "t = 230; the whole box in float32, dt = 0.5: spike check, t = 252 "
+        "(runs/guard_check.py)")
     monkeypatch.setattr(mr, "read", lambda name: [])
     assert mr.local_strong() == "not run at full size"
