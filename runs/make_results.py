@@ -396,6 +396,34 @@ def t_box_check_strong(_):
     return table(head, body)
 
 
+def t_squeeze_local(_):
+    """The local zeta = 0.06 point restarted after its relaxation with the guards off
+    (validation/range_check.py; validation/results/squeeze_local_zeta0.06.csv): per
+    geometry and step, the smallest cell area over the layer and when, the largest
+    phi and leak fraction, and the smallest area of the last 100 time units (a cell
+    that is lost stays near 0)."""
+    p = ROOT / "validation" / "results" / "squeeze_local_zeta0.06.csv"
+    if not p.exists():
+        return "(not run yet)\n"
+    with open(p, newline="") as fh:
+        rows = list(csv.DictReader(fh))
+    runs = defaultdict(list)
+    for r in rows:
+        runs[(r["run"], r["dt"])].append(r)
+    body = []
+    for (run, dt), rs in runs.items():
+        t = [num(r["time"]) for r in rs]
+        a = [num(r["area_min"]) for r in rs]
+        k = min(range(len(a)), key=a.__getitem__)
+        end = max(t)
+        body.append([run, dt, f"{t[0]:g}-{end:g}", sig(a[k], 2), f"{t[k]:g}",
+                     sig(min(x for x, tt in zip(a, t) if tt >= end - 100), 2),
+                     sig(max(num(r["phi_max"]) for r in rs), 3),
+                     sig(max(num(r["leak_max"]) for r in rs), 2)])
+    return table(["run", "dt", "t", "smallest area / pi R^2", "at t",
+                  "smallest area, last 100", "largest phi", "largest leak fraction"], body)
+
+
 def t_fd_deformation(_):
     """``runs/fd_deformation.py``: D of the spectral solver and of the FD reference from
     the same layer, each at ``h``, at 10 time units and averaged over the run's second
@@ -1452,7 +1480,7 @@ def line_table(sweeps, x, xlabel):
 
 TABLES = {"zeta_line": t_zeta_line, "discrepancy": t_discrepancy, "fig4ab": t_fig4ab,
           "box_check": t_box_check, "dpol": t_dpol, "window_check": t_window_check,
-          "crossover": t_crossover, "size": t_size, "size_800": t_size_800, "box_check_strong": t_box_check_strong, "size_3728": t_size_3728,
+          "crossover": t_crossover, "size": t_size, "size_800": t_size_800, "squeeze_local": t_squeeze_local, "box_check_strong": t_box_check_strong, "size_3728": t_size_3728,
           "relax": t_relax,
           "fig2c_axes": t_fig2c_axes, "claims": t_claims,
           "alpha_line": line_table(ALPHA_SWEEPS, "model.alpha", "alpha"),
