@@ -40,7 +40,9 @@ ZETA_SWEEPS = ("zeta_line", "zeta_line_rules", "zeta_line_local", "zeta_line_loc
 # dt = 1 and 0.5
 ALPHA_SWEEPS = ("alpha_line_zeta0.005", "alpha_line_local_zeta0.005", "alpha_line_local_strong")
 # zeta = 0.06: the alpha line (Figs. 4d, 5d) and the omega line (Fig. 5b), rigid cells
-STRONG_ALPHA_SWEEPS = ("alpha_line_zeta0.06",)
+# (rigid cells on windows of 48, t = 10000-30000; the local formulation on the whole box,
+# t = 2000-8000: alpha_line_local_zeta0.06_box.toml says why)
+STRONG_ALPHA_SWEEPS = ("alpha_line_zeta0.06", "alpha_line_local_zeta0.06_box")
 OMEGA_SWEEPS = ("omega_line",)
 
 
@@ -1478,18 +1480,20 @@ def line_table(sweeps, x, xlabel):
     return t
 
 
-TABLES = {"zeta_line": t_zeta_line, "discrepancy": t_discrepancy, "fig4ab": t_fig4ab,
-          "box_check": t_box_check, "dpol": t_dpol, "window_check": t_window_check,
-          "crossover": t_crossover, "size": t_size, "size_800": t_size_800, "squeeze_local": t_squeeze_local, "box_check_strong": t_box_check_strong, "size_3728": t_size_3728,
-          "relax": t_relax,
-          "fig2c_axes": t_fig2c_axes, "claims": t_claims,
-          "alpha_line": line_table(ALPHA_SWEEPS, "model.alpha", "alpha"),
-          "fig3": t_fig3, "fig3_lines": t_fig3_lines, "fig3_zeta_lines": t_fig3_zeta_lines, "box_check_local": t_box_check_local, "stabilised": t_stabilised,
-          "movies": t_movies, "polar": t_polar, "diagrams": t_diagrams,
-          "fd_deformation": t_fd_deformation, "window_size": t_window_size,
-          "window_size_strong": t_window_size_strong,
-          "strong_alpha_line": line_table(STRONG_ALPHA_SWEEPS, "model.alpha", "alpha"),
-          "omega_line": line_table(OMEGA_SWEEPS, "model.omega", "omega")}
+TABLES = {
+    "zeta_line": t_zeta_line, "discrepancy": t_discrepancy, "fig4ab": t_fig4ab,
+    "box_check": t_box_check, "box_check_local": t_box_check_local,
+    "box_check_strong": t_box_check_strong, "dpol": t_dpol, "window_check": t_window_check,
+    "crossover": t_crossover, "size": t_size, "size_800": t_size_800,
+    "size_3728": t_size_3728, "relax": t_relax, "fig2c_axes": t_fig2c_axes,
+    "claims": t_claims, "alpha_line": line_table(ALPHA_SWEEPS, "model.alpha", "alpha"),
+    "fig3": t_fig3, "fig3_lines": t_fig3_lines, "fig3_zeta_lines": t_fig3_zeta_lines,
+    "stabilised": t_stabilised, "movies": t_movies, "polar": t_polar,
+    "diagrams": t_diagrams, "fd_deformation": t_fd_deformation,
+    "window_size": t_window_size, "window_size_strong": t_window_size_strong,
+    "squeeze_local": t_squeeze_local,
+    "strong_alpha_line": line_table(STRONG_ALPHA_SWEEPS, "model.alpha", "alpha"),
+    "omega_line": line_table(OMEGA_SWEEPS, "model.omega", "omega")}
 
 
 def figure_line(rows, x, path, title, paper_x=None):
@@ -1601,8 +1605,9 @@ def main(argv=None) -> int:
     rows = read_all(STRONG_ALPHA_SWEEPS)
     if rows:
         print(figure_line(rows, "model.alpha", FIGURES / "alpha_line_zeta0.06_full.png",
-                          "233 cells, 108 x 108, relax 2000, t = 10000-30000; zeta = 0.06, "
-                          "omega = 0.01, J_pol = 0.1 (Figs. 4d, 5d)"))
+                          "233 cells, 108 x 108, relax 2000; zeta = 0.06, omega = 0.01, "
+                          "J_pol = 0.1 (Figs. 4d, 5d); cell: t = 10000-30000, windows of 48; "
+                          "local: t = 2000-8000, whole box"))
     rows = read_all(OMEGA_SWEEPS)
     if rows:
         print(figure_line(rows, "model.omega", FIGURES / "omega_line_full.png",
