@@ -426,6 +426,32 @@ def t_squeeze_local(_):
                   "smallest area, last 100", "largest phi", "largest leak fraction"], body)
 
 
+def t_spike_local(_):
+    """The local zeta = 0.06 point's spike stop, restarted after its relaxation with the
+    guards off at three steps (validation/spike_check.py;
+    validation/results/spike_check.csv): per step, the largest one-step change of a
+    cell's velocity over the median speed, when, which cell, the largest cell speed and
+    the smallest area in those 10 time units."""
+    p = ROOT / "validation" / "results" / "spike_check.csv"
+    if not p.exists():
+        return "(not run yet)\n"
+    with open(p, newline="") as fh:
+        rows = list(csv.DictReader(fh))
+    runs = defaultdict(list)
+    for r in rows:
+        runs[(r["run"], r["dt"])].append(r)
+    body = []
+    for (run, dt), rs in runs.items():
+        top = max(rs, key=lambda r: num(r["spike_max"]))
+        body.append([run, dt, f"{num(rs[-1]['time']):g}", sig(num(top["spike_max"]), 3),
+                     f"{num(top['time']) - 10:g}-{num(top['time']):g}",
+                     top["cell_of_spike_max"], sig(num(top["speed_max"]), 3),
+                     sig(num(top["speed_median"]), 2), sig(num(top["area_min"]), 2)])
+    return table(["run", "dt", "to t", "largest spike (x median speed)", "in t",
+                  "cell", "largest speed there", "median speed", "smallest area / pi R^2"],
+                 body)
+
+
 def t_fd_deformation(_):
     """``runs/fd_deformation.py``: D of the spectral solver and of the FD reference from
     the same layer, each at ``h``, at 10 time units and averaged over the run's second
@@ -1491,7 +1517,7 @@ TABLES = {
     "stabilised": t_stabilised, "movies": t_movies, "polar": t_polar,
     "diagrams": t_diagrams, "fd_deformation": t_fd_deformation,
     "window_size": t_window_size, "window_size_strong": t_window_size_strong,
-    "squeeze_local": t_squeeze_local,
+    "squeeze_local": t_squeeze_local, "spike_local": t_spike_local,
     "strong_alpha_line": line_table(STRONG_ALPHA_SWEEPS, "model.alpha", "alpha"),
     "omega_line": line_table(OMEGA_SWEEPS, "model.omega", "omega")}
 

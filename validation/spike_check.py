@@ -1,0 +1,89 @@
+"""Is a spike check's stop numerical? Rerun a stopped run from its checkpoint at several
+steps with the guards off and follow, every 10 time units, the largest one-step change
+of a cell's velocity in units of the median cell speed (the spike check's measure), the
+largest cell speed, and the smallest cell area.
+
+    python validation/spike_check.py CKPT DT [DT ...] --until T [--label TEXT] [--csv PATH]
+
+``CKPT``: a stopped run's ``*.failed.ckpt.npz`` (or any checkpoint). A step's
+instability (explicit advection past its stable step) grows the measure as the step
+grows and leaves it small at a smaller step; a measure that stays the same at every
+step is the model's own fast motion (a squeezed cell's centre of mass). Rows go to
+``--csv`` (default ``validation/results/spike_check.csv``).
+"""
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+
+from _common import RESULTS, append_row  # noqa: E402
+
+
+def follow(ckpt_path: Path, dt: float, until: float, every: float = 10.0):
+    """Rows of the restarted run at step ``dt`` (module doc)."""
+    from spectralcells import checkpoint as ck
+    from spectralcells import scene as sc
+    from spectralcells.guards import SPIKE_FLOOR, velocity_spike
+    from spectralcells.simulation import Simulation
+
+    ck_ = ck.load(ckpt_path)
+    st = ck_.state
+    scene = sc.loads(ck_.scene_toml, {"time.dt": dt})
+    sim = Simulation(scene)
+    st.history.levels = []          # a multistep history belongs to the old step
+    st.theta_drift = None
+    st.step = int(round(st.time / dt))
+    R2 = np.pi * scene.cells.radius ** 2
+    floor = SPIKE_FLOOR * scene.model.lam / dt
+    n_every = max(1, int(round(every / dt)))
+    rows, prev = [], None
+    q_max, i_max, v_max, a_min = 0.0, -1, 0.0, np.inf
+    t0 = time.perf_counter()
+    while True:
+        rates = sim.evaluate(st)
+        vx, vy = np.asarray(rates.vcx), np.asarray(rates.vcy)
+        if prev is not None:
+            q = velocity_spike(vx, vy, prev[0], prev[1], floor)
+            i = int(np.argmax(q))
+            if q[i] > q_max:
+                q_max, i_max = float(q[i]), i
+        v_max = max(v_max, float(np.hypot(vx, vy).max()))
+        a_min = min(a_min, float(np.min(rates.area)) / R2)
+        prev = (vx.copy(), vy.copy())
+        if st.step % n_every == 0 and st.time > 0:
+            rows.append({"dt": dt, "time": f"{st.time:g}", "spike_max": f"{q_max:.4g}",
+                         "cell_of_spike_max": i_max, "speed_max": f"{v_max:.4g}",
+                         "speed_median": f"{float(np.median(np.hypot(vx, vy))):.4g}",
+                         "area_min": f"{a_min:.4f}"})
+            q_max, i_max, v_max, a_min = 0.0, -1, 0.0, np.inf
+            if st.time >= until or not np.isfinite(vx).all():
+                break
+        st = sim.advance(st, rates)
+    print(f"dt = {dt:g}: to t = {st.time:g} in {time.perf_counter() - t0:.0f} s, largest "
+          f"spike {max(float(r['spike_max']) for r in rows):.4g} times the median speed",
+          flush=True)
+    return rows
+
+
+def main(argv=None) -> int:
+    p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    p.add_argument("ckpt")
+    p.add_argument("dts", nargs="+", type=float)
+    p.add_argument("--until", type=float, required=True, help="time to run to")
+    p.add_argument("--csv", default=str(RESULTS / "spike_check.csv"))
+    p.add_argument("--label", default="", help="a run label for the CSV's first column")
+    a = p.parse_args(argv)
+    for dt in a.dts:
+        for r in follow(Path(a.ckpt), dt, a.until):
+            append_row(a.csv, {"run": a.label or Path(a.ckpt).name, **r})
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
