@@ -152,3 +152,34 @@ def test_fd_output_is_the_solver_format_and_passive_energy_decreases(tmp_path):
         assert np.allclose(ds.com_x.values, np.asarray(res.com_x))
         assert scene_mod.loads(ds.attrs["scene_toml"]) == scene_mod.loads(scene_mod.to_toml(s))
         assert ds.attrs["model_kappa"] == s.model.kappa
+
+
+def test_spike_check_restarts_on_the_runs_own_trajectory(tmp_path):
+    """validation/spike_check.py restarted from a run's checkpoint at the run's own step
+    (SBDF1 keeps no history) follows that run: the median cell speed it reports at
+    t = 30 and 40 is the one a longer run from the same start writes there (one step off
+    would differ by 5e-4), and a calm layer's spike measure stays far below the guard's
+    15."""
+    import xarray as xr
+
+    import spike_check
+    from spectralcells import checkpoint as ck
+    from spectralcells.runner import run_scene
+    from conftest import make_scene
+
+    over = {"domain.size": [32, 32], "cells.count": 6, "cells.relax": 20, "seed": 3,
+            "time.dt": 0.5, "time.scheme": "sbdf1", "time.output_interval": 10,
+            "model.zeta": 0.01, "model.alpha": 0.02, "output.checkpoint_interval": 20}
+    short, long_ = tmp_path / "short.nc", tmp_path / "long.nc"
+    run_scene(make_scene("", **over, **{"time.duration": 20}), short, progress=False,
+              png=False, quiet=True)
+    run_scene(make_scene("", **over, **{"time.duration": 40}), long_, progress=False,
+              png=False, quiet=True)
+    rows = spike_check.follow(ck.checkpoint_path(short), 0.5, 40.0)
+    assert [float(r["time"]) for r in rows] == [30.0, 40.0]
+    with xr.open_dataset(long_) as ds:
+        for r in rows:
+            v = ds.sel(time=float(r["time"]))
+            median = float(np.median(np.hypot(v.vel_x, v.vel_y)))
+            assert float(r["speed_median"]) == pytest.approx(median, rel=2e-5)   # a step: 5e-4
+    assert all(float(r["spike_max"]) < 15 for r in rows)

@@ -39,6 +39,7 @@ def follow(ckpt_path: Path, dt: float, until: float, every: float = 10.0):
     st.history.levels = []          # a multistep history belongs to the old step
     st.theta_drift = None
     st.step = int(round(st.time / dt))
+    t_start = st.time                # no step before it to measure a spike against
     R2 = np.pi * scene.cells.radius ** 2
     floor = SPIKE_FLOOR * scene.model.lam / dt
     n_every = max(1, int(round(every / dt)))
@@ -56,10 +57,10 @@ def follow(ckpt_path: Path, dt: float, until: float, every: float = 10.0):
         v_max = max(v_max, float(np.hypot(vx, vy).max()))
         a_min = min(a_min, float(np.min(rates.area)) / R2)
         prev = (vx.copy(), vy.copy())
-        if st.step % n_every == 0 and st.time > 0:
+        if st.step % n_every == 0 and st.time > t_start:
             rows.append({"dt": dt, "time": f"{st.time:g}", "spike_max": f"{q_max:.4g}",
                          "cell_of_spike_max": i_max, "speed_max": f"{v_max:.4g}",
-                         "speed_median": f"{float(np.median(np.hypot(vx, vy))):.4g}",
+                         "speed_median": f"{float(np.median(np.hypot(vx, vy))):.6g}",
                          "area_min": f"{a_min:.4f}"})
             q_max, i_max, v_max, a_min = 0.0, -1, 0.0, np.inf
             if st.time >= until or not np.isfinite(vx).all():
