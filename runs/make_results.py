@@ -369,32 +369,32 @@ def t_window_size_strong(_):
 
 
 def t_box_check_strong(_):
-    """The rigid zeta = 0.06, alpha = 0 point over t = 2000-10000 on the whole box
-    (box_check_zeta0.06.csv, one run of that length) against the windows of 48 and 64
-    read over the same stretch (stretch_zeta0.06.csv, runs/stretch_rows.py), and each
-    window's difference from the box."""
+    """The rigid zeta = 0.06, alpha = 0 point on the whole box (box_check_zeta0.06.toml)
+    against windows of 48 and 64, each read over the same stretches of time
+    (stretch_zeta0.06.csv, runs/stretch_rows.py; window 0 is the box), and each
+    window's difference from the box over that stretch."""
     stretch = read("stretch_zeta0.06")
     if not stretch:
         return "(not run yet)\n"
-    box = ran(read("box_check_zeta0.06"))
-    sizes = [("whole box", box)] + [
-        (f"windows of {w}", [r for r in stretch if r["numerics.window"] == w])
-        for w in sorted({r["numerics.window"] for r in stretch}, key=int)]
-    ref = {o: mean_se(r[o] for r in box)[0] for o in OBS}
-    body = []
-    for name, rows in sizes:
-        line = [name, str(len(rows))]
-        for o in OBS:
-            m, se, _ = mean_se(r[o] for r in rows)
-            line.append(pm(m, se, digits=4))
-            if name != "whole box":
-                line.append(f"{100 * (m / ref[o] - 1):+.1f} %" if math.isfinite(ref[o])
-                            and math.isfinite(m) else "")
-        body.append(line if name != "whole box" else
-                    [line[0], line[1]] + [x for v in line[2:] for x in (v, "")])
-    head = ["geometry", "runs"]
+    spans = sorted({(num(r["t_min"]), num(r["t_max"])) for r in stretch}, key=lambda s: s[1])
+    head = ["t", "geometry", "runs"]
     for o in ("rate", "D", "V", "V_a"):
-        head += [o, f"{o} against the box"]
+        head += [o, "against the box"]
+    body = []
+    for t0, t1 in spans:
+        rows = [r for r in stretch if (num(r["t_min"]), num(r["t_max"])) == (t0, t1)]
+        box = [r for r in rows if r["numerics.window"] == "0"]
+        ref = {o: mean_se(r[o] for r in box)[0] for o in OBS}
+        for w in sorted({r["numerics.window"] for r in rows}, key=int):
+            rs = [r for r in rows if r["numerics.window"] == w]
+            line = [f"{t0:g}-{t1:g}", "whole box" if w == "0" else f"windows of {w}",
+                    str(len(rs))]
+            for o in OBS:
+                m, se, _ = mean_se(r[o] for r in rs)
+                line.append(pm(m, se, digits=4))
+                line.append(f"{100 * (m / ref[o] - 1):+.1f} %" if w != "0" and
+                            math.isfinite(ref[o]) and math.isfinite(m) else "")
+            body.append(line)
     return table(head, body)
 
 
