@@ -474,7 +474,9 @@ def _keep_history(res: dict, row: dict | None, where_keys=()) -> dict:
     others from ``[set]``, not from a ``[[where]]`` added since)."""
     if row is None or res["status"] not in ("done", "failed"):
         return res
-    if res["status"] == "failed" and row.get("status") != "failed":
+    # a failure found on disk (its .failed note: no compute now) keeps the committed
+    # failure's record; a run that failed anew (a retry) is its own record
+    if res["status"] == "failed" and (row.get("status") != "failed" or res.get("wall", 0.0) > 0):
         return res
     res = {**res, "where": {k: row[k] for k in where_keys if k in row}}
     if not row.get("wall"):

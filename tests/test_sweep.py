@@ -287,6 +287,16 @@ def test_a_where_added_later_does_not_relabel_runs_found_on_disk_or_kept(tmp_pat
         assert [r["time.dt"] for r in csv.DictReader(fh)] == ["0.5", "0.25"]
 
 
+def test_a_retried_run_that_fails_again_records_its_own_compute():
+    """A point whose committed row failed and whose retry failed anew records the retry's
+    compute; a failure only found on disk (no compute now) keeps the committed one."""
+    row = {"state": "diverged", "status": "failed", "wall": "785.9"}
+    retried = sweep_mod._keep_history({"status": "failed", "message": "m", "wall": 1560.0}, row)
+    assert retried["wall"] == 1560.0
+    found = sweep_mod._keep_history({"status": "failed", "message": "m", "wall": 0.0}, row)
+    assert found["wall"] == 785.9
+
+
 def test_rows_copied_from_another_sweep_are_recorded_not_run(tmp_path):
     """runs/copy_rows.py appends the matching rows of one sweep's table to another's,
     marked as copied with no compute; the second sweep then records those points (its
