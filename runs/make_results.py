@@ -371,8 +371,8 @@ def t_window_size_strong(_):
 def t_box_check_strong(_):
     """The rigid zeta = 0.06, alpha = 0 point on the whole box (box_check_zeta0.06.toml)
     against windows of 48 and 64, each read over the same stretches of time
-    (stretch_zeta0.06.csv, runs/stretch_rows.py; window 0 is the box), and each
-    window's difference from the box over that stretch."""
+    (stretch_zeta0.06.csv, runs/stretch_rows.py; window 0 is the box), by window and
+    step, and each one's difference from the box over that stretch."""
     stretch = read("stretch_zeta0.06")
     if not stretch:
         return "(not run yet)\n"
@@ -383,12 +383,14 @@ def t_box_check_strong(_):
     body = []
     for t0, t1 in spans:
         rows = [r for r in stretch if (num(r["t_min"]), num(r["t_max"])) == (t0, t1)]
-        box = [r for r in rows if r["numerics.window"] == "0"]
+        box = [r for r in rows if r["numerics.window"] == "0"]   # one step: the file's 0.5
         ref = {o: mean_se(r[o] for r in box)[0] for o in OBS}
-        for w in sorted({r["numerics.window"] for r in rows}, key=int):
-            rs = [r for r in rows if r["numerics.window"] == w]
-            line = [f"{t0:g}-{t1:g}", "whole box" if w == "0" else f"windows of {w}",
-                    str(len(rs))]
+        kinds = sorted({(r["numerics.window"], r.get("time.dt", "")) for r in rows},
+                       key=lambda k: (int(k[0]), -num(k[1] or "nan")))
+        for w, dt in kinds:
+            rs = [r for r in rows if (r["numerics.window"], r.get("time.dt", "")) == (w, dt)]
+            line = [f"{t0:g}-{t1:g}", ("whole box" if w == "0" else f"windows of {w}")
+                    + (f", dt = {dt}" if dt else ""), str(len(rs))]
             for o in OBS:
                 m, se, _ = mean_se(r[o] for r in rs)
                 line.append(pm(m, se, digits=4))
