@@ -373,7 +373,7 @@ def t_box_check_strong(_):
     against windows of 48 and 64, each read over the same stretches of time
     (stretch_zeta0.06.csv, runs/stretch_rows.py; window 0 is the box), by window and
     step, and each one's difference from the box over that stretch."""
-    stretch = read("stretch_zeta0.06")
+    stretch = [r for r in read("stretch_zeta0.06") if num(r["model.alpha"]) == 0.0]
     if not stretch:
         return "(not run yet)\n"
     spans = sorted({(num(r["t_min"]), num(r["t_max"])) for r in stretch}, key=lambda s: s[1])
@@ -426,6 +426,32 @@ def t_squeeze_local(_):
                      sig(max(num(r["leak_max"]) for r in rs), 2)])
     return table(["run", "dt", "t", "smallest area / pi R^2", "at t",
                   "smallest area, last 100", "largest phi", "largest leak fraction"], body)
+
+
+def t_alpha_step(_):
+    """The rigid zeta = 0.06 alpha line's two ends on windows of 48 at dt = 0.5 and 0.25,
+    over the same stretch t = 2000-3890 (stretch_zeta0.06.csv): whether the ends'
+    difference (Figs. 4d, 5d) survives halving the step."""
+    rows = [r for r in read("stretch_zeta0.06") if r["numerics.window"] == "48"
+            and (num(r["t_min"]), num(r["t_max"])) == (2000.0, 3890.0)]
+    if not rows:
+        return "(not run yet)\n"
+    body = []
+    for dt in sorted({r["time.dt"] for r in rows}, key=num, reverse=True):
+        ends = {a: [r for r in rows if r["time.dt"] == dt and num(r["model.alpha"]) == a]
+                for a in (0.0, 0.1)}
+        line = [dt, "/".join(str(len(ends[a])) for a in (0.0, 0.1))]
+        for o in OBS[:3]:
+            m0, se0, _ = mean_se(r[o] for r in ends[0.0])
+            m1, se1, _ = mean_se(r[o] for r in ends[0.1])
+            line += [pm(m0, se0, digits=4), pm(m1, se1, digits=4),
+                     f"{100 * (m1 / m0 - 1):+.1f} %" if math.isfinite(m0) and math.isfinite(m1)
+                     else ""]
+        body.append(line)
+    head = ["dt", "seeds (alpha 0 / 0.1)"]
+    for o in ("rate", "D", "V"):
+        head += [f"{o}: alpha 0", f"{o}: alpha 0.1", "change"]
+    return table(head, body)
 
 
 def t_spike_local(_):
@@ -1520,6 +1546,7 @@ TABLES = {
     "diagrams": t_diagrams, "fd_deformation": t_fd_deformation,
     "window_size": t_window_size, "window_size_strong": t_window_size_strong,
     "squeeze_local": t_squeeze_local, "spike_local": t_spike_local,
+    "alpha_step": t_alpha_step,
     "strong_alpha_line": line_table(STRONG_ALPHA_SWEEPS, "model.alpha", "alpha"),
     "omega_line": line_table(OMEGA_SWEEPS, "model.omega", "omega")}
 
