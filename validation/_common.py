@@ -66,6 +66,43 @@ def append_row(path, row) -> Path:
     return path
 
 
+def restart(ckpt_path, dt):
+    """``(scene, sim, state)``: a checkpoint's state restarted at step ``dt``, guards off
+    (the caller steps it with ``sim.evaluate`` and ``sim.advance``). A multistep history
+    belongs to the old step, so it is dropped: the restart's first step is SBDF1's."""
+    from spectralcells import checkpoint as ck
+    from spectralcells.simulation import Simulation
+
+    saved = ck.load(Path(ckpt_path))
+    st = saved.state
+    scene = scene_mod.loads(saved.scene_toml, {"time.dt": dt})
+    sim = Simulation(scene)
+    st.history.levels = []
+    st.theta_drift = None
+    st.step = int(round(st.time / dt))
+    return scene, sim, st
+
+
+def restart_main(doc, follow, csv_name, argv=None) -> int:
+    """The command line of the scripts that restart a stopped run at several steps
+    (``validation/range_check.py``, ``spike_check.py``): ``CKPT DT [DT ...] --until T
+    [--label TEXT] [--csv PATH]``, each step's rows of ``follow(ckpt, dt, until)``
+    appended to the CSV (default ``results/CSV_NAME``)."""
+    import argparse
+
+    p = argparse.ArgumentParser(description=doc.split("\n")[0])
+    p.add_argument("ckpt")
+    p.add_argument("dts", nargs="+", type=float)
+    p.add_argument("--until", type=float, required=True, help="time to run to")
+    p.add_argument("--csv", default=str(RESULTS / csv_name))
+    p.add_argument("--label", default="", help="a run label for the CSV's first column")
+    a = p.parse_args(argv)
+    for dt in a.dts:
+        for r in follow(Path(a.ckpt), dt, a.until):
+            append_row(a.csv, {"run": a.label or Path(a.ckpt).name, **r})
+    return 0
+
+
 def cached(path, compute):
     """``compute()``, pickled to ``path`` the first time and read back from it after
     (runs that take minutes: the converged references)."""

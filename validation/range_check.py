@@ -18,7 +18,6 @@ range check). Rows go to ``--csv`` (default ``validation/results/range_check.csv
 """
 from __future__ import annotations
 
-import argparse
 import sys
 import time
 from pathlib import Path
@@ -27,24 +26,15 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
-from _common import RESULTS, append_row  # noqa: E402
+from _common import restart, restart_main  # noqa: E402
 
 
 def follow(ckpt_path: Path, dt: float, until: float, every: float = 10.0):
     """Rows of the restarted run at step ``dt`` (module doc)."""
-    from spectralcells import checkpoint as ck
-    from spectralcells import scene as sc
-    from spectralcells.simulation import Simulation
     from spectralcells.guards import leak_fraction
     from spectralcells.terms import bulk_value
 
-    ck_ = ck.load(ckpt_path)
-    st = ck_.state
-    scene = sc.loads(ck_.scene_toml, {"time.dt": dt})
-    sim = Simulation(scene)
-    st.history.levels = []          # a multistep history belongs to the old step
-    st.theta_drift = None
-    st.step = int(round(st.time / dt))
+    scene, sim, st = restart(ckpt_path, dt)
     m, R = scene.model, scene.cells.radius
     R2 = np.pi * R ** 2
     h2 = scene.domain.spacing ** 2
@@ -80,18 +70,7 @@ def follow(ckpt_path: Path, dt: float, until: float, every: float = 10.0):
 
 
 def main(argv=None) -> int:
-    p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    p.add_argument("ckpt")
-    p.add_argument("dts", nargs="+", type=float)
-    p.add_argument("--until", type=float, required=True, help="time to run to")
-    p.add_argument("--csv", default=str(RESULTS / "range_check.csv"))
-    p.add_argument("--label", default="", help="a run label for the CSV's first column")
-    a = p.parse_args(argv)
-
-    for dt in a.dts:
-        for r in follow(Path(a.ckpt), dt, a.until):
-            append_row(a.csv, {"run": a.label or Path(a.ckpt).name, **r})
-    return 0
+    return restart_main(__doc__, follow, "range_check.csv", argv)
 
 
 if __name__ == "__main__":

@@ -13,7 +13,6 @@ step is the model's own fast motion (a squeezed cell's centre of mass). Rows go 
 """
 from __future__ import annotations
 
-import argparse
 import sys
 import time
 from pathlib import Path
@@ -22,23 +21,14 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
-from _common import RESULTS, append_row  # noqa: E402
+from _common import restart, restart_main  # noqa: E402
 
 
 def follow(ckpt_path: Path, dt: float, until: float, every: float = 10.0):
     """Rows of the restarted run at step ``dt`` (module doc)."""
-    from spectralcells import checkpoint as ck
-    from spectralcells import scene as sc
     from spectralcells.guards import SPIKE_FLOOR, velocity_spike
-    from spectralcells.simulation import Simulation
 
-    ck_ = ck.load(ckpt_path)
-    st = ck_.state
-    scene = sc.loads(ck_.scene_toml, {"time.dt": dt})
-    sim = Simulation(scene)
-    st.history.levels = []          # a multistep history belongs to the old step
-    st.theta_drift = None
-    st.step = int(round(st.time / dt))
+    scene, sim, st = restart(ckpt_path, dt)
     t_start = st.time                # no step before it to measure a spike against
     R2 = np.pi * scene.cells.radius ** 2
     floor = SPIKE_FLOOR * scene.model.lam / dt
@@ -73,17 +63,7 @@ def follow(ckpt_path: Path, dt: float, until: float, every: float = 10.0):
 
 
 def main(argv=None) -> int:
-    p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    p.add_argument("ckpt")
-    p.add_argument("dts", nargs="+", type=float)
-    p.add_argument("--until", type=float, required=True, help="time to run to")
-    p.add_argument("--csv", default=str(RESULTS / "spike_check.csv"))
-    p.add_argument("--label", default="", help="a run label for the CSV's first column")
-    a = p.parse_args(argv)
-    for dt in a.dts:
-        for r in follow(Path(a.ckpt), dt, a.until):
-            append_row(a.csv, {"run": a.label or Path(a.ckpt).name, **r})
-    return 0
+    return restart_main(__doc__, follow, "spike_check.csv", argv)
 
 
 if __name__ == "__main__":
