@@ -400,20 +400,29 @@ def t_box_check_strong(_):
     return table(head, body)
 
 
+def restarts(name):
+    """The rows of ``validation/results/NAME.csv`` (range_check.py, spike_check.py: a
+    stopped run restarted at several steps) by ``(run, dt)``, in file order; ``None``
+    when the file is missing."""
+    p = ROOT / "validation" / "results" / f"{name}.csv"
+    if not p.exists():
+        return None
+    with open(p, newline="") as fh:
+        runs = defaultdict(list)
+        for r in csv.DictReader(fh):
+            runs[(r["run"], r["dt"])].append(r)
+    return runs
+
+
 def t_squeeze_local(_):
     """The local zeta = 0.06 point restarted after its relaxation with the guards off
     (validation/range_check.py; validation/results/squeeze_local_zeta0.06.csv): per
     geometry and step, the smallest cell area over the layer and when, the largest
     phi and leak fraction, and the smallest area of the last 100 time units (a cell
     that is lost stays near 0)."""
-    p = ROOT / "validation" / "results" / "squeeze_local_zeta0.06.csv"
-    if not p.exists():
+    runs = restarts("squeeze_local_zeta0.06")
+    if runs is None:
         return "(not run yet)\n"
-    with open(p, newline="") as fh:
-        rows = list(csv.DictReader(fh))
-    runs = defaultdict(list)
-    for r in rows:
-        runs[(r["run"], r["dt"])].append(r)
     body = []
     for (run, dt), rs in runs.items():
         t = [num(r["time"]) for r in rs]
@@ -460,14 +469,9 @@ def t_spike_local(_):
     validation/results/spike_check.csv): per step, the largest one-step change of a
     cell's velocity over the median speed, when, which cell, the largest cell speed and
     the smallest area in those 10 time units."""
-    p = ROOT / "validation" / "results" / "spike_check.csv"
-    if not p.exists():
+    runs = restarts("spike_check")
+    if runs is None:
         return "(not run yet)\n"
-    with open(p, newline="") as fh:
-        rows = list(csv.DictReader(fh))
-    runs = defaultdict(list)
-    for r in rows:
-        runs[(r["run"], r["dt"])].append(r)
     body = []
     for (run, dt), rs in runs.items():
         top = max(rs, key=lambda r: num(r["spike_max"]))

@@ -5,7 +5,7 @@ whole box at ``zeta = 0.06``, 10000 time units) against the windowed runs of the
 protocol (30000) read over the short run's ``[t_min, t_max]``. The runs' netCDF files do
 not outlive the machine; the rows do. One row per file, keyed by ``--keys`` (scene keys
 read from the file's attributes), appended to ``--csv``; a file already in the table (by
-name and stretch) is skipped.
+name, stretch and keys) is skipped.
 
     python runs/stretch_rows.py out/sweeps/alpha_line_zeta0.06/*.nc --t-min 2000 \\
         --t-max 10000 --keys numerics.window seed model.alpha \\
@@ -17,6 +17,10 @@ import argparse
 import csv
 import sys
 from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "validation"))
+
+from _common import append_row  # noqa: E402
 
 OBSERVABLES = ("rearrangement_rate", "deformation", "speed", "vicsek", "state")
 
@@ -54,27 +58,25 @@ def main(argv=None) -> int:
     if a.csv.exists():
         with open(a.csv, newline="") as fh:
             have = list(csv.DictReader(fh))
-    seen = {(r["run"], float(r["t_min"]), float(r["t_max"])) for r in have}
-    new = []
+    def ident(r):   # a file name is not unique across sweeps: its keys' values with it
+        return (r["run"], float(r["t_min"]), float(r["t_max"]),
+                *(r.get(k, "") for k in a.keys))
+
+    seen = {ident(r) for r in have}
     for path in a.runs:
         r = row(path, a.keys, a.t_min, a.t_max)
-        if (r["run"], float(r["t_min"]), float(r["t_max"])) in seen:
+        # as the file holds it, so that a row already there compares equal
+        r = {k: (f"{v:.6g}" if isinstance(v, float) else str(v)) for k, v in r.items()}
+        if ident(r) in seen:
             print(f"{path.name}: already in {a.csv}")
             continue
-        new.append(r)
-        print(f"{path.name}: rate {r['rearrangement_rate']:.4g}, D {r['deformation']:.4g}, "
-              f"V {r['speed']:.4g}, V_a {r['vicsek']:.4g}", flush=True)
-    if not new:
-        return 0
-    columns = list(have[0]) if have else list(new[0])
-    if have and set(new[0]) != set(columns):
-        raise SystemExit(f"{a.csv}'s columns {columns} are not this row's {list(new[0])}")
-    with open(a.csv, "a", newline="") as fh:
-        w = csv.DictWriter(fh, fieldnames=columns, lineterminator="\n")
-        if not have:
-            w.writeheader()
-        for r in new:
-            w.writerow({k: (f"{v:.6g}" if isinstance(v, float) else v) for k, v in r.items()})
+        print(f"{path.name}: rate {r['rearrangement_rate']}, D {r['deformation']}, "
+              f"V {r['speed']}, V_a {r['vicsek']}", flush=True)
+        try:        # _common.append_row refuses a row that would shift the columns
+            append_row(a.csv, r)
+        except ValueError as exc:
+            raise SystemExit(str(exc)) from None
+        seen.add(ident(r))
     return 0
 
 
