@@ -41,7 +41,7 @@ ZETA_SWEEPS = ("zeta_line", "zeta_line_rules", "zeta_line_local", "zeta_line_loc
 ALPHA_SWEEPS = ("alpha_line_zeta0.005", "alpha_line_local_zeta0.005", "alpha_line_local_strong")
 # zeta = 0.06: the alpha line (Figs. 4d, 5d) and the omega line (Fig. 5b), rigid cells
 # (rigid cells on windows of 48, t = 10000-30000; the local formulation on the whole box,
-# t = 2000-8000: alpha_line_local_zeta0.06_box.toml says why)
+# t = 1000-3000 at dt = 0.25: alpha_line_local_zeta0.06_box.toml says why)
 STRONG_ALPHA_SWEEPS = ("alpha_line_zeta0.06", "alpha_line_local_zeta0.06_box")
 OMEGA_SWEEPS = ("omega_line",)
 
@@ -1666,7 +1666,7 @@ def main(argv=None) -> int:
         print(figure_line(rows, "model.alpha", FIGURES / "alpha_line_zeta0.06_full.png",
                           "233 cells, 108 x 108, relax 2000; zeta = 0.06, omega = 0.01, "
                           "J_pol = 0.1 (Figs. 4d, 5d); cell: t = 10000-30000, windows of 48; "
-                          "local: t = 2000-8000, whole box"))
+                          "local: t = 1000-3000, whole box"))
     rows = read_all(OMEGA_SWEEPS)
     if rows:
         print(figure_line(rows, "model.omega", FIGURES / "omega_line_full.png",
