@@ -279,7 +279,7 @@ class DivergenceGuard(Observer):
         scene = frame.sim.scene
         dt = scene.time.dt
         where = self.where(frame)
-        smaller = f"try a smaller time.dt than {dt:g} (e.g. {dt / 2:g})"
+        smaller = _smaller_step(scene)
         # only the checks known to depend on the step (NaN, the spectrum, the velocity
         # ringing and spikes) advise a smaller one; the others say what the state may
         # mean and how to tell
@@ -433,8 +433,19 @@ def _coupling_remedy(scene) -> str:
     """What to try when the cell velocities oscillate: the implicit coupling (stable to
     two to three times the explicit one's step, validation/STABILITY.md), else a
     smaller step."""
-    dt = scene.time.dt
-    smaller = f"try a smaller time.dt than {dt:g} (e.g. {dt / 2:g})"
+    smaller = _smaller_step(scene)
     if scene.numerics.coupling == "explicit" and scene.model.velocity == "cell":
         return f"set numerics.coupling = 'implicit' or {smaller}"
+    return smaller
+
+
+def _smaller_step(scene) -> str:
+    """The step-dependent checks' remedy: a smaller step, and in the local formulation
+    first the Courant limit's sub-steps (its explicit advection passes its stable step
+    for a few steps where a cell is squeezed, docs/numerics.md "Sub-steps")."""
+    dt = scene.time.dt
+    smaller = f"try a smaller time.dt than {dt:g} (e.g. {dt / 2:g})"
+    if scene.model.velocity == "local" and not scene.time.courant:
+        return (f"set time.courant = 0.4 (sub-steps where dt times the largest pointwise "
+                f"speed passes it) or {smaller}")
     return smaller

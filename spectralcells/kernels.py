@@ -71,6 +71,10 @@ def _both(fn):
 
 prange = numba.prange if numba is not None else range
 
+# where a cell's pointwise velocity counts for its Courant number: on its support, not
+# in the tails, where grad phi_i (and so what the velocity advects) vanishes
+SUPPORT = 0.05
+
 
 # ----------------------------------------------------------------------------------------
 # Fourier space, before the inverse transforms
@@ -912,7 +916,7 @@ local_rate, _local_rate_parallel = _both(local_rate)
 
 
 def local_rate_pointwise(phi, lap, gx, gy, oy, ox, order, poly, q, ls, l, dls, dl, Q, LS,
-                         Fx, Fy, ax, ay, stress, polar, mob, rate):
+                         Fx, Fy, ax, ay, stress, polar, mob, rate, speed2):
     """The explicit rate of eq. 1 with the paper's pointwise velocity (eq. 2,
     ``velocity = "local"``):
 
@@ -923,7 +927,9 @@ def local_rate_pointwise(phi, lap, gx, gy, oy, ox, order, poly, q, ls, l, dls, d
     :mod:`spectralcells.terms`; ``Q``, ``LS`` read only when ``q``, resp. ``ls`` or
     ``dls``, are nonzero). ``Fx, Fy``: ``div sigma_D`` on the box (``stress``); ``ax,
     ay`` the polar force per cell (``polar``); ``mob`` the mobility ``1/xi``. ``rate``
-    may be the array ``lap``."""
+    may be the array ``lap``. ``speed2`` ``(cell,)`` receives each cell's largest
+    ``|v_i|^2`` on its support ``phi_i > SUPPORT`` (the step's Courant number,
+    :attr:`spectralcells.scene.Time.courant`)."""
     n, wy, wx = phi.shape
     NY, NX = Q.shape
     use_q = q != 0.0
@@ -938,6 +944,7 @@ def local_rate_pointwise(phi, lap, gx, gy, oy, ox, order, poly, q, ls, l, dls, d
         # literal 0.0 would type them, and every product with them, as double
         axi = ax[i]
         ayi = ay[i]
+        s2 = 0.0
         split = _pieces(ox[i], wx, NX)
         for j in range(wy):
             gj = np.uintp(_wrap(oy[i], j, NY))
@@ -968,6 +975,9 @@ def local_rate_pointwise(phi, lap, gx, gy, oy, ox, order, poly, q, ls, l, dls, d
                         vx += Fx[gj, gk]
                         vy += Fy[gj, gk]
                     rate[i, j, k] = r - mob * (vx * ux + vy * uy)
+                    if f > SUPPORT:
+                        s2 = max(s2, vx * vx + vy * vy)
+        speed2[i] = mob * mob * s2
 
 
 local_rate_pointwise, _local_rate_pointwise_parallel = _both(local_rate_pointwise)

@@ -46,7 +46,10 @@ class Rates:
     ``Nh``: explicit right-hand side (Fourier, ``(cell, ny, nkx)``); ``vx, vy``: cell
     velocities used for advection in the cell formulation (``None`` in ``local``);
     ``vcx, vcy``: centre-of-mass velocities (polarity, output); ``phi``: real fields
-    (a buffer reused at the next evaluation: copy before keeping).
+    (a buffer reused at the next evaluation: copy before keeping); ``speed``: in the
+    local formulation, the largest pointwise speed ``|v_i(x)|`` on the cells' supports
+    (``phi_i > kernels.SUPPORT``), what the step's Courant number reads
+    (:attr:`spectralcells.scene.Time.courant`); ``None`` for rigid cells.
     """
 
     Nh: np.ndarray
@@ -58,6 +61,7 @@ class Rates:
     vcy: np.ndarray
     vx: np.ndarray | None = None
     vy: np.ndarray | None = None
+    speed: float | None = None
 
 
 class CellLayer:
@@ -471,17 +475,19 @@ class CellLayer:
             ax = ay = self._real(area)[0]    # unread (in the kernels' precision)
         poly, q, ls, lc = self._real(*T.rate_coefficients(area))
         dls, dl = self._real(*T.derivative_coefficients(area)[2:])
+        speed2 = np.empty(n)
         self.ops.kernels.local_rate_pointwise(
             phi, lap, gx_plan.output_array, gy_plan.output_array, *frames, poly, q, ls, lc,
             dls, dl, sums["Q"], sums["LS"], F[0], F[1], ax, ay, stress, T.polar is not None,
-            *self._real(T.friction.mobility), fwd.input_array)
+            *self._real(T.friction.mobility), fwd.input_array, speed2)
         t = self._tick("local", t)
         Nh = self._forward(b, fwd)
         t = self._tick("forward", t)
         self.terms.add_fourier_rate(Nh, phih, self.grid.k2)
         vcx, vcy = self._com_velocity(phih, Nh)
         self._tick("fourier", t)
-        return Rates(Nh=Nh, phi=phi, area=area, Dxx=Dxx, Dxy=Dxy, vcx=vcx, vcy=vcy)
+        return Rates(Nh=Nh, phi=phi, area=area, Dxx=Dxx, Dxy=Dxy, vcx=vcx, vcy=vcy,
+                     speed=float(np.sqrt(speed2.max())))
 
     def _com_velocity(self, phih, Nh):
         """:func:`physics.centre_of_mass_velocity` from the two Fourier modes it reads
@@ -543,10 +549,8 @@ class CellLayer:
         self.geometry.check_origin(origin, self.n)
         T = self.terms
         f, _, _, sh = self._reference_fields(phih, origin)
-        fx, fy = T.advection.force_density(
+        return T.advection.velocity(
             *self._eq2_arguments(f, phih, theta, self._active_force_at_cells(sh, origin)))
-        xi = T.friction.xi
-        return fx / xi, fy / xi
 
     def _eq2_arguments(self, f, phih, theta, F):
         """The arguments of eq. 2's pointwise velocity (:meth:`spectralcells.terms.
@@ -568,12 +572,15 @@ class CellLayer:
         rate = -T.reference(f, "explicit")
         if self.velocity == "local":
             F = self._active_force_at_cells(sh, origin)
+            args = self._eq2_arguments(f, phih, theta, F)
+            vx, vy = T.advection.velocity(*args)
             if self.advect != "none":
-                rate = rate - T.advection.pointwise(*self._eq2_arguments(f, phih, theta, F))
+                rate = rate - (vx * args[1] + vy * args[2])
             Nh = g.rfft2(rate)
             T.add_fourier_rate(Nh, phih, g.k2)
             vcx, vcy = self._com_velocity(phih, Nh)
-            return Rates(Nh=Nh, phi=phi, area=area, Dxx=Dxx, Dxy=Dxy, vcx=vcx, vcy=vcy)
+            return Rates(Nh=Nh, phi=phi, area=area, Dxx=Dxx, Dxy=Dxy, vcx=vcx, vcy=vcy,
+                         speed=T.advection.courant_speed(vx, vy, phi))
         # P = sum_j phi_j dF_int/dphi_j, by its definition
         P = geo.scatter(phi * T.reference(f, "interaction"), o) if self.interacting else None
         G = self._forces_field(P, sh)

@@ -96,6 +96,7 @@ class NetCDFWriter(Observer):
         self.stop = None
         self.pending = []           # frames held for the next flush
         self.flushed = time.perf_counter()
+        self.substeps_seen = 0      # sim.substeps["extra"] at the last frame
 
     def start(self, sim, state, total_steps):
         import netCDF4
@@ -118,6 +119,7 @@ class NetCDFWriter(Observer):
                 old = getattr(self.ds, "history", "")
                 self.ds.history = (old + "\n" if old else "") + self.history
             self._create_step_error(self.ds)   # an older file, or one run without it
+            self._create_substeps(self.ds)
             self.ds.sync()
             return
         self.start_step = state.step
@@ -163,6 +165,7 @@ class NetCDFWriter(Observer):
         if self.contacts is not None:
             self.contacts.create(ds)
         self._create_step_error(ds)
+        self._create_substeps(ds)
         ds.title = f"spectralcells run of scene {self.scene.name!r}"
         ds.Conventions = "CF-1.8"
         ds.source = f"spectralcells {__version__}"
@@ -187,6 +190,14 @@ class NetCDFWriter(Observer):
         v.units = "1"
         v.comment = (f"measured every {self.accuracy.period} steps, NaN on the other frames; "
                      "see spectralcells.accuracy")
+
+    def _create_substeps(self, ds):
+        if not self.scene.time.courant or "substeps" in ds.variables:
+            return
+        v = ds.createVariable("substeps", "i4", ("time",), fill_value=-1)
+        v.long_name = ("extra steps taken since the previous frame to hold time.courant "
+                       "(a step of dt beyond it taken as m sub-steps counts m - 1)")
+        v.units = "1"
 
     def frame_index(self, step: int) -> int:
         return (step - self.start_step) // max(1, self.every)
@@ -214,6 +225,10 @@ class NetCDFWriter(Observer):
                           for name, vals in frame.series().items()}}
         if self.accuracy is not None:
             rec["step_error"] = self.accuracy.estimate_at(frame.step)
+        if "substeps" in ds.variables:
+            extra = frame.sim.substeps["extra"]
+            rec["substeps"] = extra - self.substeps_seen
+            self.substeps_seen = extra
         if self.contacts is not None and "contact_start" in ds.variables:
             rec["contacts"] = self.contacts.pairs(ds, k, frame)
         if "phi" in ds.variables:
@@ -252,6 +267,8 @@ class NetCDFWriter(Observer):
         ds["free_energy"][k0:k1] = np.array([r["free_energy"] for r in recs])
         if "step_error" in recs[0]:
             ds["step_error"][k0:k1] = np.array([r["step_error"] for r in recs])
+        if "substeps" in recs[0]:
+            ds["substeps"][k0:k1] = np.array([r["substeps"] for r in recs])
         if "contacts" in recs[0]:
             self.contacts.write(ds, [r["contacts"] for r in recs])
         ds["time"][k0:k1] = np.array([r["time"] for r in recs])

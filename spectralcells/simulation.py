@@ -14,6 +14,10 @@ from .grid import Grid
 from .model import CellLayer, Rates
 from .timestepping import History, IMEXScheme, Integrator, get_scheme
 
+# time.courant's sub-steps of one step at most: a speed that needs more is a blow-up
+# already under way, which the guards stop and name
+MAX_SUBSTEPS = 64
+
 
 @dataclass
 class State:
@@ -134,6 +138,9 @@ class Simulation:
         self.geometry = self.layer.geometry
         self.integrator = Integrator(scheme, self.layer, scene.time.dt, ratio=ratio,
                                      stabiliser=nu.stabiliser)
+        # time.courant's sub-steps (advance): their integrators by m, and a tally
+        self._sub_integrators: dict[int, Integrator] = {}
+        self.substeps = {"steps": 0, "extra": 0, "largest": 1}
 
     def time_phases(self, into: dict | None) -> None:
         """Accumulate the seconds of the layer's phases and of the integrator's step into
@@ -162,16 +169,56 @@ class Simulation:
         return self.layer.explicit(state.phih, state.theta, state.velocity, state.origin)
 
     def advance(self, state: State, rates: Rates) -> State:
-        """One time step from ``state`` whose explicit ``rates`` are already evaluated."""
+        """One time step from ``state`` whose explicit ``rates`` are already evaluated.
+
+        With ``time.courant = C > 0`` (local formulation), a step whose Courant number
+        ``dt rates.speed`` exceeds ``C`` is taken as ``m = ceil(dt speed / C)`` steps of
+        ``dt / m`` (at most :data:`MAX_SUBSTEPS`): the explicit pointwise advection is
+        stable only below a Courant number of order one, which a squeezed cell's
+        velocity passes for a few steps at strong activity. The multistep history
+        belongs to one step length, so it restarts on entering the sub-steps and again
+        after them (their first step is SBDF1's). Observers see the whole steps only;
+        :attr:`substeps` counts what was sub-stepped."""
+        m = self._substeps_needed(rates)
+        if m == 1:
+            return self._step(state, rates, self.integrator, self.scene.time.dt)
+        integ = self._sub_integrators.get(m)
+        if integ is None:
+            integ = self._sub_integrators[m] = Integrator(
+                self.integrator.scheme, self.layer, self.scene.time.dt / m,
+                stabiliser=self.scene.numerics.stabiliser)
+        step = state.step
+        state.history.levels, state.theta_drift = [], None
+        state.step = step * m            # so that the sub-steps' times are the run's
+        for k in range(m):
+            state = self._step(state, rates if k == 0 else self.evaluate(state), integ,
+                               integ.dt)
+        state.history.levels, state.theta_drift = [], None
+        state.step = step + 1
+        state.time = state.step * self.scene.time.dt
+        self.substeps["steps"] += 1
+        self.substeps["extra"] += m - 1
+        self.substeps["largest"] = max(self.substeps["largest"], m)
+        return state
+
+    def _substeps_needed(self, rates: Rates) -> int:
+        """``m`` of :meth:`advance`: 1 unless ``time.courant`` is set and exceeded (a
+        speed that is not finite is left to the guards, which name it)."""
+        c = self.scene.time.courant
+        if not c or rates.speed is None or not np.isfinite(rates.speed):
+            return 1
+        return int(min(MAX_SUBSTEPS, max(1, np.ceil(self.scene.time.dt * rates.speed / c))))
+
+    def _step(self, state: State, rates: Rates, integrator: Integrator, dt: float) -> State:
+        """One step of length ``dt`` by ``integrator`` (:meth:`advance`)."""
         p = self.model.polarity
-        dt = self.scene.time.dt
-        phih = self.integrator.step(state.history, state.phih, rates)
+        phih = integrator.step(state.history, state.phih, rates)
         self.geometry.recentre(phih, state.origin, state.history.levels)
         theta = state.theta
         if not self.passive and self.model.alpha != 0.0:
             f = polarity.drift(p.mode, theta, p.J_pol, rates.vcx, rates.vcy, rates.Dxx, rates.Dxy)
             drifts = (f,)
-            if self.integrator.scheme.order >= 2:
+            if integrator.scheme.order >= 2:
                 if state.theta_drift is not None:
                     drifts = (f, state.theta_drift)
                 state.theta_drift = f

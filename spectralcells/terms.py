@@ -350,8 +350,25 @@ class Advection:
         (:meth:`PolarForce.reference`; ``None``: none), ``f_active`` the active force
         density ``div sigma_D`` as two fields read at each cell's points (``None``:
         none)."""
-        vx, vy = self.force_density(dF, gx, gy, phi, polar, f_active)
-        return (vx * gx + vy * gy) / self.friction.xi
+        vx, vy = self.velocity(dF, gx, gy, phi, polar, f_active)
+        return vx * gx + vy * gy
+
+    def velocity(self, dF, gx, gy, phi, polar=None, f_active=None):
+        """Eq. 2's pointwise velocity ``v_i = xi^-1`` :meth:`force_density` (same
+        arguments), ``(vx, vy)`` each ``(cell, ny, nx)``."""
+        fx, fy = self.force_density(dF, gx, gy, phi, polar, f_active)
+        return fx / self.friction.xi, fy / self.friction.xi
+
+    @staticmethod
+    def courant_speed(vx, vy, phi, support=None):
+        """The largest ``|v_i(x)|`` on the cells' supports ``phi_i > support`` (default
+        :data:`spectralcells.kernels.SUPPORT`): the speed whose ``dt`` times is the
+        step's Courant number (:attr:`spectralcells.scene.Time.courant`)."""
+        from .kernels import SUPPORT
+
+        s = SUPPORT if support is None else support
+        v2 = np.where(phi > s, vx * vx + vy * vy, 0.0)
+        return float(np.sqrt(v2.max())) if v2.size else 0.0
 
     @staticmethod
     def force_density(dF, gx, gy, phi, polar=None, f_active=None):

@@ -1,5 +1,7 @@
 """Dynamics: relaxation to the tanh interface, monotone passive energy, polar
 translation, symmetries, reproducibility and the implicit adhesion's stability."""
+import copy
+
 import numpy as np
 import pytest
 from scipy.optimize import curve_fit
@@ -320,6 +322,87 @@ def test_pointwise_velocity_at_a_lone_cells_centre_is_its_polar_drive():
     c = phi.shape[0] // 2, phi.shape[1] // 2
     expect = 0.05 * phi[c] / 2.0 * np.array([np.cos(st.theta[0]), np.sin(st.theta[0])])
     assert np.array([ux[0][c], uy[0][c]]) == pytest.approx(expect, rel=1e-9, abs=1e-12)
+
+
+@pytest.mark.parametrize("window", [0.0, 24.0])
+def test_the_courant_speed_is_the_largest_pointwise_speed_on_the_cells_supports(window):
+    """``Rates.speed`` of the fused pass and of the NumPy reference is the largest
+    ``|v_i|`` of :meth:`CellLayer.pointwise_velocity` where ``phi_i > SUPPORT``."""
+    from spectralcells.kernels import SUPPORT
+
+    s = local_cells_scene(3, **{"numerics.window": window})
+    sim, st = initial_state(s)
+    layer = sim.layer
+    ux, uy = layer.pointwise_velocity(st.phih, st.theta, st.origin)
+    phi = sim.cell_grid.irfft2(st.phih)
+    expect = np.sqrt(np.where(phi > SUPPORT, ux * ux + uy * uy, 0.0).max())
+    assert expect > 1e-3
+    assert sim.evaluate(st).speed == pytest.approx(expect, rel=1e-10)
+    ref = layer._explicit_numpy(st.phih, st.theta, None, st.origin)
+    assert ref.speed == pytest.approx(expect, rel=1e-10)
+
+
+def test_a_step_past_the_courant_limit_is_m_steps_of_a_fraction_of_it():
+    """With ``time.courant`` set below the step's Courant number, one step of ``dt``
+    is, bit for bit, ``m = ceil(dt speed / courant)`` steps of ``dt / m`` from a
+    restarted history (noise included), and the run's step count and time are those
+    of the whole steps."""
+    over = {"model.polarity.D_pol": 0.05, "time.scheme": "sbdf2"}
+    s = local_cells_scene(3, **over)
+    sim, st = initial_state(s)
+    st = sim.advance(st, sim.evaluate(st))          # a history level to restart
+    speed = sim.evaluate(st).speed
+    courant = 0.3 * s.time.dt * speed               # m = ceil(1 / 0.3) = 4
+    sub = Simulation(local_cells_scene(3, **over, **{"time.courant": courant}))
+    a = copy.deepcopy(st)
+    a = sub.advance(a, sub.evaluate(a))
+    assert (a.step, a.time) == (st.step + 1, st.time + s.time.dt)
+    assert sub.substeps == {"steps": 1, "extra": 3, "largest": 4}
+    assert a.history.levels == []                   # the next whole step restarts
+    fine = Simulation(local_cells_scene(3, **over, **{"time.dt": s.time.dt / 4}))
+    b = copy.deepcopy(st)
+    b.history.levels, b.theta_drift, b.step = [], None, 4 * st.step
+    b = fine.run(b, 4)
+    np.testing.assert_array_equal(a.phih, b.phih)
+    np.testing.assert_array_equal(a.theta, b.theta)
+    # below the limit nothing changes
+    calm = Simulation(local_cells_scene(3, **over, **{"time.courant": 2 * s.time.dt * speed}))
+    c, d = copy.deepcopy(st), copy.deepcopy(st)
+    c = calm.advance(c, calm.evaluate(c))
+    d = sim.advance(d, sim.evaluate(d))
+    np.testing.assert_array_equal(c.phih, d.phih)
+    assert calm.substeps["steps"] == 0
+
+
+def _fast_lone_cell(dt, courant, duration=40.0):
+    """``(largest phi, centre-of-mass speed at the end, sub-step tally)`` of one cell
+    of the local formulation driven at ``alpha = 2`` (pointwise speeds near 2)."""
+    s = local_cells_scene(1, **{"model.zeta": 0.0, "model.alpha": 2.0, "model.xi": 1.0,
+                                "model.polarity.D_pol": 0.0, "time.dt": dt,
+                                "time.courant": courant, "time.duration": duration})
+    sim, st = initial_state(s)
+    top = 0.0
+    for _ in range(s.steps):
+        rates = sim.evaluate(st)
+        top = max(top, float(np.abs(rates.phi).max()))
+        if not top < 10:
+            break
+        st = sim.advance(st, rates)
+    r = sim.evaluate(st)
+    return top, float(np.hypot(r.vcx, r.vcy)[0]), sim.substeps
+
+
+def test_courant_substeps_hold_a_fast_cell_that_the_explicit_advection_loses():
+    """At ``dt = 0.5`` a cell whose pointwise speed is about 2 (Courant number 1) blows
+    up within a few time units; with ``time.courant = 0.4`` the same step runs, and
+    the cell moves at the speed of a run at a tenth of the step within 20 %."""
+    top, _, _ = _fast_lone_cell(0.5, 0.0)
+    assert top > 10
+    top, speed, tally = _fast_lone_cell(0.5, 0.4)
+    _, speed_ref, _ = _fast_lone_cell(0.05, 0.0)
+    assert top < 1.3
+    assert tally["largest"] >= 3
+    assert speed == pytest.approx(speed_ref, rel=0.2)
 
 
 def test_pointwise_velocity_is_refused_for_rigid_cells():
