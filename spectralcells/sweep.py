@@ -249,8 +249,8 @@ def _run_point(scene_toml: str, overrides: dict, path: str, t_min, analysis: dic
                retry_failed: bool = False) -> dict:
     """Run one scene unless its output is complete, then analyse it. Runs on a worker.
 
-    An interrupted run (a ``.part.nc`` with its checkpoint) is resumed from the
-    checkpoint. Returns the observables of :func:`spectralcells.analysis.summary` plus
+    An interrupted run (a checkpoint, with the ``.part.nc`` it follows unless it was
+    stopped in its relaxation) is resumed from the checkpoint. Returns the observables of :func:`spectralcells.analysis.summary` plus
     ``status`` (``ran``, ``resumed``, ``done`` (found complete), ``failed``) and ``wall``
     seconds."""
     from . import analysis as an
@@ -273,7 +273,9 @@ def _run_point(scene_toml: str, overrides: dict, path: str, t_min, analysis: dic
         ckpt = checkpoint_path(part)
         status = "ran"
         try:
-            if part.exists() and ckpt.exists():   # an interrupted run: continue it
+            # an interrupted run: continue it from its checkpoint, also one stopped in
+            # its relaxation (no .part.nc yet: the paper's relaxation is 2000 time units)
+            if ckpt.exists():
                 try:
                     run_scene(scene, part, resume=True, progress=False, png=False, quiet=True)
                     status = "resumed"

@@ -334,3 +334,54 @@ def test_rows_copied_from_another_sweep_are_recorded_not_run(tmp_path):
     cr.main([str(tmp_path / "src.toml"), str(tmp_path / "dst.toml"),
              "--match", "model.alpha=0", "--why", "no polar force"])
     assert (tmp_path / "dst.csv").read_text().count("\n") == 2
+
+
+def test_a_run_stopped_in_its_relaxation_resumes_there(sweep_file, tmp_path):
+    """A sweep stopped while a run relaxes leaves the relaxation's checkpoint and no
+    ``.part.nc``: the next pass continues that relaxation (status ``resumed``) and
+    gives the run of an uninterrupted pass bit for bit."""
+    from spectralcells import checkpoint as ck
+    from spectralcells import scene as scene_mod
+    from spectralcells.simulation import Simulation, initial_state, start_relaxation
+
+    sw = sweep_mod.load(sweep_file, out=str(tmp_path / "runs"))
+    point = sw.points()[1]
+    overrides = {**sw.set, **point, "cells.relax": 10.0,
+                 "output.checkpoint_interval": 1.0}
+    scene = scene_mod.loads(sw.base_toml, overrides)
+    ref = tmp_path / "ref" / "point.nc"
+    whole = sweep_mod._run_point(sw.base_toml, overrides, str(ref), 4, {})
+    path = tmp_path / "cut" / "point.nc"
+    path.parent.mkdir()
+    part = path.with_name("point.part.nc")
+
+    class Stop(Exception):
+        pass
+
+    class StopAt:
+        every = 1
+
+        def start(self, *a):
+            pass
+
+        def finish(self, *a):
+            pass
+
+        def __call__(self, frame):
+            if frame.step == 13:
+                raise Stop
+
+    sim = Simulation(scene)
+    rel = start_relaxation(scene, sim.geometry)
+    saver = ck.Checkpointer(ck.checkpoint_path(part), scene, scene.checkpoint_every,
+                            relaxation=rel, overrides=overrides)
+    with pytest.raises(Stop):
+        initial_state(scene, sim, [saver, StopAt()], relaxation=rel)
+    with np.load(ck.checkpoint_path(part)) as z:
+        assert str(z["phase"]) == "relax" and int(z["step"]) == 12
+    assert not part.exists()
+    got = sweep_mod._run_point(sw.base_toml, overrides, str(path), 4, {})
+    assert got["status"] == "resumed"
+    assert got["speed"] == whole["speed"] and got["deformation"] == whole["deformation"]
+    with xr.open_dataset(ref) as a, xr.open_dataset(path) as b:
+        np.testing.assert_array_equal(a.com_x.values, b.com_x.values)
