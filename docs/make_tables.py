@@ -696,7 +696,29 @@ def t_leak_check(results):
                   "frames below 0.3"], out)
 
 
+def t_refine_check(results):
+    """A stopped run continued on its own grid and on one of half the spacing, every 2
+    time units (refine_check.csv, ``validation/refine_check.py``): the range of phi,
+    the smallest cell and the sub-steps, over the whole stretch and its second half."""
+    rows = read_csv(results, "refine_check.csv")
+    out = []
+    for key in dict.fromkeys((r["run"], r["spacing"]) for r in rows):
+        rs = [r for r in rows if (r["run"], r["spacing"]) == key]
+        late = rs[len(rs) // 2:]
+        out.append([key[0], key[1], f"{rs[0]['time']}-{rs[-1]['time']}",
+                    fixed(min(num(r["phi_min"]) for r in rs), 3),
+                    fixed(min(num(r["phi_min"]) for r in late), 3),
+                    fixed(max(num(r["phi_max"]) for r in rs), 3),
+                    fixed(min(num(r["area_min"]) for r in rs), 3),
+                    fixed(min(num(r["area_min"]) for r in late), 3),
+                    str(sum(int(num(r["substeps"])) for r in rs))])
+    return table(["run (from its state at the first time less 2)", "h", "t", "smallest phi",
+                  "smallest phi, second half", "largest phi", "smallest area / pi R^2",
+                  "smallest area, second half", "extra sub-steps"], out)
+
+
 TABLES = {
+    "refine-check": t_refine_check,
     "pass-costs": t_pass_costs,
     "range-check": t_range_check,
     "leak-check": t_leak_check,

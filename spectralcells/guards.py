@@ -441,11 +441,11 @@ def _coupling_remedy(scene) -> str:
 
 def _smaller_step(scene) -> str:
     """The step-dependent checks' remedy: a smaller step, and in the local formulation
-    first the Courant limit's sub-steps (its explicit advection passes its stable step
+    first the sub-steps of a bounded displacement per step (its explicit advection passes its stable step
     for a few steps where a cell is squeezed, docs/numerics.md "Sub-steps")."""
     dt = scene.time.dt
     smaller = f"try a smaller time.dt than {dt:g} (e.g. {dt / 2:g})"
-    if scene.model.velocity == "local" and not scene.time.courant:
-        return (f"set time.courant = 0.4 (sub-steps where dt times the largest pointwise "
-                f"speed passes it) or {smaller}")
+    if scene.model.velocity == "local" and not scene.time.max_displacement:
+        return (f"set time.max_displacement = 0.4 (sub-steps where dt times the largest "
+                f"pointwise speed passes it) or {smaller}")
     return smaller

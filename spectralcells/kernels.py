@@ -71,7 +71,7 @@ def _both(fn):
 
 prange = numba.prange if numba is not None else range
 
-# where a cell's pointwise velocity counts for its Courant number: on its support, not
+# where a cell's pointwise velocity counts for the step's displacement: on its support, not
 # in the tails, where grad phi_i (and so what the velocity advects) vanishes
 SUPPORT = 0.05
 
@@ -928,8 +928,8 @@ def local_rate_pointwise(phi, lap, gx, gy, oy, ox, order, poly, q, ls, l, dls, d
     ``dls``, are nonzero). ``Fx, Fy``: ``div sigma_D`` on the box (``stress``); ``ax,
     ay`` the polar force per cell (``polar``); ``mob`` the mobility ``1/xi``. ``rate``
     may be the array ``lap``. ``speed2`` ``(cell,)`` receives each cell's largest
-    ``|v_i|^2`` on its support ``phi_i > SUPPORT`` (the step's Courant number,
-    :attr:`spectralcells.scene.Time.courant`)."""
+    ``|v_i|^2`` on its support ``phi_i > SUPPORT`` (the step's largest displacement,
+    :attr:`spectralcells.scene.Time.max_displacement`)."""
     n, wy, wx = phi.shape
     NY, NX = Q.shape
     use_q = q != 0.0

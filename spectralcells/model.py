@@ -48,8 +48,8 @@ class Rates:
     ``vcx, vcy``: centre-of-mass velocities (polarity, output); ``phi``: real fields
     (a buffer reused at the next evaluation: copy before keeping); ``speed``: in the
     local formulation, the largest pointwise speed ``|v_i(x)|`` on the cells' supports
-    (``phi_i > kernels.SUPPORT``), what the step's Courant number reads
-    (:attr:`spectralcells.scene.Time.courant`); ``None`` for rigid cells.
+    (``phi_i > kernels.SUPPORT``), whose ``dt`` times is the step's largest displacement
+    (:attr:`spectralcells.scene.Time.max_displacement`); ``None`` for rigid cells.
     """
 
     Nh: np.ndarray
@@ -580,7 +580,7 @@ class CellLayer:
             T.add_fourier_rate(Nh, phih, g.k2)
             vcx, vcy = self._com_velocity(phih, Nh)
             return Rates(Nh=Nh, phi=phi, area=area, Dxx=Dxx, Dxy=Dxy, vcx=vcx, vcy=vcy,
-                         speed=T.advection.courant_speed(vx, vy, phi))
+                         speed=T.advection.support_speed(vx, vy, phi))
         # P = sum_j phi_j dF_int/dphi_j, by its definition
         P = geo.scatter(phi * T.reference(f, "interaction"), o) if self.interacting else None
         G = self._forces_field(P, sh)

@@ -37,19 +37,20 @@ class Domain:
 
 @dataclass(frozen=True)
 class Time:
-    """Stepping. ``courant``: with ``model.velocity = "local"``, the largest Courant
-    number ``dt |v|`` (``|v|`` the largest pointwise speed on the cells' supports, in
-    length units of the grid spacing ``h = 1``) that a step of the explicit pointwise
-    advection may take; a step beyond it is taken as ``m = ceil(dt |v| / courant)``
-    sub-steps of ``dt / m`` (:meth:`spectralcells.simulation.Simulation.advance`). The
-    explicit advection has a stability limit of its own, which squeezed cells pass at
-    strong activity (docs/numerics.md, "Sub-steps"); 0 (default) never sub-steps."""
+    """Stepping. ``max_displacement``: with ``model.velocity = "local"``, the farthest
+    ``dt |v|`` (length units; ``|v|`` the largest pointwise speed on the cells'
+    supports) that one step of the explicit pointwise advection may carry a point; a
+    step beyond it is taken as ``m = ceil(dt |v| / max_displacement)`` sub-steps of
+    ``dt / m`` (:meth:`spectralcells.simulation.Simulation.advance`). The explicit
+    advection has a stability limit of its own, on the speed and not on the grid,
+    which squeezed cells pass at strong activity (docs/numerics.md, "Sub-steps");
+    0 (default) never sub-steps."""
 
     dt: float = 0.25
     duration: float = 30000.0
     scheme: str = "sbdf1"
     output_interval: float = 50.0
-    courant: float = 0.0
+    max_displacement: float = 0.0
 
 
 @dataclass(frozen=True)
@@ -448,12 +449,12 @@ def validate(s: Scene) -> None:
         _check(_multiple(value, t.dt), f"{key} = {value} is not a multiple of time.dt = {t.dt}")
     _check(t.scheme.lower() in SCHEMES,
            f"time.scheme {t.scheme!r} is not one of {', '.join(SCHEMES)}")
-    _check(math.isfinite(t.courant) and t.courant >= 0,
-           f"time.courant must be a finite number >= 0, got {t.courant}")
-    _check(t.courant == 0 or m.velocity == "local",
-           f"time.courant = {t.courant:g} sub-steps the local formulation's pointwise "
+    _check(math.isfinite(t.max_displacement) and t.max_displacement >= 0,
+           f"time.max_displacement must be a finite number >= 0, got {t.max_displacement}")
+    _check(t.max_displacement == 0 or m.velocity == "local",
+           f"time.max_displacement = {t.max_displacement:g} sub-steps the local formulation's pointwise "
            "advection (model.velocity = 'local'); rigid cells move by an exact "
-           "translation and need no Courant limit: leave time.courant at 0")
+           "translation and need no such limit: leave time.max_displacement at 0")
     _check(c.relax >= 0, f"cells.relax must be >= 0, got {c.relax}")
 
     _check(c.count >= 1, f"cells.count must be at least 1, got {c.count}")

@@ -14,7 +14,7 @@ from .grid import Grid
 from .model import CellLayer, Rates
 from .timestepping import History, IMEXScheme, Integrator, get_scheme
 
-# time.courant's sub-steps of one step at most: a speed that needs more is a blow-up
+# time.max_displacement's sub-steps of one step at most: a speed that needs more is a blow-up
 # already under way, which the guards stop and name
 MAX_SUBSTEPS = 64
 
@@ -138,7 +138,7 @@ class Simulation:
         self.geometry = self.layer.geometry
         self.integrator = Integrator(scheme, self.layer, scene.time.dt, ratio=ratio,
                                      stabiliser=nu.stabiliser)
-        # time.courant's sub-steps (advance): their integrators by m, and a tally
+        # time.max_displacement's sub-steps (advance): their integrators by m, and a tally
         self._sub_integrators: dict[int, Integrator] = {}
         self.substeps = {"steps": 0, "extra": 0, "largest": 1}
 
@@ -171,11 +171,13 @@ class Simulation:
     def advance(self, state: State, rates: Rates) -> State:
         """One time step from ``state`` whose explicit ``rates`` are already evaluated.
 
-        With ``time.courant = C > 0`` (local formulation), a step whose Courant number
-        ``dt rates.speed`` exceeds ``C`` is taken as ``m = ceil(dt speed / C)`` steps of
-        ``dt / m`` (at most :data:`MAX_SUBSTEPS`): the explicit pointwise advection is
-        stable only below a Courant number of order one, which a squeezed cell's
-        velocity passes for a few steps at strong activity. The multistep history
+        With ``time.max_displacement = d > 0`` (local formulation), a step that would
+        carry a point farther than ``d``, ``dt rates.speed > d``, is taken as ``m =
+        ceil(dt speed / d)`` steps of ``dt / m`` (at most :data:`MAX_SUBSTEPS`): the
+        explicit pointwise advection against the implicit interface diffusion ``D`` is
+        stable only while ``dt v^2`` stays below about ``2 D`` (docs/numerics.md,
+        "Sub-steps"), which a squeezed cell's velocity passes for a few steps at strong
+        activity. The multistep history
         belongs to one step length, so it restarts on entering the sub-steps and again
         after them (their first step is SBDF1's). Observers see the whole steps only;
         :attr:`substeps` counts what was sub-stepped."""
@@ -202,12 +204,12 @@ class Simulation:
         return state
 
     def _substeps_needed(self, rates: Rates) -> int:
-        """``m`` of :meth:`advance`: 1 unless ``time.courant`` is set and exceeded (a
+        """``m`` of :meth:`advance`: 1 unless ``time.max_displacement`` is set and exceeded (a
         speed that is not finite is left to the guards, which name it)."""
-        c = self.scene.time.courant
-        if not c or rates.speed is None or not np.isfinite(rates.speed):
+        d = self.scene.time.max_displacement
+        if not d or rates.speed is None or not np.isfinite(rates.speed):
             return 1
-        return int(min(MAX_SUBSTEPS, max(1, np.ceil(self.scene.time.dt * rates.speed / c))))
+        return int(min(MAX_SUBSTEPS, max(1, np.ceil(self.scene.time.dt * rates.speed / d))))
 
     def _step(self, state: State, rates: Rates, integrator: Integrator, dt: float) -> State:
         """One step of length ``dt`` by ``integrator`` (:meth:`advance`)."""

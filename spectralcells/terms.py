@@ -360,10 +360,10 @@ class Advection:
         return fx / self.friction.xi, fy / self.friction.xi
 
     @staticmethod
-    def courant_speed(vx, vy, phi, support=None):
+    def support_speed(vx, vy, phi, support=None):
         """The largest ``|v_i(x)|`` on the cells' supports ``phi_i > support`` (default
         :data:`spectralcells.kernels.SUPPORT`): the speed whose ``dt`` times is the
-        step's Courant number (:attr:`spectralcells.scene.Time.courant`)."""
+        step's largest displacement (:attr:`spectralcells.scene.Time.max_displacement`)."""
         from .kernels import SUPPORT
 
         s = SUPPORT if support is None else support

@@ -325,7 +325,7 @@ def test_pointwise_velocity_at_a_lone_cells_centre_is_its_polar_drive():
 
 
 @pytest.mark.parametrize("window", [0.0, 24.0])
-def test_the_courant_speed_is_the_largest_pointwise_speed_on_the_cells_supports(window):
+def test_the_support_speed_is_the_largest_pointwise_speed_on_the_cells_supports(window):
     """``Rates.speed`` of the fused pass and of the NumPy reference is the largest
     ``|v_i|`` of :meth:`CellLayer.pointwise_velocity` where ``phi_i > SUPPORT``."""
     from spectralcells.kernels import SUPPORT
@@ -342,9 +342,10 @@ def test_the_courant_speed_is_the_largest_pointwise_speed_on_the_cells_supports(
     assert ref.speed == pytest.approx(expect, rel=1e-10)
 
 
-def test_a_step_past_the_courant_limit_is_m_steps_of_a_fraction_of_it():
-    """With ``time.courant`` set below the step's Courant number, one step of ``dt``
-    is, bit for bit, ``m = ceil(dt speed / courant)`` steps of ``dt / m`` from a
+def test_a_step_past_the_displacement_limit_is_m_steps_of_a_fraction_of_it():
+    """With ``time.max_displacement = d`` below the step's largest displacement ``dt
+    speed``, one step of ``dt`` is, bit for bit, ``m = ceil(dt speed / d)`` steps of
+    ``dt / m`` from a
     restarted history (noise included), and the run's step count and time are those
     of the whole steps."""
     over = {"model.polarity.D_pol": 0.05, "time.scheme": "sbdf2"}
@@ -352,8 +353,8 @@ def test_a_step_past_the_courant_limit_is_m_steps_of_a_fraction_of_it():
     sim, st = initial_state(s)
     st = sim.advance(st, sim.evaluate(st))          # a history level to restart
     speed = sim.evaluate(st).speed
-    courant = 0.3 * s.time.dt * speed               # m = ceil(1 / 0.3) = 4
-    sub = Simulation(local_cells_scene(3, **over, **{"time.courant": courant}))
+    d = 0.3 * s.time.dt * speed                     # m = ceil(1 / 0.3) = 4
+    sub = Simulation(local_cells_scene(3, **over, **{"time.max_displacement": d}))
     a = copy.deepcopy(st)
     a = sub.advance(a, sub.evaluate(a))
     assert (a.step, a.time) == (st.step + 1, st.time + s.time.dt)
@@ -366,7 +367,7 @@ def test_a_step_past_the_courant_limit_is_m_steps_of_a_fraction_of_it():
     np.testing.assert_array_equal(a.phih, b.phih)
     np.testing.assert_array_equal(a.theta, b.theta)
     # below the limit nothing changes
-    calm = Simulation(local_cells_scene(3, **over, **{"time.courant": 2 * s.time.dt * speed}))
+    calm = Simulation(local_cells_scene(3, **over, **{"time.max_displacement": 2 * s.time.dt * speed}))
     c, d = copy.deepcopy(st), copy.deepcopy(st)
     c = calm.advance(c, calm.evaluate(c))
     d = sim.advance(d, sim.evaluate(d))
@@ -374,12 +375,13 @@ def test_a_step_past_the_courant_limit_is_m_steps_of_a_fraction_of_it():
     assert calm.substeps["steps"] == 0
 
 
-def _fast_lone_cell(dt, courant, duration=40.0):
+def _fast_lone_cell(dt, max_displacement, duration=40.0):
     """``(largest phi, centre-of-mass speed at the end, sub-step tally)`` of one cell
     of the local formulation driven at ``alpha = 2`` (pointwise speeds near 2)."""
     s = local_cells_scene(1, **{"model.zeta": 0.0, "model.alpha": 2.0, "model.xi": 1.0,
                                 "model.polarity.D_pol": 0.0, "time.dt": dt,
-                                "time.courant": courant, "time.duration": duration})
+                                "time.max_displacement": max_displacement,
+                                "time.duration": duration})
     sim, st = initial_state(s)
     top = 0.0
     for _ in range(s.steps):
@@ -392,9 +394,9 @@ def _fast_lone_cell(dt, courant, duration=40.0):
     return top, float(np.hypot(r.vcx, r.vcy)[0]), sim.substeps
 
 
-def test_courant_substeps_hold_a_fast_cell_that_the_explicit_advection_loses():
-    """At ``dt = 0.5`` a cell whose pointwise speed is about 2 (Courant number 1) blows
-    up within a few time units; with ``time.courant = 0.4`` the same step runs, and
+def test_substeps_hold_a_fast_cell_that_the_explicit_advection_loses():
+    """At ``dt = 0.5`` a cell whose pointwise speed is about 2 (a step's displacement 1) blows
+    up within a few time units; with ``time.max_displacement = 0.4`` the same step runs, and
     the cell moves at the speed of a run at a tenth of the step within 20 %."""
     top, _, _ = _fast_lone_cell(0.5, 0.0)
     assert top > 10

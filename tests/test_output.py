@@ -137,11 +137,11 @@ def test_block_writes_give_the_file_of_frame_by_frame_writes(tmp_path, monkeypat
             np.testing.assert_array_equal(files[block][name].values, var.values, err_msg=name)
 
 
-def test_the_substeps_variable_counts_the_courant_limits_extra_steps(tmp_path):
-    """With ``time.courant`` set, ``substeps`` holds per frame the extra steps taken
+def test_the_substeps_variable_counts_the_extra_steps(tmp_path):
+    """With ``time.max_displacement`` set, ``substeps`` holds per frame the extra steps taken
     since the frame before: the lone fast cell at ``dt = 0.5`` (pointwise speeds near
-    2, Courant number near 1 against the limit 0.4) takes each step as at least three,
-    so each frame of two steps counts at least four extra; without ``time.courant``
+    2, a displacement near 1 per step against the limit 0.4) takes each step as at least three,
+    so each frame of two steps counts at least four extra; without ``time.max_displacement``
     the variable is absent."""
     from conftest import local_cells_scene
     from spectralcells.runner import run_scene
@@ -149,7 +149,7 @@ def test_the_substeps_variable_counts_the_courant_limits_extra_steps(tmp_path):
     fast = {"model.zeta": 0.0, "model.alpha": 2.0, "model.xi": 1.0,
             "model.polarity.D_pol": 0.0, "time.duration": 6.0}
     out = tmp_path / "fast.nc"
-    state = run_scene(local_cells_scene(1, **fast, **{"time.courant": 0.4}), out,
+    state = run_scene(local_cells_scene(1, **fast, **{"time.max_displacement": 0.4}), out,
                       progress=False, png=False)
     with xr.open_dataset(out) as ds:
         n = ds.substeps.values

@@ -595,10 +595,10 @@ def test_single_cell_spike_at_too_large_dt_stops_the_run():
 
 
 @pytest.mark.filterwarnings("ignore::RuntimeWarning")     # the blow-up's NaN
-def test_a_local_blow_up_names_the_courant_limit_and_the_limit_holds_it():
+def test_a_local_blow_up_names_the_displacement_limit_and_the_limit_holds_it():
     """One cell of the local formulation driven at ``alpha = 2`` (pointwise speeds near
     2) at ``dt = 0.5``: a step-dependent check stops it within a few time units, and
-    its remedy names ``time.courant`` first; with ``time.courant = 0.4`` the same
+    its remedy names ``time.max_displacement`` first; with ``time.max_displacement = 0.4`` the same
     scene runs through the guards."""
     from conftest import local_cells_scene
 
@@ -610,8 +610,8 @@ def test_a_local_blow_up_names_the_courant_limit_and_the_limit_holds_it():
         sim.run(st, s.steps, [DivergenceGuard.from_scene(s)])
     msg = str(exc.value)
     assert exc.value.time <= 10
-    assert "set time.courant = 0.4" in msg and "time.dt than 0.5" in msg
-    s2 = local_cells_scene(1, **over, **{"time.courant": 0.4})
+    assert "set time.max_displacement = 0.4" in msg and "time.dt than 0.5" in msg
+    s2 = local_cells_scene(1, **over, **{"time.max_displacement": 0.4})
     sim2, st2 = initial_state(s2)
     assert sim2.run(st2, s2.steps, [DivergenceGuard.from_scene(s2)]).step == s2.steps
     assert sim2.substeps["largest"] >= 3

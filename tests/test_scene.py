@@ -51,8 +51,8 @@ def test_resolved_scene_round_trips_through_toml():
     ("wat = 1\n", "wat"),
     ("[numerics]\nadvection = 'translate'\n[model]\nvelocity = 'local'\n", "numerics.advection"),
     ("[cells]\ninit = 'positions'\ncount = 2\npositions = [[1, 2]]\n", "cells.positions"),
-    ("[time]\ncourant = 0.4\n", "time.courant"),     # rigid cells translate exactly
-    ("[time]\ncourant = -1\n[model]\nvelocity = 'local'\n", "time.courant"),
+    ("[time]\nmax_displacement = 0.4\n", "time.max_displacement"),     # rigid cells translate exactly
+    ("[time]\nmax_displacement = -1\n[model]\nvelocity = 'local'\n", "time.max_displacement"),
 ])
 def test_invalid_scenes_are_rejected_naming_the_key(text, key):
     with pytest.raises(SceneError) as exc:

@@ -183,3 +183,24 @@ def test_spike_check_restarts_on_the_runs_own_trajectory(tmp_path):
             median = float(np.median(np.hypot(v.vel_x, v.vel_y)))
             assert float(r["speed_median"]) == pytest.approx(median, rel=2e-5)   # a step: 5e-4
     assert all(float(r["spike_max"]) < 15 for r in rows)
+
+
+def test_refined_spectra_are_the_same_fields_on_a_finer_grid():
+    """validation/refine_check.py's zero-padding: the refined fields at every other
+    point of the finer grid are the coarse fields, to round-off, and between them the
+    band-limited interpolant (a smooth disc stays within its range)."""
+    from refine_check import refined
+    from spectralcells.grid import Grid
+    from spectralcells.initial import disc_fields
+
+    coarse = Grid((24.0, 20.0), 1.0, planner="estimate", wisdom=False)
+    fine = Grid((24.0, 20.0), 0.5, planner="estimate", wisdom=False)
+    phi = disc_fields(coarse, [(8.0, 9.0), (15.5, 11.0)], [4.0, 3.5], 1.5)
+    phih = coarse.drop_nyquist(coarse.rfft2(phi))
+    back = coarse.irfft2(phih)
+    f = fine.irfft2(refined(phih))
+    assert f.shape == (2, 40, 48)
+    np.testing.assert_allclose(f[:, ::2, ::2], back, atol=1e-12)
+    assert f.max() < 1.02 and f.min() > -0.02
+    # the finer grid's own transform gives back the padded spectra
+    np.testing.assert_allclose(fine.rfft2(f), refined(phih), atol=1e-9)

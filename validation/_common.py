@@ -66,16 +66,18 @@ def append_row(path, row) -> Path:
     return path
 
 
-def restart(ckpt_path, dt):
-    """``(scene, sim, state)``: a checkpoint's state restarted at step ``dt``, guards off
-    (the caller steps it with ``sim.evaluate`` and ``sim.advance``). A multistep history
-    belongs to the old step, so it is dropped: the restart's first step is SBDF1's."""
+def restart(ckpt_path, dt=None):
+    """``(scene, sim, state)``: a checkpoint's state restarted at step ``dt`` (``None``:
+    the run's own), guards off (the caller steps it with ``sim.evaluate`` and
+    ``sim.advance``). A multistep history belongs to the old step, so it is dropped:
+    the restart's first step is SBDF1's."""
     from spectralcells import checkpoint as ck
     from spectralcells.simulation import Simulation
 
     saved = ck.load(Path(ckpt_path))
     st = saved.state
-    scene = scene_mod.loads(saved.scene_toml, {"time.dt": dt})
+    scene = scene_mod.loads(saved.scene_toml, {} if dt is None else {"time.dt": dt})
+    dt = scene.time.dt
     sim = Simulation(scene)
     st.history.levels = []
     st.theta_drift = None
