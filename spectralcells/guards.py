@@ -441,8 +441,9 @@ def _coupling_remedy(scene) -> str:
 
 def _smaller_step(scene) -> str:
     """The step-dependent checks' remedy: a smaller step, and in the local formulation
-    first the sub-steps of a bounded displacement per step (its explicit advection passes its stable step
-    for a few steps where a cell is squeezed, docs/numerics.md "Sub-steps")."""
+    first sub-steps that bound a step's displacement (its explicit advection passes its
+    stable step for a few steps where a cell is squeezed, docs/numerics.md
+    "Sub-steps")."""
     dt = scene.time.dt
     smaller = f"try a smaller time.dt than {dt:g} (e.g. {dt / 2:g})"
     if scene.model.velocity == "local" and not scene.time.max_displacement:

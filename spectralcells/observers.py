@@ -195,8 +195,9 @@ class NetCDFWriter(Observer):
         if not self.scene.time.max_displacement or "substeps" in ds.variables:
             return
         v = ds.createVariable("substeps", "i4", ("time",), fill_value=-1)
-        v.long_name = ("extra steps taken since the previous frame to hold time.max_displacement "
-                       "(a step of dt beyond it taken as m sub-steps counts m - 1)")
+        v.long_name = ("extra steps taken since the previous frame to hold "
+                       "time.max_displacement (a step of dt beyond it taken as m "
+                       "sub-steps counts m - 1)")
         v.units = "1"
 
     def frame_index(self, step: int) -> int:

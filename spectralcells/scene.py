@@ -452,9 +452,10 @@ def validate(s: Scene) -> None:
     _check(math.isfinite(t.max_displacement) and t.max_displacement >= 0,
            f"time.max_displacement must be a finite number >= 0, got {t.max_displacement}")
     _check(t.max_displacement == 0 or m.velocity == "local",
-           f"time.max_displacement = {t.max_displacement:g} sub-steps the local formulation's pointwise "
-           "advection (model.velocity = 'local'); rigid cells move by an exact "
-           "translation and need no such limit: leave time.max_displacement at 0")
+           f"time.max_displacement = {t.max_displacement:g} sub-steps the local "
+           "formulation's pointwise advection (model.velocity = 'local'); rigid cells "
+           "move by an exact translation and need no such limit: leave "
+           "time.max_displacement at 0")
     _check(c.relax >= 0, f"cells.relax must be >= 0, got {c.relax}")
 
     _check(c.count >= 1, f"cells.count must be at least 1, got {c.count}")

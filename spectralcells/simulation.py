@@ -14,8 +14,8 @@ from .grid import Grid
 from .model import CellLayer, Rates
 from .timestepping import History, IMEXScheme, Integrator, get_scheme
 
-# time.max_displacement's sub-steps of one step at most: a speed that needs more is a blow-up
-# already under way, which the guards stop and name
+# time.max_displacement's sub-steps of one step at most: a speed that needs more is a
+# blow-up already under way, which the guards stop and name
 MAX_SUBSTEPS = 64
 
 
@@ -177,10 +177,10 @@ class Simulation:
         explicit pointwise advection against the implicit interface diffusion ``D`` is
         stable only while ``dt v^2`` stays below about ``2 D`` (docs/numerics.md,
         "Sub-steps"), which a squeezed cell's velocity passes for a few steps at strong
-        activity. The multistep history
-        belongs to one step length, so it restarts on entering the sub-steps and again
-        after them (their first step is SBDF1's). Observers see the whole steps only;
-        :attr:`substeps` counts what was sub-stepped."""
+        activity. The multistep history belongs to one step length, so it restarts on
+        entering the sub-steps and again after them (their first step is SBDF1's).
+        Observers see the whole steps only; :attr:`substeps` counts what was
+        sub-stepped."""
         m = self._substeps_needed(rates)
         if m == 1:
             return self._step(state, rates, self.integrator, self.scene.time.dt)
@@ -204,8 +204,8 @@ class Simulation:
         return state
 
     def _substeps_needed(self, rates: Rates) -> int:
-        """``m`` of :meth:`advance`: 1 unless ``time.max_displacement`` is set and exceeded (a
-        speed that is not finite is left to the guards, which name it)."""
+        """``m`` of :meth:`advance`: 1 unless ``time.max_displacement`` is set and
+        exceeded (a speed that is not finite is left to the guards, which name it)."""
         d = self.scene.time.max_displacement
         if not d or rates.speed is None or not np.isfinite(rates.speed):
             return 1
