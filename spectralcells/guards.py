@@ -284,6 +284,12 @@ class DivergenceGuard(Observer):
         # ringing and spikes) advise a smaller one; the others say what the state may
         # mean and how to tell
         halve = f"a run at half the time.dt ({dt / 2:g}) tells a numerical cause"
+        # the range and leak checks' events can also be the grid's: in the local
+        # formulation at zeta = 0.06 a grid of half the spacing resolves them away
+        # (validation/refine_check.py; docs/numerics.md, "Sub-steps")
+        h = scene.domain.spacing
+        finer = (f"{halve}, a run at half the domain.spacing ({h / 2:g}) an unresolved "
+                 "interface")
 
         lo, hi, outside = range_and_outside(phi)
         bad = ~(np.isfinite(lo) & np.isfinite(hi))
@@ -310,7 +316,7 @@ class DivergenceGuard(Observer):
                            f"{hi[i]:.3g}], outside [{a:g}, {top[i]:.3g}]{squeezed}, {where}: "
                            "the double well and the area constraint keep a healthy field "
                            "near [0, 1] and its bulk value, so this is a numerical "
-                           f"blow-up or an unresolved interface (domain.spacing); {halve}")
+                           f"blow-up or an unresolved interface (domain.spacing); {finer}")
         if self.leak is not None:
             f = leak_fraction(phi, frame.rates.area / frame.sim.grid.dA, outside)
             if f.max() > self.leak:
@@ -320,7 +326,7 @@ class DivergenceGuard(Observer):
                            f"area int phi^2 lies where phi < 1/2 (allowed "
                            f"{100 * self.leak:.0f} %) {where}: it has dissolved into the "
                            "background, which strong activity (model.zeta, model.alpha) or "
-                           f"a coarse domain.spacing can cause; {halve}")
+                           f"a coarse domain.spacing can cause; {finer}")
         if self.window_edge is not None:
             # near the edge of each cell's frame: 0 on the box (periodic fields)
             f = frame.sim.geometry.edge_fraction(phi, frame.rates.area / frame.sim.grid.dA)

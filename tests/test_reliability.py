@@ -645,6 +645,8 @@ def test_only_dt_dependent_checks_advise_a_smaller_dt(healthy, edit, dt_advice, 
     msg = str(exc.value)
     assert says in msg and "\n" not in msg
     assert ("try a smaller time.dt" in msg) == dt_advice, msg
+    if exc.value.check in ("range", "leak"):
+        assert "half the domain.spacing (0.5) an unresolved interface" in msg
     if exc.value.check == "area" and "squeezed" in msg:
         assert "lower guards.area_min (now 0.2)" in msg and "half the time.dt" in msg
 
