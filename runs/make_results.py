@@ -40,15 +40,17 @@ ZETA_SWEEPS = ("zeta_line", "zeta_line_rules", "zeta_line_local", "zeta_line_loc
 # dt = 1 and 0.5
 ALPHA_SWEEPS = ("alpha_line_zeta0.005", "alpha_line_local_zeta0.005", "alpha_line_local_strong")
 # zeta = 0.06: the alpha line (Figs. 4d, 5d) and the omega line (Fig. 5b), rigid cells
-# (rigid cells on windows of 48, t = 10000-30000; the local formulation on the whole box,
-# t = 1000-3000 at dt = 0.25: alpha_line_local_zeta0.06_box.toml says why)
-STRONG_ALPHA_SWEEPS = ("alpha_line_zeta0.06", "alpha_line_local_zeta0.06_box")
+# (rigid cells on windows of 48, t = 10000-30000; the local formulation on the whole box
+# at h = 0.5, t = 1000-2000: alpha_line_local_zeta0.06_h05.toml says why; its tries on
+# the paper's h = 1, every one stopped, are alpha_line_local_zeta0.06_box.csv)
+STRONG_ALPHA_SWEEPS = ("alpha_line_zeta0.06", "alpha_line_local_zeta0.06_h05")
 OMEGA_SWEEPS = ("omega_line",)
 
 
 def local_strong():
     """Why the local formulation has no zeta = 0.06 lines: the guard that stops its
-    point at each step tried (runs/guard_check.py's rows)."""
+    point at each step tried (runs/guard_check.py's rows), and the sub-stepped tries on
+    the paper's grid (alpha_line_local_zeta0.06_box.csv)."""
     rows = [r for r in read("guard_check") if r["sweep"] == "zeta_line_local_strong"
             and "model.zeta=0.06" in r["point"].split()]
     if not rows:
@@ -65,7 +67,14 @@ def local_strong():
         what = f"a cell at {100 + int(m.group(1))} % of pi R^2, " if m else ""
         stops.append(f"{where}, {dt}: {r['check']} check, {what}t = {r['time']}"
                      if r["check"] else f"{where}, {dt}: ran")
-    return f"not run at full size: {'; '.join(stops)} (runs/guard_check.py)"
+    text = f"not run at full size: {'; '.join(stops)} (runs/guard_check.py)"
+    tries = read("alpha_line_local_zeta0.06_box")
+    if tries:
+        stopped = sum(r["state"] == "diverged" for r in tries)
+        text += (f"; the whole box with sub-steps, dt = 0.5: {stopped} of {len(tries)} runs "
+                 "stopped by squeezed cells that a grid of half the spacing resolves "
+                 "(section \"The `zeta = 0.06` lines\")")
+    return text
 
 
 def read(name: str) -> list[dict]:

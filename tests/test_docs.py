@@ -250,5 +250,14 @@ def test_the_local_strong_claim_names_the_guard_that_stops_it(monkeypatch):
         "not run at full size: windows of 48, dt = 0.5: area check, a cell at 16 % of pi R^2, "
         "t = 230; the whole box in float32, dt = 0.5: spike check, t = 252 "
         "(runs/guard_check.py)")
+    # the sub-stepped tries on the whole box: how many of them stopped
+    tries = [{"state": "diverged"}, {"state": "diverged"}, {"state": "liquid"}]
+    monkeypatch.setattr(mr, "read", lambda name: {"guard_check": rows,
+                                                  "alpha_line_local_zeta0.06_box": tries}
+                        .get(name, []))
+    assert mr.local_strong().endswith(
+        "(runs/guard_check.py); the whole box with sub-steps, dt = 0.5: 2 of 3 runs stopped "
+        "by squeezed cells that a grid of half the spacing resolves (section \"The "
+        "`zeta = 0.06` lines\")")
     monkeypatch.setattr(mr, "read", lambda name: [])
     assert mr.local_strong() == "not run at full size"
