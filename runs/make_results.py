@@ -41,9 +41,10 @@ ZETA_SWEEPS = ("zeta_line", "zeta_line_rules", "zeta_line_local", "zeta_line_loc
 ALPHA_SWEEPS = ("alpha_line_zeta0.005", "alpha_line_local_zeta0.005", "alpha_line_local_strong")
 # zeta = 0.06: the alpha line (Figs. 4d, 5d) and the omega line (Fig. 5b), rigid cells
 # (rigid cells on windows of 48, t = 10000-30000; the local formulation on the whole box
-# at h = 0.5, t = 1000-2000: alpha_line_local_zeta0.06_h05.toml says why; its tries on
-# the paper's h = 1, every one stopped, are alpha_line_local_zeta0.06_box.csv)
-STRONG_ALPHA_SWEEPS = ("alpha_line_zeta0.06", "alpha_line_local_zeta0.06_h05")
+# at h = 0.5 and dt = 0.25, t = 1000-2000: alpha_line_local_zeta0.06_h05_dt0.25.toml says
+# why; its tries on the paper's h = 1, every one stopped, are
+# alpha_line_local_zeta0.06_box.csv, and at h = 0.5, dt = 0.5 alpha_line_local_zeta0.06_h05.csv)
+STRONG_ALPHA_SWEEPS = ("alpha_line_zeta0.06", "alpha_line_local_zeta0.06_h05_dt0.25")
 OMEGA_SWEEPS = ("omega_line",)
 
 
