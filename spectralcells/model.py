@@ -575,7 +575,7 @@ class CellLayer:
             args = self._eq2_arguments(f, phih, theta, F)
             vx, vy = T.advection.velocity(*args)
             if self.advect != "none":
-                rate = rate - (vx * args[1] + vy * args[2])
+                rate = rate - T.advection.advected(vx, vy, args[1], args[2])
             Nh = g.rfft2(rate)
             T.add_fourier_rate(Nh, phih, g.k2)
             vcx, vcy = self._com_velocity(phih, Nh)

@@ -250,9 +250,9 @@ def _run_point(scene_toml: str, overrides: dict, path: str, t_min, analysis: dic
     """Run one scene unless its output is complete, then analyse it. Runs on a worker.
 
     An interrupted run (a checkpoint, with the ``.part.nc`` it follows unless it was
-    stopped in its relaxation) is resumed from the checkpoint. Returns the observables of :func:`spectralcells.analysis.summary` plus
-    ``status`` (``ran``, ``resumed``, ``done`` (found complete), ``failed``) and ``wall``
-    seconds."""
+    stopped in its relaxation) is resumed from the checkpoint. Returns the observables
+    of :func:`spectralcells.analysis.summary` plus ``status`` (``ran``, ``resumed``,
+    ``done`` (found complete), ``failed``) and ``wall`` seconds."""
     from . import analysis as an
     from . import scene as scene_mod
     from .observers import SimulationDiverged

@@ -350,7 +350,12 @@ class Advection:
         (:meth:`PolarForce.reference`; ``None``: none), ``f_active`` the active force
         density ``div sigma_D`` as two fields read at each cell's points (``None``:
         none)."""
-        vx, vy = self.velocity(dF, gx, gy, phi, polar, f_active)
+        return self.advected(*self.velocity(dF, gx, gy, phi, polar, f_active), gx, gy)
+
+    @staticmethod
+    def advected(vx, vy, gx, gy):
+        """``v . grad phi`` ``(cell, ny, nx)`` from a velocity already evaluated
+        (:meth:`velocity`) and the gradient it advects."""
         return vx * gx + vy * gy
 
     def velocity(self, dF, gx, gy, phi, polar=None, f_active=None):

@@ -92,6 +92,29 @@ def assert_close(a, b, rtol=1e-12):
     assert np.abs(a - b).max() <= rtol * scale, (np.abs(a - b).max(), scale)
 
 
+class Stopped(Exception):
+    """Raised by :class:`StopAt`: a run cut off in-process, as a kill would."""
+
+
+class StopAt:
+    """An observer that raises :class:`Stopped` at step ``step`` (an interrupted run)."""
+
+    every = 1
+
+    def __init__(self, step):
+        self.step = step
+
+    def start(self, *a):
+        pass
+
+    def finish(self, *a):
+        pass
+
+    def __call__(self, frame):
+        if frame.step == self.step:
+            raise Stopped
+
+
 def run_from(scene, phi, theta, steps=None, seed=0):
     """Run ``scene`` from the fields ``phi`` ``(cell, y, x)`` and polarity angles
     ``theta`` for ``steps`` steps (default: the scene's), with the noise generator

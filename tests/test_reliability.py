@@ -223,25 +223,10 @@ def test_relaxation_checkpoint_round_trip_continues_exactly():
     _, whole = initial_state(s)
     sim = Simulation(s)
     rel = start_relaxation(s, sim.geometry)
+    from conftest import StopAt, Stopped
 
-    class Stop(Exception):
-        pass
-
-    class StopAt:
-        every = 1
-
-        def start(self, *a):
-            pass
-
-        def finish(self, *a):
-            pass
-
-        def __call__(self, frame):
-            if frame.step == 17:
-                raise Stop
-
-    with pytest.raises(Stop):
-        initial_state(s, sim, [StopAt()], relaxation=rel)
+    with pytest.raises(Stopped):
+        initial_state(s, sim, [StopAt(17)], relaxation=rel)
     assert rel.state.step == 17
     _, resumed = initial_state(s, sim, relaxation=rel)
     assert np.array_equal(resumed.phih, whole.phih)

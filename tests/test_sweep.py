@@ -354,29 +354,14 @@ def test_a_run_stopped_in_its_relaxation_resumes_there(sweep_file, tmp_path):
     path = tmp_path / "cut" / "point.nc"
     path.parent.mkdir()
     part = path.with_name("point.part.nc")
-
-    class Stop(Exception):
-        pass
-
-    class StopAt:
-        every = 1
-
-        def start(self, *a):
-            pass
-
-        def finish(self, *a):
-            pass
-
-        def __call__(self, frame):
-            if frame.step == 13:
-                raise Stop
+    from conftest import StopAt, Stopped
 
     sim = Simulation(scene)
     rel = start_relaxation(scene, sim.geometry)
     saver = ck.Checkpointer(ck.checkpoint_path(part), scene, scene.checkpoint_every,
                             relaxation=rel, overrides=overrides)
-    with pytest.raises(Stop):
-        initial_state(scene, sim, [saver, StopAt()], relaxation=rel)
+    with pytest.raises(Stopped):
+        initial_state(scene, sim, [saver, StopAt(13)], relaxation=rel)
     with np.load(ck.checkpoint_path(part)) as z:
         assert str(z["phase"]) == "relax" and int(z["step"]) == 12
     assert not part.exists()
