@@ -269,6 +269,14 @@ class DivergenceGuard(Observer):
                     f"(relaxation step {frame.step}, before the run's t = 0)")
         return f"at t = {frame.time:g} ({self.phase}, step {frame.step})"
 
+    def step_key(self, scene) -> str:
+        """The key that sets the step of this guard's phase, as messages name it: the
+        relaxation's own step where ``cells.relax_dt`` sets it (its scene's ``time.dt``
+        is then that step, :meth:`spectralcells.scene.Scene.relaxation_scene`)."""
+        if self.phase == "relaxation" and scene.cells.relax_dt:
+            return "cells.relax_dt"
+        return "time.dt"
+
     def check(self, frame) -> None:
         """Raise :class:`SimulationDiverged` if ``frame`` fails a check (once per step)."""
         if frame.step == self.last_step:
@@ -279,11 +287,12 @@ class DivergenceGuard(Observer):
         scene = frame.sim.scene
         dt = scene.time.dt
         where = self.where(frame)
-        smaller = _smaller_step(scene)
+        key = self.step_key(scene)
+        smaller = _smaller_step(scene, key)
         # only the checks known to depend on the step (NaN, the spectrum, the velocity
         # ringing and spikes) advise a smaller one; the others say what the state may
         # mean and how to tell
-        halve = f"a run at half the time.dt ({dt / 2:g}) tells a numerical cause"
+        halve = f"a run at half the {key} ({dt / 2:g}) tells a numerical cause"
         # the range and leak checks' events can also be the grid's: in the local
         # formulation at zeta = 0.06 a grid of half the spacing resolves them away
         # (validation/refine_check.py; docs/numerics.md, "Sub-steps")
@@ -354,7 +363,7 @@ class DivergenceGuard(Observer):
                     # 0.17, 0.09, 0.13 within 500 time units)
                     why = ("the cell may be squeezed by its neighbours, which can be "
                            "physical under strong activity (model.zeta, model.alpha); "
-                           f"a run at half the time.dt ({dt / 2:g}) that squeezes alike "
+                           f"a run at half the {key} ({dt / 2:g}) that squeezes alike "
                            "says it is; if it is wanted, lower guards.area_min (now "
                            f"{1 + a:g}); a stiffer area constraint (model.mu) resists it")
                 else:
@@ -375,7 +384,7 @@ class DivergenceGuard(Observer):
                            f"check 'grid-scale' failed: the spectrum of cell {i} rises towards "
                            f"the grid scale (power per mode near Nyquist {r[i]:.3g}x that of "
                            f"the shell below) {where}: a numerical instability; use {hint}"
-                           f"a smaller time.dt than {dt:g} (e.g. {dt / 2:g})")
+                           f"a smaller {key} than {dt:g} (e.g. {dt / 2:g})")
         self.last_step = frame.step
 
     def check_ringing(self, frame) -> None:
@@ -398,7 +407,7 @@ class DivergenceGuard(Observer):
                        f"(median |dV|/(|V|+|V'|) = {med:.2f} at two looks in a row, allowed "
                        f"{self.ringing:g}; worst cell {i}: {q[i]:.2f}) "
                        f"{self.where(frame)}: {_unstable_what(s, 'the')}; "
-                       f"{_coupling_remedy(s)}")
+                       f"{_coupling_remedy(s, self.step_key(s))}")
 
     def check_spike(self, frame) -> None:
         """The spike check, on every step (it needs the velocities of the step before)."""
@@ -417,7 +426,7 @@ class DivergenceGuard(Observer):
                        f"check 'spike' failed: the velocity of cell {i} changed by {dv:.3g} "
                        f"in one step, {q[i]:.1f} times the median cell speed "
                        f"{dv / q[i]:.3g} (allowed {self.spike:g}) {self.where(frame)}: "
-                       f"{_unstable_what(s, ONE_CELLS)}; {_coupling_remedy(s)}")
+                       f"{_unstable_what(s, ONE_CELLS)}; {_coupling_remedy(s, self.step_key(s))}")
 
     def _fail(self, check, cell, time, message):
         raise SimulationDiverged(message, check=check, cell=cell, time=time)
@@ -435,23 +444,23 @@ def _unstable_what(scene, whose: str) -> str:
     return f"{whose} {scene.numerics.coupling} velocity coupling is unstable"
 
 
-def _coupling_remedy(scene) -> str:
+def _coupling_remedy(scene, key: str = "time.dt") -> str:
     """What to try when the cell velocities oscillate: the implicit coupling (stable to
     two to three times the explicit one's step, validation/STABILITY.md), else a
     smaller step."""
-    smaller = _smaller_step(scene)
+    smaller = _smaller_step(scene, key)
     if scene.numerics.coupling == "explicit" and scene.model.velocity == "cell":
         return f"set numerics.coupling = 'implicit' or {smaller}"
     return smaller
 
 
-def _smaller_step(scene) -> str:
+def _smaller_step(scene, key: str = "time.dt") -> str:
     """The step-dependent checks' remedy: a smaller step, and in the local formulation
     first sub-steps that bound a step's displacement (its explicit advection passes its
     stable step for a few steps where a cell is squeezed, docs/numerics.md
     "Sub-steps")."""
     dt = scene.time.dt
-    smaller = f"try a smaller time.dt than {dt:g} (e.g. {dt / 2:g})"
+    smaller = f"try a smaller {key} than {dt:g} (e.g. {dt / 2:g})"
     if scene.model.velocity == "local" and not scene.time.max_displacement:
         return (f"set time.max_displacement = 0.4 (sub-steps where dt times the largest "
                 f"pointwise speed passes it) or {smaller}")

@@ -213,8 +213,10 @@ def _run_locked(scene, out: Path, force, progress, png, quiet, resume, checkpoin
                            if guards_on else None)
             relax_ckpt = None
             if checkpoint and relaxation.state is not None:
+                # the interval is in the relaxation's steps (cells.relax_dt)
                 relax_ckpt = ck.Checkpointer(
-                    ckpt_path, scene, scene.checkpoint_every, guard=relax_guard,
+                    ckpt_path, scene, scene.relaxation_scene().checkpoint_every,
+                    guard=relax_guard,
                     skip_step=relaxation.state.step if resume else None, relaxation=relaxation,
                     overrides=overrides)
             stop.save_with(relax_ckpt)

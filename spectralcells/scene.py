@@ -60,13 +60,18 @@ class Cells:
     ``init``: ``"random"`` (discs of radius ``R/2`` at random centres more than
     ``min_distance`` (default ``R``) apart, the paper's start), ``"positions"``
     (given ``positions`` and ``radii``) or ``"file"`` (last frame of ``file``).
-    ``relax`` is the duration of passive relaxation before time 0.
+    ``relax`` is the duration of passive relaxation before time 0, in steps of
+    ``relax_dt`` (0, the default: ``time.dt``). The relaxation is passive and smooth,
+    so it may take a larger step than an active run needs: at strong activity on a
+    fine grid it would otherwise be half of a run's cost (docs/numerics.md,
+    "The relaxation's step").
     """
 
     count: int = 233
     radius: float = 4.0
     init: str = "random"
     relax: float = 2000.0
+    relax_dt: float = 0.0
     positions: tuple[tuple[float, float], ...] = ()
     radii: tuple[float, ...] = ()
     profile: str = "tanh"
@@ -195,8 +200,21 @@ class Scene:
         return round(self.time.duration / self.time.dt)
 
     @property
+    def relax_dt(self) -> float:
+        """The relaxation's step: ``cells.relax_dt``, or ``time.dt`` where it is 0."""
+        return self.cells.relax_dt or self.time.dt
+
+    @property
     def relax_steps(self) -> int:
-        return round(self.cells.relax / self.time.dt)
+        return round(self.cells.relax / self.relax_dt)
+
+    def relaxation_scene(self) -> "Scene":
+        """This scene as its passive relaxation steps it: ``time.dt`` is the
+        relaxation's step (everything built from a scene, integrator, implicit
+        coupling, checkpoint interval and guards, then follows it)."""
+        if self.relax_dt == self.time.dt:
+            return self
+        return replace(self, time=replace(self.time, dt=self.relax_dt))
 
     @property
     def output_every(self) -> int:
@@ -437,16 +455,21 @@ def validate(s: Scene) -> None:
            + ("" if nu.window > 0 else ", or put each cell on a window (numerics.window)"))
 
     _check(t.dt > 0, f"time.dt must be positive, got {t.dt}")
-    for key, value in (("time.duration", t.duration), ("cells.relax", c.relax)):
-        _check(value / t.dt <= MAX_STEPS,
-               f"{key} = {value:g} is more than {MAX_STEPS:.0e} steps of time.dt = {t.dt:g}")
+    _check(math.isfinite(c.relax_dt) and c.relax_dt >= 0,
+           f"cells.relax_dt must be a finite number >= 0 (0: time.dt), got {c.relax_dt}")
+    # the relaxation's step and the name a message gives it
+    rdt, rkey = (c.relax_dt, "cells.relax_dt") if c.relax_dt else (t.dt, "time.dt")
+    for key, value, step, name in (("time.duration", t.duration, t.dt, "time.dt"),
+                                   ("cells.relax", c.relax, rdt, rkey)):
+        _check(value / step <= MAX_STEPS,
+               f"{key} = {value:g} is more than {MAX_STEPS:.0e} steps of {name} = {step:g}")
     _check(t.duration >= 0, f"time.duration must be >= 0, got {t.duration}")
     _check(t.output_interval > 0, f"time.output_interval must be positive, got {t.output_interval}")
     _check(t.output_interval >= t.dt * (1 - 1e-6),
            f"time.output_interval = {t.output_interval:g} is shorter than time.dt = {t.dt:g}")
-    for key, value in (("time.duration", t.duration), ("time.output_interval", t.output_interval),
-                       ("cells.relax", c.relax)):
+    for key, value in (("time.duration", t.duration), ("time.output_interval", t.output_interval)):
         _check(_multiple(value, t.dt), f"{key} = {value} is not a multiple of time.dt = {t.dt}")
+    _check(_multiple(c.relax, rdt), f"cells.relax = {c.relax} is not a multiple of {rkey} = {rdt}")
     _check(t.scheme.lower() in SCHEMES,
            f"time.scheme {t.scheme!r} is not one of {', '.join(SCHEMES)}")
     _check(math.isfinite(t.max_displacement) and t.max_displacement >= 0,

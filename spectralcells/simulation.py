@@ -330,7 +330,7 @@ def relax(scene, phi, grid, steps: int, observers=(), state: State | None = None
     advanced in place up to relaxation step ``steps``."""
     if state is None and steps <= 0:
         return phi
-    sim = Simulation(scene, grid=grid, passive=True)
+    sim = Simulation(scene.relaxation_scene(), grid=grid, passive=True)
     if state is None:
         state = sim.state_from_fields(phi, np.zeros(scene.cells.count),
                                       np.random.default_rng(0))
@@ -352,7 +352,7 @@ def initial_state(scene, sim: Simulation | None = None, relax_observers=(),
     if rel.state is None:
         phih, origin = spectra(sim.cell_grid, rel.phi), rel.origin
     else:
-        passive = Simulation(scene, grid=sim.grid, passive=True)
+        passive = Simulation(scene.relaxation_scene(), grid=sim.grid, passive=True)
         st = passive.run(rel.state, scene.relax_steps - rel.state.step, relax_observers)
         phih, origin = geo.from_relaxation(st.phih, st.origin)
     theta = rel.theta

@@ -39,7 +39,8 @@ POSITIVE = ["time.dt", "time.output_interval", "domain.spacing", "cells.radius",
             "model.gamma", "model.xi"]
 NON_NEGATIVE = ["model.kappa", "model.mu", "model.omega", "model.alpha",
                 "model.polarity.J_pol", "model.polarity.D_pol", "cells.relax", "time.duration",
-                "output.checkpoint_interval", "cells.min_distance", "time.max_displacement"]
+                "output.checkpoint_interval", "cells.min_distance", "time.max_displacement",
+                "cells.relax_dt"]
 
 
 def _typed_keys():

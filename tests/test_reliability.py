@@ -215,6 +215,26 @@ def test_sigterm_during_relaxation_checkpoints_and_resumes(relax_reference, tmp_
     _resume_matches(scene_file, out, ref)
 
 
+def test_sigkill_in_a_relaxation_at_its_own_step_resumes_bit_identical(tmp_path_factory,
+                                                                       tmp_path):
+    """cells.relax_dt = 0.5 under the run's 0.25: the relaxation's checkpoints are
+    every output.checkpoint_interval = 10 time units of its own steps (20 of them),
+    and a SIGKILL there resumes to the uninterrupted run."""
+    text = RELAX_SCENE.replace("relax = 300", "relax = 300\nrelax_dt = 0.5")
+    scene_file, ref = _uninterrupted(tmp_path_factory, "relaxdt", text)
+    out = tmp_path / "run.nc"
+    ckpt = ck.checkpoint_path(out)
+    proc = _start(scene_file, out)
+    step = _wait_for_checkpoint(proc, ckpt, min_step=100)
+    while step % 40 == 0:       # one between two of time.dt's interval (40 steps of 0.25)
+        step = _wait_for_checkpoint(proc, ckpt, min_step=step + 1)
+    proc.send_signal(signal.SIGKILL)
+    proc.wait()
+    phase, step = _phase_step(ckpt)
+    assert phase == "relax" and 100 <= step < 600 and step % 20 == 0
+    _resume_matches(scene_file, out, ref)
+
+
 def test_relaxation_checkpoint_round_trip_continues_exactly():
     """In-process: relaxation interrupted at any step and continued from its saved
     state (with the run's generator after placement) gives the same time-0 state."""
@@ -232,6 +252,29 @@ def test_relaxation_checkpoint_round_trip_continues_exactly():
     assert np.array_equal(resumed.phih, whole.phih)
     assert np.array_equal(resumed.theta, whole.theta)
     assert np.array_equal(resumed.rng.standard_normal(4), whole.rng.standard_normal(4))
+
+
+def test_a_relaxation_at_its_own_step_is_that_of_a_run_at_that_step():
+    """cells.relax_dt = 0.5 under time.dt = 0.25 relaxes exactly as a scene at time.dt
+    = 0.5 does (the same steps, bit for bit), and a relaxation stopped part-way
+    continues to the same time-0 state; the run then steps at 0.25."""
+    coarse = make_scene(RELAX_SCENE, **{"cells.relax": 10.0, "time.dt": 0.5})
+    fine = make_scene(RELAX_SCENE, **{"cells.relax": 10.0, "time.dt": 0.25,
+                                      "cells.relax_dt": 0.5})
+    assert fine.relax_steps == coarse.relax_steps == 20
+    _, want = initial_state(coarse)
+    sim = Simulation(fine)
+    from spectralcells.simulation import start_relaxation
+    from conftest import StopAt, Stopped
+
+    rel = start_relaxation(fine, sim.geometry)
+    with pytest.raises(Stopped):
+        initial_state(fine, sim, [StopAt(7)], relaxation=rel)
+    assert rel.state.step == 7
+    _, got = initial_state(fine, sim, relaxation=rel)
+    assert np.array_equal(got.phih, want.phih)
+    assert np.array_equal(got.theta, want.theta)
+    assert sim.integrator.dt == 0.25
 
 
 def test_finished_run_extends_with_resume_like_a_longer_run(tmp_path):
@@ -651,6 +694,20 @@ def test_failure_during_relaxation_names_the_relaxation_and_its_time(tmp_path, c
             "t = 0)") in err
     assert "(run, step 0)" not in err and "the run had not started" in err
     assert not out.exists()
+
+
+def test_a_failure_at_the_relaxations_own_step_names_cells_relax_dt(tmp_path, capsys):
+    """The relaxation of the test above at cells.relax_dt = 0.5 under a stable time.dt
+    = 0.1: its step-dependent advice is for the relaxation's step, by its key."""
+    f = tmp_path / "m.toml"
+    f.write_text(MONOLAYER.replace("dt = 0.5", "dt = 0.1")
+                 .replace("relax = 0", "relax = 5\nrelax_dt = 0.5") + 'adhesion = "explicit"\n')
+    out = tmp_path / "m.nc"
+    assert main(["run", str(f), "--out", str(out), "--no-progress", "--no-png"]) == 1
+    err = capsys.readouterr().err
+    assert len(err.strip().splitlines()) == 1, err
+    assert "at relaxation time 5 of cells.relax = 5 (relaxation step 10," in err
+    assert "cells.relax_dt than 0.5" in err and "time.dt" not in err, err
 
 
 def test_guard_rejecting_the_first_frame_leaves_no_empty_output(tmp_path, capsys):

@@ -53,12 +53,23 @@ def test_resolved_scene_round_trips_through_toml():
     ("[cells]\ninit = 'positions'\ncount = 2\npositions = [[1, 2]]\n", "cells.positions"),
     ("[time]\nmax_displacement = 0.4\n", "time.max_displacement"),     # rigid cells translate exactly
     ("[time]\nmax_displacement = -1\n[model]\nvelocity = 'local'\n", "time.max_displacement"),
+    ("[cells]\nrelax = 10\nrelax_dt = 3\n", "cells.relax_dt"),   # 10 is no multiple of 3
+    ("[cells]\nrelax_dt = -1\n", "cells.relax_dt"),
 ])
 def test_invalid_scenes_are_rejected_naming_the_key(text, key):
     with pytest.raises(SceneError) as exc:
         S.loads(text)
     assert key in str(exc.value)
     assert "\n" not in str(exc.value)
+
+
+def test_the_relaxation_takes_its_own_step_where_relax_dt_sets_it():
+    s = S.loads("[time]\ndt = 0.25\n[cells]\nrelax = 100\nrelax_dt = 1\n")
+    assert s.relax_steps == 100 and s.steps == 120000
+    r = s.relaxation_scene()
+    assert r.time.dt == 1.0 and r.relax_steps == 100 and r.model == s.model
+    plain = S.loads("[time]\ndt = 0.25\n[cells]\nrelax = 100\n")
+    assert plain.relax_steps == 400 and plain.relaxation_scene() is plain
 
 
 def test_too_many_cells_give_a_clear_error():
