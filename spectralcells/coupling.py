@@ -108,8 +108,11 @@ class RigidCoupling:
     (then ``velocities(..., covered=True)``)."""
 
     def __init__(self, n_cells: int, kappa: float, lam: float, xi: float, dA: float,
-                 h, dt: float, shape=None):
+                 h, dt: float, shape=None, kernels=None):
         self.n = int(n_cells)
+        # the fused kernels to run (spectralcells.kernels.Kernels: their threads), else
+        # the module's serial ones
+        self.kernels = kernels if kernels is not None else _kernels
         self.c = 4.0 * kappa / lam * dA
         self.xi = float(xi)
         self.hx, self.hy = float(h[0]), float(h[1])
@@ -129,6 +132,7 @@ class RigidCoupling:
             self._pa = np.zeros(cap, np.int64)
             self._pb = np.zeros(cap, np.int64)
             self._T = np.zeros((cap, 3))
+            self._K = np.zeros(3 * cap)     # the pairs' PSD stiffnesses, kxx kxy kyy
 
     def stiffness(self, phi, covered: bool = False, origin=None):
         """``(a, b, Kxx, Kxy, Kyy)``: the overlapping pairs ``a < b`` and their PSD
@@ -140,20 +144,24 @@ class RigidCoupling:
             if not covered:
                 self.dropped = int(_kernels.cover_points(phi, THRESHOLD, self.cnt, self.occ))
             o = self._zero_origin if origin is None else origin
-            npair = _kernels.pair_stiffness(phi, self.cnt, self.occ, self.c, self.hx, self.hy,
-                                            self._slot, self._pa, self._pb, self._T,
-                                            np.ascontiguousarray(o[:, 0]),
-                                            np.ascontiguousarray(o[:, 1]))
+            npair = self.kernels.pair_stiffness(phi, self.cnt, self.occ, self.c, self.hx,
+                                                self.hy, self._slot, self._pa, self._pb,
+                                                self._T, np.ascontiguousarray(o[:, 0]),
+                                                np.ascontiguousarray(o[:, 1]))
             if npair < 0:          # more pairs than the buffers hold: grow and redo
                 cap = 2 * len(self._pa)
                 self._pa, self._pb = np.zeros(cap, np.int64), np.zeros(cap, np.int64)
                 self._T = np.zeros((cap, 3))
                 return self.stiffness(phi, covered=True, origin=origin)
-            a, b, t = self._pa[:npair], self._pb[:npair], self._T[:npair]
-        else:
-            T = pair_stiffness_reference(phi, self.c, self.hx, self.hy)
-            a, b = np.nonzero(np.any(T != 0.0, axis=2))
-            t = T[a, b]
+            if len(self._K) < 3 * len(self._pa):
+                self._K = np.zeros(3 * len(self._pa))
+            kxx, kxy, kyy = (self._K[q * npair:(q + 1) * npair] for q in range(3))
+            _kernels.psd_part_pairs(self._T, npair, kxx, kxy, kyy)
+            self.pairs = npair
+            return self._pa[:npair], self._pb[:npair], kxx, kxy, kyy
+        T = pair_stiffness_reference(phi, self.c, self.hx, self.hy)
+        a, b = np.nonzero(np.any(T != 0.0, axis=2))
+        t = T[a, b]
         kxx, kxy, kyy = psd_part(-t[:, 0], -t[:, 1], -t[:, 2])
         self.pairs = len(a)
         return a, b, kxx, kxy, kyy

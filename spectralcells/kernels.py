@@ -418,6 +418,40 @@ def cover_points(phi, thr, cnt, occ):
 
 
 @_jit
+def _point_fields(phi, occ, j, k, m, oy, ox, sx, sy, f, gx, gy):
+    """``phi`` and its central-difference gradient (``sx, sy``: half the inverse
+    spacings) at box point ``(j, k)`` in each of the ``m`` cells ``occ[j, k, :m]``
+    covering it, into ``f, gx, gy[:m]``."""
+    n, wy, wx = phi.shape
+    ny, nx = occ.shape[0], occ.shape[1]
+    for q in range(m):
+        i = occ[j, k, q]
+        # the point in cell i's own field, and its neighbours there
+        lj = j - oy[i]
+        lj = lj + ny if lj < 0 else lj
+        lk = k - ox[i]
+        lk = lk + nx if lk < 0 else lk
+        jp = lj + 1 if lj + 1 < wy else 0
+        jm = lj - 1 if lj > 0 else wy - 1
+        kp = lk + 1 if lk + 1 < wx else 0
+        km = lk - 1 if lk > 0 else wx - 1
+        f[q] = phi[i, lj, lk]
+        gx[q] = (phi[i, lj, kp] - phi[i, lj, km]) * sx
+        gy[q] = (phi[i, jp, lk] - phi[i, jm, lk]) * sy
+
+
+@_jit
+def _add_pair_terms(T, p, c, f, gx, gy, q, r):
+    """Adds the point's term of the pair of cells ``q, r`` (of :func:`_point_fields`) to
+    ``T[p]``: ``c phi_q phi_r (phi_q + phi_r)`` times the symmetrised ``grad phi_q (x)
+    grad phi_r``."""
+    w = c * f[q] * f[r] * (f[q] + f[r])
+    T[p, 0] += w * gx[q] * gx[r]
+    T[p, 1] += 0.5 * w * (gx[q] * gy[r] + gy[q] * gx[r])
+    T[p, 2] += w * gy[q] * gy[r]
+
+
+@_jit
 def pair_stiffness(phi, cnt, occ, c, hx, hy, slot, pa, pb, T, oy, ox):
     """For every pair ``a < b`` of cells covering a common point (``cnt, occ`` of
     :func:`cover_points`): ``T[p] = c sum phi_a phi_b (phi_a + phi_b) grad phi_a (x)
@@ -428,7 +462,6 @@ def pair_stiffness(phi, cnt, occ, c, hx, hy, slot, pa, pb, T, oy, ox):
     on return. ``oy, ox``: where each cell's field starts on the grid of ``cnt`` (zeros
     for fields on the whole grid; :mod:`spectralcells.windows`). Returns the number of
     pairs, or ``-1`` when more than ``len(pa)``."""
-    n, wy, wx = phi.shape
     ny, nx = cnt.shape
     cap = pa.shape[0]
     maxk = occ.shape[2]
@@ -444,20 +477,7 @@ def pair_stiffness(phi, cnt, occ, c, hx, hy, slot, pa, pb, T, oy, ox):
             m = cnt[j, k]
             if m < 2:
                 continue
-            for q in range(m):
-                i = occ[j, k, q]
-                # the point in cell i's own field, and its neighbours there
-                lj = j - oy[i]
-                lj = lj + ny if lj < 0 else lj
-                lk = k - ox[i]
-                lk = lk + nx if lk < 0 else lk
-                jp = lj + 1 if lj + 1 < wy else 0
-                jm = lj - 1 if lj > 0 else wy - 1
-                kp = lk + 1 if lk + 1 < wx else 0
-                km = lk - 1 if lk > 0 else wx - 1
-                f[q] = phi[i, lj, lk]
-                gx[q] = (phi[i, lj, kp] - phi[i, lj, km]) * sx
-                gy[q] = (phi[i, jp, lk] - phi[i, jm, lk]) * sy
+            _point_fields(phi, occ, j, k, m, oy, ox, sx, sy, f, gx, gy)
             for q in range(m):
                 a = occ[j, k, q]
                 for r in range(q + 1, m):
@@ -476,13 +496,134 @@ def pair_stiffness(phi, cnt, occ, c, hx, hy, slot, pa, pb, T, oy, ox):
                         T[p, 1] = 0.0
                         T[p, 2] = 0.0
                         npair += 1
-                    w = c * f[q] * f[r] * (f[q] + f[r])
-                    T[p, 0] += w * gx[q] * gx[r]
-                    T[p, 1] += 0.5 * w * (gx[q] * gy[r] + gy[q] * gx[r])
-                    T[p, 2] += w * gy[q] * gy[r]
+                    _add_pair_terms(T, p, c, f, gx, gy, q, r)
     for p in range(npair):
         slot[pa[p], pb[p]] = -1
     return -1 if overflow else npair
+
+
+# a cell's partners within one band of rows in _pair_stiffness_bands: a confluent cell
+# has about six, a squeezed one a few more; a band that needs more falls back to the
+# serial kernel
+BAND_PARTNERS = 24
+
+
+@_pjit
+def _pair_stiffness_bands(phi, cnt, occ, c, hx, hy, oy, ox, nb, la, lb, lT, lcount,
+                          partner, pslot, npart):
+    """The point terms of :func:`pair_stiffness` summed per band of box rows (``nb``
+    bands, one per thread): band ``b``'s pairs, in the order the serial pass meets them
+    there, are ``la, lb, lT[b, :lcount[b]]``. A band finds a pair among the at most
+    ``BAND_PARTNERS`` partners it lists for the lower cell (``partner``, ``pslot``,
+    ``npart``: ``(band, cell, BAND_PARTNERS)`` and ``(band, cell)`` work arrays, ``npart``
+    zero on entry and on return). ``lcount[b] = -1``: band ``b`` had more pairs than
+    ``la`` holds or a cell more partners."""
+    NY, NX = cnt.shape
+    cap = la.shape[1]
+    maxk = occ.shape[2]
+    sx = 0.5 / hx
+    sy = 0.5 / hy
+    for bb in prange(nb):
+        r0, r1 = _band(bb, nb, NY)
+        gx = np.empty(maxk, dtype=np.float64)
+        gy = np.empty(maxk, dtype=np.float64)
+        f = np.empty(maxk, dtype=np.float64)
+        npair = 0
+        overflow = False
+        for j in range(r0, r1):
+            for k in range(NX):
+                m = cnt[j, k]
+                if m < 2:
+                    continue
+                _point_fields(phi, occ, j, k, m, oy, ox, sx, sy, f, gx, gy)
+                for q in range(m):
+                    a = occ[j, k, q]
+                    for r in range(q + 1, m):
+                        b = occ[j, k, r]
+                        lo, hi = (a, b) if a < b else (b, a)
+                        p = -1
+                        for e in range(npart[bb, lo]):
+                            if partner[bb, lo, e] == hi:
+                                p = pslot[bb, lo, e]
+                                break
+                        if p < 0:
+                            e = npart[bb, lo]
+                            if npair == cap or e == BAND_PARTNERS:
+                                overflow = True
+                                continue
+                            p = npair
+                            partner[bb, lo, e] = hi
+                            pslot[bb, lo, e] = p
+                            npart[bb, lo] = e + 1
+                            la[bb, p] = lo
+                            lb[bb, p] = hi
+                            lT[bb, p, 0] = 0.0
+                            lT[bb, p, 1] = 0.0
+                            lT[bb, p, 2] = 0.0
+                            npair += 1
+                        _add_pair_terms(lT[bb], p, c, f, gx, gy, q, r)
+        for p in range(npair):
+            npart[bb, la[bb, p]] = 0
+        lcount[bb] = -1 if overflow else npair
+
+
+@_jit
+def _merge_band_pairs(la, lb, lT, lcount, slot, pa, pb, T):
+    """The pairs of :func:`_pair_stiffness_bands`' bands as one list, band after band
+    (the serial pass's order of first meeting), each pair's terms the sum of its bands'
+    (``slot`` as in :func:`pair_stiffness`). Returns the number of pairs, or ``-1``
+    when more than ``len(pa)``."""
+    cap = pa.shape[0]
+    npair = 0
+    overflow = False
+    for bb in range(lcount.shape[0]):
+        for e in range(lcount[bb]):
+            lo, hi = la[bb, e], lb[bb, e]
+            p = slot[lo, hi]
+            if p < 0:
+                if npair == cap:
+                    overflow = True
+                    continue
+                p = npair
+                slot[lo, hi] = p
+                pa[p] = lo
+                pb[p] = hi
+                T[p, 0] = 0.0
+                T[p, 1] = 0.0
+                T[p, 2] = 0.0
+                npair += 1
+            T[p, 0] += lT[bb, e, 0]
+            T[p, 1] += lT[bb, e, 1]
+            T[p, 2] += lT[bb, e, 2]
+    for p in range(npair):
+        slot[pa[p], pb[p]] = -1
+    return -1 if overflow else npair
+
+
+@_jit
+def psd_part_pairs(T, npair, kxx, kxy, kyy):
+    """The positive semi-definite part of ``-T[p]`` (symmetric 2x2 tensors ``(xx, xy,
+    yy)``, :func:`pair_stiffness`'s) for ``p < npair`` into ``kxx, kxy, kyy[p]``: the
+    expression of :func:`spectralcells.coupling.psd_part`, pair by pair (about 700
+    pairs on the paper's layer, where NumPy's 30 array operations took 0.09 ms)."""
+    for p in range(npair):
+        xx, xy, yy = -T[p, 0], -T[p, 1], -T[p, 2]
+        mean = 0.5 * (xx + yy)
+        rad = math.sqrt((0.5 * (xx - yy)) ** 2 + xy * xy)
+        l1, l2 = mean + rad, mean - rad
+        ux, uy = xy, l1 - xx
+        vx, vy = l1 - yy, xy
+        if vx * vx + vy * vy > ux * ux + uy * uy:
+            ux, uy = vx, vy
+        norm = math.hypot(ux, uy)
+        if norm == 0.0:
+            ux, uy = 1.0, 0.0
+        else:
+            ux, uy = ux / norm, uy / norm
+        p1, p2 = max(l1, 0.0), max(l2, 0.0)
+        kxx[p] = p1 * ux * ux + p2 * uy * uy
+        kxy[p] = (p1 - p2) * ux * uy
+        kyy[p] = p1 * uy * uy + p2 * ux * ux
 
 
 @_jit
@@ -1015,6 +1156,7 @@ class Kernels:
         self.threads = max(1, int(threads))
         self.parallel = AVAILABLE and self.threads > 1
         self._n = min(self.threads, numba.config.NUMBA_NUM_THREADS) if self.parallel else 1
+        self._pair_work = None
 
     def _go(self):
         numba.set_num_threads(self._n)
@@ -1110,6 +1252,26 @@ class Kernels:
                                      solve)
         if want_total:
             _sum_rows(u, total)
+
+    def pair_stiffness(self, phi, cnt, occ, c, hx, hy, slot, pa, pb, T, oy, ox):
+        if not self.parallel:
+            return pair_stiffness(phi, cnt, occ, c, hx, hy, slot, pa, pb, T, oy, ox)
+        nb, n, cap = self._n, phi.shape[0], pa.shape[0]
+        work = self._pair_work
+        if work is None or work[0].shape != (nb, cap) or work[4].shape[1] != n:
+            # per band: its pairs (cells, terms, count) and each cell's partners there
+            work = self._pair_work = (
+                np.zeros((nb, cap), np.int64), np.zeros((nb, cap), np.int64),
+                np.zeros((nb, cap, 3)), np.zeros(nb, np.int64),
+                np.zeros((nb, n, BAND_PARTNERS), np.int64),
+                np.zeros((nb, n, BAND_PARTNERS), np.int64), np.zeros((nb, n), np.int64))
+        la, lb, lT, lcount, partner, pslot, npart = work
+        self._go()
+        _pair_stiffness_bands(phi, cnt, occ, c, hx, hy, oy, ox, nb, la, lb, lT, lcount,
+                              partner, pslot, npart)
+        if (lcount < 0).any():     # a band overflowed: the serial pass says how
+            return pair_stiffness(phi, cnt, occ, c, hx, hy, slot, pa, pb, T, oy, ox)
+        return _merge_band_pairs(la, lb, lT, lcount, slot, pa, pb, T)
 
     @staticmethod
     def phase_powers(d, k1, m, out):

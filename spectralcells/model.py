@@ -137,7 +137,8 @@ class CellLayer:
                 raise ValueError("coupling='implicit' needs the time step dt")
             b = self.box
             self.coupling = RigidCoupling(self.n, model.kappa, model.lam, model.xi, b.dA,
-                                          (b.h, b.h), dt, shape=b.shape)
+                                          (b.h, b.h), dt, shape=b.shape,
+                                          kernels=self.ops.kernels)
         self._buf = None
         # no step keeps an explicit rate past the next evaluation (one-step schemes):
         # the fused path then writes every rate into the same buffer

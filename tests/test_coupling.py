@@ -107,6 +107,21 @@ def test_stiffness_kernels_match_numpy_reference():
         assert np.array_equal(occ[j, k, :cnt[j, k]], c.occ[j, k, :cnt[j, k]])
 
 
+@needs_numba
+def test_the_psd_kernel_is_numpys_psd_part():
+    """The fused path's PSD part, pair by pair, against the NumPy expression: random
+    tensors of both signs, a degenerate one (xx = yy, xy = 0) and a zero one."""
+    rng = np.random.default_rng(2)
+    T = rng.normal(size=(60, 3))
+    T[5] = (0.3, 0.0, 0.3)
+    T[6] = 0.0
+    K = np.full((3, 64), 7.0)
+    kernels.psd_part_pairs(T, 60, K[0], K[1], K[2])
+    for got, want in zip(K, cp.psd_part(-T[:, 0], -T[:, 1], -T[:, 2])):
+        np.testing.assert_allclose(got[:60], want, rtol=1e-13, atol=1e-15)
+        assert (got[60:] == 7.0).all()       # only the pairs asked for
+
+
 def test_psd_part_clips_negative_eigenvalues():
     rng = np.random.default_rng(0)
     xx, xy, yy = rng.normal(size=(3, 50))

@@ -99,6 +99,43 @@ def test_parallel_scatter_and_cover_equal_serial_bit_for_bit(rng, geometry):
             assert_close(a, b)
 
 
+@pytest.mark.parametrize("geometry", ["box", "windows"])
+def test_parallel_pair_stiffness_lists_the_serial_pairs(rng, geometry):
+    """The implicit coupling's pair terms summed per band of rows on two threads: the
+    serial pass's pairs in its order (first meeting), their terms to round-off, the
+    buffers' overflow told alike, and the work arrays left clean for the next call."""
+    if geometry == "windows":
+        phi, origin = _crowd(rng)
+        NY, NX = 24, 28
+    else:
+        NY, NX = 20, 18
+        phi = rng.uniform(0.0, 1.0, (30, NY, NX))
+        phi[:, ::3, ::2] = 0.0
+        origin = np.zeros((30, 2), np.int64)
+    n = len(phi)
+    oy, ox = np.ascontiguousarray(origin[:, 0]), np.ascontiguousarray(origin[:, 1])
+    cnt = np.zeros((NY, NX), np.int32)
+    occ = np.zeros((NY, NX, MAX_OVERLAP), np.int32)
+    kernels._cover_bands(phi, oy, ox, rng.permutation(n), THRESHOLD, cnt, occ, 1)
+
+    def pairs(k, cap=16 * n):
+        slot = np.full((n, n), -1, np.int32)
+        pa, pb, T = np.zeros(cap, np.int64), np.zeros(cap, np.int64), np.zeros((cap, 3))
+        npair = k.pair_stiffness(phi, cnt, occ, 0.7, 1.0, 1.0, slot, pa, pb, T, oy, ox)
+        assert (slot == -1).all()
+        return npair, pa[:npair], pb[:npair], T[:npair]
+
+    want = pairs(kernels.Kernels(1))
+    assert want[0] > n                           # many pairs, many met in both bands
+    par = kernels.Kernels(THREADS)
+    for _ in range(3):
+        got = pairs(par)
+        assert got[0] == want[0]
+        assert np.array_equal(got[1], want[1]) and np.array_equal(got[2], want[2])
+        assert_close(got[3], want[3], 1e-12)
+    assert pairs(kernels.Kernels(1), cap=5)[0] == pairs(par, cap=5)[0] == -1
+
+
 def test_parallel_sums_over_cells_in_fourier_space_equal_serial(rng):
     """The rank-one solve's total and the box's active-stress spectra: sums over all
     cells at every wavenumber."""
