@@ -114,14 +114,16 @@ def _output_frames(out: Path, scene) -> tuple[int, int]:
 
 def run_scene(scene, out, force: bool = False, progress: bool = True, png: bool = True,
               quiet: bool = False, resume: bool = False, checkpoint: bool = True,
-              overrides: dict | None = None, command: str | None = None):
+              overrides: dict | None = None, command: str | None = None, relaxed=None):
     """Run ``scene`` and write ``out``; returns the final :class:`State`.
 
     Refuses to overwrite an existing ``out`` unless ``force``; ``resume`` continues it
     from its checkpoint. ``checkpoint=False`` writes no checkpoint file (and cannot be
     resumed). ``overrides``: the ``--set`` values ``scene`` was built with, stored in
     the checkpoint so that ``--resume`` applies them again (:func:`resume_scene`);
-    ``command``: the command line, for the output's ``history``. Holds the output's
+    ``command``: the command line, for the output's ``history``; ``relaxed``: a
+    directory of relaxed states to read this scene's from, or to keep it in
+    (:mod:`spectralcells.relaxed`; a sweep's points share it). Holds the output's
     lock (:mod:`spectralcells.outputlock`) from before the first file is touched to
     the end. Raises :class:`SceneError` (bad input, or the output is being written by
     another run: nothing touched), :class:`SimulationDiverged` (a guard fired) or
@@ -138,7 +140,7 @@ def run_scene(scene, out, force: bool = False, progress: bool = True, png: bool 
                              f"{lock.stale_pid}, which is no longer running\n")
         preflight_existing(out, force, resume)
         return _run_locked(scene, out, force, progress, png, quiet, resume, checkpoint,
-                           overrides or {}, command)
+                           overrides or {}, command, relaxed)
     finally:
         lock.release()
 
@@ -167,7 +169,7 @@ def _thread_warnings(scene) -> list[str]:
 
 
 def _run_locked(scene, out: Path, force, progress, png, quiet, resume, checkpoint,
-                overrides, command):
+                overrides, command, relaxed=None):
     from . import checkpoint as ck
     from .accuracy import AccuracyGuard
     from .guards import DivergenceGuard, SimulationDiverged
@@ -226,7 +228,7 @@ def _run_locked(scene, out: Path, force, progress, png, quiet, resume, checkpoin
                 relax_obs.append(ProgressBar(desc="relax", every=10))
             try:
                 sim, state = initial_state(scene, sim, relax_observers=relax_obs,
-                                           relaxation=relaxation)
+                                           relaxation=relaxation, relaxed=relaxed)
             except SimulationDiverged as exc:
                 kept = (f"; the run had not started, {str(out)!r} was not written"
                         + (f", {str(ckpt_path)!r} keeps the relaxation at its step "

@@ -339,22 +339,33 @@ def relax(scene, phi, grid, steps: int, observers=(), state: State | None = None
 
 
 def initial_state(scene, sim: Simulation | None = None, relax_observers=(),
-                  relaxation: Relaxation | None = None) -> tuple[Simulation, State]:
+                  relaxation: Relaxation | None = None,
+                  relaxed=None) -> tuple[Simulation, State]:
     """The state at time 0: initial fields, passive relaxation, random polarities.
 
     Random numbers come from one generator seeded with ``scene.seed``, drawn in the
     order placement, polarity angles, then the noise of the run. ``relaxation``: a
     relaxation to continue (from a checkpoint, or set up by :func:`start_relaxation`
-    so that observers can see it); the result is the same bit for bit."""
+    so that observers can see it); the result is the same bit for bit. ``relaxed``: a
+    directory of relaxed states (:mod:`spectralcells.relaxed`): the relaxation is
+    read from it when it holds this scene's, and written to it when it did not."""
+    from . import relaxed as _relaxed
+
     sim = sim or Simulation(scene)
     geo = sim.geometry
     rel = relaxation if relaxation is not None else start_relaxation(scene, geo)
     if rel.state is None:
         phih, origin = spectra(sim.cell_grid, rel.phi), rel.origin
     else:
-        passive = Simulation(scene.relaxation_scene(), grid=sim.grid, passive=True)
-        st = passive.run(rel.state, scene.relax_steps - rel.state.step, relax_observers)
-        phih, origin = geo.from_relaxation(st.phih, st.origin)
+        kept = _relaxed.load(relaxed, scene) if relaxed is not None else None
+        if kept is None:
+            passive = Simulation(scene.relaxation_scene(), grid=sim.grid, passive=True)
+            st = passive.run(rel.state, scene.relax_steps - rel.state.step,
+                             relax_observers)
+            kept = (st.phih, st.origin)
+            if relaxed is not None:
+                _relaxed.save(relaxed, scene, *kept)
+        phih, origin = geo.from_relaxation(*kept)
     theta = rel.theta
     if theta is None:
         theta = polarity.wrap(rel.rng.uniform(-np.pi, np.pi, scene.cells.count))

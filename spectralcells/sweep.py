@@ -46,6 +46,12 @@ retried unless ``--retry-failed``). The observables of all runs are combined int
 ``OUT/observables.nc``, one dimension per grid key (named by the key's last part:
 ``alpha``, ``zeta``, ``mode``, ``seed``), and the figures into ``OUT/*.png``.
 
+The passive relaxation before each run depends on the seed and the layer, not on the
+activity a sweep varies: the first run of a seed keeps its relaxed state in
+``OUT/../relaxed/`` (shared by the sweeps beside it) and the runs after it, of this
+sweep or another, start from that state instead of relaxing again, bit for bit the same
+run (:mod:`spectralcells.relaxed`).
+
 Runs execute on a Dask ``LocalCluster`` (``--workers`` processes of one thread each)
 or on a running cluster (``--scheduler tcp://HOST:PORT``); each run is one task that
 runs the scene and analyses its output where it ran.
@@ -260,6 +266,8 @@ def _run_point(scene_toml: str, overrides: dict, path: str, t_min, analysis: dic
 
     path = Path(path)
     failed = path.with_suffix(".failed")
+    # the relaxed states of the points (and of the sweeps) beside this one
+    relaxed = path.parent.parent / "relaxed"
     t0 = _time.perf_counter()
     status = "done"
     if failed.exists() and not retry_failed:
@@ -277,12 +285,15 @@ def _run_point(scene_toml: str, overrides: dict, path: str, t_min, analysis: dic
             # its relaxation (no .part.nc yet: the paper's relaxation is 2000 time units)
             if ckpt.exists():
                 try:
-                    run_scene(scene, part, resume=True, progress=False, png=False, quiet=True)
+                    run_scene(scene, part, resume=True, progress=False, png=False, quiet=True,
+                              relaxed=relaxed)
                     status = "resumed"
                 except SceneError:   # checkpoint of another scene or unusable: start over
-                    run_scene(scene, part, force=True, progress=False, png=False, quiet=True)
+                    run_scene(scene, part, force=True, progress=False, png=False, quiet=True,
+                              relaxed=relaxed)
             else:
-                run_scene(scene, part, force=True, progress=False, png=False, quiet=True)
+                run_scene(scene, part, force=True, progress=False, png=False, quiet=True,
+                          relaxed=relaxed)
         except SimulationDiverged as exc:
             # the good frames stay readable (OUT/NAME.failed.nc) and the last good state
             # with them (OUT/NAME.failed.ckpt.npz): a run stopped late still says what

@@ -82,3 +82,26 @@ def test_too_many_cells_give_a_clear_error():
 def test_missing_scene_file(tmp_path):
     with pytest.raises(SceneError, match="does not exist"):
         S.load(tmp_path / "nope.toml")
+
+
+def test_a_relaxed_state_is_keyed_by_what_the_relaxation_reads(monkeypatch):
+    from spectralcells import relaxed
+
+    base = S.loads("[cells]\nrelax = 10\n[time]\ndt = 0.5\n")
+    same = [{"model.alpha": 0.1, "model.zeta": 0.04, "model.polarity.mode": "velocity",
+             "model.polarity.D_pol": 0.3, "time.duration": 50, "name": "other",
+             "guards.area_min": 0.01, "output.checkpoint_interval": 7,
+             "time.output_interval": 5}]
+    differ = [{"seed": 2}, {"model.omega": 0.01}, {"numerics.window": 32},
+              {"cells.relax": 20}, {"time.dt": 0.25}, {"numerics.dtype": "float32"},
+              {"time.scheme": "sbdf2"}]
+    k = relaxed.key(base)
+    for ov in same:
+        assert relaxed.key(S.loads("[cells]\nrelax = 10\n[time]\ndt = 0.5\n", ov)) == k
+    for ov in differ:
+        assert relaxed.key(S.loads("[cells]\nrelax = 10\n[time]\ndt = 0.5\n", ov)) != k, ov
+    # the same relaxation step by either key: the same relaxation
+    assert relaxed.key(S.loads("[cells]\nrelax = 10\nrelax_dt = 0.5\n[time]\ndt = 0.25\n"
+                               "duration = 100\noutput_interval = 0.5\n")) == k
+    monkeypatch.setattr(relaxed, "source_digest", lambda: "changed kernels")
+    assert relaxed.key(base) != k

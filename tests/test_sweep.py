@@ -370,3 +370,24 @@ def test_a_run_stopped_in_its_relaxation_resumes_there(sweep_file, tmp_path):
     assert got["speed"] == whole["speed"] and got["deformation"] == whole["deformation"]
     with xr.open_dataset(ref) as a, xr.open_dataset(path) as b:
         np.testing.assert_array_equal(a.com_x.values, b.com_x.values)
+
+
+def test_the_points_of_a_seed_share_one_relaxation_bit_for_bit(sweep_file, tmp_path):
+    """Both points relax seed 0's layer alike (alpha is off in the passive
+    relaxation): the sweep keeps one relaxed state beside its run directory, and each
+    point's run is bit for bit the run of the same scene that relaxed by itself."""
+    import netCDF4
+
+    from spectralcells.runner import run_scene
+
+    out = tmp_path / "runs"
+    sw = sweep_mod.load(sweep_file, out=str(out))
+    sweep_mod.run(sw, workers=1, plots=False, log=lambda m: None)
+    kept = sorted((tmp_path / "relaxed").glob("*.npz"))
+    assert len(kept) == 1 and kept[0].with_suffix(".toml").is_file()
+    for point in sw.points():
+        alone = tmp_path / f"alone_{point['model.alpha']}.nc"
+        run_scene(sw.scene(point), alone, progress=False, png=False, quiet=True)
+        with netCDF4.Dataset(sw.run_path(point)) as a, netCDF4.Dataset(alone) as b:
+            for v in ("phi", "com_x", "com_y", "theta"):
+                assert np.array_equal(a[v][:], b[v][:]), v
