@@ -50,7 +50,9 @@ The passive relaxation before each run depends on the seed and the layer, not on
 activity a sweep varies: the first run of a seed keeps its relaxed state in
 ``OUT/../relaxed/`` (shared by the sweeps beside it) and the runs after it, of this
 sweep or another, start from that state instead of relaxing again, bit for bit the same
-run (:mod:`spectralcells.relaxed`).
+run (:mod:`spectralcells.relaxed`). The workers take interrupted runs first, then
+one run of each relaxation, then the rest (:func:`submission_order`), so that runs that
+would relax alike do not start at once.
 
 Runs execute on a Dask ``LocalCluster`` (``--workers`` processes of one thread each)
 or on a running cluster (``--scheduler tcp://HOST:PORT``); each run is one task that
@@ -497,6 +499,31 @@ def _keep_history(res: dict, row: dict | None, where_keys=()) -> dict:
     return {**res, "wall": float(row["wall"]), "status": row.get("status") or res["status"]}
 
 
+def submission_order(sweep: Sweep, indices: list[int]) -> list[int]:
+    """The runs ``indices`` (of :meth:`Sweep.points`) in the order the workers take
+    them: interrupted runs first (a checkpoint to continue), then the first run of each
+    relaxation (:mod:`spectralcells.relaxed`), then the second of each, and so on, in
+    grid order within each: runs that would relax alike do not start at once, and the
+    later ones read the first one's relaxed state."""
+    from . import relaxed
+    from .checkpoint import checkpoint_path
+
+    points = sweep.points()
+    rank, seen = {}, {}
+    for i in indices:
+        path = sweep.run_path(points[i])
+        if checkpoint_path(path.with_name(path.stem + ".part.nc")).exists():
+            rank[i] = -1
+            continue
+        try:
+            k = relaxed.key(sweep.scene(points[i]))
+        except (SceneError, OSError):     # its run says what is wrong with it
+            k = f"point {i}"
+        rank[i] = seen.get(k, 0)
+        seen[k] = rank[i] + 1
+    return sorted(indices, key=lambda i: (rank[i], i))
+
+
 def run(sweep: Sweep, scheduler: str | None = None, workers: int = 1,
         retry_failed: bool = False, log=print, plots: bool = True):
     """Run every point of ``sweep`` on Dask, combine and plot. Returns the combined
@@ -519,13 +546,13 @@ def run(sweep: Sweep, scheduler: str | None = None, workers: int = 1,
     try:
         futures = {}
         token = uuid.uuid4().hex[:8]   # a rerun on a long-lived scheduler gets fresh keys
-        for i, point in enumerate(points):
-            if i in results:
-                continue
-            fut = client.submit(run_point, sweep.base_toml, sweep.overrides(point),
-                                str(sweep.run_path(point)), sweep.t_min, sweep.analysis,
-                                retry_failed, key=f"{sweep.name}-{token}-{i}",
-                                pure=False)
+        todo = submission_order(sweep, [i for i in range(len(points)) if i not in results])
+        for pos, i in enumerate(todo):
+            fut = client.submit(run_point, sweep.base_toml, sweep.overrides(points[i]),
+                                str(sweep.run_path(points[i])), sweep.t_min,
+                                sweep.analysis, retry_failed,
+                                key=f"{sweep.name}-{token}-{i}", pure=False,
+                                priority=len(todo) - pos)
             futures[fut] = i
         done = len(results)
         for n, fut in enumerate(as_completed(futures), done + 1):

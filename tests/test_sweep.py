@@ -391,3 +391,21 @@ def test_the_points_of_a_seed_share_one_relaxation_bit_for_bit(sweep_file, tmp_p
         with netCDF4.Dataset(sw.run_path(point)) as a, netCDF4.Dataset(alone) as b:
             for v in ("phi", "com_x", "com_y", "theta"):
                 assert np.array_equal(a[v][:], b[v][:]), v
+
+
+def test_runs_that_relax_alike_are_not_started_together(tmp_path):
+    """seed x alpha: the two seeds' first runs go first (each relaxes its layer), their
+    second runs after, reading those relaxations; an interrupted run before all."""
+    from spectralcells.checkpoint import checkpoint_path
+
+    p = tmp_path / "s.toml"
+    p.write_text(SWEEP.replace('"model.alpha" = [0.0, 0.08]',
+                               'seed = [1, 2]\n"model.alpha" = [0.0, 0.08]'))
+    sw = sweep_mod.load(p, out=str(tmp_path / "runs"))
+    assert [(q["seed"], q["model.alpha"]) for q in sw.points()][:2] == [(1, 0.0), (1, 0.08)]
+    assert sweep_mod.submission_order(sw, [0, 1, 2, 3]) == [0, 2, 1, 3]
+    part = sw.run_path(sw.points()[3])
+    ckpt = checkpoint_path(part.with_name(part.stem + ".part.nc"))
+    ckpt.parent.mkdir(parents=True)
+    ckpt.write_bytes(b"")
+    assert sweep_mod.submission_order(sw, [0, 1, 2, 3]) == [3, 0, 2, 1]
