@@ -136,6 +136,33 @@ def test_parallel_pair_stiffness_lists_the_serial_pairs(rng, geometry):
     assert pairs(kernels.Kernels(1), cap=5)[0] == pairs(par, cap=5)[0] == -1
 
 
+def test_parallel_pair_stiffness_with_more_partners_than_a_band_lists_is_serial(rng):
+    """One cell under 29 others, all in the first band of rows (more partners than
+    BAND_PARTNERS): the bands hand the pass to the serial kernel, whose numbers come
+    back bit for bit."""
+    NY, NX = 40, 18
+    phi = np.zeros((30, NY, NX))
+    phi[0] = 0.5
+    for i in range(1, 30):
+        y, x = divmod(i - 1, 6)
+        phi[i, 2 * y:2 * y + 2, 3 * x:3 * x + 2] = rng.uniform(0.2, 1.0, (2, 2))
+    origin = np.zeros(30, np.int64)
+    cnt = np.zeros((NY, NX), np.int32)
+    occ = np.zeros((NY, NX, MAX_OVERLAP), np.int32)
+    kernels.cover_points(phi, THRESHOLD, cnt, occ)
+    assert kernels.BAND_PARTNERS < 29
+    got = []
+    for k in (kernels.Kernels(1), kernels.Kernels(THREADS)):
+        slot = np.full((30, 30), -1, np.int32)
+        pa, pb, T = np.zeros(64, np.int64), np.zeros(64, np.int64), np.zeros((64, 3))
+        npair = k.pair_stiffness(phi, cnt, occ, 0.7, 1.0, 1.0, slot, pa, pb, T, origin,
+                                 origin)
+        got.append((npair, pa[:npair], pb[:npair], T[:npair]))
+    assert got[0][0] == 29 and (got[0][1] == 0).all()
+    for a, b in zip(*got):
+        assert np.array_equal(a, b)
+
+
 def test_parallel_sums_over_cells_in_fourier_space_equal_serial(rng):
     """The rank-one solve's total and the box's active-stress spectra: sums over all
     cells at every wavenumber."""
