@@ -654,6 +654,24 @@ def draw(sweep: Sweep, ds) -> list[Path]:
 # ----------------------------------------------------------------------------------------
 # command line
 
+def _progress(path: Path, overrides: dict) -> str:
+    """Where an interrupted run stands, from its checkpoint (``""`` for none): the time
+    it resumes at, of its relaxation or of its run."""
+    from .checkpoint import checkpoint_path
+
+    ckpt = checkpoint_path(path.with_name(path.stem + ".part.nc"))
+    if not ckpt.is_file():
+        return ""
+    try:
+        with np.load(ckpt, allow_pickle=False) as z:
+            phase, t = str(z["phase"]), float(z["time"])
+    except (OSError, KeyError, ValueError):
+        return "  [a checkpoint that cannot be read: the run starts again]"
+    if phase == "relax":
+        return f"  [resumes its relaxation at {t:g} of {overrides.get('cells.relax', '?')}]"
+    return f"  [resumes at t = {t:g} of {overrides.get('time.duration', '?')}]"
+
+
 def _cmd(args):
     if args.workers < 1:
         raise SceneError(f"--workers must be at least 1, got {args.workers}")
@@ -672,7 +690,8 @@ def _cmd(args):
                               if k in over and (k not in sweep.set
                                                 or not same_value(over[k], sweep.set[k])))
             print(f"{'done ' if done else 'to do'}  {sweep.run_path(point)}"
-                  + (f"  ({extra})" if extra else ""))
+                  + (f"  ({extra})" if extra else "")
+                  + ("" if done else _progress(sweep.run_path(point), over)))
         print(f"{n} runs")
         return 0
     if args.csv:

@@ -195,6 +195,26 @@ def test_where_shows_in_the_dry_run_listing(tmp_path, capsys):
     assert "alpha=0.08_" in moved and "time.dt = 0.25" in moved and "'sbdf2'" in moved
 
 
+def test_the_dry_run_says_where_an_interrupted_run_resumes(sweep_file, tmp_path, capsys):
+    """A run stopped in its relaxation and one stopped in its run (their checkpoints'
+    phase and time) are listed with the time each resumes at."""
+    from spectralcells.checkpoint import checkpoint_path
+    from spectralcells.cli import main
+
+    out = tmp_path / "out"
+    sw = sweep_mod.load(sweep_file, out=str(out))
+    out.mkdir()
+    for point, phase, t in zip(sw.points(), ("relax", "run"), (2.5, 6.0)):
+        path = sw.run_path(point)
+        np.savez(checkpoint_path(path.with_name(path.stem + ".part.nc")), phase=phase,
+                 time=t)
+    assert main(["sweep", str(sweep_file), "--dry-run", "--out", str(out)]) == 0
+    first, second = [line for line in capsys.readouterr().out.splitlines()
+                     if line.startswith("to do")]
+    assert first.endswith("[resumes its relaxation at 2.5 of 4]"), first
+    assert second.endswith("[resumes at t = 6 of 12]"), second
+
+
 def test_where_sets_the_matching_runs_only_and_the_table_says_so(tmp_path):
     """A [[where]] changes the runs whose grid values it matches and no other; the
     results table gets a column for what it sets, run by run."""
