@@ -624,6 +624,20 @@ def t_pass_costs(results, name="pass_costs.csv"):
                   for r in rows])
 
 
+def t_scatter_after_transform(results):
+    """The box's scatter on one and two threads after each kind of inverse transform,
+    with one OpenMP runtime and with two (``validation/scatter_after_transform.py``)."""
+    rows = read_csv(results, "scatter_after_transform.csv")
+    one = {(r["runtimes"], r["before"]): num(r["us_median"]) for r in rows
+           if r["threads"] == "1"}
+    return table(["OpenMP runtimes", "before the scatter", "us, 1 thread", "us, 2 threads",
+                  "speed-up"],
+                 [[r["runtimes"], r["before"], f"{one[(r['runtimes'], r['before'])]:g}",
+                   r["us_median"],
+                   f"{one[(r['runtimes'], r['before'])] / num(r['us_median']):.2f}x"]
+                  for r in rows if r["threads"] == "2"])
+
+
 def t_windows_quick(results):
     """The windowed rows of the latest quick bench (bench_quick_run5.csv), with the error
     of each setting where a study measured it."""
@@ -724,6 +738,7 @@ TABLES = {
     "leak-check": t_leak_check,
     "pass-costs-solve": lambda results: t_pass_costs(results, "pass_costs_solve.csv"),
     "windows-quick": t_windows_quick,
+    "scatter-after-transform": t_scatter_after_transform,
     "ab-step": t_ab_step,
     "threads": t_threads,
     "cells-1e4": t_cells_1e4,
