@@ -347,7 +347,8 @@ class RunInterrupted(Exception):
 
 
 class StopOnSignal(Observer):
-    """Turns SIGINT/SIGTERM into a clean stop at the next step boundary.
+    """Turns SIGINT/SIGTERM, or the appearance of ``stop_file``, into a clean stop at
+    the next step boundary (the next tenth step for the file).
 
     The signal handler only records the signal: the state is consistent between steps
     only, so the observer (called every step, at the cost of one comparison) writes the
@@ -359,9 +360,14 @@ class StopOnSignal(Observer):
 
     every = 1
     SIGNALS = (signal.SIGINT, signal.SIGTERM)
+    # steps between looks for the stop file (a stat: about a microsecond)
+    STOP_FILE_EVERY = 10
 
-    def __init__(self, checkpointer: Checkpointer | None = None):
+    def __init__(self, checkpointer: Checkpointer | None = None, stop_file=None):
         self.checkpointer = checkpointer
+        # a file whose appearance asks for the same stop as SIGTERM: a run in a worker
+        # thread or on another machine (a sweep's) cannot be signalled
+        self.stop_file = None if stop_file is None else Path(stop_file)
         self.received = None
         self._old = {}
         self._owned = False
@@ -403,7 +409,10 @@ class StopOnSignal(Observer):
 
     def __call__(self, frame):
         if self.received is None:
-            return
+            if self.stop_file is None or frame.step % self.STOP_FILE_EVERY \
+                    or not self.stop_file.exists():
+                return
+            self.received = signal.SIGTERM
         path = None
         if self.checkpointer is not None:
             self.checkpointer.save(frame)

@@ -114,7 +114,8 @@ def _output_frames(out: Path, scene) -> tuple[int, int]:
 
 def run_scene(scene, out, force: bool = False, progress: bool = True, png: bool = True,
               quiet: bool = False, resume: bool = False, checkpoint: bool = True,
-              overrides: dict | None = None, command: str | None = None, relaxed=None):
+              overrides: dict | None = None, command: str | None = None, relaxed=None,
+              stop_file=None):
     """Run ``scene`` and write ``out``; returns the final :class:`State`.
 
     Refuses to overwrite an existing ``out`` unless ``force``; ``resume`` continues it
@@ -123,7 +124,9 @@ def run_scene(scene, out, force: bool = False, progress: bool = True, png: bool 
     the checkpoint so that ``--resume`` applies them again (:func:`resume_scene`);
     ``command``: the command line, for the output's ``history``; ``relaxed``: a
     directory of relaxed states to read this scene's from, or to keep it in
-    (:mod:`spectralcells.relaxed`; a sweep's points share it). Holds the output's
+    (:mod:`spectralcells.relaxed`; a sweep's points share it); ``stop_file``: a path
+    whose appearance stops the run as SIGTERM does (checkpoint, then
+    :class:`spectralcells.checkpoint.RunInterrupted`). Holds the output's
     lock (:mod:`spectralcells.outputlock`) from before the first file is touched to
     the end. Raises :class:`SceneError` (bad input, or the output is being written by
     another run: nothing touched), :class:`SimulationDiverged` (a guard fired) or
@@ -140,7 +143,7 @@ def run_scene(scene, out, force: bool = False, progress: bool = True, png: bool 
                              f"{lock.stale_pid}, which is no longer running\n")
         preflight_existing(out, force, resume)
         return _run_locked(scene, out, force, progress, png, quiet, resume, checkpoint,
-                           overrides or {}, command, relaxed)
+                           overrides or {}, command, relaxed, stop_file)
     finally:
         lock.release()
 
@@ -169,7 +172,7 @@ def _thread_warnings(scene) -> list[str]:
 
 
 def _run_locked(scene, out: Path, force, progress, png, quiet, resume, checkpoint,
-                overrides, command, relaxed=None):
+                overrides, command, relaxed=None, stop_file=None):
     from . import checkpoint as ck
     from .accuracy import AccuracyGuard
     from .guards import DivergenceGuard, SimulationDiverged
@@ -182,7 +185,7 @@ def _run_locked(scene, out: Path, force, progress, png, quiet, resume, checkpoin
     for line in _thread_warnings(scene):
         sys.stderr.write(f"spectralcells: warning: {line}\n")
 
-    with ck.StopOnSignal() as stop:
+    with ck.StopOnSignal(stop_file=stop_file) as stop:
         relaxation = None
         if resume:
             saved = ck.load(ckpt_path)

@@ -72,6 +72,7 @@ import numpy as np
 
 from ._toml import tomllib
 from .analysis import STATE_CODES  # noqa: F401  (the codes live with the labels)
+from .checkpoint import StopOnSignal
 from .scene import SceneError
 
 PLOT_KINDS = ("phase", "curve")
@@ -270,32 +271,36 @@ def _run_point(scene_toml: str, overrides: dict, path: str, t_min, analysis: dic
     failed = path.with_suffix(".failed")
     # the relaxed states of the points (and of the sweeps) beside this one
     relaxed = path.parent.parent / "relaxed"
+    stop = path.parent / STOP_FILE
     t0 = _time.perf_counter()
     status = "done"
     if failed.exists() and not retry_failed:
         return {"status": "failed", "message": failed.read_text().strip(), "wall": 0.0}
     if not path.exists():
-        from .checkpoint import checkpoint_path
+        from .checkpoint import RunInterrupted, checkpoint_path
 
+        if stop.exists():      # the sweep is stopping: not started
+            return {"status": "stopped", "time": None, "wall": 0.0}
         scene = scene_mod.loads(scene_toml, overrides)
         part = path.with_name(path.stem + ".part.nc")
         part.parent.mkdir(parents=True, exist_ok=True)
         ckpt = checkpoint_path(part)
         status = "ran"
+        kw = dict(progress=False, png=False, quiet=True, relaxed=relaxed, stop_file=stop)
         try:
             # an interrupted run: continue it from its checkpoint, also one stopped in
             # its relaxation (no .part.nc yet: the paper's relaxation is 2000 time units)
             if ckpt.exists():
                 try:
-                    run_scene(scene, part, resume=True, progress=False, png=False, quiet=True,
-                              relaxed=relaxed)
+                    run_scene(scene, part, resume=True, **kw)
                     status = "resumed"
                 except SceneError:   # checkpoint of another scene or unusable: start over
-                    run_scene(scene, part, force=True, progress=False, png=False, quiet=True,
-                              relaxed=relaxed)
+                    run_scene(scene, part, force=True, **kw)
             else:
-                run_scene(scene, part, force=True, progress=False, png=False, quiet=True,
-                          relaxed=relaxed)
+                run_scene(scene, part, force=True, **kw)
+        except RunInterrupted as exc:   # OUT/STOP: checkpointed, to resume next time
+            return {"status": "stopped", "time": exc.time,
+                    "wall": _time.perf_counter() - t0}
         except SimulationDiverged as exc:
             # the good frames stay readable (OUT/NAME.failed.nc) and the last good state
             # with them (OUT/NAME.failed.ckpt.npz): a run stopped late still says what
@@ -328,6 +333,23 @@ def _client(scheduler: str | None, workers: int):
     cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
                            dashboard_address=":0")
     return Client(cluster), cluster
+
+
+# OUT/STOP stops a sweep: every run checkpoints within STOP_STEPS steps and returns, the
+# runs not begun are not begun; the sweep then exits, and started again resumes them
+STOP_FILE = "STOP"
+
+
+STOP_STEPS = StopOnSignal.STOP_FILE_EVERY
+
+
+class SweepStopped(Exception):
+    """The sweep was stopped (``OUT/STOP``, SIGINT or SIGTERM) with ``left`` runs to do,
+    each checkpointed where it was."""
+
+    def __init__(self, left: int):
+        super().__init__(f"sweep stopped with {left} runs left")
+        self.left = left
 
 
 CSV_OBSERVABLES = ("rearrangement_rate", "deformation", "speed", "vicsek", "state")
@@ -531,6 +553,9 @@ def run(sweep: Sweep, scheduler: str | None = None, workers: int = 1,
     from dask.distributed import as_completed
 
     sweep.out.mkdir(parents=True, exist_ok=True)
+    stop = sweep.out / STOP_FILE
+    if stop.exists():       # the stop of an earlier sweep, or one asked for before it began
+        stop.unlink()
     points = sweep.points()
     def gone(point):   # neither a finished nor an interrupted run file: another machine
         path = sweep.run_path(point)
@@ -555,18 +580,43 @@ def run(sweep: Sweep, scheduler: str | None = None, workers: int = 1,
                                 priority=len(todo) - pos)
             futures[fut] = i
         done = len(results)
-        for n, fut in enumerate(as_completed(futures), done + 1):
+        stopped = 0
+        pending = as_completed(futures)
+        while True:
+            try:
+                fut = next(pending)
+            except StopIteration:
+                break
+            except KeyboardInterrupt:      # SIGINT, or SIGTERM by the command line
+                if stop.exists():          # a second one: no waiting
+                    raise
+                stop.touch()
+                log(f"stopping: each run writes a checkpoint within {STOP_STEPS} steps "
+                    f"({stop} asks them to; again to stop at once)")
+                continue
             i = futures[fut]
             res = fut.result()
+            name = sweep.run_path(points[i]).name
+            if res["status"] == "stopped":
+                stopped += 1
+                if res.get("time") is not None:
+                    log(f"[stopped] {name} at t = {res['time']:g} (checkpointed)")
+                continue
+            done += 1
             results[i] = _keep_history(res, committed.get(i), sweep.where_keys)
             write_csv(sweep, results, kept=table)
-            log(f"[{n}/{len(points)}] {sweep.run_path(points[i]).name}: {res['status']}"
+            log(f"[{done}/{len(points)}] {name}: {res['status']}"
                 + (f" {res.get('state', '')} ({res['wall']:.1f} s)"
                    if res["status"] != "failed" else f": {res.get('message', '')}"))
     finally:
         client.close()
         if cluster is not None:
             cluster.close()
+    if stopped:
+        stop.unlink(missing_ok=True)
+        log(f"stopped: {len(points) - done} runs left (their checkpoints resume them: run "
+            "the sweep again)")
+        raise SweepStopped(len(points) - done)
     ds = combine(sweep, [results[i] for i in range(len(points))])
     path = sweep.out / "observables.nc"
     tmp = path.with_name("observables.part.nc")
@@ -700,11 +750,22 @@ def _cmd(args):
         sweep = replace(sweep, csv=Path(args.csv))
     from .outputlock import OutputLock
 
+    import signal
+
+    def term(signum, frame):       # SIGTERM as Ctrl-C: the runs checkpoint and stop
+        raise KeyboardInterrupt
+
+    old = signal.signal(signal.SIGTERM, term)
     # one sweep per run directory: a second one exits 2 before it submits any run
-    with OutputLock(sweep.out / "observables.nc"):
-        print(f"sweep {sweep.name}: {n} runs into {sweep.out}")
-        run(sweep, scheduler=args.scheduler, workers=args.workers,
-            retry_failed=args.retry_failed, plots=not args.no_plot)
+    try:
+        with OutputLock(sweep.out / "observables.nc"):
+            print(f"sweep {sweep.name}: {n} runs into {sweep.out}")
+            run(sweep, scheduler=args.scheduler, workers=args.workers,
+                retry_failed=args.retry_failed, plots=not args.no_plot)
+    except SweepStopped:
+        return 130
+    finally:
+        signal.signal(signal.SIGTERM, old)
     return 0
 
 

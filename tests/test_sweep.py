@@ -429,3 +429,86 @@ def test_runs_that_relax_alike_are_not_started_together(tmp_path):
     ckpt.parent.mkdir(parents=True)
     ckpt.write_bytes(b"")
     assert sweep_mod.submission_order(sw, [0, 1, 2, 3]) == [3, 0, 2, 1]
+
+
+def test_a_stop_file_checkpoints_the_runs_and_the_sweep_resumes_them(sweep_file, tmp_path):
+    """OUT/STOP (which SIGINT and SIGTERM write): the running run checkpoints within ten
+    steps and the one not begun is not begun; the sweep raises SweepStopped, removes the
+    file and records neither; run again, it finishes both, the stopped one bit for bit
+    the run never stopped."""
+    import threading
+    import time
+
+    import netCDF4
+
+    from spectralcells.runner import run_scene
+
+    p = tmp_path / "long.toml"
+    p.write_text(SWEEP.replace('"time.duration" = 12', '"time.duration" = 400'))
+    out = tmp_path / "runs"
+    sw = sweep_mod.load(p, out=str(out))
+    first = sw.run_path(sw.points()[0])
+    part = first.with_name(first.stem + ".part.nc")
+
+    def stop_when_running():
+        t0 = time.monotonic()
+        while not part.exists() and time.monotonic() - t0 < 60:
+            time.sleep(0.005)
+        (out / sweep_mod.STOP_FILE).touch()
+
+    threading.Thread(target=stop_when_running, daemon=True).start()
+    logs = []
+    with pytest.raises(sweep_mod.SweepStopped) as exc:
+        sweep_mod.run(sw, workers=1, plots=False, log=logs.append)
+    assert exc.value.left == 2
+    assert not (out / sweep_mod.STOP_FILE).exists()
+    assert part.exists() and not first.exists()
+    assert any(m.startswith("[stopped] ") and "checkpointed" in m for m in logs), logs
+    second = sw.run_path(sw.points()[1])
+    assert not second.with_name(second.stem + ".part.nc").exists()     # not begun
+    assert _csv_rows(out / "two.csv") == []
+    sweep_mod.run(sw, workers=1, plots=False, log=logs.append)
+    alone = tmp_path / "alone.nc"
+    run_scene(sw.scene(sw.points()[0]), alone, progress=False, png=False, quiet=True)
+    with netCDF4.Dataset(first) as a, netCDF4.Dataset(alone) as b:
+        assert np.array_equal(a["phi"][:], b["phi"][:])
+        assert np.array_equal(a["com_x"][:], b["com_x"][:])
+
+
+def _csv_rows(path):
+    import csv
+
+    if not path.exists():
+        return []
+    with open(path, newline="") as fh:
+        return list(csv.DictReader(fh))
+
+
+def test_sigterm_to_the_sweep_command_stops_it_with_a_checkpoint(tmp_path):
+    """``kill PID`` of ``spectralcells sweep``: exit 130, the running run checkpointed
+    (the dask workers are never signalled: the command asks them through OUT/STOP)."""
+    import os
+    import signal
+    import subprocess
+    import sys
+    import time
+    from pathlib import Path
+
+    from spectralcells.checkpoint import checkpoint_path
+
+    p = tmp_path / "long.toml"
+    p.write_text(SWEEP.replace('"time.duration" = 12', '"time.duration" = 2000'))
+    out = tmp_path / "runs"
+    part = out / "alpha=0_zeta=0.part.nc"
+    env = dict(os.environ, PYTHONPATH=str(Path(__file__).parents[1]))
+    proc = subprocess.Popen([sys.executable, "-m", "spectralcells", "sweep", str(p),
+                             "--out", str(out), "--no-plot"], env=env,
+                            stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    t0 = time.monotonic()
+    while not part.exists() and time.monotonic() - t0 < 120 and proc.poll() is None:
+        time.sleep(0.05)
+    proc.send_signal(signal.SIGTERM)
+    text, _ = proc.communicate(timeout=120)
+    assert proc.returncode == 130, text
+    assert "stopping: each run writes a checkpoint" in text and "[stopped]" in text, text
+    assert checkpoint_path(part).exists() and not (out / "STOP").exists()
