@@ -30,8 +30,13 @@ runs=$(ls out/sweeps/fig2c_local/seed=*_zeta=0_alpha=*.nc \
 for s in fig2d_local fig2c_local_brownian zeta_line_local_polar size_local_800 \
          zeta_line_box; do sweep $s "$@"; done
 # the rigid zeta = 0.06 lines (Figs. 4d, 5b, 5d), now that the range check follows a
-# squeezed cell's bulk value (runs/RESULTS.md, "The zeta = 0.06 lines"); the local
-# formulation loses cells there and has no such lines
-for s in alpha_line_zeta0.06 omega_line; do sweep $s "$@"; done
+# squeezed cell's bulk value (runs/RESULTS.md, "The zeta = 0.06 lines")
+for s in alpha_line_zeta0.06 alpha_line_zeta0.06_w64 omega_line; do sweep $s "$@"; done
+# the local formulation at zeta = 0.06 (and 0.04) on the grid it needs there, h = 0.5 at
+# dt = 0.25 (docs/numerics.md, "Sub-steps"): about 1.5 hours a run; the two sweeps share
+# each seed's relaxation (out/sweeps/relaxed/, spectralcells/relaxed.py)
+for s in alpha_line_local_zeta0.06_h05_dt0.25 zeta_line_local_strong_h05; do
+    sweep $s "$@"
+done
 # the D_pol run the ringing check stopped before its floor for jammed layers existed
 sweep zeta_line_local_dpol --retry-failed "$@"
