@@ -21,6 +21,7 @@ from __future__ import annotations
 import hashlib
 import os
 import tempfile
+import zipfile
 from dataclasses import replace
 from functools import lru_cache
 from pathlib import Path
@@ -74,8 +75,11 @@ def load(directory, scene):
     path = _path(directory, scene)
     if not path.is_file():
         return None
-    with np.load(path) as z:
-        return z["phih"], (z["origin"] if "origin" in z.files else None)
+    try:
+        with np.load(path) as z:
+            return z["phih"], (z["origin"] if "origin" in z.files else None)
+    except (OSError, ValueError, KeyError, zipfile.BadZipFile):
+        return None        # unreadable: the run relaxes again and writes it anew
 
 
 def save(directory, scene, phih, origin) -> Path:

@@ -5,6 +5,7 @@ checkpoints, guards) is an observer (:mod:`spectralcells.observers`).
 """
 from __future__ import annotations
 
+import warnings
 from dataclasses import dataclass, field, replace
 
 import numpy as np
@@ -364,7 +365,11 @@ def initial_state(scene, sim: Simulation | None = None, relax_observers=(),
                              relax_observers)
             kept = (st.phih, st.origin)
             if relaxed is not None:
-                _relaxed.save(relaxed, scene, *kept)
+                try:
+                    _relaxed.save(relaxed, scene, *kept)
+                except OSError as exc:    # a cache only: the run goes on without it
+                    warnings.warn(f"the relaxed state was not kept in {str(relaxed)!r}: "
+                                  f"{exc.strerror or exc}", stacklevel=2)
         phih, origin = geo.from_relaxation(*kept)
     theta = rel.theta
     if theta is None:

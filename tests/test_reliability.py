@@ -277,6 +277,40 @@ def test_a_relaxation_at_its_own_step_is_that_of_a_run_at_that_step():
     assert sim.integrator.dt == 0.25
 
 
+def test_a_relaxed_state_kept_or_not_the_run_is_the_same(tmp_path):
+    """A directory of relaxed states is a cache: an entry written and read back gives
+    the time-0 state of the run that relaxed itself, bit for bit; a damaged entry is
+    relaxed again, and a directory that cannot be written is a warning, not a stop."""
+    from spectralcells import relaxed
+
+    from spectralcells.simulation import Observer
+
+    class Steps(Observer):
+        n = 0
+
+        def __call__(self, frame):
+            Steps.n += 1
+
+    s = make_scene(RELAX_SCENE, **{"cells.relax": 5.0})
+    _, want = initial_state(s)
+    d = tmp_path / "relaxed"
+    for relaxes in (True, False):            # written, then read instead of relaxing
+        Steps.n = 0
+        _, got = initial_state(s, relax_observers=[Steps()], relaxed=d)
+        assert (Steps.n >= s.relax_steps) == relaxes and (Steps.n == 0) != relaxes
+        assert np.array_equal(got.phih, want.phih)
+        assert np.array_equal(got.theta, want.theta)
+    (entry,) = d.glob("*.npz")
+    entry.write_bytes(b"not an npz")
+    _, got = initial_state(s, relaxed=d)
+    assert np.array_equal(got.phih, want.phih) and relaxed.load(d, s) is not None
+    blocked = tmp_path / "a file"
+    blocked.write_text("")
+    with pytest.warns(UserWarning, match="relaxed state was not kept"):
+        _, got = initial_state(s, relaxed=blocked)
+    assert np.array_equal(got.phih, want.phih)
+
+
 def test_finished_run_extends_with_resume_like_a_longer_run(tmp_path):
     text = SCENE.replace("duration = 300", "duration = 10").replace("scheme = \"sbdf2\"",
                                                                    "scheme = \"cnab2\"")
