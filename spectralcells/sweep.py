@@ -523,7 +523,8 @@ def _keep_history(res: dict, row: dict | None, where_keys=()) -> dict:
 
 def submission_order(sweep: Sweep, indices: list[int]) -> list[int]:
     """The runs ``indices`` (of :meth:`Sweep.points`) in the order the workers take
-    them: interrupted runs first (a checkpoint to continue), then the first run of each
+    them: complete ones first (they are only analysed), interrupted runs next (a
+    checkpoint to continue), then the first run of each
     relaxation (:mod:`spectralcells.relaxed`), then the second of each, and so on, in
     grid order within each: runs that would relax alike do not start at once, and the
     later ones read the first one's relaxed state."""
@@ -534,6 +535,9 @@ def submission_order(sweep: Sweep, indices: list[int]) -> list[int]:
     rank, seen = {}, {}
     for i in indices:
         path = sweep.run_path(points[i])
+        if path.exists():          # complete: only analysed, it relaxes nothing
+            rank[i] = -2
+            continue
         if checkpoint_path(path.with_name(path.stem + ".part.nc")).exists():
             rank[i] = -1
             continue

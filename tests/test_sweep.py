@@ -415,7 +415,8 @@ def test_the_points_of_a_seed_share_one_relaxation_bit_for_bit(sweep_file, tmp_p
 
 def test_runs_that_relax_alike_are_not_started_together(tmp_path):
     """seed x alpha: the two seeds' first runs go first (each relaxes its layer), their
-    second runs after, reading those relaxations; an interrupted run before all."""
+    second runs after, reading those relaxations; an interrupted run before them, a
+    complete one (only analysed) before all, and it counts for no relaxation."""
     from spectralcells.checkpoint import checkpoint_path
 
     p = tmp_path / "s.toml"
@@ -429,6 +430,9 @@ def test_runs_that_relax_alike_are_not_started_together(tmp_path):
     ckpt.parent.mkdir(parents=True)
     ckpt.write_bytes(b"")
     assert sweep_mod.submission_order(sw, [0, 1, 2, 3]) == [3, 0, 2, 1]
+    # a complete run relaxes nothing: seed 1's other run is then the first to relax it
+    sw.run_path(sw.points()[0]).write_bytes(b"")
+    assert sweep_mod.submission_order(sw, [0, 1, 2, 3]) == [0, 3, 1, 2]
 
 
 def test_a_stop_file_checkpoints_the_runs_and_the_sweep_resumes_them(sweep_file, tmp_path):
