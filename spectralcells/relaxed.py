@@ -11,9 +11,9 @@ the initial file's bytes for ``cells.init = "file"``, and a digest of the packag
 source, so that a changed kernel never reuses a state the old one computed. A run
 that finds its key continues from the stored state exactly as from its own relaxation.
 
-Entries are small against a run's output (the fields of one state: 4 MB for the
-paper's layer on windows of 32, 90 MB on the whole box at half its spacing) and are
-written atomically (a file renamed into place), so two workers that relax the same
+Entries are small against a run's output (the spectra of one state: 2 MB for the
+paper's layer on windows of 32, 4.5 MB on windows of 48, 44 MB on the whole box at half
+its spacing in single precision) and are written atomically (a file renamed into place), so two workers that relax the same
 layer at once both write the same bytes and a reader never sees half an entry.
 """
 from __future__ import annotations
@@ -93,6 +93,7 @@ def save(directory, scene, phih, origin) -> Path:
     try:
         with os.fdopen(fd, "wb") as f:
             np.savez(f, **arrays)
+        os.chmod(tmp, 0o644)      # as any other output (mkstemp's file is the owner's)
         os.replace(tmp, path)
     except BaseException:
         Path(tmp).unlink(missing_ok=True)
