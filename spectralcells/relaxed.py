@@ -23,7 +23,6 @@ import os
 import tempfile
 import zipfile
 from dataclasses import replace
-from functools import lru_cache
 from pathlib import Path
 
 import numpy as np
@@ -45,14 +44,24 @@ def relaxation_scene(scene):
         guards=scene_mod.Guards())
 
 
-@lru_cache(maxsize=1)
-def source_digest() -> str:
-    """sha256 of the package's Python source, file by file in name order."""
+def _digest_files() -> str:
     h = hashlib.sha256()
     for f in sorted(Path(__file__).parent.glob("*.py")):
         h.update(f.name.encode())
         h.update(f.read_bytes())
     return h.hexdigest()
+
+
+# read when this module is imported, with spectralcells.simulation and the numerical
+# modules it imports, not when a relaxation ends: a source edited while a long run goes
+# on is not the code that run computed with
+_SOURCE_DIGEST = _digest_files()
+
+
+def source_digest() -> str:
+    """sha256 of the package's Python source, file by file in name order, as it was
+    when the package's numerics were imported."""
+    return _SOURCE_DIGEST
 
 
 def key(scene) -> str:

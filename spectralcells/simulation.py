@@ -11,6 +11,7 @@ from dataclasses import dataclass, field, replace
 import numpy as np
 
 from . import initial, physics, polarity
+from . import relaxed as _relaxed
 from .grid import Grid
 from .model import CellLayer, Rates
 from .timestepping import History, IMEXScheme, Integrator, get_scheme
@@ -350,8 +351,6 @@ def initial_state(scene, sim: Simulation | None = None, relax_observers=(),
     so that observers can see it); the result is the same bit for bit. ``relaxed``: a
     directory of relaxed states (:mod:`spectralcells.relaxed`): the relaxation is
     read from it when it holds this scene's, and written to it when it did not."""
-    from . import relaxed as _relaxed
-
     sim = sim or Simulation(scene)
     geo = sim.geometry
     rel = relaxation if relaxation is not None else start_relaxation(scene, geo)
