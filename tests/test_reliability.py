@@ -235,20 +235,26 @@ def test_sigkill_in_a_relaxation_at_its_own_step_resumes_bit_identical(tmp_path_
     _resume_matches(scene_file, out, ref)
 
 
+def _relaxed_after_a_stop(scene, step):
+    """``(sim, state)``: ``scene``'s relaxation stopped at relaxation step ``step`` (an
+    observer raising there), then continued from where it stopped to time 0."""
+    from conftest import StopAt, Stopped
+    from spectralcells.simulation import start_relaxation
+
+    sim = Simulation(scene)
+    rel = start_relaxation(scene, sim.geometry)
+    with pytest.raises(Stopped):
+        initial_state(scene, sim, [StopAt(step)], relaxation=rel)
+    assert rel.state.step == step
+    return initial_state(scene, sim, relaxation=rel)
+
+
 def test_relaxation_checkpoint_round_trip_continues_exactly():
     """In-process: relaxation interrupted at any step and continued from its saved
     state (with the run's generator after placement) gives the same time-0 state."""
     s = make_scene(RELAX_SCENE, **{"cells.relax": 10.0})
-    from spectralcells.simulation import start_relaxation
     _, whole = initial_state(s)
-    sim = Simulation(s)
-    rel = start_relaxation(s, sim.geometry)
-    from conftest import StopAt, Stopped
-
-    with pytest.raises(Stopped):
-        initial_state(s, sim, [StopAt(17)], relaxation=rel)
-    assert rel.state.step == 17
-    _, resumed = initial_state(s, sim, relaxation=rel)
+    _, resumed = _relaxed_after_a_stop(s, 17)
     assert np.array_equal(resumed.phih, whole.phih)
     assert np.array_equal(resumed.theta, whole.theta)
     assert np.array_equal(resumed.rng.standard_normal(4), whole.rng.standard_normal(4))
@@ -263,15 +269,7 @@ def test_a_relaxation_at_its_own_step_is_that_of_a_run_at_that_step():
                                       "cells.relax_dt": 0.5})
     assert fine.relax_steps == coarse.relax_steps == 20
     _, want = initial_state(coarse)
-    sim = Simulation(fine)
-    from spectralcells.simulation import start_relaxation
-    from conftest import StopAt, Stopped
-
-    rel = start_relaxation(fine, sim.geometry)
-    with pytest.raises(Stopped):
-        initial_state(fine, sim, [StopAt(7)], relaxation=rel)
-    assert rel.state.step == 7
-    _, got = initial_state(fine, sim, relaxation=rel)
+    sim, got = _relaxed_after_a_stop(fine, 7)
     assert np.array_equal(got.phih, want.phih)
     assert np.array_equal(got.theta, want.theta)
     assert sim.integrator.dt == 0.25
