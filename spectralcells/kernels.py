@@ -452,6 +452,18 @@ def _add_pair_terms(T, p, c, f, gx, gy, q, r):
 
 
 @_jit
+def _new_pair(slot, pa, pb, T, lo, hi, p):
+    """Enter the pair ``lo < hi`` as pair ``p`` of :func:`pair_stiffness`'s list, its
+    terms zero."""
+    slot[lo, hi] = p
+    pa[p] = lo
+    pb[p] = hi
+    T[p, 0] = 0.0
+    T[p, 1] = 0.0
+    T[p, 2] = 0.0
+
+
+@_jit
 def pair_stiffness(phi, cnt, occ, c, hx, hy, slot, pa, pb, T, oy, ox):
     """For every pair ``a < b`` of cells covering a common point (``cnt, occ`` of
     :func:`cover_points`): ``T[p] = c sum phi_a phi_b (phi_a + phi_b) grad phi_a (x)
@@ -489,12 +501,7 @@ def pair_stiffness(phi, cnt, occ, c, hx, hy, slot, pa, pb, T, oy, ox):
                             overflow = True
                             continue
                         p = npair
-                        slot[lo, hi] = p
-                        pa[p] = lo
-                        pb[p] = hi
-                        T[p, 0] = 0.0
-                        T[p, 1] = 0.0
-                        T[p, 2] = 0.0
+                        _new_pair(slot, pa, pb, T, lo, hi, p)
                         npair += 1
                     _add_pair_terms(T, p, c, f, gx, gy, q, r)
     for p in range(npair):
@@ -585,12 +592,7 @@ def _merge_band_pairs(la, lb, lT, lcount, slot, pa, pb, T):
                     overflow = True
                     continue
                 p = npair
-                slot[lo, hi] = p
-                pa[p] = lo
-                pb[p] = hi
-                T[p, 0] = 0.0
-                T[p, 1] = 0.0
-                T[p, 2] = 0.0
+                _new_pair(slot, pa, pb, T, lo, hi, p)
                 npair += 1
             T[p, 0] += lT[bb, e, 0]
             T[p, 1] += lT[bb, e, 1]
