@@ -280,19 +280,35 @@ def t_throughput_all(results):
     return table(["scheme", "coupling", "dtype", "dt", "error", "CoM error"], out)
 
 
-def t_step_profile(results):
+def t_step_profile(results, name="step_profile.csv", least=0.05):
     """step_profile.csv: the windowed step's functions at one and at two threads, those
-    above 0.05 ms at either, the whole step first and the unattributed rest last."""
-    rows = read_csv(results, "step_profile.csv")
+    above ``least`` ms at either, the whole step first and the unattributed rest last
+    (``name``: another profile's file, the box's)."""
+    rows = read_csv(results, name)
     out = []
     for r in rows:
         a, b = num(r["ms_1"]), num(r["ms_2"])
         first_or_last = r is rows[0] or r is rows[-1]
-        if first_or_last or max(a, b) >= 0.05:
+        if first_or_last or max(a, b) >= least:
             out.append([r["function"], f"{a:.3f}", f"{b:.3f}",
                         f"{num(r['speedup']):.2f}x" if r["speedup"] and r is not rows[-1]
                         else ""])
     return table(["function", "ms/step, 1 thread", "ms/step, 2 threads", "speed-up"], out)
+
+
+def t_fft_threads(results):
+    """fft_threads*.csv (one file a sitting): a batch's forward-inverse pair on one
+    thread, on FFTW's two and as two one-thread halves at once."""
+    out = []
+    for path in sorted(results.glob("fft_threads*.csv")):
+        sitting = path.stem.replace("fft_threads", "").lstrip("_") or "run1"
+        for r in read_csv(results, path.name):
+            out.append([sitting, r["geometry"], f"{r['cells']} x {r['side']}^2",
+                        f"{num(r['ms_one_thread']):.2f}", f"{num(r['ms_fftw_two_threads']):.2f}",
+                        f"{num(r['ms_two_halves']):.2f}", f"{num(r['speedup_fftw']):.2f}x",
+                        f"{num(r['speedup_halves']):.2f}x"])
+    return table(["sitting", "geometry", "batch", "ms, 1 thread", "ms, FFTW's 2 threads",
+                  "ms, two halves at once", "FFTW's 2 threads", "two halves"], out)
 
 
 def t_output_cost(results):
@@ -758,6 +774,9 @@ TABLES = {
     "throughput-windows": t_throughput_windows,
     "throughput-stabilised": t_throughput_stabilised,
     "step-profile": t_step_profile,
+    "step-profile-union": lambda results: t_step_profile(results, "step_profile_union.csv"),
+    "step-profile-box": lambda results: t_step_profile(results, "step_profile_box.csv", 0.1),
+    "fft-threads": t_fft_threads,
     "output-cost": t_output_cost,
     "windows-stats": t_windows_stats,
     "stability-implicit": t_stability_implicit,

@@ -204,3 +204,22 @@ def test_refined_spectra_are_the_same_fields_on_a_finer_grid():
     assert f.max() < 1.02 and f.min() > -0.02
     # the finer grid's own transform gives back the padded spectra
     np.testing.assert_allclose(fine.rfft2(f), refined(phih), atol=1e-9)
+
+
+def test_the_step_profile_lists_the_passes_that_only_two_threads_run():
+    """At two threads the point cover is a pass of its own that one thread does inside
+    the local rate: the table lists it and leaves nothing unattributed (it had read the
+    two-thread-only passes as "the rest")."""
+    import step_profile
+
+    one = {"step": 10.0, "kernels:local_rate": 6.0, "model:_fields": 4.0}
+    many = {"step": 6.5, "kernels:local_rate": 3.0, "model:_fields": 2.5,
+            "kernels:cover": 1.0}
+    rows = step_profile.profile_rows(one, many, 2)
+    by_name = {r["function"]: r for r in rows}
+    cover = by_name["kernels:cover (one thread: inside kernels:local_rate)"]
+    assert (cover["ms_1"], cover["ms_2"], cover["speedup"]) == ("0.000", "1.000", "")
+    assert rows[0]["function"] == "whole step (wall)" and rows[0]["speedup"] == "1.54"
+    assert rows[-1]["function"].startswith("the rest")
+    assert (rows[-1]["ms_1"], rows[-1]["ms_2"]) == ("0.000", "0.000")
+    assert [r["function"] for r in rows[1:3]] == ["kernels:local_rate", "model:_fields"]

@@ -30,7 +30,7 @@ sys.path.insert(0, str(HERE.parent))
 from _common import RESULTS, write_rows  # noqa: E402
 
 
-def profile_one(steps: int, threads: int, sets) -> dict:
+def profile_one(steps: int, threads: int, sets, geometry: str = "windows") -> dict:
     """``{function: ms per step}`` of the timed steps, and ``"step"``: wall ms/step."""
     import time
 
@@ -41,14 +41,15 @@ def profile_one(steps: int, threads: int, sets) -> dict:
     from spectralcells.simulation import Simulation, fields_to_state
 
     ov = {"numerics.threads": threads, "numerics.dtype": "float64", "cells.relax": 0.0,
-          "guards.every": 0, "guards.accuracy_every": 0, "numerics.window": 32.0,
-          "time.dt": 1.0}
+          "guards.every": 0, "guards.accuracy_every": 0,
+          "numerics.window": 32.0 if geometry == "windows" else 0.0, "time.dt": 1.0}
     ov.update(scene_mod.parse_override(s) for s in sets)
     scene = scene_mod.load(ab_step.ROOT / "runs" / "paper.toml", ov)
     sim = Simulation(scene)
-    with np.load(ab_step.state_file("windows")) as f:
+    with np.load(ab_step.state_file(geometry)) as f:
         state = fields_to_state(sim.cell_grid, f["phi"], f["theta"], np.random.default_rng(1))
-        state.origin = f["origin"].copy()
+        if geometry == "windows":
+            state.origin = f["origin"].copy()
     for _ in range(3):
         state = sim.advance(state, sim.evaluate(state))
     prof = cProfile.Profile()
@@ -63,6 +64,13 @@ def profile_one(steps: int, threads: int, sets) -> dict:
         out_key = key(path, name)
         out[out_key] = out.get(out_key, 0.0) + 1e3 * tottime / steps
     return out
+
+
+# the passes of their own that several threads run for a sum over cells, and the pass
+# that one thread does each of them in (spectralcells.kernels.Kernels)
+INSIDE_AT_ONE = {"kernels:cover": "kernels:local_rate",
+                 "kernels:stress": "kernels:prepare_spectra",
+                 "kernels:sum": "the step's update"}
 
 
 def key(path: str, name: str) -> str:
@@ -80,50 +88,67 @@ def key(path: str, name: str) -> str:
     return f"{Path(path).stem}:{name}"
 
 
+def profile_rows(one: dict, many: dict, threads: int) -> list[dict]:
+    """The table's rows from two profiles (``{function: ms per step}``, ``"step"`` the
+    wall time): the whole step, every function of either profile by its larger time,
+    and what neither attributes. At ``threads`` some sums over cells run as passes of
+    their own (:data:`INSIDE_AT_ONE`) that one thread does inside another pass, so they
+    are in the second profile only."""
+    names = sorted((k for k in set(one) | set(many) if k != "step"),
+                   key=lambda k: -max(one.get(k, 0.0), many.get(k, 0.0)))
+    col = f"ms_{threads}"
+
+    def row(name, m1, mt):
+        return {"function": name, "ms_1": f"{m1:.3f}", col: f"{mt:.3f}",
+                "speedup": f"{m1 / mt:.2f}" if m1 > 0 and mt > 0 else ""}
+
+    rows = [row("whole step (wall)", one["step"], many["step"])]
+    for k in names:
+        name = k if k not in INSIDE_AT_ONE else f"{k} (one thread: inside {INSIDE_AT_ONE[k]})"
+        rows.append(row(name, one.get(k, 0.0), many.get(k, 0.0)))
+    rest = row("the rest (Python, numpy, the profiler)",
+               one["step"] - sum(one.get(k, 0.0) for k in names),
+               many["step"] - sum(many.get(k, 0.0) for k in names))
+    rest["speedup"] = ""
+    return rows + [rest]
+
+
 def main(argv=None) -> int:
     p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     p.add_argument("--steps", type=int, default=100)
     p.add_argument("--threads", type=int, default=2, help="the count against one")
     p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE")
+    p.add_argument("--geometry", choices=("windows", "box"), default="windows",
+                   help="windows of 32 or the whole box")
     p.add_argument("--top", type=int, default=15, help="rows printed")
     p.add_argument("--csv", help="write the rows (function, ms/step at each thread count)")
     p.add_argument("--one", type=int, help=argparse.SUPPRESS)   # internal: one process
     a = p.parse_args(argv)
     if a.one is not None:
-        print(json.dumps(profile_one(a.steps, a.one, a.set)))
+        print(json.dumps(profile_one(a.steps, a.one, a.set, a.geometry)))
         return 0
     print(f"# load average {os.getloadavg()[0]:.2f}, {os.cpu_count()} CPUs", flush=True)
     import ab_step
-    ab_step.state_file("windows")   # made once here, before the timed processes
+    ab_step.state_file(a.geometry)   # made once here, before the timed processes
     res = {}
     for t in (1, a.threads):
         env = dict(os.environ, NUMBA_NUM_THREADS=str(t))
         if t == 1:
             env["OMP_NUM_THREADS"] = "1"
         out = subprocess.run([sys.executable, str(HERE), "--one", str(t), "--steps",
-                              str(a.steps)] + [x for s in a.set for x in ("--set", s)],
+                              str(a.steps), "--geometry", a.geometry]
+                             + [x for s in a.set for x in ("--set", s)],
                              env=env, capture_output=True, text=True, check=True)
         res[t] = json.loads(out.stdout.splitlines()[-1])
     one, many = res[1], res[a.threads]
-    names = sorted((k for k in one if k != "step"), key=lambda k: -one[k])
-    rows = [{"function": "whole step (wall)", "ms_1": f"{one['step']:.3f}",
-             f"ms_{a.threads}": f"{many['step']:.3f}",
-             "speedup": f"{one['step'] / many['step']:.2f}"}]
-    for k in names:
-        m1, mt = one[k], many.get(k, float("nan"))
-        rows.append({"function": k, "ms_1": f"{m1:.3f}", f"ms_{a.threads}": f"{mt:.3f}",
-                     "speedup": f"{m1 / mt:.2f}" if mt > 0 else ""})
+    rows = profile_rows(one, many, a.threads)
     print(f"{'function':60s} {'ms, 1':>8s} {'ms, ' + str(a.threads):>8s} {'x':>6s}")
     for r in rows[:a.top + 1]:
         print(f"{r['function'][:60]:60s} {r['ms_1']:>8s} {r[f'ms_{a.threads}']:>8s} "
               f"{r['speedup']:>6s}")
-    rest1 = one["step"] - sum(one[k] for k in names)
-    restt = many["step"] - sum(many.get(k, 0.0) for k in names)
-    print(f"{'the rest (Python, numpy, the profiler)':60s} {rest1:8.3f} {restt:8.3f}")
+    rest = rows[-1]
+    print(f"{rest['function']:60s} {rest['ms_1']:>8s} {rest[f'ms_{a.threads}']:>8s}")
     if a.csv:
-        rows.append({"function": "the rest (Python, numpy, the profiler)",
-                     "ms_1": f"{rest1:.3f}", f"ms_{a.threads}": f"{restt:.3f}",
-                     "speedup": f"{rest1 / restt:.2f}" if restt > 0 else ""})
         print(f"wrote {write_rows(a.csv, rows)}")
     return 0
 
