@@ -8,7 +8,9 @@ the layer and the numerics, and not on the activity a sweep varies: every point 
 sweep's ``relaxed/``, beside its run directory), under a key that holds everything the
 relaxation reads: the scene with the keys it ignores reset (:func:`relaxation_scene`),
 the initial file's bytes for ``cells.init = "file"``, and a digest of the package's
-source, so that a changed kernel never reuses a state the old one computed. A run
+source (all of it but the modules no relaxation runs: the analysis, the plots, the
+sweeps' bookkeeping), so that a changed kernel never reuses a state the old one
+computed, while a changed plot or sweep keeps them. A run
 that finds its key continues from the stored state exactly as from its own relaxation.
 
 Entries are small against a run's output (the spectra of one state: 2 MB for the
@@ -44,9 +46,25 @@ def relaxation_scene(scene):
         guards=scene_mod.Guards())
 
 
+# modules that never run while a layer relaxes, so that editing them (the analysis of a
+# sweep, its plots, the sweep's own bookkeeping) keeps the states kept so far; every
+# other module of the package is in the digest, this one too (it reads the states).
+# tests/test_scene.py::test_no_module_left_out_of_the_digest_runs_in_a_relaxation
+# traces relaxations (both formulations, windows and the whole box, a checkpoint
+# resumed) and fails if one of these executes there.
+NOT_IN_RELAXATION = ("__main__", "analysis", "bench", "cli", "contacts", "datasets",
+                     "ncattrs", "outputlock", "plotting", "sweep")
+
+
+def digested_files() -> list[Path]:
+    """The package's source files the digest reads, in name order."""
+    return [f for f in sorted(Path(__file__).parent.glob("*.py"))
+            if f.stem not in NOT_IN_RELAXATION]
+
+
 def _digest_files() -> str:
     h = hashlib.sha256()
-    for f in sorted(Path(__file__).parent.glob("*.py")):
+    for f in digested_files():
         h.update(f.name.encode())
         h.update(f.read_bytes())
     return h.hexdigest()
@@ -59,8 +77,9 @@ _SOURCE_DIGEST = _digest_files()
 
 
 def source_digest() -> str:
-    """sha256 of the package's Python source, file by file in name order, as it was
-    when the package's numerics were imported."""
+    """sha256 of the package's Python source that a relaxation runs
+    (:func:`digested_files`), file by file in name order, as it was when the package's
+    numerics were imported."""
     return _SOURCE_DIGEST
 
 

@@ -105,3 +105,59 @@ def test_a_relaxed_state_is_keyed_by_what_the_relaxation_reads(monkeypatch):
                                "duration = 100\noutput_interval = 0.5\n")) == k
     monkeypatch.setattr(relaxed, "source_digest", lambda: "changed kernels")
     assert relaxed.key(base) != k
+
+
+@pytest.mark.parametrize("velocity", ["cell", "local"])
+@pytest.mark.parametrize("window", [0, 16])
+def test_no_module_left_out_of_the_digest_runs_in_a_relaxation(tmp_path, monkeypatch,
+                                                               velocity, window):
+    """The relaxed states' key digests the package's source but for the modules that
+    never run in a relaxation (``relaxed.NOT_IN_RELAXATION``): trace every Python call
+    of relaxations run as a sweep runs them (guards, checkpoints, a kept state written
+    and read again, a relaxation stopped and resumed from its checkpoint) and fail if
+    one of those modules executes there."""
+    import sys
+    from pathlib import Path
+
+    from conftest import TINY
+    from spectralcells import relaxed, runner, simulation
+    from spectralcells.checkpoint import RunInterrupted
+
+    package = Path(relaxed.__file__).parent
+    ran = set()
+
+    def profile(frame, event, arg):
+        if event == "call":
+            f = Path(frame.f_code.co_filename)
+            if f.parent == package:
+                ran.add(f.stem)
+
+    traced = simulation.initial_state
+
+    def initial_state(*args, **kw):
+        sys.setprofile(profile)
+        try:
+            return traced(*args, **kw)
+        finally:
+            sys.setprofile(None)
+
+    monkeypatch.setattr(simulation, "initial_state", initial_state)
+    scene = S.loads(TINY, {"cells.relax": 15.0, "cells.radius": 3.0, "time.duration": 1.0,
+                           "model.velocity": velocity, "numerics.window": float(window),
+                           "output.checkpoint_interval": 2.0, "guards.every": 2})
+    keep = tmp_path / "relaxed"
+    stop = tmp_path / "STOP"
+    stop.touch()               # stops the first relaxation at its tenth step
+    with pytest.raises(RunInterrupted):
+        runner.run_scene(scene, tmp_path / "a.nc", force=True, progress=False, png=False,
+                         quiet=True, relaxed=keep, stop_file=stop)
+    stop.unlink()
+    runner.run_scene(scene, tmp_path / "a.nc", resume=True, progress=False, png=False,
+                     quiet=True, relaxed=keep, stop_file=stop)
+    runner.run_scene(scene, tmp_path / "b.nc", force=True, progress=False, png=False,
+                     quiet=True, relaxed=keep)          # reads the kept state
+    assert len(list(keep.glob("*.npz"))) == 1
+    assert {"simulation", "model", "relaxed", "guards", "checkpoint"} <= ran
+    assert not ran & set(relaxed.NOT_IN_RELAXATION), ran & set(relaxed.NOT_IN_RELAXATION)
+    assert [f.stem for f in relaxed.digested_files()] == sorted(
+        f.stem for f in package.glob("*.py") if f.stem not in relaxed.NOT_IN_RELAXATION)
