@@ -1548,7 +1548,30 @@ def line_table(sweeps, x, xlabel):
     return t
 
 
+def t_compute(_):
+    """The compute each results file's runs took: their ``wall`` summed (one core
+    each); blank ``status``: the rows of a script, not of a sweep."""
+    out, total = [], 0.0
+    for p in sorted(RESULTS.glob("*.csv")):
+        rows = read(p.stem)
+        if not rows or "wall" not in rows[0]:
+            continue
+        count = defaultdict(int)
+        for r in rows:
+            st = r.get("status") or ""
+            count["copied" if st.startswith("copied") else st] += 1
+        hours = sum(num(r["wall"]) for r in rows if r["wall"]) / 3600.0
+        total += hours
+        out.append([f"`{p.name}`", str(len(rows)), str(count["ran"] + count["done"] + count[""]),
+                    str(count["resumed"]), str(count["failed"]), str(count["copied"]),
+                    f"{hours:.2f}"])
+    out.append(["all", "", "", "", "", "", f"{total:.1f}"])
+    return table(["results", "rows", "ran", "resumed", "stopped by a guard", "copied",
+                  "core-hours"], out)
+
+
 TABLES = {
+    "compute": t_compute,
     "zeta_line": t_zeta_line, "discrepancy": t_discrepancy, "fig4ab": t_fig4ab,
     "box_check": t_box_check, "box_check_local": t_box_check_local,
     "box_check_strong": t_box_check_strong, "dpol": t_dpol, "window_check": t_window_check,

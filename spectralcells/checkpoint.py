@@ -69,6 +69,9 @@ class Checkpoint:
     wisdom: tuple | None = None
     relaxation: Relaxation | None = None
     overrides: dict = field(default_factory=dict)
+    # wall seconds the run had computed when this was written, all its legs together
+    # (None: a checkpoint of a version that did not record it)
+    compute: float | None = None
 
     @property
     def phase(self) -> str:
@@ -98,10 +101,11 @@ def checksum(arrays) -> str:
 
 
 def save(path, scene, state: State, relaxation: Relaxation | None = None,
-         overrides: dict | None = None) -> Path:
+         overrides: dict | None = None, compute: float | None = None) -> Path:
     """Write ``state`` of a run of ``scene`` to ``path`` atomically; returns ``path``.
     ``relaxation``: ``state`` is that of this (unfinished) relaxation; ``overrides``:
-    the ``--set`` values ``scene`` was built with."""
+    the ``--set`` values ``scene`` was built with; ``compute``: the wall seconds the run
+    has taken so far, over all its legs (what a resumed run adds its own to)."""
     path = Path(path)
     arrays = {
         "format": np.int64(FORMAT),
@@ -115,6 +119,8 @@ def save(path, scene, state: State, relaxation: Relaxation | None = None,
         "phase": np.array("run" if relaxation is None else "relax"),
         "overrides": np.array(json.dumps(overrides or {})),
     }
+    if compute is not None:
+        arrays["compute_s"] = np.float64(compute)
     if relaxation is not None:
         arrays["run_rng"] = _rng_json(relaxation.rng)
         if relaxation.theta is not None:
@@ -166,6 +172,21 @@ def _fsync_dir(folder: Path) -> None:
         os.close(fd)
 
 
+def _compute(z) -> float | None:
+    return float(z["compute_s"]) if "compute_s" in z.files else None
+
+
+def compute_of(path) -> float | None:
+    """The wall seconds recorded in the checkpoint at ``path`` (:attr:`Checkpoint.compute`)
+    without reading its fields; ``None`` where it records none or cannot be read (then
+    :func:`load` says why, when the run resumes)."""
+    try:
+        with np.load(path, allow_pickle=False) as z:
+            return _compute(z)
+    except Exception:
+        return None
+
+
 def load(path) -> Checkpoint:
     """Read a checkpoint; a missing or damaged file is a :class:`SceneError`."""
     path = Path(path)
@@ -207,7 +228,7 @@ def load(path) -> Checkpoint:
                 raise ValueError("overrides is not a table")
             return Checkpoint(scene_toml=str(z["scene_toml"]), state=state,
                               wisdom=wisdom or None, relaxation=relaxation,
-                              overrides=overrides)
+                              overrides=overrides, compute=_compute(z))
     except SceneError:
         raise
     except Exception as exc:  # zip, key, json, value errors: all mean "damaged"
@@ -309,10 +330,13 @@ class Checkpointer(Observer):
     ``guard`` (a :class:`spectralcells.guards.DivergenceGuard`) is run on the frame
     first, so that a checkpoint never holds a state that a guard would reject.
     ``skip_step`` is a step already checkpointed (the one a resumed run starts from).
-    ``relaxation``: the frames are those of this relaxation (saved with it)."""
+    ``relaxation``: the frames are those of this relaxation (saved with it).
+    ``compute``: a function giving the wall seconds the run has taken so far, all its
+    legs (:attr:`Checkpoint.compute`), recorded with each checkpoint."""
 
     def __init__(self, path, scene, every: int, guard=None, skip_step: int | None = None,
-                 relaxation: Relaxation | None = None, overrides: dict | None = None):
+                 relaxation: Relaxation | None = None, overrides: dict | None = None,
+                 compute=None):
         self.path = Path(path)
         self.scene = scene
         self.every = every if every > 0 else 1 << 62
@@ -320,6 +344,7 @@ class Checkpointer(Observer):
         self.last_step = skip_step
         self.relaxation = relaxation
         self.overrides = overrides or {}
+        self.compute = compute
 
     def __call__(self, frame):
         self.save(frame)
@@ -329,7 +354,8 @@ class Checkpointer(Observer):
             return
         if self.guard is not None:
             self.guard.check(frame)
-        save(self.path, self.scene, frame.state, self.relaxation, self.overrides)
+        save(self.path, self.scene, frame.state, self.relaxation, self.overrides,
+             compute=self.compute() if self.compute is not None else None)
         self.last_step = frame.step
 
 

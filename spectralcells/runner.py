@@ -185,11 +185,19 @@ def _run_locked(scene, out: Path, force, progress, png, quiet, resume, checkpoin
     for line in _thread_warnings(scene):
         sys.stderr.write(f"spectralcells: warning: {line}\n")
 
+    # the wall seconds of the run's earlier legs (a resumed run's checkpoint records
+    # them), so that each checkpoint records what the whole run has taken
+    before = 0.0
+
+    def compute() -> float:
+        return before + (_time.perf_counter() - t0)
+
     with ck.StopOnSignal(stop_file=stop_file) as stop:
         relaxation = None
         if resume:
             saved = ck.load(ckpt_path)
             ck.check_compatible(saved, scene, ckpt_path)
+            before = saved.compute or 0.0
             overrides = {**saved.overrides, **overrides}
             relaxation = saved.relaxation
             if relaxation is None:
@@ -223,7 +231,7 @@ def _run_locked(scene, out: Path, force, progress, png, quiet, resume, checkpoin
                     ckpt_path, scene, scene.relaxation_scene().checkpoint_every,
                     guard=relax_guard,
                     skip_step=relaxation.state.step if resume else None, relaxation=relaxation,
-                    overrides=overrides)
+                    overrides=overrides, compute=compute)
             stop.save_with(relax_ckpt)
             relax_obs = ([relax_guard] if relax_guard else []) + (
                 [relax_ckpt] if relax_ckpt else []) + [stop]
@@ -248,7 +256,7 @@ def _run_locked(scene, out: Path, force, progress, png, quiet, resume, checkpoin
         if checkpoint:
             ckpt = ck.Checkpointer(ckpt_path, scene, scene.checkpoint_every, guard=guard,
                                    skip_step=state.step if resumed_run else None,
-                                   overrides=overrides)
+                                   overrides=overrides, compute=compute)
         stop.save_with(ckpt)
         writer = NetCDFWriter(out, scene, every=scene.output_every,
                               mode="a" if resumed_run else "w", guard=guard,

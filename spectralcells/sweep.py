@@ -261,7 +261,9 @@ def _run_point(scene_toml: str, overrides: dict, path: str, t_min, analysis: dic
     An interrupted run (a checkpoint, with the ``.part.nc`` it follows unless it was
     stopped in its relaxation) is resumed from the checkpoint. Returns the observables
     of :func:`spectralcells.analysis.summary` plus ``status`` (``ran``, ``resumed``,
-    ``done`` (found complete), ``failed``) and ``wall`` seconds."""
+    ``done`` (found complete), ``failed``) and ``wall`` seconds: a resumed run's earlier
+    legs too, as far as its checkpoint records them (its last checkpoint's time; none
+    before checkpoints recorded it)."""
     from . import analysis as an
     from . import scene as scene_mod
     from .observers import SimulationDiverged
@@ -273,11 +275,12 @@ def _run_point(scene_toml: str, overrides: dict, path: str, t_min, analysis: dic
     relaxed = path.parent.parent / "relaxed"
     stop = path.parent / STOP_FILE
     t0 = _time.perf_counter()
+    earlier = 0.0     # a resumed run's earlier legs, as its checkpoint records them
     status = "done"
     if failed.exists() and not retry_failed:
         return {"status": "failed", "message": failed.read_text().strip(), "wall": 0.0}
     if not path.exists():
-        from .checkpoint import RunInterrupted, checkpoint_path
+        from .checkpoint import RunInterrupted, checkpoint_path, compute_of
 
         if stop.exists():      # the sweep is stopping: not started
             return {"status": "stopped", "time": None, "wall": 0.0}
@@ -292,15 +295,17 @@ def _run_point(scene_toml: str, overrides: dict, path: str, t_min, analysis: dic
             # its relaxation (no .part.nc yet: the paper's relaxation is 2000 time units)
             if ckpt.exists():
                 try:
+                    earlier = compute_of(ckpt) or 0.0
                     run_scene(scene, part, resume=True, **kw)
                     status = "resumed"
                 except SceneError:   # checkpoint of another scene or unusable: start over
+                    earlier = 0.0
                     run_scene(scene, part, force=True, **kw)
             else:
                 run_scene(scene, part, force=True, **kw)
         except RunInterrupted as exc:   # OUT/STOP: checkpointed, to resume next time
             return {"status": "stopped", "time": exc.time,
-                    "wall": _time.perf_counter() - t0}
+                    "wall": earlier + _time.perf_counter() - t0}
         except SimulationDiverged as exc:
             # the good frames stay readable (OUT/NAME.failed.nc) and the last good state
             # with them (OUT/NAME.failed.ckpt.npz): a run stopped late still says what
@@ -313,12 +318,12 @@ def _run_point(scene_toml: str, overrides: dict, path: str, t_min, analysis: dic
                     message = message.replace(str(src), str(dst))
             failed.write_text(f"{message}\n")
             return {"status": "failed", "message": message,
-                    "wall": _time.perf_counter() - t0}
+                    "wall": earlier + _time.perf_counter() - t0}
         part.rename(path)
         ckpt.unlink(missing_ok=True)   # the run is complete: nothing left to resume
         failed.unlink(missing_ok=True)
     res = an.summary(path, t_min=t_min, **analysis)
-    res.update(status=status, wall=_time.perf_counter() - t0)
+    res.update(status=status, wall=earlier + _time.perf_counter() - t0)
     return res
 
 

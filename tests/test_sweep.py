@@ -516,3 +516,54 @@ def test_sigterm_to_the_sweep_command_stops_it_with_a_checkpoint(tmp_path):
     assert proc.returncode == 130, text
     assert "stopping: each run writes a checkpoint" in text and "[stopped]" in text, text
     assert checkpoint_path(part).exists() and not (out / "STOP").exists()
+
+
+def test_a_resumed_run_counts_the_compute_of_its_earlier_legs(sweep_file, tmp_path):
+    """Each checkpoint records the wall seconds the run has taken, all its legs: a run
+    resumed from it adds its own, and the sweep's ``wall`` is the whole run's, not the
+    last leg's (the earlier leg's record is set to 1000 s here to tell them apart)."""
+    import shutil
+
+    from spectralcells import checkpoint as ck
+    from spectralcells import scene as scene_mod
+    from spectralcells.runner import run_scene
+
+    sw = sweep_mod.load(sweep_file, out=str(tmp_path / "runs"))
+    overrides = {**sw.set, **sw.points()[0], "output.checkpoint_interval": 1.0}
+    scene = scene_mod.loads(sw.base_toml, overrides)
+    path = tmp_path / "cut" / "point.nc"
+    part = path.with_name("point.part.nc")
+    ckpt = ck.checkpoint_path(part)
+    stop = tmp_path / "STOP"
+    stop.touch()
+    with pytest.raises(ck.RunInterrupted):
+        run_scene(scene, part, force=True, progress=False, png=False, quiet=True,
+                  stop_file=stop)
+    stop.unlink()
+    assert 0.0 < ck.compute_of(ckpt) < 60.0
+    with np.load(ckpt) as z:
+        arrays = {k: z[k] for k in z.files}
+    arrays["compute_s"] = np.float64(1000.0)
+    arrays["checksum"] = np.array(ck.checksum(arrays))
+    with open(ckpt, "wb") as fh:
+        np.savez(fh, **arrays)
+    assert ck.load(ckpt).compute == 1000.0
+    # the runner: the checkpoint of the resumed leg's end carries the earlier legs
+    twin = tmp_path / "twin"
+    twin.mkdir()
+    for f in (part, ckpt):
+        if f.exists():
+            shutil.copy(f, twin / f.name)
+    run_scene(scene, twin / part.name, resume=True, progress=False, png=False, quiet=True)
+    assert 1000.0 < ck.compute_of(twin / ckpt.name) < 1060.0
+    # the sweep: the run's wall
+    got = sweep_mod._run_point(sw.base_toml, overrides, str(path), 4, {})
+    assert got["status"] == "resumed"
+    assert 1000.0 < got["wall"] < 1060.0
+    # a checkpoint that records none (an older version's), or none at all: unknown
+    del arrays["compute_s"]
+    arrays["checksum"] = np.array(ck.checksum(arrays))
+    with open(ckpt, "wb") as fh:
+        np.savez(fh, **arrays)
+    assert ck.load(ckpt).compute is None and ck.compute_of(ckpt) is None
+    assert ck.compute_of(tmp_path / "none.npz") is None
