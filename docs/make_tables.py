@@ -320,23 +320,26 @@ def t_output_cost(results):
                    f"{r['writer_percent']} %"] for r in rows])
 
 
-def t_throughput_stabilised(results):
+def t_throughput_stabilised(results, name="throughput_stabilised.csv", window=False):
     """throughput_stabilised.csv: the larger steps on windows of 32, float64 (float32
-    agrees to four digits in every row), against that sitting's FD reference."""
-    rows = read_csv(results, "throughput_stabilised.csv")
+    agrees to four digits in every row), against that sitting's FD reference
+    (``name``: another sitting's file; ``window``: a column for the window)."""
+    rows = read_csv(results, name)
     fd = num(pick(rows, method="fd")["error"])
-    out = [["finite differences (FD reference)", "", "0.05", sci(fd),
-            fixed(pick(rows, method="fd")["com_error"], 2), "the error to beat"]]
+    out = [["finite differences (FD reference)"] + ([""] if window else [])
+           + ["", "0.05", sci(fd), fixed(pick(rows, method="fd")["com_error"], 2),
+              "the error to beat"]]
     for r in rows:
         if r["method"] == "fd" or r["dtype"] != "float64":
             continue
         e = num(r["error"])
         ok = r["stable"] == "True" and math.isfinite(e)
-        out.append([r["scheme"].upper(), f"{num(r['stabiliser']):g}", dt_str(r["dt"]),
-                    sci(e) if ok else "unstable", fixed(r["com_error"], 2) if ok else "",
-                    ("below" if e <= fd else "above") if ok else ""])
-    return table(["scheme", "stabiliser S", "dt", "error", "CoM error",
-                  "against the FD reference"], out)
+        out.append([r["scheme"].upper()] + ([f"{num(r['window']):g}"] if window else [])
+                   + [f"{num(r['stabiliser']):g}", dt_str(r["dt"]),
+                      sci(e) if ok else "unstable", fixed(r["com_error"], 2) if ok else "",
+                      ("below" if e <= fd else "above") if ok else ""])
+    return table(["scheme"] + (["window"] if window else []) + [
+        "stabiliser S", "dt", "error", "CoM error", "against the FD reference"], out)
 
 
 def t_throughput_windows(results):
@@ -773,6 +776,8 @@ TABLES = {
     "throughput-all": t_throughput_all,
     "throughput-windows": t_throughput_windows,
     "throughput-stabilised": t_throughput_stabilised,
+    "throughput-stabilised-w36": lambda results: t_throughput_stabilised(
+        results, "throughput_stabilised_w36.csv", window=True),
     "step-profile": t_step_profile,
     "step-profile-union": lambda results: t_step_profile(results, "step_profile_union.csv"),
     "step-profile-box": lambda results: t_step_profile(results, "step_profile_box.csv", 0.1),

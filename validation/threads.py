@@ -29,6 +29,12 @@
      and t = 732 in float32 (``--set numerics.dtype=float32``), and at ``dt = 2.5`` at
      t = 180-300; it is kept as the reproducer of that stop. A run a guard stops is
      reported, not timed.
+   - ``cell-sbdf1-stabilised``: rigid cells, SBDF1 with the stabiliser 0.5 at ``dt =
+     2`` after a relaxation at ``dt = 1`` (``cells.relax_dt``), on windows of 36
+     (``results/throughput_stabilised_w36.csv`` has its error). Without the stabiliser
+     SBDF1 at ``dt = 2`` rings (the ringing check, t = 200); with it the step holds the
+     protocol, but the paper scene's cells outgrow windows of 32 (the window check at
+     t = 19070), as they did once at ``dt = 1`` (t = 27960).
 
    ``--set`` overrides apply to the protocol too (``--set numerics.dtype=float32``).
 
@@ -66,6 +72,9 @@ PROTOCOLS = {
     "cell": {"time.scheme": "sbdf1", "time.dt": 1.0, "numerics.window": 32.0},
     "cell-stabilised": {"time.scheme": "sbdf2", "time.dt": 2.0, "numerics.stabiliser": 0.5,
                         "numerics.window": 32.0},
+    "cell-sbdf1-stabilised": {"time.scheme": "sbdf1", "time.dt": 2.0,
+                              "numerics.stabiliser": 0.5, "cells.relax_dt": 1.0,
+                              "numerics.window": 36.0},
 }
 
 
