@@ -97,6 +97,12 @@ def _path(directory, scene) -> Path:
     return Path(directory) / f"{key(scene)}.npz"
 
 
+def has(directory, scene) -> bool:
+    """Whether ``directory`` holds an entry for ``scene``'s relaxation (readable or not:
+    :func:`load` says)."""
+    return _path(directory, scene).is_file()
+
+
 def load(directory, scene):
     """``(phih, origin)`` at the end of ``scene``'s relaxation if ``directory`` holds
     it (``origin`` ``None`` on the whole box), else ``None``."""

@@ -243,6 +243,12 @@ def _where(path, clauses, grid) -> list[dict]:
 # ----------------------------------------------------------------------------------------
 # one run (a Dask task)
 
+def relaxed_dir(path) -> Path:
+    """Where the run at ``path`` keeps and finds its relaxed state: ``relaxed/`` beside
+    its sweep's run directory, shared by the sweeps there (:mod:`spectralcells.relaxed`)."""
+    return Path(path).parent.parent / "relaxed"
+
+
 def run_point(scene_toml: str, overrides: dict, path: str, t_min, analysis: dict,
               retry_failed: bool = False) -> dict:
     """:func:`_run_point` holding the lock of the point's output (one writer per output,
@@ -271,8 +277,7 @@ def _run_point(scene_toml: str, overrides: dict, path: str, t_min, analysis: dic
 
     path = Path(path)
     failed = path.with_suffix(".failed")
-    # the relaxed states of the points (and of the sweeps) beside this one
-    relaxed = path.parent.parent / "relaxed"
+    relaxed = relaxed_dir(path)
     stop = path.parent / STOP_FILE
     t0 = _time.perf_counter()
     earlier = 0.0     # a resumed run's earlier legs, as its checkpoint records them
@@ -731,6 +736,19 @@ def _progress(path: Path, overrides: dict) -> str:
     return f"  [resumes at t = {t:g} of {overrides.get('time.duration', '?')}]"
 
 
+def _relaxation(sweep, point) -> str:
+    """Whether a run not begun finds its relaxed state kept (by this tree's source:
+    what a sweep started now would read) or relaxes."""
+    from . import relaxed
+
+    scene = sweep.scene(point)
+    if scene.cells.relax <= 0:
+        return ""
+    if relaxed.has(relaxed_dir(sweep.run_path(point)), scene):
+        return "  [its relaxation is kept]"
+    return "  [relaxes]"
+
+
 def _cmd(args):
     if args.workers < 1:
         raise SceneError(f"--workers must be at least 1, got {args.workers}")
@@ -750,7 +768,8 @@ def _cmd(args):
                                                 or not same_value(over[k], sweep.set[k])))
             print(f"{'done ' if done else 'to do'}  {sweep.run_path(point)}"
                   + (f"  ({extra})" if extra else "")
-                  + ("" if done else _progress(sweep.run_path(point), over)))
+                  + ("" if done else (_progress(sweep.run_path(point), over)
+                                      or _relaxation(sweep, point))))
         print(f"{n} runs")
         return 0
     if args.csv:

@@ -567,3 +567,25 @@ def test_a_resumed_run_counts_the_compute_of_its_earlier_legs(sweep_file, tmp_pa
         np.savez(fh, **arrays)
     assert ck.load(ckpt).compute is None and ck.compute_of(ckpt) is None
     assert ck.compute_of(tmp_path / "none.npz") is None
+
+
+def test_the_dry_run_says_which_runs_find_their_relaxation_kept(sweep_file, tmp_path,
+                                                                capsys):
+    """Before any run both points relax; once the first has run, the second finds the
+    seed's relaxed state kept (alpha is off in the relaxation), and says so."""
+    from spectralcells.cli import main
+
+    out = tmp_path / "out"
+    sw = sweep_mod.load(sweep_file, out=str(out))
+
+    def listing():
+        assert main(["sweep", str(sweep_file), "--dry-run", "--out", str(out)]) == 0
+        return [line for line in capsys.readouterr().out.splitlines()
+                if line.startswith(("to do", "done"))]
+
+    assert all(line.endswith("[relaxes]") for line in listing())
+    first = sw.points()[0]
+    sweep_mod._run_point(sw.base_toml, sw.overrides(first), str(sw.run_path(first)), 4, {})
+    done, second = listing()
+    assert done.startswith("done ") and "[" not in done
+    assert second.startswith("to do") and second.endswith("[its relaxation is kept]"), second
