@@ -45,6 +45,18 @@ def write_rows(path, rows, fieldnames=None, lineterminator="\r\n") -> Path:
     return path
 
 
+def median_seconds(fn, reps: int) -> float:
+    """The median wall seconds of ``reps`` calls of ``fn``, after one untimed call
+    (first-call costs: compilation, page faults, a plan's first execution)."""
+    fn()
+    ts = []
+    for _ in range(reps):
+        t0 = _time.perf_counter()
+        fn()
+        ts.append(_time.perf_counter() - t0)
+    return float(np.median(ts))
+
+
 def append_row(path, row) -> Path:
     """``row`` (a dict) appended to the CSV file at ``path``, the header written with the
     file's first row; lines ended by LF, as the files it grows are. A row whose columns

@@ -18,7 +18,6 @@ from __future__ import annotations
 import argparse
 import os
 import sys
-import time
 from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
@@ -28,7 +27,7 @@ import spectralcells  # noqa: E402,F401  (first: pyFFTW's OpenMP calls bind to t
 import numpy as np  # noqa: E402
 import pyfftw  # noqa: E402
 
-from _common import write_rows  # noqa: E402
+from _common import median_seconds, write_rows  # noqa: E402
 
 SHAPES = (("box", 233, 108), ("windows", 233, 32), ("windows", 3728, 32))
 
@@ -42,15 +41,6 @@ def plans(cells: int, side: int, threads: int):
                       flags=("FFTW_MEASURE", "FFTW_DESTROY_INPUT"))
     real[:] = np.random.default_rng(0).random(real.shape)
     return fwd, inv
-
-
-def median_ms(fn, reps: int) -> float:
-    ts = []
-    for _ in range(reps):
-        t0 = time.perf_counter()
-        fn()
-        ts.append(time.perf_counter() - t0)
-    return 1e3 * float(np.median(ts))
 
 
 def measure(cells: int, side: int, reps: int, rounds: int) -> dict:
@@ -73,9 +63,9 @@ def measure(cells: int, side: int, reps: int, rounds: int) -> dict:
 
     out = {"one": [], "two": [], "halves": []}
     for _ in range(rounds):
-        out["one"].append(median_ms(lambda: pair(one), reps))
-        out["two"].append(median_ms(lambda: pair(two), reps))
-        out["halves"].append(median_ms(halves, reps))
+        out["one"].append(1e3 * median_seconds(lambda: pair(one), reps))
+        out["two"].append(1e3 * median_seconds(lambda: pair(two), reps))
+        out["halves"].append(1e3 * median_seconds(halves, reps))
     pool.shutdown()
     return out
 

@@ -42,19 +42,9 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
-from _common import RESULTS, write_rows  # noqa: E402
+from _common import RESULTS, median_seconds, write_rows  # noqa: E402
 
 CELLS, W = 233, 32
-
-
-def _median_us(fn, reps):
-    fn()
-    ts = []
-    for _ in range(reps):
-        t0 = time.perf_counter()
-        fn()
-        ts.append(time.perf_counter() - t0)
-    return 1e6 * float(np.median(ts))
 
 
 def _fused_prototype():
@@ -211,7 +201,7 @@ def main(argv=None) -> int:
     times = {k: [] for k in fns}
     for _ in range(a.rounds):
         for k, fn in fns.items():
-            times[k].append(_median_us(fn, a.reps))
+            times[k].append(1e6 * median_seconds(fn, a.reps))
     rows = [{"study": "alone", "pass": k, "formulation": "", "us_median": f"{np.median(v):.0f}",
              "us_hot": "", "us_min_round": f"{min(v):.0f}", "us_max_round": f"{max(v):.0f}",
              "rounds": a.rounds} for k, v in times.items()]
