@@ -340,8 +340,16 @@ def _client(scheduler: str | None, workers: int):
 
     if scheduler:
         return Client(scheduler), None
-    cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
-                           dashboard_address=":0")
+    import dask
+
+    # No heartbeat deadline on this machine's own workers: the scheduler restarts a
+    # worker it has not heard from in worker-ttl (5 minutes by default), killing its
+    # run before it can checkpoint, and a suspended sweep (Ctrl-Z, SIGSTOP, a laptop
+    # asleep) misses every heartbeat. A worker that dies is still seen at once, by its
+    # nanny; a --scheduler keeps its own setting.
+    with dask.config.set({"distributed.scheduler.worker-ttl": None}):
+        cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
+                               dashboard_address=":0")
     return Client(cluster), cluster
 
 

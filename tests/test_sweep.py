@@ -589,3 +589,32 @@ def test_the_dry_run_says_which_runs_find_their_relaxation_kept(sweep_file, tmp_
     done, second = listing()
     assert done.startswith("done ") and "[" not in done
     assert second.startswith("to do") and second.endswith("[its relaxation is kept]"), second
+
+
+def test_a_suspended_local_cluster_keeps_its_workers():
+    """A sweep suspended longer than the scheduler's heartbeat deadline (Ctrl-Z, a
+    laptop asleep) comes back with the same workers, so no run is killed before it
+    can checkpoint. The deadline is shortened to 1 s here (the scheduler makes it at least
+    ten heartbeats, 5 s): the sweep's LocalCluster must not have one at all."""
+    import os
+    import signal
+    import time
+
+    import dask
+
+    with dask.config.set({"distributed.scheduler.worker-ttl": "1s"}):
+        client, cluster = sweep_mod._client(None, 1)
+    try:
+        before = client.run(os.getpid)
+        (addr, pid), = before.items()
+        os.kill(pid, signal.SIGSTOP)
+        try:
+            time.sleep(9.0)   # beyond the 5 s deadline, checked every second
+        finally:
+            os.kill(pid, signal.SIGCONT)
+        time.sleep(1.0)
+        assert client.submit(lambda x: x + 1, 1).result(timeout=30) == 2
+        assert client.run(os.getpid) == before   # not restarted by the scheduler
+    finally:
+        client.close()
+        cluster.close()
