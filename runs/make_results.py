@@ -1096,6 +1096,56 @@ def c_flock_kinds():
     return text(alpha_rows("cell")), text(alpha_rows("local"))
 
 
+def diagram_flock_rows(name="fig2d_local"):
+    """``{zeta: [(alpha, state), ...]}`` of a flocking diagram's points with a polar force
+    (``alpha > 0``), alpha ascending: its rows as :func:`diagram_states` labels them."""
+    rows = read(name)
+    out = defaultdict(list)
+    for (a, z), st in sorted(diagram_states(rows, True).items()):
+        if a > 0:
+            out[z].append((a, st))
+    return dict(out)
+
+
+KIND_LETTER = {"flocking, liquid-like": "L", "flocking, solid-like": "S"}
+
+
+def c_diagram_flock_kinds():
+    """Fig. 2d's rows: along each, the flocks' kinds by alpha (L liquid-like, S
+    solid-like, - no flock). Agrees when some row has a liquid-like flock at a smaller
+    alpha than a solid-like one, and no row the other way round."""
+    rows = diagram_flock_rows()
+    if not rows:
+        return "", ""
+    seqs = {z: "".join(KIND_LETTER.get(st, "-") for _, st in pts) for z, pts in rows.items()}
+    order = {z: q.replace("-", "") for z, q in seqs.items()}
+    both_ways = [z for z, q in order.items() if "LS" in q]   # liquid-like, then solid-like
+    reversed_ = [z for z, q in order.items() if "SL" in q]
+    alphas = sorted({a for pts in rows.values() for a, _ in pts})
+    text = (f"the diagram's rows along alpha = {', '.join(f'{a:g}' for a in alphas)} (L "
+            "liquid-like, S solid-like flock, - none): "
+            + "; ".join(f"zeta {z:g}: {' '.join(seqs[z])}" for z in sorted(seqs))
+            + (f"; liquid-like then solid-like at zeta = {', '.join(f'{z:g}' for z in both_ways)}"
+               if both_ways else "")
+            + yes(both_ways and not reversed_))
+    return "", text
+
+
+def c_diagram_flock_destroyed():
+    """Fig. 2d: the weakest polar force that flocks, row by row. Agrees when it never
+    falls as zeta grows and is larger at the largest zeta than at zeta = 0."""
+    rows = diagram_flock_rows()
+    weakest = {z: min((a for a, st in pts if st.startswith("flocking")), default=None)
+               for z, pts in rows.items()}
+    zs = sorted(z for z, a in weakest.items() if a is not None)
+    if len(zs) < 2:
+        return "", ""
+    w = [weakest[z] for z in zs]
+    ok = all(b >= a for a, b in zip(w, w[1:])) and w[-1] > w[0]
+    return "", ("the weakest alpha that flocks: "
+                + ", ".join(f"{weakest[z]:g} at zeta = {z:g}" for z in zs) + yes(ok))
+
+
 def c_flock_zeta(get):
     pts = line(get("velocity"), "model.zeta", "vicsek")
     if not pts:
@@ -1519,6 +1569,12 @@ CLAIMS = [
      c_flock_kinds),
     ("6d", "\"inter-cellular driving acts to destroy the flocking\" (alpha = 0.01)",
      both(c_flock_zeta)),
+    ("2d", "\"The flocking state can be either liquid-like where cells rearrange within the "
+     "flock or, for larger polar forces, solid-like where they retain their positions\" "
+     "(the stability diagram, 6 x 6, J_pol = 0.1, omega = 0.005)", c_diagram_flock_kinds),
+    ("2d", "\"The flocking state is seen for strong polar forces, but is destroyed as the "
+     "strength of the inter-cellular activity is increased\" (the stability diagram)",
+     c_diagram_flock_destroyed),
     ("2c", "no flocking state in the shape rule's diagram (flocking: V_a > 0.15; zeta = 0, "
      "alpha = 0.01)", both(c_jammed_vicsek)),
     ("3", "velocity and vorticity correlations \"persist over ~ 4 cell diameters\" "

@@ -175,6 +175,45 @@ def test_a_diagram_point_is_read_at_either_rate_threshold():
     assert mr.diagram_states(rows, False, 1.5) == {(0.0, 0.02): "jammed 1, liquid 1"}
 
 
+def test_the_diagram_claims_read_the_rows_of_fig_2d():
+    """runs/make_results.py's readings of Fig. 2d's diagram: the flock kinds agree with
+    the paper when some row has a liquid-like flock at a smaller alpha than a solid-like
+    one and no row the other way round; the flock is "destroyed" by zeta when the
+    weakest alpha that flocks never falls as zeta grows and ends larger."""
+    import importlib.util
+
+    spec = importlib.util.spec_from_file_location("make_results",
+                                                  ROOT / "runs" / "make_results.py")
+    mr = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mr)
+
+    def run(a, z, state, rate):
+        return {"model.alpha": str(a), "model.zeta": str(z), "state": state,
+                "rearrangement_rate": str(rate)}
+
+    def reading(rows):
+        mr.read = lambda name: rows
+        return mr.c_diagram_flock_kinds()[1], mr.c_diagram_flock_destroyed()[1]
+
+    # zeta = 0: solid-like flocks; 0.02: liquid-like at 0.02, solid-like at 0.08; 0.03:
+    # no flock at 0.02, liquid-like at 0.08; the alpha = 0 column is left out
+    paper_like = [run(0, 0, "flocking", 0.0), run(0.02, 0, "flocking", 0.01),
+                  run(0.08, 0, "flocking", 0.01), run(0.02, 0.02, "flocking", 0.5),
+                  run(0.08, 0.02, "flocking", 0.05), run(0.02, 0.03, "liquid", 2.0),
+                  run(0.08, 0.03, "flocking", 3.0)]
+    kinds, destroyed = reading(paper_like)
+    assert "zeta 0: S S; zeta 0.02: L S; zeta 0.03: - L" in kinds
+    assert kinds.endswith("at zeta = 0.02 **agrees**")
+    assert destroyed.endswith("0.02 at zeta = 0, 0.02 at zeta = 0.02, 0.08 at zeta = 0.03 "
+                              "**agrees**")
+    # solid-like before liquid-like in a row, and a flock that zeta does not break
+    other = [run(0.02, 0, "flocking", 0.5), run(0.08, 0, "flocking", 0.01),
+             run(0.02, 0.02, "flocking", 0.01), run(0.08, 0.02, "flocking", 0.5)]
+    kinds, destroyed = reading(other)
+    assert kinds.endswith("**disagrees**") and destroyed.endswith("**disagrees**")
+    assert reading([]) == ("", "")
+
+
 def test_the_strong_zeta_claims_read_their_lines():
     """runs/make_results.py's readings of Figs. 4d, 5b, 5d: a rate rising at every step
     of alpha and liquid throughout is the paper's "smoother increase" (a jammed point or a
