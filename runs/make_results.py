@@ -1146,6 +1146,28 @@ def c_diagram_flock_destroyed():
                 + ", ".join(f"{weakest[z]:g} at zeta = {z:g}" for z in zs) + yes(ok))
 
 
+def c_brownian_like_shape():
+    """Fig. 2c's caption: the Brownian diagram against the shape one, point by point, by
+    the rate at the paper's threshold, over the points with a polar force that both have
+    (the ``alpha = 0`` column is one set of runs). Agrees when at least nine in ten
+    points share their state."""
+    shape = diagram_states(read("fig2c_local"), False)
+    brownian = diagram_states(read("fig2c_local_brownian"), False)
+    common = sorted(k for k in brownian if k in shape and k[0] > 0)
+    if not common:
+        return "", ""
+    differ = [k for k in common if shape[k] != brownian[k]]
+    text = (f"{len(common) - len(differ)} of {len(common)} points with a polar force in the "
+            "same state"
+            + (" (" + "; ".join(f"alpha = {a:g}, zeta = {z:g}: shape {shape[(a, z)]}, "
+                                f"Brownian {brownian[(a, z)]}" for a, z in differ) + ")"
+               if differ else "")
+            + (f"; {len(common)} of the {len([k for k in shape if k[0] > 0])} run"
+               if len(common) < len([k for k in shape if k[0] > 0]) else "")
+            + yes(len(common) - len(differ) >= 0.9 * len(common)))
+    return "", text
+
+
 def c_flock_zeta(get):
     pts = line(get("velocity"), "model.zeta", "vicsek")
     if not pts:
@@ -1575,6 +1597,9 @@ CLAIMS = [
     ("2d", "\"The flocking state is seen for strong polar forces, but is destroyed as the "
      "strength of the inter-cellular activity is increased\" (the stability diagram)",
      c_diagram_flock_destroyed),
+    ("2c", "\"case Brownian is very similar\" (the caption; the text: \"Active Brownian "
+     "dynamics of the polarisation (case Brownian) gives a very similar stability "
+     "diagram\"; jammed or liquid by the rate, 0.15)", c_brownian_like_shape),
     ("2c", "no flocking state in the shape rule's diagram (flocking: V_a > 0.15; zeta = 0, "
      "alpha = 0.01)", both(c_jammed_vicsek)),
     ("3", "velocity and vorticity correlations \"persist over ~ 4 cell diameters\" "

@@ -179,7 +179,9 @@ def test_the_diagram_claims_read_the_rows_of_fig_2d():
     """runs/make_results.py's readings of Fig. 2d's diagram: the flock kinds agree with
     the paper when some row has a liquid-like flock at a smaller alpha than a solid-like
     one and no row the other way round; the flock is "destroyed" by zeta when the
-    weakest alpha that flocks never falls as zeta grows and ends larger."""
+    weakest alpha that flocks never falls as zeta grows and ends larger. Fig. 2c's
+    Brownian diagram is "very similar" to the shape one when nine in ten of the points
+    with a polar force that both have share their state."""
     import importlib.util
 
     spec = importlib.util.spec_from_file_location("make_results",
@@ -212,6 +214,20 @@ def test_the_diagram_claims_read_the_rows_of_fig_2d():
     kinds, destroyed = reading(other)
     assert kinds.endswith("**disagrees**") and destroyed.endswith("**disagrees**")
     assert reading([]) == ("", "")
+
+    # the Brownian diagram against the shape one: the points with a polar force that
+    # both have, by the rate; the shared alpha = 0 column does not count
+    shape = [run(0, 0, "jammed", 0.01), run(0.02, 0, "liquid", 0.5),
+             run(0.04, 0, "liquid", 1.0)]
+    tables = {"fig2c_local": shape, "fig2c_local_brownian": shape[:2]}
+    mr.read = lambda name: tables[name]
+    assert mr.c_brownian_like_shape()[1] == ("1 of 1 points with a polar force in the same "
+                                             "state; 1 of the 2 run **agrees**")
+    tables["fig2c_local_brownian"] = [shape[0], run(0.02, 0, "jammed", 0.1)]
+    assert mr.c_brownian_like_shape()[1].endswith("shape liquid, Brownian jammed); 1 of the "
+                                                  "2 run **disagrees**")
+    tables["fig2c_local_brownian"] = shape[:1]
+    assert mr.c_brownian_like_shape() == ("", "")
 
 
 def test_the_strong_zeta_claims_read_their_lines():
