@@ -1157,13 +1157,13 @@ def c_brownian_like_shape():
     if not common:
         return "", ""
     differ = [k for k in common if shape[k] != brownian[k]]
+    driven = sum(1 for k in shape if k[0] > 0)   # the shape diagram's points to compare
     text = (f"{len(common) - len(differ)} of {len(common)} points with a polar force in the "
             "same state"
             + (" (" + "; ".join(f"alpha = {a:g}, zeta = {z:g}: shape {shape[(a, z)]}, "
                                 f"Brownian {brownian[(a, z)]}" for a, z in differ) + ")"
                if differ else "")
-            + (f"; {len(common)} of the {len([k for k in shape if k[0] > 0])} run"
-               if len(common) < len([k for k in shape if k[0] > 0]) else "")
+            + (f"; {len(common)} of the {driven} run" if len(common) < driven else "")
             + yes(len(common) - len(differ) >= 0.9 * len(common)))
     return "", text
 
