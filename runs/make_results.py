@@ -1163,7 +1163,7 @@ def c_brownian_like_shape():
             + (" (" + "; ".join(f"alpha = {a:g}, zeta = {z:g}: shape {shape[(a, z)]}, "
                                 f"Brownian {brownian[(a, z)]}" for a, z in differ) + ")"
                if differ else "")
-            + (f"; {len(common)} of the {driven} run" if len(common) < driven else "")
+            + (f"; {len(common)} of the {driven} run so far" if len(common) < driven else "")
             + yes(len(common) - len(differ) >= 0.9 * len(common)))
     return "", text
 

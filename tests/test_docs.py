@@ -222,10 +222,10 @@ def test_the_diagram_claims_read_the_rows_of_fig_2d():
     tables = {"fig2c_local": shape, "fig2c_local_brownian": shape[:2]}
     mr.read = lambda name: tables[name]
     assert mr.c_brownian_like_shape()[1] == ("1 of 1 points with a polar force in the same "
-                                             "state; 1 of the 2 run **agrees**")
+                                             "state; 1 of the 2 run so far **agrees**")
     tables["fig2c_local_brownian"] = [shape[0], run(0.02, 0, "jammed", 0.1)]
     assert mr.c_brownian_like_shape()[1].endswith("shape liquid, Brownian jammed); 1 of the "
-                                                  "2 run **disagrees**")
+                                                  "2 run so far **disagrees**")
     tables["fig2c_local_brownian"] = shape[:1]
     assert mr.c_brownian_like_shape() == ("", "")
 
