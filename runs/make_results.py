@@ -611,6 +611,7 @@ def t_crossover(_):
              ("local", "shape, alpha = 0.0213 (a rigid cell's polar drive at 0.01)", 233,
               ran(read("zeta_line_local_polar"))),
              ("local", "shape", 58, ran(read_all(SMALL_LINE))),
+             ("local", "shape", 800, ran(read("size_local_800"))),
              ("local", "shape, alpha = 0, omega = 0.005, J_pol = 0.1 (Fig. 2c)", 233,
               ran(read("fig2c_local_zeta")))]
     body = []
