@@ -1154,7 +1154,9 @@ def c_brownian_like_shape():
     points share their state."""
     shape = diagram_states(read("fig2c_local"), False)
     brownian = diagram_states(read("fig2c_local_brownian"), False)
-    common = sorted(k for k in brownian if k in shape and k[0] > 0)
+    # a point a guard stopped has no state to compare (it reruns with --retry-failed)
+    common = sorted(k for k in brownian if k in shape and k[0] > 0
+                    and "stopped" not in (shape[k], brownian[k]))
     if not common:
         return "", ""
     differ = [k for k in common if shape[k] != brownian[k]]

@@ -226,6 +226,9 @@ def test_the_diagram_claims_read_the_rows_of_fig_2d():
     tables["fig2c_local_brownian"] = [shape[0], run(0.02, 0, "jammed", 0.1)]
     assert mr.c_brownian_like_shape()[1].endswith("shape liquid, Brownian jammed); 1 of the "
                                                   "2 run so far **disagrees**")
+    # a point a guard stopped is no state: left out, not counted as differing
+    tables["fig2c_local_brownian"] = [shape[0], {**run(0.02, 0, "diverged", "nan")}]
+    assert mr.c_brownian_like_shape() == ("", "")
     tables["fig2c_local_brownian"] = shape[:1]
     assert mr.c_brownian_like_shape() == ("", "")
 
