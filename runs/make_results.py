@@ -1160,14 +1160,15 @@ def c_brownian_like_shape():
     if not common:
         return "", ""
     differ = [k for k in common if shape[k] != brownian[k]]
+    same = len(common) - len(differ)
     driven = sum(1 for k in shape if k[0] > 0)   # the shape diagram's points to compare
-    text = (f"{len(common) - len(differ)} of {len(common)} points with a polar force in the "
+    text = (f"{same} of {len(common)} points with a polar force in the "
             "same state"
             + (" (" + "; ".join(f"alpha = {a:g}, zeta = {z:g}: shape {shape[(a, z)]}, "
                                 f"Brownian {brownian[(a, z)]}" for a, z in differ) + ")"
                if differ else "")
             + (f"; {len(common)} of the {driven} run so far" if len(common) < driven else "")
-            + yes(len(common) - len(differ) >= 0.9 * len(common)))
+            + yes(same >= 0.9 * len(common)))
     return "", text
 
 

@@ -12,6 +12,18 @@ ROOT = Path(__file__).resolve().parents[1]
 SCRIPT = ROOT / "docs" / "make_tables.py"
 
 
+def _make_results():
+    """A fresh copy of runs/make_results.py (a script, not a module of the package): a
+    test may replace its ``read`` without touching another test's."""
+    import importlib.util
+
+    spec = importlib.util.spec_from_file_location("make_results",
+                                                  ROOT / "runs" / "make_results.py")
+    mr = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mr)
+    return mr
+
+
 def _copy(tmp_path):
     shutil.copytree(ROOT / "docs", tmp_path / "docs")
     shutil.copytree(ROOT / "validation" / "results", tmp_path / "validation" / "results")
@@ -148,12 +160,7 @@ def test_a_diagram_point_is_read_at_either_rate_threshold():
     solid-like by that rate, and, at the paper's threshold, the sweep's own label for
     the others; a stopped run stays stopped, and no rate reads
     as no state."""
-    import importlib.util
-
-    spec = importlib.util.spec_from_file_location("make_results",
-                                                  ROOT / "runs" / "make_results.py")
-    mr = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(mr)
+    mr = _make_results()
     rate = {"rearrangement_rate": "0.5", "state": "liquid"}
     assert mr.diagram_state(rate, False) == "liquid"
     assert mr.diagram_state(rate, False, 1.5) == "jammed"
@@ -182,12 +189,7 @@ def test_the_diagram_claims_read_the_rows_of_fig_2d():
     weakest alpha that flocks never falls as zeta grows and ends larger. Fig. 2c's
     Brownian diagram is "very similar" to the shape one when nine in ten of the points
     with a polar force that both have share their state."""
-    import importlib.util
-
-    spec = importlib.util.spec_from_file_location("make_results",
-                                                  ROOT / "runs" / "make_results.py")
-    mr = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(mr)
+    mr = _make_results()
 
     def run(a, z, state, rate):
         return {"model.alpha": str(a), "model.zeta": str(z), "state": state,
@@ -227,7 +229,7 @@ def test_the_diagram_claims_read_the_rows_of_fig_2d():
     assert mr.c_brownian_like_shape()[1].endswith("shape liquid, Brownian jammed); 1 of the "
                                                   "2 run so far **disagrees**")
     # a point a guard stopped is no state: left out, not counted as differing
-    tables["fig2c_local_brownian"] = [shape[0], {**run(0.02, 0, "diverged", "nan")}]
+    tables["fig2c_local_brownian"] = [shape[0], run(0.02, 0, "diverged", "nan")]
     assert mr.c_brownian_like_shape() == ("", "")
     tables["fig2c_local_brownian"] = shape[:1]
     assert mr.c_brownian_like_shape() == ("", "")
@@ -240,12 +242,7 @@ def test_the_strong_zeta_claims_read_their_lines():
     largest alpha below D at alpha = 0 is "reducing D". Seeds are averaged first, a
     change counts only beyond twice the two points' combined standard error, and a
     point with one seed leaves the reading unresolved."""
-    import importlib.util
-
-    spec = importlib.util.spec_from_file_location("make_results",
-                                                  ROOT / "runs" / "make_results.py")
-    mr = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(mr)
+    mr = _make_results()
 
     def rows(x, pairs, col, spread=0.01):
         """Two seeds a point, ``v -+ spread`` (standard error ``spread``)."""
@@ -287,12 +284,7 @@ def test_the_local_strong_claim_names_the_guard_that_stops_it(monkeypatch):
     """The local formulation's zeta = 0.06 column of the claims: the geometry, step,
     guard and stop of each try, from runs/guard_check.py's rows (other points and sweeps
     ignored); without rows, plainly not run."""
-    import importlib.util
-
-    spec = importlib.util.spec_from_file_location("make_results",
-                                                  ROOT / "runs" / "make_results.py")
-    mr = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(mr)
+    mr = _make_results()
     msg = "the area of cell 140 is -84 % off pi R^2 = 50.27 (allowed ...) at t = 230"
     rows = [{"sweep": "zeta_line_local_strong", "point": "seed=1 model.zeta=0.06",
              "set": "time.dt=0.5", "check": "area", "time": "230", "message": msg},
