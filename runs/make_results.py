@@ -26,6 +26,7 @@ sys.path.insert(0, str(ROOT / "docs"))
 from make_tables import dt_str, num, render, sig, table  # noqa: E402
 
 RESULTS = ROOT / "runs" / "results"
+SWEEPS = ROOT / "runs" / "sweeps"
 FIGURES = ROOT / "runs" / "figures"
 OBS = ("rearrangement_rate", "deformation", "speed", "vicsek")
 LABELS = {"rearrangement_rate": "rearrangement rate", "deformation": "deformation D",
@@ -1655,8 +1656,38 @@ def t_compute(_):
                   "core-hours"], out)
 
 
+def t_sweeps(_):
+    """Where each sweep file stands against its committed table (runs/sweeps/*.toml at
+    full size): the runs of its grid, those with a row (finished, or stopped by a guard:
+    ``state = diverged``, which a restarted sweep tries again), those not run, and the
+    median compute of its runs that ran (``ran``, ``done`` or ``resumed``: copied rows
+    and relaxations read from the store cost nearly nothing), times the runs not run."""
+    from spectralcells import sweep as sweeps
+
+    out = []
+    for path in sorted(SWEEPS.glob("*.toml")):
+        sw = sweeps.load(path)
+        n = len(sw.points())
+        csv_path = Path(sw.csv).resolve() if sw.csv else None
+        if csv_path is None or csv_path.parent != RESULTS.resolve():
+            out.append([f"`{path.name}`", "not committed", str(n), "", "", str(n), "", ""])
+            continue
+        rows = sweeps.committed_rows(sw, read(csv_path.stem)).values()
+        stopped = sum(r.get("state") == "diverged" for r in rows)
+        walls = [num(r["wall"]) for r in rows
+                 if r.get("status") in ("ran", "done", "resumed") and r.get("wall")]
+        left = n - len(rows)
+        median = statistics.median(walls) / 3600.0 if walls else math.nan
+        out.append([f"`{path.name}`", f"`{csv_path.name}`", str(n),
+                    str(len(rows) - stopped), str(stopped), str(left),
+                    f"{median:.2f}" if walls else "",
+                    f"{median * left:.1f}" if walls and left else ""])
+    return table(["sweep file", "results", "runs", "finished", "stopped by a guard",
+                  "not run", "core-hours a run (median)", "core-hours left at it"], out)
+
+
 TABLES = {
-    "compute": t_compute,
+    "compute": t_compute, "sweeps": t_sweeps,
     "zeta_line": t_zeta_line, "discrepancy": t_discrepancy, "fig4ab": t_fig4ab,
     "box_check": t_box_check, "box_check_local": t_box_check_local,
     "box_check_strong": t_box_check_strong, "dpol": t_dpol, "window_check": t_window_check,

@@ -311,3 +311,29 @@ def test_the_local_strong_claim_names_the_guard_that_stops_it(monkeypatch):
         "`zeta = 0.06` lines\")")
     monkeypatch.setattr(mr, "read", lambda name: [])
     assert mr.local_strong() == "not run at full size"
+
+
+def test_the_sweeps_table_counts_each_files_runs_from_its_committed_rows(tmp_path,
+                                                                         monkeypatch):
+    """RESULTS.md's table of where each sweep stands: a file's grid against the rows of
+    its committed table, a row stopped by a guard apart from the finished ones, and the
+    estimate of what is left from the median of the runs that ran (a copied row, which
+    cost nothing, left out of the median)."""
+    mr = _make_results()
+    sweeps, results = tmp_path / "sweeps", tmp_path / "results"
+    sweeps.mkdir()
+    results.mkdir()
+    grid = '[grid]\nseed = [1, 2]\n"model.zeta" = [0, 0.01]\n'
+    (sweeps / "line.toml").write_text(f'name = "line"\ncsv = "../results/line.csv"\n{grid}')
+    (sweeps / "elsewhere.toml").write_text(f'name = "elsewhere"\n{grid}')
+    cols = "seed,model.zeta,state,status,wall\n"
+    (results / "line.csv").write_text(cols + "1,0,liquid,ran,3600\n2,0,diverged,failed,60\n"
+                                      "1,0.01,liquid,resumed,7200\n2,0.01,liquid,copied,0\n")
+    monkeypatch.setattr(mr, "SWEEPS", sweeps)
+    monkeypatch.setattr(mr, "RESULTS", results)
+    lines = mr.t_sweeps(None).splitlines()
+    assert "| `elsewhere.toml` | not committed | 4 |  |  | 4 |  |  |" in lines
+    # two finished and the copy; the median of 1 and 2 hours; nothing left to estimate
+    assert "| `line.toml` | `line.csv` | 4 | 3 | 1 | 0 | 1.50 |  |" in lines
+    (results / "line.csv").write_text(cols + "1,0,liquid,ran,3600\n1,0.01,liquid,ran,7200\n")
+    assert "| `line.toml` | `line.csv` | 4 | 2 | 0 | 2 | 1.50 | 3.0 |" in mr.t_sweeps(None)
