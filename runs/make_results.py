@@ -1173,6 +1173,33 @@ def c_brownian_like_shape():
     return "", text
 
 
+def t_brownian_shape(_):
+    """Fig. 2c's Brownian diagram against the shape one, point by point where both have
+    finished (the ``alpha = 0`` column, one set of runs for both, left out): the rates,
+    and the Brownian layer's rate, deformation and speed over the shape layer's (seed
+    means); the last row the median of each ratio."""
+    def means(name):
+        by = defaultdict(list)
+        for r in ran(read(name)):
+            if num(r["model.alpha"]) > 0:
+                by[(num(r["model.zeta"]), num(r["model.alpha"]))].append(r)
+        return {k: {o: mean_se(r[o] for r in rs)[0] for o in OBS} for k, rs in by.items()}
+
+    shape, brownian = means("fig2c_local"), means("fig2c_local_brownian")
+    common = sorted(k for k in brownian if k in shape)
+    if not common:
+        return "(not run yet)\n"
+    ratios = {o: [brownian[k][o] / shape[k][o] for k in common]
+              for o in ("rearrangement_rate", "deformation", "speed")}
+    out = [[f"{z:g}", f"{a:g}", sig(shape[(z, a)]["rearrangement_rate"]),
+            sig(brownian[(z, a)]["rearrangement_rate"])]
+           + [f"{ratios[o][i]:.2f}" for o in ratios]
+           for i, (z, a) in enumerate(common)]
+    out.append(["median", "", "", ""] + [f"{statistics.median(v):.2f}" for v in ratios.values()])
+    return table(["zeta", "alpha", "rate, shape", "rate, Brownian", "rate, Brownian / shape",
+                  "D, Brownian / shape", "V, Brownian / shape"], out)
+
+
 def c_flock_zeta(get):
     pts = line(get("velocity"), "model.zeta", "vicsek")
     if not pts:
@@ -1696,7 +1723,7 @@ TABLES = {
     "claims": t_claims, "alpha_line": line_table(ALPHA_SWEEPS, "model.alpha", "alpha"),
     "fig3": t_fig3, "fig3_lines": t_fig3_lines, "fig3_zeta_lines": t_fig3_zeta_lines,
     "stabilised": t_stabilised, "movies": t_movies, "polar": t_polar,
-    "diagrams": t_diagrams, "fd_deformation": t_fd_deformation,
+    "diagrams": t_diagrams, "brownian_shape": t_brownian_shape, "fd_deformation": t_fd_deformation,
     "window_size": t_window_size, "window_size_strong": t_window_size_strong,
     "squeeze_local": t_squeeze_local, "spike_local": t_spike_local,
     "alpha_step": t_alpha_step,

@@ -337,3 +337,29 @@ def test_the_sweeps_table_counts_each_files_runs_from_its_committed_rows(tmp_pat
     assert "| `line.toml` | `line.csv` | 4 | 3 | 1 | 0 | 1.50 |  |" in lines
     (results / "line.csv").write_text(cols + "1,0,liquid,ran,3600\n1,0.01,liquid,ran,7200\n")
     assert "| `line.toml` | `line.csv` | 4 | 2 | 0 | 2 | 1.50 | 3.0 |" in mr.t_sweeps(None)
+
+
+def test_the_brownian_table_divides_point_by_point_where_both_finished():
+    """The Brownian diagram against the shape one: ratios of seed means at the points
+    both have finished with a polar force; the shared alpha = 0 column and a point a
+    guard stopped are left out, and the last row is the median of each ratio."""
+    mr = _make_results()
+
+    def run(z, a, rate, d, v, state="liquid"):
+        return {"model.zeta": str(z), "model.alpha": str(a), "state": state,
+                "rearrangement_rate": str(rate), "deformation": str(d), "speed": str(v),
+                "vicsek": "0.1"}
+
+    shape = [run(0, 0, 0.01, 1, 1), run(0, 0.02, 1.0, 1.0, 0.01),
+             run(0, 0.04, 2.0, 1.0, 0.02), run(0.01, 0.04, 4.0, 2.0, 0.04)]
+    brownian = [run(0, 0, 0.01, 1, 1), run(0, 0.02, 0.5, 1.0, 0.01),
+                run(0, 0.02, 1.5, 1.4, 0.03),   # a second seed: the means are taken
+                run(0, 0.04, 3.0, 1.5, 0.01), run(0.01, 0.04, 0, 0, 0, state="diverged")]
+    tables = {"fig2c_local": shape, "fig2c_local_brownian": brownian}
+    mr.read = lambda name: tables[name]
+    lines = mr.t_brownian_shape(None).splitlines()
+    assert lines[2:] == ["| 0 | 0.02 | 1.00 | 1.00 | 1.00 | 1.20 | 2.00 |",
+                         "| 0 | 0.04 | 2.00 | 3.00 | 1.50 | 1.50 | 0.50 |",
+                         "| median |  |  |  | 1.25 | 1.35 | 1.25 |"]
+    tables["fig2c_local_brownian"] = brownian[:1]
+    assert mr.t_brownian_shape(None) == "(not run yet)\n"
