@@ -1699,16 +1699,17 @@ def t_sweeps(_):
         if csv_path is None or csv_path.parent != RESULTS.resolve():
             out.append([f"`{path.name}`", "not committed", str(n), "", "", str(n), "", ""])
             continue
-        rows = sweeps.committed_rows(sw, read(csv_path.stem)).values()
-        stopped = sum(r.get("state") == "diverged" for r in rows)
+        rows = list(sweeps.committed_rows(sw, read(csv_path.stem)).values())
+        finished = len(ran(rows))
         walls = [num(r["wall"]) for r in rows
                  if r.get("status") in ("ran", "done", "resumed") and r.get("wall")]
         left = n - len(rows)
-        median = statistics.median(walls) / 3600.0 if walls else math.nan
-        out.append([f"`{path.name}`", f"`{csv_path.name}`", str(n),
-                    str(len(rows) - stopped), str(stopped), str(left),
-                    f"{median:.2f}" if walls else "",
-                    f"{median * left:.1f}" if walls and left else ""])
+        cost = ["", ""]
+        if walls:
+            median = statistics.median(walls) / 3600.0
+            cost = [f"{median:.2f}", f"{median * left:.1f}" if left else ""]
+        out.append([f"`{path.name}`", f"`{csv_path.name}`", str(n), str(finished),
+                    str(len(rows) - finished), str(left)] + cost)
     return table(["sweep file", "results", "runs", "finished", "stopped by a guard",
                   "not run", "core-hours a run (median)", "core-hours left at it"], out)
 
