@@ -1200,6 +1200,49 @@ def t_brownian_shape(_):
                   "D, Brownian / shape", "V, Brownian / shape"], out)
 
 
+def t_rules_seeds(_):
+    """Seeds 2 and 3 of both rules where the Brownian diagram's layer rearranged most
+    slowly against the shape one (fig2c_local_rules_seeds.csv, ``zeta = 0``), beside seed
+    1 (the diagrams' rows): per seed the two rates and the Brownian layer's rate, ``D``
+    and ``V`` over the shape layer's of the same seed (the same relaxed layer), then per
+    ``alpha`` the rates' seed means and the mean of each ratio over the seeds, ± their
+    standard errors, and the ratio's distance from 1 in standard errors."""
+    extra = ran(read("fig2c_local_rules_seeds"))
+    alphas = sorted({num(r["model.alpha"]) for r in extra})
+    if not alphas:
+        return "(not run yet)\n"
+    runs = defaultdict(dict)   # (alpha, seed) -> {rule: row}
+    for name, rule in (("fig2c_local", "shape"), ("fig2c_local_brownian", "brownian")):
+        for r in ran(read(name)):
+            if num(r["model.zeta"]) == 0 and num(r["model.alpha"]) in alphas:
+                runs[(num(r["model.alpha"]), int(num(r["seed"])))][rule] = r
+    for r in extra:
+        runs[(num(r["model.alpha"]), int(num(r["seed"])))][r["model.polarity.mode"]] = r
+    ratio_of = {"rearrangement_rate": "rate", "deformation": "D", "speed": "V"}
+    out = []
+    for a in alphas:
+        pairs = [(s, rs) for (aa, s), rs in sorted(runs.items())
+                 if aa == a and len(rs) == 2]
+        ratios = {o: [num(rs["brownian"][o]) / num(rs["shape"][o]) for _, rs in pairs]
+                  for o in ratio_of}
+        for i, (s, rs) in enumerate(pairs):
+            out.append([f"{a:g}", str(s), sig(num(rs["shape"]["rearrangement_rate"])),
+                        sig(num(rs["brownian"]["rearrangement_rate"]))]
+                       + [f"{ratios[o][i]:.2f}" for o in ratio_of] + [""])
+        if len(pairs) > 1:
+            rate = {rule: mean_se(rs[rule]["rearrangement_rate"] for _, rs in pairs)
+                    for rule in ("shape", "brownian")}
+            summary = {o: mean_se(v) for o, v in ratios.items()}
+            m, se, _ = summary["rearrangement_rate"]
+            out.append([f"{a:g}", f"mean of {len(pairs)}", pm(*rate["shape"][:2]),
+                        pm(*rate["brownian"][:2])]
+                       + [f"{summary[o][0]:.2f} ± {summary[o][1]:.2f}" for o in ratio_of]
+                       + [f"{(m - 1) / se:+.1f}" if se > 0 else ""])
+    return table(["alpha", "seed", "rate, shape", "rate, Brownian"]
+                 + [f"{v}, Brownian / shape" for v in ratio_of.values()]
+                 + ["rate ratio - 1, in standard errors"], out)
+
+
 def c_flock_zeta(get):
     pts = line(get("velocity"), "model.zeta", "vicsek")
     if not pts:
@@ -1724,7 +1767,8 @@ TABLES = {
     "claims": t_claims, "alpha_line": line_table(ALPHA_SWEEPS, "model.alpha", "alpha"),
     "fig3": t_fig3, "fig3_lines": t_fig3_lines, "fig3_zeta_lines": t_fig3_zeta_lines,
     "stabilised": t_stabilised, "movies": t_movies, "polar": t_polar,
-    "diagrams": t_diagrams, "brownian_shape": t_brownian_shape, "fd_deformation": t_fd_deformation,
+    "diagrams": t_diagrams, "brownian_shape": t_brownian_shape,
+    "rules_seeds": t_rules_seeds, "fd_deformation": t_fd_deformation,
     "window_size": t_window_size, "window_size_strong": t_window_size_strong,
     "squeeze_local": t_squeeze_local, "spike_local": t_spike_local,
     "alpha_step": t_alpha_step,

@@ -363,3 +363,39 @@ def test_the_brownian_table_divides_point_by_point_where_both_finished():
                          "| median |  |  |  | 1.25 | 1.35 | 1.25 |"]
     tables["fig2c_local_brownian"] = brownian[:1]
     assert mr.t_brownian_shape(None) == "(not run yet)\n"
+
+
+def test_the_rules_seeds_table_pairs_each_seed_and_averages_the_ratios():
+    """Seeds 2 and 3 of both rules beside seed 1 of the diagrams: ratios within a seed,
+    then per alpha the seed means of the rates and the mean ± standard error of each
+    ratio; a seed a guard stopped for one rule leaves that seed out of the pairs, and
+    points off zeta = 0 or off the file's alphas are not read."""
+    mr = _make_results()
+
+    def run(seed, a, rate, d=1.0, v=0.01, mode=None, z=0, state="liquid"):
+        r = {"seed": str(seed), "model.zeta": str(z), "model.alpha": str(a), "state": state,
+             "rearrangement_rate": str(rate), "deformation": str(d), "speed": str(v),
+             "vicsek": "0.1"}
+        if mode:
+            r["model.polarity.mode"] = mode
+        return r
+
+    tables = {
+        "fig2c_local": [run(1, 0.02, 1.0), run(1, 0.04, 9.0), run(1, 0.02, 7.0, z=0.01)],
+        "fig2c_local_brownian": [run(1, 0.02, 0.8, d=1.1), run(1, 0.02, 7.0, z=0.01)],
+        "fig2c_local_rules_seeds": [
+            run(2, 0.02, 2.0, mode="shape"), run(2, 0.02, 1.8, v=0.02, mode="brownian"),
+            run(3, 0.02, 1.0, mode="shape"), run(3, 0.02, 0.7, mode="brownian"),
+            run(2, 0.04, 1.0, mode="shape"),
+            run(2, 0.04, 0.0, mode="brownian", state="diverged")]}
+    mr.read = lambda name: tables.get(name, [])
+    lines = mr.t_rules_seeds(None).splitlines()
+    # rate ratios 0.8, 0.9, 0.7: mean 0.8, standard error 0.1 / sqrt(3), 3.5 of them below 1
+    assert lines[2:] == [
+        "| 0.02 | 1 | 1.00 | 0.800 | 0.80 | 1.10 | 1.00 |  |",
+        "| 0.02 | 2 | 2.00 | 1.80 | 0.90 | 1.00 | 2.00 |  |",
+        "| 0.02 | 3 | 1.00 | 0.700 | 0.70 | 1.00 | 1.00 |  |",
+        "| 0.02 | mean of 3 | 1.33 ± 0.33 | 1.10 ± 0.35 | 0.80 ± 0.06 | 1.03 ± 0.03 "
+        "| 1.33 ± 0.33 | -3.5 |"]
+    tables["fig2c_local_rules_seeds"] = []
+    assert mr.t_rules_seeds(None) == "(not run yet)\n"
