@@ -236,17 +236,25 @@ def load(path) -> Checkpoint:
                          f"{exc}); start again with --force") from None
 
 
+def differences(scene_toml: str, scene) -> list[tuple[str, object, object]]:
+    """``(key, scene's value, checkpoint's value)`` for each parameter of ``scene`` that
+    differs from a checkpoint's (its ``scene_toml``) and would change the trajectory:
+    not in :data:`RESUMABLE_CHANGES`, not a guard, not the name."""
+    old = dict(flat_items(loads(scene_toml)))
+    new = dict(flat_items(scene))
+    return [(k, new[k], old.get(k)) for k in new
+            if k not in RESUMABLE_CHANGES and not k.startswith("guards.")
+            and k != "name" and new[k] != old.get(k)]
+
+
 def check_compatible(ckpt: Checkpoint, scene, path) -> None:
     """A resumed run must continue the same trajectory: every parameter except those in
     :data:`RESUMABLE_CHANGES` must equal the checkpoint's."""
-    old = dict(flat_items(loads(ckpt.scene_toml)))
-    new = dict(flat_items(scene))
-    diff = [k for k in new if k not in RESUMABLE_CHANGES and not k.startswith("guards.")
-            and k != "name" and new[k] != old.get(k)]
+    diff = differences(ckpt.scene_toml, scene)
     if diff:
-        k = diff[0]
-        raise SceneError(f"cannot resume from {str(path)!r}: {k} = {new[k]!r} differs from the "
-                         f"checkpoint's {old.get(k)!r} (only {', '.join(RESUMABLE_CHANGES)}, "
+        k, new, old = diff[0]
+        raise SceneError(f"cannot resume from {str(path)!r}: {k} = {new!r} differs from the "
+                         f"checkpoint's {old!r} (only {', '.join(RESUMABLE_CHANGES)}, "
                          "guards.* and name may change on --resume)")
     st = ckpt.state
     if ckpt.relaxation is None and st.step > scene.steps:

@@ -726,10 +726,12 @@ def draw(sweep: Sweep, ds) -> list[Path]:
 # ----------------------------------------------------------------------------------------
 # command line
 
-def _progress(path: Path, overrides: dict) -> str:
+def _progress(path: Path, overrides: dict, scene) -> str:
     """Where an interrupted run stands, from its checkpoint (``""`` for none): the time
-    it resumes at, of its relaxation or of its run."""
-    from .checkpoint import checkpoint_path
+    it resumes at, of its relaxation or of its run; or that the run starts again, where
+    the checkpoint cannot be read or was written with other settings (a ``[[where]]``
+    changed since, say), as :func:`run_point` then does."""
+    from .checkpoint import checkpoint_path, differences
 
     ckpt = checkpoint_path(path.with_name(path.stem + ".part.nc"))
     if not ckpt.is_file():
@@ -737,8 +739,12 @@ def _progress(path: Path, overrides: dict) -> str:
     try:
         with np.load(ckpt, allow_pickle=False) as z:
             phase, t = str(z["phase"]), float(z["time"])
-    except (OSError, KeyError, ValueError):
+            diff = differences(str(z["scene_toml"]), scene)
+    except (OSError, KeyError, ValueError, SceneError):
         return "  [a checkpoint that cannot be read: the run starts again]"
+    if diff:
+        k, new, old = diff[0]
+        return f"  [a checkpoint with {k} = {old!r}, not {new!r}: the run starts again]"
     if phase == "relax":
         return f"  [resumes its relaxation at {t:g} of {overrides.get('cells.relax', '?')}]"
     return f"  [resumes at t = {t:g} of {overrides.get('time.duration', '?')}]"
@@ -776,7 +782,8 @@ def _cmd(args):
                                                 or not same_value(over[k], sweep.set[k])))
             print(f"{'done ' if done else 'to do'}  {sweep.run_path(point)}"
                   + (f"  ({extra})" if extra else "")
-                  + ("" if done else (_progress(sweep.run_path(point), over)
+                  + ("" if done else (_progress(sweep.run_path(point), over,
+                                                sweep.scene(point))
                                       or _relaxation(sweep, point))))
         print(f"{n} runs")
         return 0

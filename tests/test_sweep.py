@@ -197,22 +197,41 @@ def test_where_shows_in_the_dry_run_listing(tmp_path, capsys):
 
 def test_the_dry_run_says_where_an_interrupted_run_resumes(sweep_file, tmp_path, capsys):
     """A run stopped in its relaxation and one stopped in its run (their checkpoints'
-    phase and time) are listed with the time each resumes at."""
+    phase and time) are listed with the time each resumes at; a checkpoint written with
+    other settings (a [[where]] added since) is listed as what the sweep does with it,
+    the run started again, naming the setting."""
     from spectralcells.checkpoint import checkpoint_path
+    from spectralcells import scene as scene_mod
     from spectralcells.cli import main
+    from spectralcells.scene import to_toml
 
     out = tmp_path / "out"
     sw = sweep_mod.load(sweep_file, out=str(out))
     out.mkdir()
-    for point, phase, t in zip(sw.points(), ("relax", "run"), (2.5, 6.0)):
-        path = sw.run_path(point)
-        np.savez(checkpoint_path(path.with_name(path.stem + ".part.nc")), phase=phase,
-                 time=t)
-    assert main(["sweep", str(sweep_file), "--dry-run", "--out", str(out)]) == 0
-    first, second = [line for line in capsys.readouterr().out.splitlines()
-                     if line.startswith("to do")]
+
+    def stopped(first_phase, first_time, **change):
+        """Checkpoints of both runs, the first at ``first_phase, first_time`` and
+        written with ``change`` on top of its settings; the dry run's to-do lines."""
+        for k, point in enumerate(sw.points()):
+            scene = scene_mod.loads(sw.base_toml, {**sw.overrides(point),
+                                                   **(change if k == 0 else {})})
+            path = sw.run_path(point)
+            np.savez(checkpoint_path(path.with_name(path.stem + ".part.nc")),
+                     phase=first_phase if k == 0 else "run",
+                     time=first_time if k == 0 else 6.0,
+                     scene_toml=np.array(to_toml(scene)))
+        assert main(["sweep", str(sweep_file), "--dry-run", "--out", str(out)]) == 0
+        return [line for line in capsys.readouterr().out.splitlines()
+                if line.startswith("to do")]
+
+    first, second = stopped("relax", 2.5)
     assert first.endswith("[resumes its relaxation at 2.5 of 4]"), first
     assert second.endswith("[resumes at t = 6 of 12]"), second
+    first, _ = stopped("run", 6.0, **{"time.dt": 0.125})
+    assert first.endswith("[a checkpoint with time.dt = 0.125, not 0.5: the run starts again]")
+    # what may change on resume does not start the run again
+    first, _ = stopped("run", 6.0, **{"time.duration": 10.0})
+    assert first.endswith("[resumes at t = 6 of 12]"), first
 
 
 def test_where_sets_the_matching_runs_only_and_the_table_says_so(tmp_path):
