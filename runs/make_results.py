@@ -1211,13 +1211,16 @@ def t_rules_seeds(_):
     alphas = sorted({num(r["model.alpha"]) for r in extra})
     if not alphas:
         return "(not run yet)\n"
+    def point(r):
+        return num(r["model.alpha"]), int(num(r["seed"]))
+
     runs = defaultdict(dict)   # (alpha, seed) -> {rule: row}
     for name, rule in (("fig2c_local", "shape"), ("fig2c_local_brownian", "brownian")):
         for r in ran(read(name)):
             if num(r["model.zeta"]) == 0 and num(r["model.alpha"]) in alphas:
-                runs[(num(r["model.alpha"]), int(num(r["seed"])))][rule] = r
+                runs[point(r)][rule] = r
     for r in extra:
-        runs[(num(r["model.alpha"]), int(num(r["seed"])))][r["model.polarity.mode"]] = r
+        runs[point(r)][r["model.polarity.mode"]] = r
     ratio_of = {"rearrangement_rate": "rate", "deformation": "D", "speed": "V"}
     out = []
     for a in alphas:

@@ -726,9 +726,10 @@ def draw(sweep: Sweep, ds) -> list[Path]:
 # ----------------------------------------------------------------------------------------
 # command line
 
-def _progress(path: Path, overrides: dict, scene) -> str:
+def _progress(path: Path, scene) -> str:
     """Where an interrupted run stands, from its checkpoint (``""`` for none): the time
-    it resumes at, of its relaxation or of its run; or that the run starts again, where
+    ``scene``'s run resumes at, of its relaxation or of its run; or that the run starts
+    again, where
     the checkpoint cannot be read or was written with other settings (a ``[[where]]``
     changed since, say), as :func:`run_point` then does."""
     from .checkpoint import checkpoint_path, differences
@@ -746,19 +747,18 @@ def _progress(path: Path, overrides: dict, scene) -> str:
         k, new, old = diff[0]
         return f"  [a checkpoint with {k} = {old!r}, not {new!r}: the run starts again]"
     if phase == "relax":
-        return f"  [resumes its relaxation at {t:g} of {overrides.get('cells.relax', '?')}]"
-    return f"  [resumes at t = {t:g} of {overrides.get('time.duration', '?')}]"
+        return f"  [resumes its relaxation at {t:g} of {scene.cells.relax:g}]"
+    return f"  [resumes at t = {t:g} of {scene.time.duration:g}]"
 
 
-def _relaxation(sweep, point) -> str:
-    """Whether a run not begun finds its relaxed state kept (by this tree's source:
-    what a sweep started now would read) or relaxes."""
+def _relaxation(path: Path, scene) -> str:
+    """Whether ``scene``'s run at ``path``, not begun, finds its relaxed state kept (by
+    this tree's source: what a sweep started now would read) or relaxes."""
     from . import relaxed
 
-    scene = sweep.scene(point)
     if scene.cells.relax <= 0:
         return ""
-    if relaxed.has(relaxed_dir(sweep.run_path(point)), scene):
+    if relaxed.has(relaxed_dir(path), scene):
         return "  [its relaxation is kept]"
     return "  [relaxes]"
 
@@ -771,7 +771,8 @@ def _cmd(args):
     if args.dry_run:
         table = recorded(sweep)
         for i, point in enumerate(sweep.points()):
-            done = sweep.run_path(point).exists() or i in table
+            path = sweep.run_path(point)
+            done = path.exists() or i in table
             # what a [[where]] changes for this run, so that the listing shows it (a
             # recorded run: what it ran with, which a [[where]] added later does not set)
             over = sweep.overrides(point)
@@ -780,11 +781,12 @@ def _cmd(args):
             extra = ", ".join(f"{k} = {over[k]!r}" for k in sweep.where_keys
                               if k in over and (k not in sweep.set
                                                 or not same_value(over[k], sweep.set[k])))
-            print(f"{'done ' if done else 'to do'}  {sweep.run_path(point)}"
-                  + (f"  ({extra})" if extra else "")
-                  + ("" if done else (_progress(sweep.run_path(point), over,
-                                                sweep.scene(point))
-                                      or _relaxation(sweep, point))))
+            where_it_stands = ""
+            if not done:
+                scene = sweep.scene(point)
+                where_it_stands = _progress(path, scene) or _relaxation(path, scene)
+            print(f"{'done ' if done else 'to do'}  {path}"
+                  + (f"  ({extra})" if extra else "") + where_it_stands)
         print(f"{n} runs")
         return 0
     if args.csv:

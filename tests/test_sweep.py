@@ -203,7 +203,6 @@ def test_the_dry_run_says_where_an_interrupted_run_resumes(sweep_file, tmp_path,
     from spectralcells.checkpoint import checkpoint_path
     from spectralcells import scene as scene_mod
     from spectralcells.cli import main
-    from spectralcells.scene import to_toml
 
     out = tmp_path / "out"
     sw = sweep_mod.load(sweep_file, out=str(out))
@@ -219,7 +218,7 @@ def test_the_dry_run_says_where_an_interrupted_run_resumes(sweep_file, tmp_path,
             np.savez(checkpoint_path(path.with_name(path.stem + ".part.nc")),
                      phase=first_phase if k == 0 else "run",
                      time=first_time if k == 0 else 6.0,
-                     scene_toml=np.array(to_toml(scene)))
+                     scene_toml=np.array(scene_mod.to_toml(scene)))
         assert main(["sweep", str(sweep_file), "--dry-run", "--out", str(out)]) == 0
         return [line for line in capsys.readouterr().out.splitlines()
                 if line.startswith("to do")]
