@@ -25,10 +25,12 @@ def close(a, b, rtol=1e-11):
     assert_close(a, b, rtol)
 
 
-def _box_and_windows(L, W, kernels, rng, advect="none", model=MODEL, stabiliser=None):
-    grid = Grid((L, L), 1.0, planner="estimate", wisdom=False)
+def _box_and_windows(L, W, kernels, rng, advect="none", model=MODEL, stabiliser=None,
+                     h=1.0):
+    grid = Grid((L, L), h, planner="estimate", wisdom=False)
     cg = window_grid(grid, W)
-    phi = disc_fields(grid, CENTRES, RADII, 1.5) + 0.005 * rng.standard_normal((5, L, L))
+    phi = (disc_fields(grid, CENTRES, RADII, 1.5)
+           + 0.005 * rng.standard_normal((5,) + grid.shape))
     phih = grid.drop_nyquist(grid.rfft2(phi))
     phi = grid.irfft2(phih)
     box = CellLayer(model, grid, 5, 4.0, adhesion="explicit", kernels=kernels, advect=advect,
@@ -38,18 +40,22 @@ def _box_and_windows(L, W, kernels, rng, advect="none", model=MODEL, stabiliser=
     return grid, cg, phi, box, win
 
 
-@pytest.mark.parametrize("kernels,advect,model", [
-    ("numpy", "none", MODEL), ("numba", "none", MODEL), ("numba", "explicit", MODEL),
-    ("numpy", "explicit", LOCAL), ("numba", "explicit", LOCAL)])
-def test_box_sized_windows_reproduce_the_box_solver(kernels, advect, model, rng):
+@pytest.mark.parametrize("kernels,advect,model,h", [
+    ("numpy", "none", MODEL, 1.0), ("numba", "none", MODEL, 1.0),
+    ("numba", "explicit", MODEL, 1.0), ("numpy", "explicit", LOCAL, 1.0),
+    ("numba", "explicit", LOCAL, 1.0), ("numba", "explicit", LOCAL, 0.5)])
+def test_box_sized_windows_reproduce_the_box_solver(kernels, advect, model, h, rng):
     """With W = L every window is the box rolled to its cell: rates, areas, shapes and
     velocities equal the box solver's (explicit adhesion, stabiliser off) to round-off,
-    with the advection term in the rate too (``advect = "explicit"``), and in the
-    pointwise formulation (``velocity = "local"``: centre-of-mass velocities)."""
+    with the advection term in the rate too (``advect = "explicit"``), in the
+    pointwise formulation (``velocity = "local"``: centre-of-mass velocities), and on a
+    grid of half the spacing, where a window's origin in points is twice its offset in
+    length (the local formulation's zeta = 0.06 sweeps run so)."""
     if kernels == "numba":
         pytest.importorskip("numba")
     grid, cg, phi, box, win = _box_and_windows(30, 30.0, kernels, rng, advect, model,
-                                               stabiliser=0.0)
+                                               stabiliser=0.0, h=h)
+    assert cg.shape == grid.shape
     assert np.array_equal(win.lin_diag, box.lin_diag) and win.stab == 0.0
     theta = rng.uniform(-np.pi, np.pi, 5)
     v_prev = 0.01 * rng.standard_normal((2, 5))
