@@ -42,12 +42,12 @@ ZETA_SWEEPS = ("zeta_line", "zeta_line_rules", "zeta_line_local", "zeta_line_loc
 ALPHA_SWEEPS = ("alpha_line_zeta0.005", "alpha_line_local_zeta0.005", "alpha_line_local_strong")
 # zeta = 0.06: the alpha line (Figs. 4d, 5d) and the omega line (Fig. 5b) (rigid cells on
 # windows of 48, t = 10000-30000; the local formulation at h = 0.5 and dt = 0.25,
-# t = 1000-2000, on windows of 64 and on the whole box:
-# alpha_line_local_zeta0.06_h05_dt0.25.toml says why; its tries on the paper's h = 1,
-# every one stopped, are alpha_line_local_zeta0.06_box.csv, and at h = 0.5, dt = 0.5
-# alpha_line_local_zeta0.06_h05.csv)
-STRONG_ALPHA_SWEEPS = ("alpha_line_zeta0.06", "alpha_line_local_zeta0.06_h05_w64",
-                       "alpha_line_local_zeta0.06_h05_dt0.25")
+# t = 1000-2000, on windows of 64: alpha_line_local_zeta0.06_h05_dt0.25.toml says why;
+# its tries on the paper's h = 1, every one stopped, are alpha_line_local_zeta0.06_box.csv,
+# and at h = 0.5, dt = 0.5 alpha_line_local_zeta0.06_h05.csv). The whole box at h = 0.5
+# (alpha_line_local_zeta0.06_h05_dt0.25.csv) is the windows' reference, to be set beside
+# them, not averaged with them into the line's points.
+STRONG_ALPHA_SWEEPS = ("alpha_line_zeta0.06", "alpha_line_local_zeta0.06_h05_w64")
 OMEGA_SWEEPS = ("omega_line", "omega_line_local_h05_w64")
 
 
