@@ -729,9 +729,8 @@ def draw(sweep: Sweep, ds) -> list[Path]:
 def _progress(path: Path, scene) -> str:
     """Where an interrupted run stands, from its checkpoint (``""`` for none): the time
     ``scene``'s run resumes at, of its relaxation or of its run; or that the run starts
-    again, where
-    the checkpoint cannot be read or was written with other settings (a ``[[where]]``
-    changed since, say), as :func:`run_point` then does."""
+    again, where the checkpoint cannot be read or was written with other settings (a
+    ``[[where]]`` changed since, say), as :func:`run_point` then does."""
     from .checkpoint import checkpoint_path, differences
 
     ckpt = checkpoint_path(path.with_name(path.stem + ".part.nc"))
