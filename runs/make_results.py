@@ -35,8 +35,14 @@ PAPER_CELLS = 233
 # the rate thresholds for 233 cells: the paper's, and its count read per sub-step of 0.1
 THRESHOLDS = (0.15, 1.5)
 # the sweeps of the zeta line (Figs. 4c, 5a, 6b, 6d): both formulations, all polarity rules
+# (the local line's zeta = 0.04 and 0.06 on windows of 64 at h = 0.5, the grid those
+# points need in this formulation, 3000 time units sampled from 1000: their tries at
+# h = 1, all stopped, are zeta_line_local_strong.csv; the whole box at h = 0.5,
+# zeta_line_local_strong_h05.csv, is the windows' reference, set beside them in
+# table box_check_local_strong, not averaged into the line)
 ZETA_SWEEPS = ("zeta_line", "zeta_line_rules", "zeta_line_local", "zeta_line_local_w48",
-               "zeta_line_local_strong", "zeta_line_local_rules", "zeta_line_local_rules_w48")
+               "zeta_line_local_strong", "zeta_line_local_strong_h05_w64",
+               "zeta_line_local_rules", "zeta_line_local_rules_w48")
 # the alpha line at zeta = 0.005 (Figs. 5c, 6a, 6c): rigid cells; the local formulation at
 # dt = 1 and 0.5
 ALPHA_SWEEPS = ("alpha_line_zeta0.005", "alpha_line_local_zeta0.005", "alpha_line_local_strong")
@@ -121,12 +127,17 @@ def states(rs):
 
 def windows_of(rs):
     """The windows the finished seeds of a point ran on, ``"32"`` or ``"32, 32, 48"``
-    where they differ (blank without a ``numerics.window`` column)."""
-    w = [num(r["numerics.window"]) for r in rs
+    where they differ, with the grid spacing where it is not the paper's 1 (``"64 at
+    h = 0.5"``; blank without a ``numerics.window`` column)."""
+    def label(r):
+        h = num(r.get("domain.spacing") or "1")
+        return f"{num(r['numerics.window']):g}" + ("" if h == 1 else f" at h = {h:g}")
+
+    w = [(num(r["numerics.window"]), label(r)) for r in rs
          if r.get("state") != "diverged" and r.get("numerics.window")]
     if not w:
         return ""
-    return f"{w[0]:g}" if len(set(w)) == 1 else ", ".join(f"{v:g}" for v in sorted(w))
+    return w[0][1] if len(set(w)) == 1 else ", ".join(lab for _, lab in sorted(w))
 
 
 def by_rate(rate, threshold=THRESHOLDS[0]):
@@ -166,13 +177,17 @@ def set_value(sweep: str, key: str):
 
 def zeta_rows():
     """The zeta lines' rows, each with the window it ran on (``numerics.window``: its
-    row's where a ``[[where]]`` set it, else its sweep's ``[set]``)."""
+    row's where a ``[[where]]`` set it, else its sweep's ``[set]``) and, where its sweep
+    sets one, the grid spacing (``domain.spacing``)."""
     out = []
     for name in ZETA_SWEEPS:
         window = set_value(name, "numerics.window")
+        spacing = set_value(name, "domain.spacing")
         for r in read(name):
             if not r.get("numerics.window") and window is not None:
                 r = {**r, "numerics.window": f"{window:g}"}
+            if not r.get("domain.spacing") and spacing is not None:
+                r = {**r, "domain.spacing": f"{spacing:g}"}
             out.append(r)
     return out
 
@@ -386,7 +401,21 @@ def t_box_check_strong(_):
     against windows of 48 and 64, each read over the same stretches of time
     (stretch_zeta0.06.csv, runs/stretch_rows.py; window 0 is the box), by window and
     step, and each one's difference from the box over that stretch."""
-    stretch = [r for r in read("stretch_zeta0.06") if num(r["model.alpha"]) == 0.0]
+    return stretch_table([r for r in read("stretch_zeta0.06") if num(r["model.alpha"]) == 0.0])
+
+
+def t_box_check_local_strong(_):
+    """The local formulation's zeta = 0.06 point of the zeta line (alpha = 0.01, h = 0.5,
+    dt = 0.25) on the whole box (zeta_line_local_strong_h05.toml) against windows of 64
+    (zeta_line_local_strong_h05_w64.toml), read over the same stretches of time
+    (stretch_local_zeta0.06.csv, runs/stretch_rows.py)."""
+    return stretch_table(read("stretch_local_zeta0.06"))
+
+
+def stretch_table(stretch):
+    """Runs read over common stretches of time (runs/stretch_rows.py's rows; window 0 is
+    the box), by stretch, window and step, each with its difference from the box's mean
+    over that stretch."""
     if not stretch:
         return "(not run yet)\n"
     spans = sorted({(num(r["t_min"]), num(r["t_max"])) for r in stretch}, key=lambda s: s[1])
@@ -396,7 +425,7 @@ def t_box_check_strong(_):
     body = []
     for t0, t1 in spans:
         rows = [r for r in stretch if (num(r["t_min"]), num(r["t_max"])) == (t0, t1)]
-        box = [r for r in rows if r["numerics.window"] == "0"]   # one step: the file's 0.5
+        box = [r for r in rows if r["numerics.window"] == "0"]   # at one step: its file's
         ref = {o: mean_se(r[o] for r in box)[0] for o in OBS}
         kinds = sorted({(r["numerics.window"], r.get("time.dt", "")) for r in rows},
                        key=lambda k: (int(k[0]), -num(k[1] or "nan")))
@@ -584,7 +613,8 @@ def read_all(names):
 
 
 # the local formulation's zeta line (shape rule) on 233 cells, and on 58
-LOCAL_LINE = ("zeta_line_local", "zeta_line_local_w48", "zeta_line_local_strong")
+LOCAL_LINE = ("zeta_line_local", "zeta_line_local_w48", "zeta_line_local_strong",
+              "zeta_line_local_strong_h05_w64")
 # its velocity and Brownian rules (windows of 32 to zeta = 0.02, of 48 above)
 LOCAL_RULES = ("zeta_line_local_rules", "zeta_line_local_rules_w48")
 SMALL_LINE = ("size_local_58", "size_local_58_box")
@@ -1766,7 +1796,8 @@ TABLES = {
     "compute": t_compute, "sweeps": t_sweeps,
     "zeta_line": t_zeta_line, "discrepancy": t_discrepancy, "fig4ab": t_fig4ab,
     "box_check": t_box_check, "box_check_local": t_box_check_local,
-    "box_check_strong": t_box_check_strong, "dpol": t_dpol, "window_check": t_window_check,
+    "box_check_strong": t_box_check_strong, "box_check_local_strong": t_box_check_local_strong,
+    "dpol": t_dpol, "window_check": t_window_check,
     "crossover": t_crossover, "size": t_size, "size_800": t_size_800,
     "size_3728": t_size_3728, "relax": t_relax, "fig2c_axes": t_fig2c_axes,
     "claims": t_claims, "alpha_line": line_table(ALPHA_SWEEPS, "model.alpha", "alpha"),
@@ -1879,8 +1910,9 @@ def main(argv=None) -> int:
     rows = zeta_rows()
     if rows:
         print(figure_line(rows, "model.zeta", FIGURES / "zeta_line_full.png",
-                          "233 cells, 108 x 108, relax 2000, t = 10000-30000; alpha = omega = "
-                          "0.01, J_pol = 0.12 (Figs. 4c, 5a, 6b, 6d); dotted red: the paper's "
+                          "233 cells, 108 x 108, relax 2000, t = 10000-30000 (local zeta >= 0.04: "
+                          "h = 0.5, windows of 64, t = 1000-3000); alpha = omega = 0.01, "
+                          "J_pol = 0.12 (Figs. 4c, 5a, 6b, 6d); dotted red: the paper's "
                           "crossover zeta ~ 0.025", paper_x=0.025))
     rows = alpha_rows()
     if rows:
@@ -1892,12 +1924,13 @@ def main(argv=None) -> int:
         print(figure_line(rows, "model.alpha", FIGURES / "alpha_line_zeta0.06_full.png",
                           "233 cells, 108 x 108, relax 2000; zeta = 0.06, omega = 0.01, "
                           "J_pol = 0.1 (Figs. 4d, 5d); cell: t = 10000-30000, windows of 48; "
-                          "local: t = 1000-3000, whole box"))
+                          "local: t = 1000-2000, windows of 64 at h = 0.5"))
     rows = read_all(OMEGA_SWEEPS)
     if rows:
         print(figure_line(rows, "model.omega", FIGURES / "omega_line_full.png",
-                          "233 cells, 108 x 108, relax 2000, t = 10000-30000; zeta = 0.06, "
-                          "alpha = 0.01, J_pol = D_pol = 0.12 (Fig. 5b)"))
+                          "233 cells, 108 x 108, relax 2000; zeta = 0.06, alpha = 0.01, "
+                          "J_pol = D_pol = 0.12 (Fig. 5b); cell: t = 10000-30000, windows of "
+                          "48; local: t = 1000-2000, windows of 64 at h = 0.5"))
     print(figure_crossover(FIGURES / "crossover.png"))
     for name, title in DIAGRAMS:
         drawn = figure_diagram(name, title, FIGURES / f"{name}_full.png")

@@ -399,3 +399,40 @@ def test_the_rules_seeds_table_pairs_each_seed_and_averages_the_ratios():
         "| 1.33 ± 0.33 | -3.5 |"]
     tables["fig2c_local_rules_seeds"] = []
     assert mr.t_rules_seeds(None) == "(not run yet)\n"
+
+
+def test_the_windows_column_names_a_grid_finer_than_the_papers():
+    """A point's windows, with the grid spacing where it is not the paper's h = 1 (the
+    local zeta line's strongest points run at h = 0.5): seeds on one grid read once, a
+    mix of grids each, and a stopped seed not at all."""
+    mr = _make_results()
+    w32 = {"numerics.window": "32", "state": "liquid"}
+    w64 = {"numerics.window": "64", "domain.spacing": "0.5", "state": "liquid"}
+    assert mr.windows_of([w32, w32]) == "32"
+    assert mr.windows_of([w64, w64]) == "64 at h = 0.5"
+    assert mr.windows_of([w64, w32]) == "32, 64 at h = 0.5"
+    assert mr.windows_of([w32, {**w64, "state": "diverged"}]) == "32"
+
+
+def test_the_box_check_sets_each_geometry_against_the_box_over_one_stretch():
+    """runs/stretch_rows.py's rows side by side: over each stretch of time the box's mean
+    is the reference, and every windowed geometry reads its difference from it."""
+    mr = _make_results()
+
+    def row(window, rate, t1=2000):
+        return {"numerics.window": window, "time.dt": "0.25", "t_min": "1000",
+                "t_max": str(t1), "rearrangement_rate": str(rate), "deformation": "4",
+                "speed": "0.05", "vicsek": "0.1"}
+
+    text = mr.stretch_table([row("0", 8.0), row("0", 10.0), row("64", 8.1),
+                             row("64", 7.0, t1=1500)])
+    lines = [ln for ln in text.splitlines() if ln.startswith("| 1000-")]
+    assert len(lines) == 3
+    box, win = (ln for ln in lines if ln.startswith("| 1000-2000"))
+    assert "whole box, dt = 0.25 | 2 | 9.000 ± 1.0 |  | 4.000" in box
+    # 8.1 against the box's mean of 9: -10 %; D the same
+    assert "windows of 64, dt = 0.25 | 1 | 8.100 | -10.0 % | 4.000 | +0.0 %" in win
+    # a stretch the box has not reached has no reference
+    (alone,) = (ln for ln in lines if ln.startswith("| 1000-1500"))
+    assert "%" not in alone
+    assert mr.stretch_table([]) == "(not run yet)\n"
