@@ -34,8 +34,10 @@ for s in fig2d_local fig2c_local_brownian zeta_line_local_polar size_local_800 \
 for s in alpha_line_zeta0.06 alpha_line_zeta0.06_w64 omega_line; do sweep $s "$@"; done
 # the local formulation at zeta = 0.06 (and 0.04) on the grid it needs there, h = 0.5 at
 # dt = 0.25 (docs/numerics.md, "Sub-steps"): first on windows of 64 (a third of the
-# whole box's points per cell), then on the whole box, the reference, at about 1.4
-# hours a run after its seed's relaxation (about 45 minutes, once per seed: the two
+# whole box's points per cell), then on the whole box, the reference, at about 1.5 s
+# of a free core a time unit after its seed's relaxation (about 40 minutes of a core
+# shared three ways; zeta_line_local_strong_h05's seed 1 at zeta = 0.06 took 7493 s in
+# all, RESULTS.md "The strong end of the local line"; once per seed: the two
 # whole-box sweeps share it, out/sweeps/relaxed/, spectralcells/relaxed.py)
 for s in alpha_line_local_zeta0.06_h05_w64 zeta_line_local_strong_h05_w64 \
          omega_line_local_h05_w64 alpha_line_local_zeta0.06_h05_dt0.25 \
