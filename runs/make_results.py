@@ -181,14 +181,10 @@ def zeta_rows():
     sets one, the grid spacing (``domain.spacing``)."""
     out = []
     for name in ZETA_SWEEPS:
-        window = set_value(name, "numerics.window")
-        spacing = set_value(name, "domain.spacing")
+        swept = {k: set_value(name, k) for k in ("numerics.window", "domain.spacing")}
         for r in read(name):
-            if not r.get("numerics.window") and window is not None:
-                r = {**r, "numerics.window": f"{window:g}"}
-            if not r.get("domain.spacing") and spacing is not None:
-                r = {**r, "domain.spacing": f"{spacing:g}"}
-            out.append(r)
+            out.append({**r, **{k: f"{v:g}" for k, v in swept.items()
+                                if v is not None and not r.get(k)}})
     return out
 
 
@@ -425,7 +421,7 @@ def stretch_table(stretch):
     body = []
     for t0, t1 in spans:
         rows = [r for r in stretch if (num(r["t_min"]), num(r["t_max"])) == (t0, t1)]
-        box = [r for r in rows if r["numerics.window"] == "0"]   # at one step: its file's
+        box = [r for r in rows if r["numerics.window"] == "0"]   # the box at its file's step
         ref = {o: mean_se(r[o] for r in box)[0] for o in OBS}
         kinds = sorted({(r["numerics.window"], r.get("time.dt", "")) for r in rows},
                        key=lambda k: (int(k[0]), -num(k[1] or "nan")))
