@@ -1426,6 +1426,7 @@ def sweep_row(run):
 #: the lines whose runs runs/fig3.py has read (Voronoi fields, shape rule): sweep ->
 #: (formulation, the key the line varies)
 FIG3_LINES = {"zeta_line": ("cell", "model.zeta"), "zeta_line_local": ("local", "model.zeta"),
+              "zeta_line_local_strong_h05_w64": ("local", "model.zeta"),
               "alpha_line_zeta0.005": ("cell", "model.alpha"),
               "alpha_line_local_zeta0.005": ("local", "model.alpha")}
 
@@ -1455,11 +1456,14 @@ def t_fig3_zeta_lines(_):
                  for rows in runs]
         rate = mean_se(rates)[0]
         line = "zeta (alpha = 0.01)" if key == "model.zeta" else "alpha (zeta = 0.005)"
-        cells = [vel, line, f"{x:g}", str(len(runs)), sig(rate, 3), by_rate(rate)]
+        stretch = ", ".join(sorted({f"{r[0]['t_min']}-{r[0]['t_max']}" for r in runs}))
+        h = ", ".join(sorted({f"{set_value(r[0]['run'].split('/')[0], 'domain.spacing') or 1:g}"
+                              for r in runs}))
+        cells = [vel, line, f"{x:g}", str(len(runs)), stretch, h, sig(rate, 3), by_rate(rate)]
         for col, level in (("C_vv_less_mean", 0.0), ("C_vv_less_mean", 0.1), ("C_ww", 0.0)):
             cells.append(pm(*mean_se(zero_crossing(rows, col, level) for rows in runs)[:2]))
         body.append(cells)
-    return table(["formulation", "line", "value", "seeds", "rate", "by the rate",
+    return table(["formulation", "line", "value", "seeds", "t", "h", "rate", "by the rate",
                   "C_vv less the mean: first zero (diameters)", "C_vv less the mean at 0.1",
                   "C_ww first zero"], body)
 

@@ -436,3 +436,29 @@ def test_the_box_check_sets_each_geometry_against_the_box_over_one_stretch():
     (alone,) = (ln for ln in lines if ln.startswith("| 1000-1500"))
     assert "%" not in alone
     assert mr.stretch_table([]) == "(not run yet)\n"
+
+
+def test_the_fig3_line_table_gives_each_points_stretch_and_grid():
+    """The lines' Fig. 3 lengths mix protocols (the local zeta line's strong end is
+    sampled over t = 1000-3000 on h = 0.5, the rest over 10000-30000 on h = 1): each row
+    names its own stretch and grid spacing, read from its runs and its sweep's [set]."""
+    mr = _make_results()
+
+    def rows(run, t0, t1, zero_at):
+        # C falls linearly from 1 at r = 0 to 0 at r = zero_at diameters
+        return [{"run": run, "t_min": str(t0), "t_max": str(t1), "r_diameters": str(r),
+                 "C_vv_less_mean": str(1 - r / zero_at), "C_ww": str(1 - r / zero_at)}
+                for r in (0.0, 0.5, 1.0, 1.5, 2.0, 2.5)]
+
+    strong = "zeta_line_local_strong_h05_w64"
+    mr.fig3_line_runs = lambda: {
+        ("local", "model.zeta", 0.02): [rows("zeta_line_local/seed=1_zeta=0.02",
+                                             10000, 30000, 2.0)],
+        ("local", "model.zeta", 0.06): [rows(f"{strong}/seed=1_zeta=0.06", 1000, 3000, 1.0),
+                                        rows(f"{strong}/seed=2_zeta=0.06", 1000, 3000, 2.0)]}
+    mr.sweep_row = lambda run: {"rearrangement_rate": "8"}
+    lines = [ln for ln in mr.t_fig3_zeta_lines(None).splitlines() if ln.startswith("| local")]
+    assert len(lines) == 2
+    assert "| 0.02 | 1 | 10000-30000 | 1 | 8.00 | liquid | 2.00 | 1.80 | 2.00 |" in lines[0]
+    # two seeds: zeros at 1 and 2 diameters, mean 1.5 ± 0.5
+    assert "| 0.06 | 2 | 1000-3000 | 0.5 | 8.00 | liquid | 1.50 ± 0.50 |" in lines[1]
