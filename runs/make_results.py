@@ -175,17 +175,27 @@ def set_value(sweep: str, key: str):
     return tomllib.loads(p.read_text()).get("set", {}).get(key)
 
 
+def rows_with_set(names, keys):
+    """The rows of the sweeps ``names``, each with ``keys`` that it has no value of (a
+    key the sweep sets for all its runs is not a column of its CSV) taken from its
+    sweep's ``[set]`` where that sets them."""
+    def text(v):
+        return f"{v:g}" if isinstance(v, (int, float)) else str(v)
+
+    out = []
+    for name in names:
+        swept = {k: set_value(name, k) for k in keys}
+        for r in read(name):
+            out.append({**r, **{k: text(v) for k, v in swept.items()
+                                if v is not None and not r.get(k)}})
+    return out
+
+
 def zeta_rows():
     """The zeta lines' rows, each with the window it ran on (``numerics.window``: its
     row's where a ``[[where]]`` set it, else its sweep's ``[set]``) and, where its sweep
     sets one, the grid spacing (``domain.spacing``)."""
-    out = []
-    for name in ZETA_SWEEPS:
-        swept = {k: set_value(name, k) for k in ("numerics.window", "domain.spacing")}
-        for r in read(name):
-            out.append({**r, **{k: f"{v:g}" for k, v in swept.items()
-                                if v is not None and not r.get(k)}})
-    return out
+    return rows_with_set(ZETA_SWEEPS, ("numerics.window", "domain.spacing"))
 
 
 def t_zeta_line(_):
@@ -1734,7 +1744,7 @@ def t_claims(_):
 def line_table(sweeps, x, xlabel):
     """The table of :func:`t_line` over the runs of ``sweeps`` along ``x``."""
     def t(_):
-        rows = read_all(sweeps)
+        rows = rows_with_set(sweeps, ("model.polarity.mode",))
         return t_line(rows, x, xlabel) if rows else "(no runs yet)\n"
     return t
 

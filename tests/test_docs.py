@@ -462,3 +462,18 @@ def test_the_fig3_line_table_gives_each_points_stretch_and_grid():
     assert "| 0.02 | 1 | 10000-30000 | 1 | 8.00 | liquid | 2.00 | 1.80 | 2.00 |" in lines[0]
     # two seeds: zeros at 1 and 2 diameters, mean 1.5 ± 0.5
     assert "| 0.06 | 2 | 1000-3000 | 0.5 | 8.00 | liquid | 1.50 ± 0.50 |" in lines[1]
+
+
+def test_a_key_a_sweep_sets_for_every_run_fills_its_rows():
+    """A key in a sweep's [set] is no column of its CSV: the tables take it from the
+    file (runs/sweeps/omega_line_local_h05_w64.toml sets the shape rule and h = 0.5),
+    and a row's own value wins."""
+    mr = _make_results()
+    rows = {"omega_line_local_h05_w64": [{"model.omega": "0.01"},
+                                         {"model.omega": "0", "domain.spacing": "1"}]}
+    mr.read = lambda name: rows.get(name, [])
+    a, b = mr.rows_with_set(["omega_line_local_h05_w64"],
+                            ("model.polarity.mode", "domain.spacing", "numerics.threads"))
+    assert a == {"model.omega": "0.01", "model.polarity.mode": "shape",
+                 "domain.spacing": "0.5"}
+    assert b["domain.spacing"] == "1" and "numerics.threads" not in b
