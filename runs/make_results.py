@@ -128,13 +128,18 @@ def states(rs):
 def windows_of(rs):
     """The windows the finished seeds of a point ran on, ``"32"`` or ``"32, 32, 48"``
     where they differ, with the grid spacing where it is not the paper's 1 (``"64 at
-    h = 0.5"``; blank without a ``numerics.window`` column)."""
+    h = 0.5"``; blank without a ``numerics.window`` column), and each seed's step where
+    they ran at different ones (``"64 at h = 0.5 (dt = 0.125)"``)."""
+    done = [r for r in rs if r.get("state") != "diverged" and r.get("numerics.window")]
+    steps = {num(r["time.dt"]) for r in done if r.get("time.dt")}
+
     def label(r):
         h = num(r.get("domain.spacing") or "1")
-        return f"{num(r['numerics.window']):g}" + ("" if h == 1 else f" at h = {h:g}")
+        return (f"{num(r['numerics.window']):g}" + ("" if h == 1 else f" at h = {h:g}")
+                + (f" (dt = {num(r['time.dt']):g})" if len(steps) > 1 and r.get("time.dt")
+                   else ""))
 
-    w = [(num(r["numerics.window"]), label(r)) for r in rs
-         if r.get("state") != "diverged" and r.get("numerics.window")]
+    w = [(num(r["numerics.window"]), label(r)) for r in done]
     if not w:
         return ""
     return w[0][1] if len(set(w)) == 1 else ", ".join(lab for _, lab in sorted(w))
@@ -194,8 +199,8 @@ def rows_with_set(names, keys):
 def zeta_rows():
     """The zeta lines' rows, each with the window it ran on (``numerics.window``: its
     row's where a ``[[where]]`` set it, else its sweep's ``[set]``) and, where its sweep
-    sets one, the grid spacing (``domain.spacing``)."""
-    return rows_with_set(ZETA_SWEEPS, ("numerics.window", "domain.spacing"))
+    sets one, the grid spacing (``domain.spacing``) and the step (``time.dt``)."""
+    return rows_with_set(ZETA_SWEEPS, ("numerics.window", "domain.spacing", "time.dt"))
 
 
 def t_zeta_line(_):

@@ -412,6 +412,10 @@ def test_the_windows_column_names_a_grid_finer_than_the_papers():
     assert mr.windows_of([w64, w64]) == "64 at h = 0.5"
     assert mr.windows_of([w64, w32]) == "32, 64 at h = 0.5"
     assert mr.windows_of([w32, {**w64, "state": "diverged"}]) == "32"
+    # seeds of one point at two steps: each says its own
+    assert (mr.windows_of([{**w64, "time.dt": "0.25"}, {**w64, "time.dt": "0.125"}])
+            == "64 at h = 0.5 (dt = 0.125), 64 at h = 0.5 (dt = 0.25)")
+    assert mr.windows_of([{**w64, "time.dt": "0.25"}] * 2) == "64 at h = 0.5"
 
 
 def test_the_box_check_sets_each_geometry_against_the_box_over_one_stretch():
