@@ -1940,7 +1940,7 @@ def main(argv=None) -> int:
                           "233 cells, 108 x 108, relax 2000; zeta = 0.06, omega = 0.01, "
                           "J_pol = 0.1 (Figs. 4d, 5d); cell: t = 10000-30000, windows of 48; "
                           "local: t = 1000-2000, windows of 64 at h = 0.5"))
-    rows = read_all(OMEGA_SWEEPS)
+    rows = rows_with_set(OMEGA_SWEEPS, ("model.polarity.mode",))
     if rows:
         print(figure_line(rows, "model.omega", FIGURES / "omega_line_full.png",
                           "233 cells, 108 x 108, relax 2000; zeta = 0.06, alpha = 0.01, "
