@@ -1942,10 +1942,14 @@ def main(argv=None) -> int:
                           "local: t = 1000-2000, windows of 64 at h = 0.5"))
     rows = rows_with_set(OMEGA_SWEEPS, ("model.polarity.mode",))
     if rows:
+        # the title gives the protocol of each formulation that has runs
+        protocol = {"cell": "cell: t = 10000-30000, windows of 48",
+                    "local": "local: t = 1000-2000, windows of 64 at h = 0.5"}
+        drawn = [protocol[v] for v in protocol
+                 if any(r.get("model.velocity") == v for r in ran(rows))]
         print(figure_line(rows, "model.omega", FIGURES / "omega_line_full.png",
                           "233 cells, 108 x 108, relax 2000; zeta = 0.06, alpha = 0.01, "
-                          "J_pol = D_pol = 0.12 (Fig. 5b); cell: t = 10000-30000, windows of "
-                          "48; local: t = 1000-2000, windows of 64 at h = 0.5"))
+                          "J_pol = D_pol = 0.12 (Fig. 5b); " + "; ".join(drawn)))
     print(figure_crossover(FIGURES / "crossover.png"))
     for name, title in DIAGRAMS:
         drawn = figure_diagram(name, title, FIGURES / f"{name}_full.png")
