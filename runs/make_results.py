@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import argparse
 import csv
+import functools
 import math
 import re
 import statistics
@@ -170,14 +171,19 @@ def t_line(rows, x, xlabel):
                  + ["rate (cells/time)", "D", "V", "V_a", "by the rate", "state label"], body)
 
 
-def set_value(sweep: str, key: str):
-    """``key``'s value in the ``[set]`` of ``runs/sweeps/SWEEP.toml`` (``None``)."""
+@functools.lru_cache(maxsize=None)
+def _sweep_set(sweep: str) -> dict:
+    """The ``[set]`` of ``runs/sweeps/SWEEP.toml`` (empty without the file), read once:
+    the tables ask it key by key and row by row."""
     from spectralcells._toml import tomllib
 
     p = ROOT / "runs" / "sweeps" / f"{sweep}.toml"
-    if not p.is_file():
-        return None
-    return tomllib.loads(p.read_text()).get("set", {}).get(key)
+    return tomllib.loads(p.read_text()).get("set", {}) if p.is_file() else {}
+
+
+def set_value(sweep: str, key: str):
+    """``key``'s value in the ``[set]`` of ``runs/sweeps/SWEEP.toml`` (``None``)."""
+    return _sweep_set(sweep).get(key)
 
 
 def rows_with_set(names, keys):
@@ -1909,6 +1915,16 @@ def figure_crossover(path):
     return path
 
 
+def strong_protocols(rows):
+    """A zeta = 0.06 figure's title part: the protocol of each formulation that has
+    finished runs among ``rows`` (rigid cells on windows of 48 over t = 10000-30000, the
+    local formulation on windows of 64 at h = 0.5 over t = 1000-2000)."""
+    protocol = {"cell": "cell: t = 10000-30000, windows of 48",
+                "local": "local: t = 1000-2000, windows of 64 at h = 0.5"}
+    return "; ".join(text for v, text in protocol.items()
+                     if any(r.get("model.velocity") == v for r in ran(rows)))
+
+
 def main(argv=None) -> int:
     p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     p.add_argument("--check", action="store_true", help="write nothing; exit 1 if stale")
@@ -1938,18 +1954,12 @@ def main(argv=None) -> int:
     if rows:
         print(figure_line(rows, "model.alpha", FIGURES / "alpha_line_zeta0.06_full.png",
                           "233 cells, 108 x 108, relax 2000; zeta = 0.06, omega = 0.01, "
-                          "J_pol = 0.1 (Figs. 4d, 5d); cell: t = 10000-30000, windows of 48; "
-                          "local: t = 1000-2000, windows of 64 at h = 0.5"))
+                          "J_pol = 0.1 (Figs. 4d, 5d); " + strong_protocols(rows)))
     rows = rows_with_set(OMEGA_SWEEPS, ("model.polarity.mode",))
     if rows:
-        # the title gives the protocol of each formulation that has runs
-        protocol = {"cell": "cell: t = 10000-30000, windows of 48",
-                    "local": "local: t = 1000-2000, windows of 64 at h = 0.5"}
-        drawn = [protocol[v] for v in protocol
-                 if any(r.get("model.velocity") == v for r in ran(rows))]
         print(figure_line(rows, "model.omega", FIGURES / "omega_line_full.png",
                           "233 cells, 108 x 108, relax 2000; zeta = 0.06, alpha = 0.01, "
-                          "J_pol = D_pol = 0.12 (Fig. 5b); " + "; ".join(drawn)))
+                          "J_pol = D_pol = 0.12 (Fig. 5b); " + strong_protocols(rows)))
     print(figure_crossover(FIGURES / "crossover.png"))
     for name, title in DIAGRAMS:
         drawn = figure_diagram(name, title, FIGURES / f"{name}_full.png")
