@@ -296,6 +296,15 @@ def t_box_check_local(_):
                          ("whole box", "windows of 32"))
 
 
+def t_grid_local(_):
+    """The local line's zeta = 0.03 on the paper's grid and on half its spacing
+    (``zeta_grid_local.toml``: the step, the windows and the protocol held fixed, so
+    that only ``h`` differs), seed by seed set against each other."""
+    rows = rows_with_set(("zeta_grid_local",), ("model.zeta",))
+    by_h = {h: [r for r in rows if num(r.get("domain.spacing", "")) == h] for h in (1.0, 0.5)}
+    return compare_table(by_h[1.0], by_h[0.5], ("h = 1", "h = 0.5"))
+
+
 def t_stabilised(_):
     """The local zeta line at the stabilised SBDF2's dt = 2 against its dt = 1."""
     return compare_table(read("zeta_line_local"), read("zeta_line_local_s05"),
@@ -1817,6 +1826,7 @@ TABLES = {
     "compute": t_compute, "sweeps": t_sweeps,
     "zeta_line": t_zeta_line, "discrepancy": t_discrepancy, "fig4ab": t_fig4ab,
     "box_check": t_box_check, "box_check_local": t_box_check_local,
+    "grid_local": t_grid_local,
     "box_check_strong": t_box_check_strong, "box_check_local_strong": t_box_check_local_strong,
     "dpol": t_dpol, "window_check": t_window_check,
     "crossover": t_crossover, "size": t_size, "size_800": t_size_800,

@@ -481,3 +481,20 @@ def test_a_key_a_sweep_sets_for_every_run_fills_its_rows():
     assert a == {"model.omega": "0.01", "model.polarity.mode": "shape",
                  "domain.spacing": "0.5"}
     assert b["domain.spacing"] == "1" and "numerics.threads" not in b
+
+
+def test_the_grid_table_sets_each_spacing_against_the_other():
+    """zeta_grid_local.toml runs zeta = 0.03 on h = 1 and h = 0.5 with the rest held
+    fixed; its table pairs the two spacings at the zeta its [set] gives, each side's
+    seed mean ± se and their difference over the combined error."""
+    mr = _make_results()
+    rows = [{"seed": str(s), "domain.spacing": h, "state": "liquid",
+             "rearrangement_rate": str(v), "deformation": str(v), "speed": str(v),
+             "vicsek": str(v)}
+            for s, h, v in ((1, "1", 3.0), (2, "1", 3.2), (1, "0.5", 4.0), (2, "0.5", 4.2))]
+    mr.read = lambda name: rows if name == "zeta_grid_local" else []
+    (line,) = [ln for ln in mr.t_grid_local(None).splitlines() if ln.startswith("| 0.03")]
+    # means 3.1 ± 0.1 and 4.1 ± 0.1: 1.0 / sqrt(0.02) = 7.1 combined errors apart
+    assert line.startswith("| 0.03 | 2 / 2 | 3.10 ± 0.10 | 4.10 ± 0.10 | 7.1 |")
+    mr.read = lambda name: []
+    assert mr.t_grid_local(None) == "(not run yet)\n"
