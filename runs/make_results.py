@@ -54,7 +54,10 @@ ALPHA_SWEEPS = ("alpha_line_zeta0.005", "alpha_line_local_zeta0.005", "alpha_lin
 # and at h = 0.5, dt = 0.5 alpha_line_local_zeta0.06_h05.csv). The whole box at h = 0.5
 # (alpha_line_local_zeta0.06_h05_dt0.25.csv) is the windows' reference, to be set beside
 # them, not averaged with them into the line's points.
-STRONG_ALPHA_SWEEPS = ("alpha_line_zeta0.06", "alpha_line_local_zeta0.06_h05_w64")
+# (alpha_line_local_zeta0.06_rules: the velocity and Brownian rules at alpha = 0.1, whose
+# alpha = 0 is the shape rule's: there the polarity does not act on the cells)
+STRONG_ALPHA_SWEEPS = ("alpha_line_zeta0.06", "alpha_line_local_zeta0.06_h05_w64",
+                       "alpha_line_local_zeta0.06_rules")
 OMEGA_SWEEPS = ("omega_line", "omega_line_local_h05_w64")
 
 
@@ -1405,6 +1408,29 @@ def d_alpha_falls(rows):
     return values + seeds_text(rows, "model.alpha") + resolved([ends[-1][2]], -1)
 
 
+def with_other_rules(evidence, sweeps, text):
+    """``evidence`` (the shape rule's reading in each formulation) followed by ``text``
+    of each other polarity rule's runs on ``sweeps``, with the shape rule's runs at
+    alpha = 0 as every rule's first point (without a polar force the polarity does not
+    act on the cells, so the rules' alpha = 0 runs would be the same runs)."""
+    def f():
+        out, lines = [], read_all(sweeps)
+        for vel, shape_text in zip(("cell", "local"), evidence()):
+            mine = ran(r for r in lines if r.get("model.velocity") == vel)
+            start = [r for r in mine if r.get("model.polarity.mode", "shape") == "shape"
+                     and num(r["model.alpha"]) == 0.0]
+            extra = []
+            for mode in ("velocity", "brownian"):
+                rs = [r for r in mine if r.get("model.polarity.mode") == mode]
+                if rs and start:
+                    extra.append(f"{mode} rule (alpha = 0: the shape rule's runs): "
+                                 + text(start + rs))
+            out.append("; ".join(([f"shape rule: {shape_text}"] if extra else
+                                  [shape_text] if shape_text else []) + extra))
+        return tuple(out)
+    return f
+
+
 FIG3_FIELDS = {"com": "centre-of-mass", "pointwise": "pointwise (eq. 2)",
                "voronoi": "centre-of-mass, Voronoi cells"}
 
@@ -1719,7 +1745,8 @@ CLAIMS = [
     ("5c", "at zeta = 0.005 \"the polar forces can themselves cause significant elongations\"",
      alpha_evidence(d_alpha)),
     ("5d", "at zeta = 0.06 \"adding polar forces has the opposite effect of reducing D\"",
-     strong_evidence(STRONG_ALPHA_SWEEPS, d_alpha_falls)),
+     with_other_rules(strong_evidence(STRONG_ALPHA_SWEEPS, d_alpha_falls),
+                      STRONG_ALPHA_SWEEPS, d_alpha_falls)),
     ("6a", "\"the cell speed increases linearly with the strength of the polar force\" "
      "(V / alpha constant within 25 %)", alpha_evidence(v_alpha)),
     ("6b", "speed rises with zeta, \"a sharp change in the rate of increase around zeta ~ "

@@ -498,3 +498,31 @@ def test_the_grid_table_sets_each_spacing_against_the_other():
     assert line.startswith("| 0.03 | 2 / 2 | 3.10 ± 0.10 | 4.10 ± 0.10 | 7.1 |")
     mr.read = lambda name: []
     assert mr.t_grid_local(None) == "(not run yet)\n"
+
+
+def test_fig5d_reads_the_other_rules_from_the_shape_rules_alpha_0():
+    """Fig. 5d's other polarity rules run alpha = 0.1 only: their first point is the
+    shape rule's alpha = 0 (no polar force, so the polarity does not act), and each is
+    read as the shape rule is (D at the largest alpha below D at alpha = 0 by twice the
+    combined error)."""
+    mr = _make_results()
+
+    def row(mode, alpha, d, seed):
+        return {"model.velocity": "local", "model.polarity.mode": mode,
+                "model.alpha": str(alpha), "deformation": str(d), "seed": str(seed),
+                "state": "liquid"}
+
+    rows = ([row("shape", 0, d, s) for s, d in ((1, 3.80), (2, 3.82))]
+            + [row("shape", 0.1, d, s) for s, d in ((1, 3.83), (2, 3.81))]
+            + [row("velocity", 0.1, d, s) for s, d in ((1, 3.40), (2, 3.42))]
+            + [row("brownian", 0.1, 3.90, 1), row("shape", 0, 9.0, 3) | {"state": "diverged"}])
+    mr.read_all = lambda names: rows
+    rigid, local = mr.with_other_rules(
+        mr.strong_evidence(("any",), mr.d_alpha_falls), ("any",), mr.d_alpha_falls)()
+    assert rigid == "not run at full size"
+    assert local.startswith("shape rule: D 3.81 at alpha = 0, D 3.82 at alpha = 0.1; "
+                            "seeds 2/2 **disagrees**")
+    assert ("velocity rule (alpha = 0: the shape rule's runs): D 3.81 at alpha = 0, "
+            "D 3.41 at alpha = 0.1; seeds 2/2 **agrees**") in local
+    # one seed at 0.1: no error to read a change from the seeds' spread
+    assert local.endswith("seeds 2/1 (one seed at a point) **not resolved**")
