@@ -185,6 +185,45 @@ def test_spike_check_restarts_on_the_runs_own_trajectory(tmp_path):
     assert all(float(r["spike_max"]) < 15 for r in rows)
 
 
+def test_step_effect_branch_at_the_runs_own_step_is_the_run(tmp_path):
+    """validation/step_effect.py restarted from a run's checkpoint at the run's own step
+    (SBDF1: no history to drop) writes the frames the run writes itself after it, and
+    its record reads the same observables over the stretch; at half the step it starts
+    from the same state and then departs (its frames differ at t = 40)."""
+    import xarray as xr
+
+    import step_effect
+    from spectralcells import analysis as an
+    from spectralcells import checkpoint as ck
+    from spectralcells.runner import run_scene
+    from conftest import make_scene
+
+    # eight cells driven hard enough to change neighbours within the stretch (rate 0.2)
+    over = {"domain.size": [32, 32], "cells.count": 8, "cells.relax": 20, "seed": 3,
+            "time.dt": 0.5, "time.scheme": "sbdf1", "time.output_interval": 10,
+            "model.zeta": 0.0, "model.alpha": 0.1, "output.checkpoint_interval": 20}
+    short, long_ = tmp_path / "short.nc", tmp_path / "long.nc"
+    run_scene(make_scene("", **over, **{"time.duration": 20}), short, progress=False,
+              png=False, quiet=True)
+    run_scene(make_scene("", **over, **{"time.duration": 60}), long_, progress=False,
+              png=False, quiet=True)
+    same, half = tmp_path / "same.nc", tmp_path / "half.nc"
+    step_effect.branch(ck.checkpoint_path(short), 0.5, 60.0, same, progress=False)
+    step_effect.branch(ck.checkpoint_path(short), 0.25, 60.0, half, progress=False)
+    with xr.open_dataset(long_) as run, xr.open_dataset(same) as b, \
+            xr.open_dataset(half) as h:
+        assert list(b.time.values) == [20.0, 30.0, 40.0, 50.0, 60.0] == list(h.time.values)
+        ref = run.sel(time=b.time)
+        for v in ("com_x", "com_y", "vel_x", "D_xx"):
+            np.testing.assert_allclose(b[v].values, ref[v].values, rtol=1e-9, atol=1e-12)
+        np.testing.assert_allclose(h.com_x.values[0], ref.com_x.values[0], rtol=1e-12)
+        assert np.abs(h.vel_x.values[2] - ref.vel_x.values[2]).max() > 1e-6
+        a, c = an.summary(ref, t_min=20, t_max=60), an.summary(b, t_min=20, t_max=60)
+        assert a["deformation"] == pytest.approx(c["deformation"], rel=1e-9)
+        assert a["speed"] == pytest.approx(c["speed"], rel=1e-9)
+        assert a["rearrangement_rate"] == c["rearrangement_rate"] > 0
+
+
 def test_refined_spectra_are_the_same_fields_on_a_finer_grid():
     """validation/refine_check.py's zero-padding: the refined fields at every other
     point of the finer grid are the coarse fields, to round-off, and between them the
