@@ -441,6 +441,32 @@ def t_box_check_local_strong(_):
     return stretch_table(read("stretch_local_zeta0.06"))
 
 
+def t_step_local_strong(_):
+    """The local zeta = 0.06 point's seed 3, run at dt = 0.0625, against its own state
+    restarted at a larger step (validation/step_effect.py), both read over the same
+    stretches (step_local_zeta0.06.csv, runs/stretch_rows.py), each step's difference
+    from the smallest step's."""
+    rows = read("step_local_zeta0.06")
+    if not rows:
+        return "(not run yet)\n"
+    head = ["t", "dt", "seed"]
+    for o in ("rate", "D", "V", "V_a"):
+        head += [o, "against the smallest dt"]
+    body = []
+    for t0, t1 in sorted({(num(r["t_min"]), num(r["t_max"])) for r in rows},
+                         key=lambda s: (s[0], -s[1])):     # the whole stretch, then its halves
+        span = sorted((r for r in rows if (num(r["t_min"]), num(r["t_max"])) == (t0, t1)),
+                      key=lambda r: -num(r["time.dt"]))
+        ref = span[-1]
+        for r in span:
+            line = [f"{t0:g}-{t1:g}", r["time.dt"], r["seed"]]
+            for o in OBS:
+                line += [sig(num(r[o]), 4), "" if r is ref else
+                         f"{100 * (num(r[o]) / num(ref[o]) - 1):+.1f} %"]
+            body.append(line)
+    return table(head, body)
+
+
 def stretch_table(stretch):
     """Runs read over common stretches of time (runs/stretch_rows.py's rows; window 0 is
     the box), by stretch, window and step, each with its difference from the box's mean
@@ -1853,7 +1879,7 @@ TABLES = {
     "compute": t_compute, "sweeps": t_sweeps,
     "zeta_line": t_zeta_line, "discrepancy": t_discrepancy, "fig4ab": t_fig4ab,
     "box_check": t_box_check, "box_check_local": t_box_check_local,
-    "grid_local": t_grid_local,
+    "grid_local": t_grid_local, "step_local_strong": t_step_local_strong,
     "box_check_strong": t_box_check_strong, "box_check_local_strong": t_box_check_local_strong,
     "dpol": t_dpol, "window_check": t_window_check,
     "crossover": t_crossover, "size": t_size, "size_800": t_size_800,

@@ -526,3 +526,25 @@ def test_fig5d_reads_the_other_rules_from_the_shape_rules_alpha_0():
             "D 3.41 at alpha = 0.1; seeds 2/2 **agrees**") in local
     # one seed at 0.1: no error to read a change from the seeds' spread
     assert local.endswith("seeds 2/1 (one seed at a point) **not resolved**")
+
+
+def test_the_step_table_reads_each_step_against_the_smallest():
+    """The step's effect at the local zeta = 0.06 point: the run at its own small step
+    and its state restarted at a larger one, over the same stretches (the whole, then
+    its halves), each row against the smallest step's in percent."""
+    mr = _make_results()
+
+    def row(dt, t0, t1, d):
+        return {"run": "x.nc", "time.dt": dt, "seed": "3", "t_min": str(t0),
+                "t_max": str(t1), "rearrangement_rate": "8", "deformation": str(d),
+                "speed": "0.05", "vicsek": "0.06", "state": "liquid"}
+
+    rows = [row("0.0625", 1250, 2500, 3.80), row("0.25", 1250, 2500, 3.838),
+            row("0.25", 1250, 1875, 3.7), row("0.0625", 1250, 1875, 3.7)]
+    mr.read = lambda name: rows if name == "step_local_zeta0.06" else []
+    lines = [ln for ln in mr.t_step_local_strong(None).splitlines() if ln.startswith("| 1250")]
+    assert [ln.split(" | ")[:2] for ln in lines] == [
+        ["| 1250-2500", "0.25"], ["| 1250-2500", "0.0625"],
+        ["| 1250-1875", "0.25"], ["| 1250-1875", "0.0625"]]
+    assert "| 3.838 | +1.0 % |" in lines[0] and "| 3.800 |  |" in lines[1]
+    assert "| 3.700 | +0.0 % |" in lines[2]
