@@ -154,6 +154,24 @@ def test_fd_output_is_the_solver_format_and_passive_energy_decreases(tmp_path):
         assert ds.attrs["model_kappa"] == s.model.kappa
 
 
+def _checkpoint_and_longer_run(tmp_path, cells, zeta, alpha, until):
+    """A small layer (SBDF1 at dt = 0.5, relaxed 20) run to t = 20, its checkpoint's
+    path, and the same run carried on to ``until`` (``short.nc``'s twin ``long.nc``):
+    what a restart from that checkpoint at the run's own step must reproduce."""
+    from spectralcells import checkpoint as ck
+    from spectralcells.runner import run_scene
+    from conftest import make_scene
+
+    over = {"domain.size": [32, 32], "cells.count": cells, "cells.relax": 20, "seed": 3,
+            "time.dt": 0.5, "time.scheme": "sbdf1", "time.output_interval": 10,
+            "model.zeta": zeta, "model.alpha": alpha, "output.checkpoint_interval": 20}
+    short, long_ = tmp_path / "short.nc", tmp_path / "long.nc"
+    for path, duration in ((short, 20), (long_, until)):
+        run_scene(make_scene("", **over, **{"time.duration": duration}), path,
+                  progress=False, png=False, quiet=True)
+    return ck.checkpoint_path(short), long_
+
+
 def test_spike_check_restarts_on_the_runs_own_trajectory(tmp_path):
     """validation/spike_check.py restarted from a run's checkpoint at the run's own step
     (SBDF1 keeps no history) follows that run: the median cell speed it reports at
@@ -163,19 +181,9 @@ def test_spike_check_restarts_on_the_runs_own_trajectory(tmp_path):
     import xarray as xr
 
     import spike_check
-    from spectralcells import checkpoint as ck
-    from spectralcells.runner import run_scene
-    from conftest import make_scene
 
-    over = {"domain.size": [32, 32], "cells.count": 6, "cells.relax": 20, "seed": 3,
-            "time.dt": 0.5, "time.scheme": "sbdf1", "time.output_interval": 10,
-            "model.zeta": 0.01, "model.alpha": 0.02, "output.checkpoint_interval": 20}
-    short, long_ = tmp_path / "short.nc", tmp_path / "long.nc"
-    run_scene(make_scene("", **over, **{"time.duration": 20}), short, progress=False,
-              png=False, quiet=True)
-    run_scene(make_scene("", **over, **{"time.duration": 40}), long_, progress=False,
-              png=False, quiet=True)
-    rows = spike_check.follow(ck.checkpoint_path(short), 0.5, 40.0)
+    ckpt, long_ = _checkpoint_and_longer_run(tmp_path, 6, 0.01, 0.02, 40)
+    rows = spike_check.follow(ckpt, 0.5, 40.0)
     assert [float(r["time"]) for r in rows] == [30.0, 40.0]
     with xr.open_dataset(long_) as ds:
         for r in rows:
@@ -194,22 +202,12 @@ def test_step_effect_branch_at_the_runs_own_step_is_the_run(tmp_path):
 
     import step_effect
     from spectralcells import analysis as an
-    from spectralcells import checkpoint as ck
-    from spectralcells.runner import run_scene
-    from conftest import make_scene
 
     # eight cells driven hard enough to change neighbours within the stretch (rate 0.2)
-    over = {"domain.size": [32, 32], "cells.count": 8, "cells.relax": 20, "seed": 3,
-            "time.dt": 0.5, "time.scheme": "sbdf1", "time.output_interval": 10,
-            "model.zeta": 0.0, "model.alpha": 0.1, "output.checkpoint_interval": 20}
-    short, long_ = tmp_path / "short.nc", tmp_path / "long.nc"
-    run_scene(make_scene("", **over, **{"time.duration": 20}), short, progress=False,
-              png=False, quiet=True)
-    run_scene(make_scene("", **over, **{"time.duration": 60}), long_, progress=False,
-              png=False, quiet=True)
+    ckpt, long_ = _checkpoint_and_longer_run(tmp_path, 8, 0.0, 0.1, 60)
     same, half = tmp_path / "same.nc", tmp_path / "half.nc"
-    step_effect.branch(ck.checkpoint_path(short), 0.5, 60.0, same, progress=False)
-    step_effect.branch(ck.checkpoint_path(short), 0.25, 60.0, half, progress=False)
+    step_effect.branch(ckpt, 0.5, 60.0, same, progress=False)
+    step_effect.branch(ckpt, 0.25, 60.0, half, progress=False)
     with xr.open_dataset(long_) as run, xr.open_dataset(same) as b, \
             xr.open_dataset(half) as h:
         assert list(b.time.values) == [20.0, 30.0, 40.0, 50.0, 60.0] == list(h.time.values)
