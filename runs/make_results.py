@@ -1434,23 +1434,40 @@ def d_alpha_falls(rows):
     return values + seeds_text(rows, "model.alpha") + resolved([ends[-1][2]], -1)
 
 
+OTHER_RULES = ("velocity", "brownian")
+
+
+def with_shared_start(rows):
+    """The finished runs of ``rows``, with the shape rule's runs at alpha = 0 copied in
+    as the first point of each other polarity rule that has runs of the same
+    formulation: without a polar force the polarity does not act on the cells, so the
+    rules' alpha = 0 runs would be the same runs (``terms.py`` builds no polar term at
+    alpha = 0)."""
+    done = ran(rows)
+    out = list(done)
+    for vel in sorted({r.get("model.velocity", "") for r in done}):
+        mine = [r for r in done if r.get("model.velocity", "") == vel]
+        start = [r for r in mine if r.get("model.polarity.mode", "shape") == "shape"
+                 and num(r["model.alpha"]) == 0.0]
+        for mode in OTHER_RULES:
+            if start and any(r.get("model.polarity.mode") == mode for r in mine):
+                out += [{**r, "model.polarity.mode": mode} for r in start]
+    return out
+
+
 def with_other_rules(evidence, sweeps, text):
     """``evidence`` (the shape rule's reading in each formulation) followed by ``text``
-    of each other polarity rule's runs on ``sweeps``, with the shape rule's runs at
-    alpha = 0 as every rule's first point (without a polar force the polarity does not
-    act on the cells, so the rules' alpha = 0 runs would be the same runs)."""
+    of each other polarity rule's runs on ``sweeps``, from the shape rule's alpha = 0
+    (:func:`with_shared_start`)."""
     def f():
-        out, lines = [], read_all(sweeps)
+        out, lines = [], with_shared_start(read_all(sweeps))
         for vel, shape_text in zip(("cell", "local"), evidence()):
-            mine = ran(r for r in lines if r.get("model.velocity") == vel)
-            start = [r for r in mine if r.get("model.polarity.mode", "shape") == "shape"
-                     and num(r["model.alpha"]) == 0.0]
+            mine = [r for r in lines if r.get("model.velocity") == vel]
             extra = []
-            for mode in ("velocity", "brownian"):
+            for mode in OTHER_RULES:
                 rs = [r for r in mine if r.get("model.polarity.mode") == mode]
-                if rs and start:
-                    extra.append(f"{mode} rule (alpha = 0: the shape rule's runs): "
-                                 + text(start + rs))
+                if any(num(r["model.alpha"]) != 0.0 for r in rs):
+                    extra.append(f"{mode} rule (alpha = 0: the shape rule's runs): " + text(rs))
             out.append("; ".join(([f"shape rule: {shape_text}"] if extra else
                                   [shape_text] if shape_text else []) + extra))
         return tuple(out)
@@ -2015,7 +2032,9 @@ def main(argv=None) -> int:
                           "omega = 0.01, J_pol = 0.12 (Figs. 5c, 6a, 6c)"))
     rows = read_all(STRONG_ALPHA_SWEEPS)
     if rows:
-        print(figure_line(rows, "model.alpha", FIGURES / "alpha_line_zeta0.06_full.png",
+        # each other rule's line starts from the shape rule's alpha = 0 (the same runs)
+        print(figure_line(with_shared_start(rows), "model.alpha",
+                          FIGURES / "alpha_line_zeta0.06_full.png",
                           "233 cells, 108 x 108, relax 2000; zeta = 0.06, omega = 0.01, "
                           "J_pol = 0.1 (Figs. 4d, 5d); " + strong_protocols(rows)))
     rows = rows_with_set(OMEGA_SWEEPS, ("model.polarity.mode",))

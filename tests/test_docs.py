@@ -526,6 +526,14 @@ def test_fig5d_reads_the_other_rules_from_the_shape_rules_alpha_0():
             "D 3.41 at alpha = 0.1; seeds 2/2 **agrees**") in local
     # one seed at 0.1: no error to read a change from the seeds' spread
     assert local.endswith("seeds 2/1 (one seed at a point) **not resolved**")
+    # the figure's rows: each rule with runs gets the shape rule's finished alpha = 0
+    # runs as its own; the stopped run stays out
+    shared = mr.with_shared_start(rows)
+    starts = [(r["model.polarity.mode"], r["seed"]) for r in shared
+              if r["model.alpha"] == "0"]
+    assert sorted(starts) == [("brownian", "1"), ("brownian", "2"), ("shape", "1"),
+                              ("shape", "2"), ("velocity", "1"), ("velocity", "2")]
+    assert len(shared) == len(rows) - 1 + 4
 
 
 def test_the_step_table_reads_each_step_against_the_smallest():
