@@ -453,10 +453,9 @@ def t_step_local_strong(_):
     for o in ("rate", "D", "V", "V_a"):
         head += [o, "against the smallest dt"]
     body = []
-    for t0, t1 in sorted({(num(r["t_min"]), num(r["t_max"])) for r in rows},
-                         key=lambda s: (s[0], -s[1])):     # the whole stretch, then its halves
-        span = sorted((r for r in rows if (num(r["t_min"]), num(r["t_max"])) == (t0, t1)),
-                      key=lambda r: -num(r["time.dt"]))
+    # the whole stretch, then its halves
+    for (t0, t1), span in by_stretch(rows, key=lambda s: (s[0], -s[1])):
+        span = sorted(span, key=lambda r: -num(r["time.dt"]))
         ref = span[-1]
         for r in span:
             line = [f"{t0:g}-{t1:g}", r["time.dt"], r["seed"]]
@@ -467,19 +466,26 @@ def t_step_local_strong(_):
     return table(head, body)
 
 
+def by_stretch(rows, key):
+    """``[((t_min, t_max), rows)]``: ``rows`` (runs/stretch_rows.py's) grouped by the
+    stretch of time each was read over, the stretches in the order of ``key``."""
+    groups = defaultdict(list)
+    for r in rows:
+        groups[(num(r["t_min"]), num(r["t_max"]))].append(r)
+    return sorted(groups.items(), key=lambda kv: key(kv[0]))
+
+
 def stretch_table(stretch):
     """Runs read over common stretches of time (runs/stretch_rows.py's rows; window 0 is
     the box), by stretch, window and step, each with its difference from the box's mean
     over that stretch."""
     if not stretch:
         return "(not run yet)\n"
-    spans = sorted({(num(r["t_min"]), num(r["t_max"])) for r in stretch}, key=lambda s: s[1])
     head = ["t", "geometry", "runs"]
     for o in ("rate", "D", "V", "V_a"):
         head += [o, "against the box"]
     body = []
-    for t0, t1 in spans:
-        rows = [r for r in stretch if (num(r["t_min"]), num(r["t_max"])) == (t0, t1)]
+    for (t0, t1), rows in by_stretch(stretch, key=lambda s: s[1]):
         box = [r for r in rows if r["numerics.window"] == "0"]   # the box at its file's step
         ref = {o: mean_se(r[o] for r in box)[0] for o in OBS}
         kinds = sorted({(r["numerics.window"], r.get("time.dt", "")) for r in rows},
