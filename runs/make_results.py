@@ -1461,10 +1461,12 @@ def with_shared_start(rows):
     return out
 
 
-def with_other_rules(evidence, sweeps, text):
-    """``evidence`` (the shape rule's reading in each formulation) followed by ``text``
-    of each other polarity rule's runs on ``sweeps``, from the shape rule's alpha = 0
-    (:func:`with_shared_start`)."""
+def with_other_rules(sweeps, text):
+    """:func:`strong_evidence` (``text`` of the shape rule's runs in each formulation)
+    followed by ``text`` of each other polarity rule's runs on ``sweeps``, from the
+    shape rule's alpha = 0 (:func:`with_shared_start`)."""
+    evidence = strong_evidence(sweeps, text)
+
     def f():
         out, lines = [], with_shared_start(read_all(sweeps))
         for vel, shape_text in zip(("cell", "local"), evidence()):
@@ -1794,8 +1796,7 @@ CLAIMS = [
     ("5c", "at zeta = 0.005 \"the polar forces can themselves cause significant elongations\"",
      alpha_evidence(d_alpha)),
     ("5d", "at zeta = 0.06 \"adding polar forces has the opposite effect of reducing D\"",
-     with_other_rules(strong_evidence(STRONG_ALPHA_SWEEPS, d_alpha_falls),
-                      STRONG_ALPHA_SWEEPS, d_alpha_falls)),
+     with_other_rules(STRONG_ALPHA_SWEEPS, d_alpha_falls)),
     ("6a", "\"the cell speed increases linearly with the strength of the polar force\" "
      "(V / alpha constant within 25 %)", alpha_evidence(v_alpha)),
     ("6b", "speed rises with zeta, \"a sharp change in the rate of increase around zeta ~ "

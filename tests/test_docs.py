@@ -517,8 +517,7 @@ def test_fig5d_reads_the_other_rules_from_the_shape_rules_alpha_0():
             + [row("velocity", 0.1, d, s) for s, d in ((1, 3.40), (2, 3.42))]
             + [row("brownian", 0.1, 3.90, 1), row("shape", 0, 9.0, 3) | {"state": "diverged"}])
     mr.read_all = lambda names: rows
-    rigid, local = mr.with_other_rules(
-        mr.strong_evidence(("any",), mr.d_alpha_falls), ("any",), mr.d_alpha_falls)()
+    rigid, local = mr.with_other_rules(("any",), mr.d_alpha_falls)()
     assert rigid == "not run at full size"
     assert local.startswith("shape rule: D 3.81 at alpha = 0, D 3.82 at alpha = 0.1; "
                             "seeds 2/2 **disagrees**")
