@@ -33,7 +33,7 @@ import json
 import os
 import signal
 import threading
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 import numpy as np
@@ -239,23 +239,73 @@ def load(path) -> Checkpoint:
 def differences(scene_toml: str, scene) -> list[tuple[str, object, object]]:
     """``(key, scene's value, checkpoint's value)`` for each parameter of ``scene`` that
     differs from a checkpoint's (its ``scene_toml``) and would change the trajectory:
-    not in :data:`RESUMABLE_CHANGES`, not a guard, not the name."""
+    not in :data:`RESUMABLE_CHANGES`, not a guard, not the name, and not
+    ``numerics.window`` where it grows (:func:`window_growth`)."""
     old = dict(flat_items(loads(scene_toml)))
     new = dict(flat_items(scene))
+    grows = window_growth(scene_toml, scene) is not None
     return [(k, new[k], old.get(k)) for k in new
             if k not in RESUMABLE_CHANGES and not k.startswith("guards.")
-            and k != "name" and new[k] != old.get(k)]
+            and k != "name" and new[k] != old.get(k)
+            and not (grows and k == "numerics.window")]
+
+
+def window_growth(scene_toml: str, scene) -> tuple[float, float] | None:
+    """``(old, new)`` ``numerics.window`` where ``scene`` resumes a checkpoint (its
+    ``scene_toml``) on larger per-cell windows than the checkpoint's, else ``None``.
+
+    A run the ``window`` guard stopped (a cell outgrew its window) need not start
+    again: every cell's field goes from the checkpoint's windows into larger ones,
+    centred on the same points (:func:`grow_windows`). The run is then equivalent to
+    one on the larger windows, not bit-identical to it: its earlier part ran on the
+    smaller ones (within the guard's tolerance), and the multistep scheme starts
+    afresh from the grown state."""
+    old = loads(scene_toml).numerics.window
+    new = scene.numerics.window
+    if old and new and new > old:
+        return float(old), float(new)
+    return None
+
+
+def grow_windows(ckpt: Checkpoint, sim) -> Checkpoint:
+    """``ckpt`` on the windows of ``sim`` (:func:`window_growth`): each cell's field
+    embedded in its larger window (:meth:`spectralcells.windows.Windows.embed`), the
+    origins moved with it. The scheme's past levels are dropped, so that the next
+    step is its start-up step, as at the start of a run: they are spectra of the old
+    windows, and the explicit rates in them do not vanish at the old edge (adhesion
+    acts where a cell's field is zero), so no embedding gives them exactly. The
+    polarity, the generator and the cell velocities of the coupling do not depend on
+    the windows and are kept."""
+    from .simulation import spectra
+    from .windows import window_grid
+
+    old = loads(ckpt.scene_toml).numerics.window
+    old_grid = window_grid(sim.grid, old)
+
+    def grown(state: State) -> State:
+        phi, origin = sim.geometry.embed(old_grid.irfft2(state.phih), state.origin)
+        # the Nyquist modes zero, as every step and every start leaves them
+        return replace(state, phih=spectra(sim.cell_grid, phi), origin=origin,
+                       history=History())
+
+    state = grown(ckpt.state)
+    relaxation = ckpt.relaxation
+    if relaxation is not None:
+        relaxation = replace(relaxation, state=state)
+    return replace(ckpt, state=state, relaxation=relaxation, wisdom=None)
 
 
 def check_compatible(ckpt: Checkpoint, scene, path) -> None:
     """A resumed run must continue the same trajectory: every parameter except those in
-    :data:`RESUMABLE_CHANGES` must equal the checkpoint's."""
+    :data:`RESUMABLE_CHANGES` must equal the checkpoint's, but for windows that grow
+    (:func:`window_growth`)."""
     diff = differences(ckpt.scene_toml, scene)
     if diff:
         k, new, old = diff[0]
         raise SceneError(f"cannot resume from {str(path)!r}: {k} = {new!r} differs from the "
                          f"checkpoint's {old!r} (only {', '.join(RESUMABLE_CHANGES)}, "
-                         "guards.* and name may change on --resume)")
+                         "guards.* and name may change on --resume, and numerics.window "
+                         "may grow)")
     st = ckpt.state
     if ckpt.relaxation is None and st.step > scene.steps:
         raise SceneError(f"cannot resume from {str(path)!r}: its time {st.time:g} is beyond "

@@ -347,7 +347,8 @@ class DivergenceGuard(Observer):
                            f"{100 * f[i]:.2g} % of its area int phi^2 lies within "
                            f"{WINDOW_EDGE_WIDTH} grid points of the window's edge (allowed "
                            f"{100 * self.window_edge:.2g} %) {where}: use a larger "
-                           f"numerics.window than {w:g} (e.g. {1.5 * w:g})")
+                           f"numerics.window than {w:g} (e.g. {1.5 * w:g}; with --resume "
+                           "the run goes on from its last checkpoint on the larger windows)")
         if self.area_range is not None:
             a, b = self.area_range
             d = area_drift(frame.rates.area, scene.cells.radius)

@@ -194,6 +194,7 @@ def _run_locked(scene, out: Path, force, progress, png, quiet, resume, checkpoin
 
     with ck.StopOnSignal(stop_file=stop_file) as stop:
         relaxation = None
+        grown_note = ""
         if resume:
             saved = ck.load(ckpt_path)
             ck.check_compatible(saved, scene, ckpt_path)
@@ -212,6 +213,14 @@ def _run_locked(scene, out: Path, force, progress, png, quiet, resume, checkpoin
                                      f"follows frame {need - 1}; start again with --force")
             ck.import_wisdom(saved.wisdom, use_cache=scene.numerics.wisdom)
             sim = Simulation(scene)
+            grown = ck.window_growth(saved.scene_toml, scene)
+            if grown is not None:   # a cell outgrew the windows: go on on larger ones
+                saved = ck.grow_windows(saved, sim)
+                grown_note = (f" (windows grown from {grown[0]:g} to {grown[1]:g} at "
+                              f"{'relaxation ' if saved.relaxation else ''}"
+                              f"t = {saved.state.time:g})")
+                if saved.relaxation is not None:
+                    relaxed = None   # a relaxation run partly on other windows: not kept
             ck.check_state(saved, sim, ckpt_path)   # before anything is written
             state = saved.state
         else:
@@ -260,7 +269,8 @@ def _run_locked(scene, out: Path, force, progress, png, quiet, resume, checkpoin
         stop.save_with(ckpt)
         writer = NetCDFWriter(out, scene, every=scene.output_every,
                               mode="a" if resumed_run else "w", guard=guard,
-                              history=_history(command, scene), accuracy=accuracy)
+                              history=_history(command, scene) + grown_note,
+                              accuracy=accuracy)
         # the accuracy check before the writer: a frame it stops at is not written
         observers = ([guard] if guard else []) + ([accuracy] if accuracy else []) + [writer] \
             + ([ckpt] if ckpt else []) + [stop]

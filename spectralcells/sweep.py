@@ -42,7 +42,8 @@ plot the runs::
 Each run writes ``OUT/<key=value_...>.nc``; it is written under a ``.part.nc`` name and
 renamed when complete, so a sweep that is stopped and started again reruns only the
 runs that had not finished, continuing each from its checkpoint (a run that diverged leaves a ``.failed`` note and is not
-retried unless ``--retry-failed``). The observables of all runs are combined into
+retried unless ``--retry-failed``; one that outgrew its per-cell windows is then resumed
+from its last checkpoint once a ``[[where]]`` gives it larger ones). The observables of all runs are combined into
 ``OUT/observables.nc``, one dimension per grid key (named by the key's last part:
 ``alpha``, ``zeta``, ``mode``, ``seed``), and the figures into ``OUT/*.png``.
 
@@ -293,6 +294,13 @@ def _run_point(scene_toml: str, overrides: dict, path: str, t_min, analysis: dic
         part = path.with_name(path.stem + ".part.nc")
         part.parent.mkdir(parents=True, exist_ok=True)
         ckpt = checkpoint_path(part)
+        grow_from = _outgrown(path, scene) if retry_failed and not ckpt.exists() else None
+        if grow_from is not None:
+            # it failed because a cell outgrew its windows, and the scene now has larger
+            # ones: it goes on from its last good state, with the frames before it
+            if grow_from.with_name(path.stem + ".failed.nc").exists():
+                grow_from.with_name(path.stem + ".failed.nc").replace(part)
+            grow_from.replace(ckpt)
         status = "ran"
         kw = dict(progress=False, png=False, quiet=True, relaxed=relaxed, stop_file=stop)
         try:
@@ -726,28 +734,56 @@ def draw(sweep: Sweep, ds) -> list[Path]:
 # ----------------------------------------------------------------------------------------
 # command line
 
-def _progress(path: Path, scene) -> str:
+def _outgrown(path: Path, scene) -> Path | None:
+    """The checkpoint a failed run at ``path`` left (``NAME.failed.ckpt.npz``) where
+    ``scene`` goes on from it on larger windows
+    (:func:`spectralcells.checkpoint.window_growth`): the run had stopped because a cell
+    outgrew its window, and a ``[[where]]`` has given it larger ones since. ``None``
+    where there is none, it cannot be read or the scene differs otherwise."""
+    from .checkpoint import checkpoint_path, differences, window_growth
+
+    ckpt = checkpoint_path(path.with_name(path.stem + ".failed.nc"))
+    if not ckpt.is_file():
+        return None
+    try:
+        with np.load(ckpt, allow_pickle=False) as z:
+            toml = str(z["scene_toml"])
+        if window_growth(toml, scene) is None or differences(toml, scene):
+            return None
+    except (OSError, KeyError, ValueError, SceneError):
+        return None
+    return ckpt
+
+
+def _progress(path: Path, scene, retry_failed: bool = False) -> str:
     """Where an interrupted run stands, from its checkpoint (``""`` for none): the time
-    ``scene``'s run resumes at, of its relaxation or of its run; or that the run starts
-    again, where the checkpoint cannot be read or was written with other settings (a
-    ``[[where]]`` changed since, say), as :func:`run_point` then does."""
-    from .checkpoint import checkpoint_path, differences
+    ``scene``'s run resumes at, of its relaxation or of its run, and on which windows
+    where they grow; or that the run starts again, where the checkpoint cannot be read
+    or was written with other settings (a ``[[where]]`` changed since, say), as
+    :func:`run_point` then does. ``retry_failed``: a failed run that outgrew its windows
+    goes on from its last checkpoint on the larger ones the scene now has."""
+    from .checkpoint import checkpoint_path, differences, window_growth
 
     ckpt = checkpoint_path(path.with_name(path.stem + ".part.nc"))
+    failed = ""
+    if not ckpt.is_file() and retry_failed and _outgrown(path, scene) is not None:
+        ckpt, failed = _outgrown(path, scene), " from the failed run's checkpoint"
     if not ckpt.is_file():
         return ""
     try:
         with np.load(ckpt, allow_pickle=False) as z:
             phase, t = str(z["phase"]), float(z["time"])
             diff = differences(str(z["scene_toml"]), scene)
+            grows = window_growth(str(z["scene_toml"]), scene)
     except (OSError, KeyError, ValueError, SceneError):
         return "  [a checkpoint that cannot be read: the run starts again]"
     if diff:
         k, new, old = diff[0]
         return f"  [a checkpoint with {k} = {old!r}, not {new!r}: the run starts again]"
+    on = f" on windows grown from {grows[0]:g} to {grows[1]:g}" if grows else ""
     if phase == "relax":
-        return f"  [resumes its relaxation at {t:g} of {scene.cells.relax:g}]"
-    return f"  [resumes at t = {t:g} of {scene.time.duration:g}]"
+        return f"  [resumes{failed} its relaxation at {t:g} of {scene.cells.relax:g}{on}]"
+    return f"  [resumes{failed} at t = {t:g} of {scene.time.duration:g}{on}]"
 
 
 def _relaxation(path: Path, scene) -> str:
@@ -783,7 +819,8 @@ def _cmd(args):
             where_it_stands = ""
             if not done:
                 scene = sweep.scene(point)
-                where_it_stands = _progress(path, scene) or _relaxation(path, scene)
+                where_it_stands = (_progress(path, scene, args.retry_failed)
+                                   or _relaxation(path, scene))
             print(f"{'done ' if done else 'to do'}  {path}"
                   + (f"  ({extra})" if extra else "") + where_it_stands)
         print(f"{n} runs")

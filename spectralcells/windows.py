@@ -144,6 +144,26 @@ class Windows:
         ``phih``: the relaxed windows as they are (no field goes onto the box)."""
         return phih, origin
 
+    def embed(self, phi, origin):
+        """``(fields, origin)``: window fields ``phi`` ``(cell, wy, wx)`` at ``origin``
+        on this geometry's windows, at least as large, centred on the same points. The
+        values are copied as they are and the points around them are zero: exact where
+        a field was zero at its window's edge, as the ``window`` guard holds it (at most
+        1 % of ``int phi^2`` within two points of the edge) up to the state it stopped
+        a run at, so that a run outgrowing its windows goes on from its last checkpoint
+        on larger ones (:func:`spectralcells.checkpoint.grow_windows`)."""
+        n, wy, wx = phi.shape
+        WY, WX = self.shape
+        if wy > WY or wx > WX:
+            raise ValueError(f"windows of {wy}x{wx} points do not fit in {WY}x{WX}")
+        dy, dx = (WY - wy) // 2, (WX - wx) // 2
+        out = np.zeros((n, WY, WX), self.cell_grid.dtype)
+        out[:, dy:dy + wy, dx:dx + wx] = phi
+        g = self.grid
+        origin = np.asarray(origin)
+        moved = np.stack([(origin[:, 0] - dy) % g.ny, (origin[:, 1] - dx) % g.nx], axis=1)
+        return out, moved.astype(origin.dtype)
+
     def check_origin(self, origin, n):
         """Raises :class:`ValueError` when ``origin`` cannot be the windows' origins of
         ``n`` cells: ``(n, 2)`` integers."""

@@ -636,3 +636,72 @@ def test_a_suspended_local_cluster_keeps_its_workers():
     finally:
         client.close()
         cluster.close()
+
+
+GROWING = """
+name = "growing"
+t_min = 40
+[set]
+"domain.size" = [54, 54]
+"cells.count" = 58
+"cells.relax" = 50
+"time.dt" = 0.5
+"time.scheme" = "sbdf2"
+"time.duration" = 60
+"time.output_interval" = 5
+"output.checkpoint_interval" = 10
+"model.alpha" = 0.2
+"model.zeta" = 0.08
+"model.omega" = 0.005
+"model.polarity.mode" = "velocity"
+"model.polarity.D_pol" = 0.005
+"numerics.window" = 16
+"numerics.planner" = "estimate"
+"numerics.wisdom" = false
+"guards.every" = 5
+[grid]
+seed = [1]
+"""
+
+
+def test_a_run_that_outgrew_its_windows_goes_on_on_larger_ones_when_retried(tmp_path, capsys):
+    """A run the window guard stopped (windows of 16) is not started again once a
+    [[where]] gives it larger windows and the sweep retries its failures: the dry run
+    says it resumes from the failed run's checkpoint on the grown windows, and the run
+    goes on from there to its end (its compute counts the failed leg), its failure note
+    and files gone."""
+    from spectralcells.checkpoint import compute_of
+    from spectralcells.cli import main
+
+    (tmp_path / "g.toml").write_text(GROWING)
+    out = tmp_path / "runs"
+    sw = sweep_mod.load(tmp_path / "g.toml", out=str(out))
+    pt = sw.points()[0]
+    path = sw.run_path(pt)
+    res = sweep_mod._run_point(sw.base_toml, sw.overrides(pt), str(path), sw.t_min, {})
+    assert res["status"] == "failed" and "numerics.window than 16" in res["message"]
+    failed_ckpt = path.with_name(path.stem + ".failed.ckpt.npz")
+    earlier = compute_of(failed_ckpt)
+    assert earlier > 0
+
+    (tmp_path / "g.toml").write_text(GROWING + """[[where]]
+match = {seed = [1]}
+set = {"numerics.window" = 24}
+""")
+    sw = sweep_mod.load(tmp_path / "g.toml", out=str(out))
+    assert main(["sweep", str(tmp_path / "g.toml"), "--dry-run", "--out", str(out)]) == 0
+    assert "[resumes" not in capsys.readouterr().out     # without --retry-failed: not retried
+    assert main(["sweep", str(tmp_path / "g.toml"), "--dry-run", "--retry-failed",
+                 "--out", str(out)]) == 0
+    line = [ln for ln in capsys.readouterr().out.splitlines() if ln.startswith("to do")][0]
+    assert line.endswith("[resumes from the failed run's checkpoint at t = 30 of 60 on "
+                         "windows grown from 16 to 24]"), line
+    res = sweep_mod._run_point(sw.base_toml, sw.overrides(pt), str(path), sw.t_min, {},
+                               retry_failed=True)
+    assert res["status"] == "resumed" and res["wall"] > earlier
+    assert np.isfinite(res["deformation"])
+    names = sorted(p.name for p in out.iterdir() if not p.name.endswith((".lock", ".pid")))
+    assert names == [path.name], names
+    with xr.open_dataset(path) as ds:
+        assert float(ds.time[-1]) == 60.0
+        assert "(windows grown from 16 to 24 at t = 30)" in ds.attrs["history"]

@@ -10,7 +10,7 @@ from spectralcells.grid import Grid
 from spectralcells.initial import disc_fields
 from spectralcells.model import CellLayer
 from spectralcells.runner import run_scene
-from spectralcells.scene import Model, SceneError
+from spectralcells.scene import Model, SceneError, to_toml as scene_toml
 from spectralcells.simulation import Simulation, initial_state
 from spectralcells.windows import WindowLayer, Windows, adhesion_stabiliser, window_grid
 
@@ -335,3 +335,88 @@ def test_free_energy_on_windows_fused_equals_numpy_and_the_box(monkeypatch):
         want = physics.free_energy(box, sim.grid, m.lam, m.gamma, m.kappa, m.mu, m.omega,
                                    s.cells.radius)
         assert fused == pytest.approx(want, rel=3e-4)
+
+
+def test_embedding_in_larger_windows_keeps_the_box_fields(rng):
+    """Window fields embedded in larger windows (a run that outgrew its windows going
+    on from its checkpoint) are the same fields on the box, bit for bit, with windows
+    that wrap round the box's edge too; smaller windows are refused."""
+    grid = Grid((30.0, 30.0), 1.0, planner="estimate", wisdom=False)
+    small = Windows(grid, window_grid(grid, 12.0))
+    large = Windows(grid, window_grid(grid, 20.0))
+    phi = rng.uniform(0.0, 1.0, (4, 12, 12))
+    origin = np.array([[0, 0], [25, 3], [7, 27], [29, 29]])
+    grown, moved = large.embed(phi, origin)
+    assert grown.shape == (4, 20, 20) and moved.dtype == origin.dtype
+    assert np.array_equal(moved, (origin - 4) % 30)
+    assert np.array_equal(large.to_grid(grown, moved), small.to_grid(phi, origin))
+    with pytest.raises(ValueError, match="do not fit"):
+        small.embed(grown, moved)
+
+
+GROW = {"cells.relax": 50.0, "model.zeta": 0.08, "model.alpha": 0.2, "numerics.window": 16.0,
+        "guards.every": 5, "time.duration": 60.0, "time.output_interval": 5.0,
+        "output.checkpoint_interval": 10.0, "time.scheme": "sbdf2"}
+
+
+def test_a_run_that_outgrew_its_windows_goes_on_from_its_checkpoint_on_larger_ones(tmp_path):
+    """The layer of the window guard's test (at zeta = 0.08, SBDF2) outgrows windows of
+    16 at t = 32.5. Resumed with windows of 24 it goes on from its checkpoint at t = 30:
+    the grown
+    state is the checkpoint's on the box (up to the Nyquist modes every start drops),
+    SBDF2 starts afresh (its past level is of the old windows), the frames before the
+    checkpoint stay as they were, the run ends at its duration with every guard
+    holding, and the output's history says where the windows grew. Smaller windows
+    are refused."""
+    from spectralcells.guards import SimulationDiverged
+
+    sc = make_scene(open("runs/quickstart.toml").read(), **GROW)
+    out = tmp_path / "grow.nc"
+    with pytest.raises(SimulationDiverged, match="numerics.window than 16") as err:
+        run_scene(sc, out, progress=False, png=False, quiet=True)
+    assert err.value.check == "window"
+    saved = ck.load(ck.checkpoint_path(out))
+    assert saved.state.time == 30.0 and len(saved.state.history.levels) == 1
+    with xr.open_dataset(out) as ds:
+        before = ds["com_x"].sel(time=slice(0, 25)).values.copy()
+
+    sc24 = sc.with_overrides({"numerics.window": 24.0})
+    assert ck.window_growth(saved.scene_toml, sc24) == (16.0, 24.0)
+    assert ck.differences(saved.scene_toml, sc24) == []
+    sim24 = Simulation(sc24)
+    grown = ck.grow_windows(saved, sim24).state
+    assert grown.phih.shape == (58, 24, 13) and grown.history.levels == []
+    close(sim24.phi_on_box(grown), Simulation(sc).phi_on_box(saved.state), 1e-6)
+    assert np.array_equal(grown.theta, saved.state.theta)
+    assert grown.rng.bit_generator.state == saved.state.rng.bit_generator.state
+
+    run_scene(sc24, out, resume=True, progress=False, png=False, quiet=True)
+    with xr.open_dataset(out) as ds:
+        assert float(ds.time[-1]) == 60.0 and ds.sizes["time"] == 13
+        assert np.array_equal(ds["com_x"].sel(time=slice(0, 25)).values, before)
+        assert "(windows grown from 16 to 24 at t = 30)" in ds.attrs["history"]
+        assert "window = 24.0" in ds.attrs["scene_toml"]
+    longer = {"time.duration": 80.0}
+    with pytest.raises(SceneError, match="numerics.window = 16.0 differs from the checkpoint's 24"):
+        run_scene(sc.with_overrides(longer), out, resume=True, progress=False, png=False,
+                  quiet=True)
+
+
+def test_a_relaxation_grows_its_windows_and_keeps_the_run_generator():
+    """A checkpoint written in the relaxation grows as the run's does: the
+    relaxation's state is the grown one, the run's generator (drawn after placement)
+    and the angles it carries are kept."""
+    from spectralcells.simulation import Relaxation
+
+    sc = make_scene(open("runs/quickstart.toml").read(),
+                    **{"cells.relax": 5.0, "numerics.window": 16.0})
+    sim, st = initial_state(sc)
+    run_rng = np.random.default_rng(7)
+    saved = ck.Checkpoint(scene_toml=scene_toml(sc), state=st,
+                          relaxation=Relaxation(st, run_rng, None))
+    sim24 = Simulation(sc.with_overrides({"numerics.window": 24.0}))
+    grown = ck.grow_windows(saved, sim24)
+    assert grown.phase == "relax" and grown.relaxation.state is grown.state
+    assert grown.state.phih.shape == (58, 24, 13)
+    assert grown.relaxation.rng is run_rng
+    close(sim24.phi_on_box(grown.state), sim.phi_on_box(st), 1e-6)
