@@ -441,6 +441,24 @@ def t_box_check_local_strong(_):
     return stretch_table(read("stretch_local_zeta0.06"))
 
 
+def t_seeds_local_strong(_):
+    """The local zeta line's strong end (zeta_line_local_strong_h05_w64.toml) seed by
+    seed, with the step each ran at: the spread the seed means of the zeta_line table
+    come from."""
+    rows = read("zeta_line_local_strong_h05_w64")
+    if not rows:
+        return "(not run yet)\n"
+    body = []
+    for (_, z), rs in points(rows, "model.zeta").items():
+        rs = sorted(rs, key=lambda r: int(r["seed"]))
+        line = [f"{z:g}", ", ".join(r["seed"] for r in rs),
+                ", ".join(f"{num(r['time.dt']):g}" for r in rs)]
+        line += [", ".join(sig(num(r[o]), 3) if r["status"] != "failed" else "failed"
+                           for r in rs) for o in OBS]
+        body.append(line)
+    return table(["zeta", "seeds", "dt", "rate", "D", "V", "V_a"], body)
+
+
 def t_step_local_strong(_):
     """The local zeta = 0.06 point's seed 3, run at dt = 0.0625, against its own state
     restarted at a larger step (validation/step_effect.py), both read over the same
@@ -1904,6 +1922,7 @@ TABLES = {
     "zeta_line": t_zeta_line, "discrepancy": t_discrepancy, "fig4ab": t_fig4ab,
     "box_check": t_box_check, "box_check_local": t_box_check_local,
     "grid_local": t_grid_local, "step_local_strong": t_step_local_strong,
+    "seeds_local_strong": t_seeds_local_strong,
     "box_check_strong": t_box_check_strong, "box_check_local_strong": t_box_check_local_strong,
     "dpol": t_dpol, "window_check": t_window_check,
     "crossover": t_crossover, "size": t_size, "size_800": t_size_800,
