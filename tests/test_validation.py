@@ -260,3 +260,24 @@ def test_the_step_profile_lists_the_passes_that_only_two_threads_run():
     assert rows[-1]["function"].startswith("the rest")
     assert (rows[-1]["ms_1"], rows[-1]["ms_2"]) == ("0.000", "0.000")
     assert [r["function"] for r in rows[1:3]] == ["kernels:local_rate", "model:_fields"]
+
+
+def test_grow_check_follows_a_checkpoint_on_grown_windows(tmp_path):
+    """validation/grow_check.py: a relaxed layer's checkpoint on windows of 16 followed on
+    its own windows (0: as it is) and grown to 24, a row every two steps, each naming
+    the windows; the grid-scale measure of a healthy layer stays below 1 on both."""
+    import grow_check
+    from conftest import make_scene
+    from spectralcells import checkpoint as ck
+    from spectralcells.simulation import initial_state
+
+    sc = make_scene(open(ROOT / "runs" / "quickstart.toml").read(),
+                    **{"cells.relax": 10.0, "numerics.window": 16.0})
+    sim, st = initial_state(sc)
+    path = ck.save(tmp_path / "c.ckpt.npz", sc, sim.run(st, 4))
+    own = grow_check.follow(path, 0.0, 4, every=2)
+    grown = grow_check.follow(path, 24.0, 4, every=2)
+    assert [r["window"] for r in own] == ["16", "16"]
+    assert [(r["window"], r["from_window"], r["time"]) for r in grown] == \
+        [("24", "16", "3"), ("24", "16", "4")]
+    assert all(0 < float(r["grid_scale_max"]) < 1 for r in own + grown)
