@@ -96,6 +96,23 @@ SPIKE_FLOOR = 0.01          # of lam / dt: the smallest speed a spike is measure
 RINGING_FLOOR = 0.001       # of lam / dt: slower cells count as steady in the ringing check
 
 
+# the narrowest gap, in cell radii, that the window check's remedy leaves between a window
+# and its own periodic image on the box: the local formulation's SBDF2 diverged on the
+# paper's box of 108 with windows of 96 (a gap of 12 = 3 R) and ran with 88 (5 R) and 80
+# (docs/reliability.md, "Windows nearly the size of the box")
+WINDOW_IMAGE_GAP = 5.0
+
+
+def larger_window(window: float, box: float, radius: float) -> float:
+    """The window the ``window`` check asks for after ``window``: 1.5 times it, but no
+    larger than leaves :data:`WINDOW_IMAGE_GAP` radii to the window's periodic image on
+    a box of side ``box``; 0 (the whole box) where no such window is larger."""
+    most = box - WINDOW_IMAGE_GAP * radius
+    if most <= window:
+        return 0.0
+    return min(1.5 * window, float(int(most)))
+
+
 class SimulationDiverged(RuntimeError):
     """A guard found the state unusable; the message says which check, where, and why.
 
@@ -342,13 +359,18 @@ class DivergenceGuard(Observer):
             if f.max() > self.window_edge:
                 i = int(np.argmax(f))
                 w = scene.numerics.window
+                bigger = larger_window(w, min(scene.domain.size), scene.cells.radius)
+                remedy = (f"use a larger numerics.window than {w:g} (e.g. {bigger:g}; with "
+                          "--resume the run goes on from its last checkpoint on the larger "
+                          "windows)" if bigger else
+                          f"run on the whole box (numerics.window = 0): a window larger than "
+                          f"{w:g} would leave less than {WINDOW_IMAGE_GAP:g} R to its own "
+                          "periodic image, where the local formulation's SBDF2 diverges")
                 self._fail("window", i, t,
                            f"check 'window' failed: cell {i} has outgrown its window, "
                            f"{100 * f[i]:.2g} % of its area int phi^2 lies within "
                            f"{WINDOW_EDGE_WIDTH} grid points of the window's edge (allowed "
-                           f"{100 * self.window_edge:.2g} %) {where}: use a larger "
-                           f"numerics.window than {w:g} (e.g. {1.5 * w:g}; with --resume "
-                           "the run goes on from its last checkpoint on the larger windows)")
+                           f"{100 * self.window_edge:.2g} %) {where}: {remedy}")
         if self.area_range is not None:
             a, b = self.area_range
             d = area_drift(frame.rates.area, scene.cells.radius)

@@ -420,3 +420,15 @@ def test_a_relaxation_grows_its_windows_and_keeps_the_run_generator():
     assert grown.state.phih.shape == (58, 24, 13)
     assert grown.relaxation.rng is run_rng
     close(sim24.phi_on_box(grown.state), sim.phi_on_box(st), 1e-6)
+
+
+def test_the_window_check_asks_for_windows_that_leave_a_gap_to_their_image():
+    """The window check's remedy: 1.5 times the window, but at most the box less five
+    radii (the paper's box of 108 at windows of 64: 88, not 96, which diverged), and the
+    whole box where no larger window leaves that gap."""
+    from spectralcells.guards import larger_window
+
+    assert larger_window(64.0, 108.0, 4.0) == 88.0
+    assert larger_window(16.0, 54.0, 4.0) == 24.0
+    assert larger_window(32.0, 432.0, 4.0) == 48.0
+    assert larger_window(36.0, 54.0, 4.0) == 0.0
