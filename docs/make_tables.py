@@ -609,6 +609,67 @@ def t_cells_1e4(results):
                    fixed(r["ns_per_cell_point"], 0), fixed(r["peak_mb"], 0)] for r in rows])
 
 
+def t_targets(results):
+    """The second performance round's targets, each against the best measured figure
+    and the committed table it comes from: the quick bench (bench_quick_run5.csv), the
+    whole protocols (threads.csv), the layers' sizes (cells_scaling.csv,
+    bench_cells_1e4.csv) and the accuracy of larger steps (throughput_stabilised.csv)."""
+    quick = read_csv(results, "bench_quick_run5.csv")
+    threads = read_csv(results, "threads.csv")
+    scaling = read_csv(results, "cells_scaling.csv")
+    # the quietest sitting of the layer of 10^4 cells (bench_cells_1e4.csv's is another)
+    big = min((r for r in read_csv(results, "bench_cells_1e4.csv") + scaling
+               if int(r["cells"]) == 10000), key=lambda r: num(r["ms_per_step"]))
+    steps = read_csv(results, "throughput_stabilised.csv")
+
+    def protocol(case):
+        return num(pick(threads, case=case)["wall_s"])
+
+    def window(dtype, threads, scheme="sbdf1", scene="paper-window", stabiliser=0):
+        return pick(quick, scene=scene, dtype=dtype, threads=threads, scheme=scheme,
+                    stabiliser=stabiliser)
+
+    def yes(ok):
+        return "met" if ok else "not met"
+
+    local = protocol("protocol local, dt = 2.5, float32, one OpenMP runtime")
+    rigid = protocol("protocol cell, the same sitting as the SBDF1 stabilised row")
+    rigid2 = min(num(r["wall_s"]) for r in threads
+                 if r["case"].startswith("protocol cell-sbdf1-stabilised, float32, alternated"))
+    one, two = window("float64", 1), window("float64", 2)
+    l1 = window("float32", 1, "sbdf2", "paper-local-window", 0.5)
+    l2 = window("float32", 2, "sbdf2", "paper-local-window", 0.5)
+    per_cell = {int(r["cells"]): num(r["ns_per_cell_point"]) for r in scaling}
+    fd = num(next(r for r in steps if r["method"] == "fd")["error"])
+    below = [r for r in steps if r["method"] == "spectral" and r["scheme"] == "sbdf1"
+             and num(r["stabiliser"]) == 0
+             and r["error"] not in ("", "nan") and num(r["error"]) < fd]
+    rows = [
+        ["whole protocol, local formulation (stabilised SBDF2, dt 2.5, float32, two threads)",
+         "<= 60 s", f"{local:g} s", yes(local <= 60), "threads"],
+        ["whole protocol, rigid cells (SBDF1, dt 1, two threads)", "<= 60 s",
+         f"{rigid:g} s; {rigid2:g} s stabilised at dt 2 on windows of 36 (float32, at the "
+         "FD reference's error, not below it)", yes(min(rigid, rigid2) <= 60), "threads"],
+        ["windowed step over an FFT pair, one thread (rigid, float64)", "<= 3",
+         fixed(one["fft_ratio"], 1), yes(num(one["fft_ratio"]) <= 3), "windows-quick"],
+        ["two threads against one, windows", ">= 1.8x",
+         f"{num(one['ms_per_step']) / num(two['ms_per_step']):.2f}x rigid, "
+         f"{num(l1['ms_per_step']) / num(l2['ms_per_step']):.2f}x local (float32)",
+         yes(min(num(one["ms_per_step"]) / num(two["ms_per_step"]),
+                 num(l1["ms_per_step"]) / num(l2["ms_per_step"])) >= 1.8), "windows-quick"],
+        ["per-cell cost at 3728 cells against 233", "<= 1.2x",
+         f"{per_cell[3728] / per_cell[233]:.2f}x", yes(per_cell[3728] / per_cell[233] <= 1.2),
+         "cells-scaling"],
+        ["a layer of 10^4 cells on windows", "runs, < 4 GB",
+         f"{fixed(big['ms_per_step'], 0)} ms/step, {fixed(big['peak_mb'], 0)} MB",
+         yes(num(big["peak_mb"]) < 4096), "cells-scaling, cells-1e4"],
+        ["largest accurate dt on windows, rigid SBDF1", "measured",
+         f"{max(num(r['dt']) for r in below):g} by error over 20 time units; 1 holds the "
+         "protocol", "met", "throughput-stabilised"],
+    ]
+    return table(["target", "goal", "best measured", "status", "table"], rows)
+
+
 def t_cells_scaling(results):
     """The windowed step per cell at 233, 3728 and 10^4 cells, one quiet sitting
     (cells_scaling.csv, ``validation/cells_scaling.py``)."""
@@ -762,6 +823,7 @@ TABLES = {
     "threads": t_threads,
     "cells-1e4": t_cells_1e4,
     "cells-scaling": t_cells_scaling,
+    "targets": t_targets,
     "stabiliser": t_stabiliser,
     "stabiliser-statistics": t_stabiliser_statistics,
     "local-bench": t_local_bench,
