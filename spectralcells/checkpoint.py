@@ -252,7 +252,8 @@ def differences(scene_toml: str, scene) -> list[tuple[str, object, object]]:
 
 def window_growth(scene_toml: str, scene) -> tuple[float, float] | None:
     """``(old, new)`` ``numerics.window`` where ``scene`` resumes a checkpoint (its
-    ``scene_toml``) on larger per-cell windows than the checkpoint's, else ``None``.
+    ``scene_toml``) on larger per-cell windows than the checkpoint's, or on the whole
+    box (``new = 0``), else ``None``.
 
     A run the ``window`` guard stopped (a cell outgrew its window) need not start
     again: every cell's field goes from the checkpoint's windows into larger ones,
@@ -262,20 +263,29 @@ def window_growth(scene_toml: str, scene) -> tuple[float, float] | None:
     afresh from the grown state."""
     old = loads(scene_toml).numerics.window
     new = scene.numerics.window
-    if old and new and new > old:
+    if old and (not new or new > old):
         return float(old), float(new)
     return None
+
+
+def growth_text(old: float, new: float) -> str:
+    """How :func:`window_growth`'s ``(old, new)`` reads in an output's history and a
+    sweep's listing."""
+    if not new:
+        return f"windows of {old:g} grown to the whole box"
+    return f"windows grown from {old:g} to {new:g}"
 
 
 def grow_windows(ckpt: Checkpoint, sim) -> Checkpoint:
     """``ckpt`` on the windows of ``sim`` (:func:`window_growth`): each cell's field
     embedded in its larger window (:meth:`spectralcells.windows.Windows.embed`), the
-    origins moved with it. The scheme's past levels are dropped, so that the next
-    step is its start-up step, as at the start of a run: they are spectra of the old
-    windows, and the explicit rates in them do not vanish at the old edge (adhesion
-    acts where a cell's field is zero), so no embedding gives them exactly. The
-    polarity, the generator and the cell velocities of the coupling do not depend on
-    the windows and are kept."""
+    origins moved with it, or on the whole box
+    (:meth:`spectralcells.geometry.BoxGeometry.embed`). The scheme's past levels are
+    dropped, so that the next step is its start-up step, as at the start of a run: they
+    are spectra of the old windows, and the explicit rates in them do not vanish at the
+    old edge (adhesion acts where a cell's field is zero), so no embedding gives them
+    exactly. The polarity, the generator and the cell velocities of the coupling do not
+    depend on the windows and are kept."""
     from .simulation import spectra
     from .windows import window_grid
 

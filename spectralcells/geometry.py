@@ -34,6 +34,24 @@ class AdhesionSplit(NamedTuple):
     stabiliser: float
 
 
+def window_index(origin, window, box):
+    """``(rows, cols)``, broadcastable to ``(cell, wy, wx)``: the box points ``(NY, NX) =
+    box`` of windows of ``window = (wy, wx)`` points at ``origin`` ``(cell, 2)``
+    (wrapped)."""
+    rows = (origin[:, 0, None] + np.arange(window[0])) % box[0]
+    cols = (origin[:, 1, None] + np.arange(window[1])) % box[1]
+    return rows[:, :, None], cols[:, None, :]
+
+
+def windows_on_box(f, origin, box, dtype=None):
+    """Window fields ``f`` ``(cell, wy, wx)`` at ``origin`` on the box of ``box = (NY,
+    NX)`` points, zero around each window: ``(cell, NY, NX)``."""
+    out = np.zeros((f.shape[0],) + tuple(box), dtype or f.dtype)
+    rows, cols = window_index(origin, f.shape[1:], box)
+    out[np.arange(f.shape[0])[:, None, None], rows, cols] = f
+    return out
+
+
 class BoxGeometry:
     """Every cell on the whole box ``grid``: origins 0, cells visited in index order."""
 
@@ -95,6 +113,12 @@ class BoxGeometry:
         up)."""
         g = self.grid
         return g.drop_nyquist(g.rfft2(g.irfft2(phih))), None
+
+    def embed(self, phi, origin):
+        """``(fields, None)``: window fields ``phi`` ``(cell, wy, wx)`` at ``origin`` on the
+        whole box, zero around each window (a run that outgrew its windows going on on
+        the box: :meth:`spectralcells.windows.Windows.embed`)."""
+        return windows_on_box(phi, np.asarray(origin), self.grid.shape, self.grid.dtype), None
 
     def check_origin(self, origin, n):
         """Raises :class:`ValueError` when ``origin`` cannot be this geometry's origins of

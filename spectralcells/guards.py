@@ -363,7 +363,8 @@ class DivergenceGuard(Observer):
                 remedy = (f"use a larger numerics.window than {w:g} (e.g. {bigger:g}; with "
                           "--resume the run goes on from its last checkpoint on the larger "
                           "windows)" if bigger else
-                          f"run on the whole box (numerics.window = 0): a window larger than "
+                          f"run on the whole box (numerics.window = 0; with --resume the run "
+                          "goes on from its last checkpoint there): a window larger than "
                           f"{w:g} would leave less than {WINDOW_IMAGE_GAP:g} R to its own "
                           "periodic image, where the local formulation's SBDF2 diverges")
                 self._fail("window", i, t,

@@ -216,7 +216,7 @@ def _run_locked(scene, out: Path, force, progress, png, quiet, resume, checkpoin
             grown = ck.window_growth(saved.scene_toml, scene)
             if grown is not None:   # a cell outgrew the windows: go on on larger ones
                 saved = ck.grow_windows(saved, sim)
-                grown_note = (f" (windows grown from {grown[0]:g} to {grown[1]:g} at "
+                grown_note = (f" ({ck.growth_text(*grown)} at "
                               f"{'relaxation ' if saved.relaxation else ''}"
                               f"t = {saved.state.time:g})")
                 if saved.relaxation is not None:

@@ -762,7 +762,7 @@ def _progress(path: Path, scene, retry_failed: bool = False) -> str:
     or was written with other settings (a ``[[where]]`` changed since, say), as
     :func:`run_point` then does. ``retry_failed``: a failed run that outgrew its windows
     goes on from its last checkpoint on the larger ones the scene now has."""
-    from .checkpoint import checkpoint_path, differences, window_growth
+    from .checkpoint import checkpoint_path, differences, growth_text, window_growth
 
     ckpt = checkpoint_path(path.with_name(path.stem + ".part.nc"))
     failed = ""
@@ -780,7 +780,7 @@ def _progress(path: Path, scene, retry_failed: bool = False) -> str:
     if diff:
         k, new, old = diff[0]
         return f"  [a checkpoint with {k} = {old!r}, not {new!r}: the run starts again]"
-    on = f" on windows grown from {grows[0]:g} to {grows[1]:g}" if grows else ""
+    on = f" on {growth_text(*grows)}" if grows else ""
     if phase == "relax":
         return f"  [resumes{failed} its relaxation at {t:g} of {scene.cells.relax:g}{on}]"
     return f"  [resumes{failed} at t = {t:g} of {scene.time.duration:g}{on}]"

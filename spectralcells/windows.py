@@ -40,7 +40,7 @@ from __future__ import annotations
 import numpy as np
 
 from . import kernels as _kernels, physics, terms as _terms
-from .geometry import AdhesionSplit
+from .geometry import AdhesionSplit, window_index, windows_on_box
 from .grid import Grid
 from .model import CellLayer
 
@@ -181,10 +181,7 @@ class Windows:
 
     # ---- index maps ---------------------------------------------------------------------
     def _index(self, origin):
-        g = self.grid
-        rows = (origin[:, 0, None] + np.arange(self.shape[0])) % g.ny
-        cols = (origin[:, 1, None] + np.arange(self.shape[1])) % g.nx
-        return rows[:, :, None], cols[:, None, :]
+        return window_index(origin, self.shape, self.grid.shape)
 
     def origins_for(self, cx, cy):
         """Origins of windows centred on the points ``(cx, cy)`` (lengths)."""
@@ -214,10 +211,7 @@ class Windows:
     def to_grid(self, f, origin, dtype=None):
         """Window fields placed on the whole box, ``(cell, NY, NX)`` (output, analysis;
         the one place where memory grows with cells x box)."""
-        out = np.zeros((f.shape[0],) + self.grid.shape, dtype or f.dtype)
-        rows, cols = self._index(origin)
-        out[np.arange(f.shape[0])[:, None, None], rows, cols] = f
-        return out
+        return windows_on_box(f, origin, self.grid.shape, dtype)
 
     def discs(self, centres, radii, lam, profile="tanh"):
         """``(phi, origin)``: :func:`spectralcells.initial.disc_fields` drawn on windows

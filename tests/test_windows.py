@@ -359,9 +359,14 @@ GROW = {"cells.relax": 50.0, "model.zeta": 0.08, "model.alpha": 0.2, "numerics.w
         "output.checkpoint_interval": 10.0, "time.scheme": "sbdf2"}
 
 
-def test_a_run_that_outgrew_its_windows_goes_on_from_its_checkpoint_on_larger_ones(tmp_path):
+@pytest.mark.parametrize("window, grown_to, shape", [
+    (24.0, "windows grown from 16 to 24", (58, 24, 13)),
+    (0.0, "windows of 16 grown to the whole box", (58, 54, 28))])
+def test_a_run_that_outgrew_its_windows_goes_on_from_its_checkpoint_on_larger_ones(
+        tmp_path, window, grown_to, shape):
     """The layer of the window guard's test (at zeta = 0.08, SBDF2) outgrows windows of
-    16 at t = 32.5. Resumed with windows of 24 it goes on from its checkpoint at t = 30:
+    16 at t = 32.5. Resumed with windows of 24, or on the whole box, it goes on from its
+    checkpoint at t = 30:
     the grown
     state is the checkpoint's on the box (up to the Nyquist modes every start drops),
     SBDF2 starts afresh (its past level is of the old windows), the frames before the
@@ -380,12 +385,12 @@ def test_a_run_that_outgrew_its_windows_goes_on_from_its_checkpoint_on_larger_on
     with xr.open_dataset(out) as ds:
         before = ds["com_x"].sel(time=slice(0, 25)).values.copy()
 
-    sc24 = sc.with_overrides({"numerics.window": 24.0})
-    assert ck.window_growth(saved.scene_toml, sc24) == (16.0, 24.0)
+    sc24 = sc.with_overrides({"numerics.window": window})
+    assert ck.window_growth(saved.scene_toml, sc24) == (16.0, window)
     assert ck.differences(saved.scene_toml, sc24) == []
     sim24 = Simulation(sc24)
     grown = ck.grow_windows(saved, sim24).state
-    assert grown.phih.shape == (58, 24, 13) and grown.history.levels == []
+    assert grown.phih.shape == shape and grown.history.levels == []
     close(sim24.phi_on_box(grown), Simulation(sc).phi_on_box(saved.state), 1e-6)
     assert np.array_equal(grown.theta, saved.state.theta)
     assert grown.rng.bit_generator.state == saved.state.rng.bit_generator.state
@@ -394,10 +399,11 @@ def test_a_run_that_outgrew_its_windows_goes_on_from_its_checkpoint_on_larger_on
     with xr.open_dataset(out) as ds:
         assert float(ds.time[-1]) == 60.0 and ds.sizes["time"] == 13
         assert np.array_equal(ds["com_x"].sel(time=slice(0, 25)).values, before)
-        assert "(windows grown from 16 to 24 at t = 30)" in ds.attrs["history"]
-        assert "window = 24.0" in ds.attrs["scene_toml"]
+        assert f"({grown_to} at t = 30)" in ds.attrs["history"]
+        assert f"window = {window}" in ds.attrs["scene_toml"]
     longer = {"time.duration": 80.0}
-    with pytest.raises(SceneError, match="numerics.window = 16.0 differs from the checkpoint's 24"):
+    refused = f"numerics.window = 16.0 differs from the checkpoint's {window}"
+    with pytest.raises(SceneError, match=refused):
         run_scene(sc.with_overrides(longer), out, resume=True, progress=False, png=False,
                   quiet=True)
 
