@@ -176,12 +176,16 @@ def t_line(rows, x, xlabel):
 
 @functools.lru_cache(maxsize=None)
 def _sweep_set(sweep: str) -> dict:
-    """The ``[set]`` of ``runs/sweeps/SWEEP.toml`` (empty without the file), read once:
-    the tables ask it key by key and row by row."""
+    """The ``[set]`` of ``runs/sweeps/SWEEP.toml`` (empty without the file), with what
+    its ``base`` gives it, read once: the tables ask it key by key and row by row."""
     from spectralcells._toml import tomllib
+    from spectralcells.sweep import based_on
 
     p = ROOT / "runs" / "sweeps" / f"{sweep}.toml"
-    return tomllib.loads(p.read_text()).get("set", {}) if p.is_file() else {}
+    if not p.is_file():
+        return {}
+    data = tomllib.loads(p.read_text())
+    return {**based_on(p, data)[0], **data.get("set", {})}
 
 
 def set_value(sweep: str, key: str):

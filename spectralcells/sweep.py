@@ -5,6 +5,8 @@ plot the runs::
 
     name = "fig2c_shape"
     scene = "../quickstart.toml"    # optional base scene file, relative to this file
+    base = "fig2c_local.toml"       # optional: that sweep file's [set] (and scene), which
+                                    # this file's [set] overrides
     out = "out/sweeps/fig2c_shape"  # run directory (default out/sweeps/NAME)
     t_min = 10000                   # analysis drops t < t_min (the transient)
     csv = "../results/fig2c_shape.csv"  # one row per finished run (default OUT/NAME.csv),
@@ -153,20 +155,21 @@ def load(path, reduced: bool = False, out: str | None = None) -> Sweep:
     except tomllib.TOMLDecodeError as exc:
         raise SceneError(f"sweep file {str(path)!r} is not valid TOML: {exc}") from None
     known = {"name", "scene", "out", "t_min", "set", "grid", "reduced", "plot", "analysis",
-             "csv", "where"}
+             "csv", "where", "base"}
     for key in data:
         if key not in known:
             raise SceneError(f"sweep file {path}: unknown key {key!r} "
                              f"(known: {', '.join(sorted(known))})")
     name = data.get("name", path.stem)
+    inherited, scene_file = based_on(path, data)
     base = ""
-    if "scene" in data:
-        sp = (path.parent / str(data["scene"])).resolve()
+    if scene_file is not None:
+        sp, where_from = scene_file
         if not sp.exists():
-            raise SceneError(f"sweep file {path}: scene {data['scene']!r} not found "
+            raise SceneError(f"sweep file {where_from}: scene {sp.name!r} not found "
                              f"(looked for {sp}; the path is relative to the sweep file)")
-        base = read_text(sp, f"sweep file {path}: scene")
-    sets = dict(data.get("set", {}))
+        base = read_text(sp, f"sweep file {where_from}: scene")
+    sets = {**inherited, **data.get("set", {})}
     grid = dict(data.get("grid", {}))
     t_min = data.get("t_min")
     analysis = dict(data.get("analysis", {}))
@@ -207,6 +210,34 @@ def load(path, reduced: bool = False, out: str | None = None) -> Sweep:
         except SceneError as exc:
             raise SceneError(f"sweep {name}, run {point}: {exc}") from None
     return sw
+
+
+def based_on(path: Path, data: dict, seen=()) -> tuple[dict, tuple | None]:
+    """What a sweep file takes from the sweep file its ``base`` names (relative to it):
+    ``(set, scene)``, that file's ``[set]`` (over its own base's, and so on) and its
+    ``scene`` where this file names none, as ``(resolved path, the file naming it)``.
+    Only those: each file keeps its own grid, ``[[where]]``, plots and results. A
+    missing file or a circle of bases is a :class:`SceneError`."""
+    from .scene import read_text
+
+    scene = None
+    if "scene" in data:
+        scene = ((path.parent / str(data["scene"])).resolve(), path)
+    if "base" not in data:
+        return {}, scene
+    other = (path.parent / str(data["base"])).resolve()
+    if other in seen or other == path.resolve():
+        raise SceneError(f"sweep file {path}: base {data['base']!r} leads back to itself")
+    if not other.exists():
+        raise SceneError(f"sweep file {path}: base {data['base']!r} not found (looked for "
+                         f"{other}; the path is relative to the sweep file)")
+    try:
+        parent = tomllib.loads(read_text(other, f"sweep file {path}: base"))
+    except tomllib.TOMLDecodeError as exc:
+        raise SceneError(f"sweep file {other} (the base of {path}) is not valid TOML: "
+                         f"{exc}") from None
+    sets, parent_scene = based_on(other, parent, seen + (path.resolve(),))
+    return {**sets, **parent.get("set", {})}, scene or parent_scene
 
 
 def _where(path, clauses, grid) -> list[dict]:

@@ -705,3 +705,34 @@ set = {"numerics.window" = 24}
     with xr.open_dataset(path) as ds:
         assert float(ds.time[-1]) == 60.0
         assert "(windows grown from 16 to 24 at t = 30)" in ds.attrs["history"]
+
+
+def test_a_sweep_file_takes_the_set_of_its_base(tmp_path):
+    """``base`` names another sweep file whose [set] (over its own base's) and scene this
+    file takes, its own [set] overriding them; its grid, results and name stay its own.
+    A missing base and a circle of bases are errors naming the file."""
+    (tmp_path / "scenes").mkdir()
+    (tmp_path / "scenes" / "s.toml").write_text("[cells]\ncount = 8\n")
+    (tmp_path / "a.toml").write_text(SWEEP.replace('name = "two"', 'name = "a"\nscene = '
+                                                   '"scenes/s.toml"'))
+    sub = tmp_path / "sub"
+    sub.mkdir()
+    (sub / "b.toml").write_text('name = "b"\nbase = "../a.toml"\n[set]\n"time.duration" = 6\n'
+                                '[grid]\nseed = [1, 2]\n')
+    (sub / "c.toml").write_text('name = "c"\nbase = "b.toml"\n[set]\n"cells.relax" = 2\n'
+                                '[grid]\nseed = [3]\n')
+    a = sweep_mod.load(tmp_path / "a.toml")
+    c = sweep_mod.load(sub / "c.toml")
+    assert c.name == "c" and c.grid == {"seed": [3]} and c.csv.name == "c.csv"
+    assert c.set == {**a.set, "time.duration": 6, "cells.relax": 2}
+    assert c.base_toml == a.base_toml != ""
+    scene = c.scene(c.points()[0])
+    assert (scene.cells.count, scene.time.duration, scene.cells.relax, scene.seed) == \
+        (8, 6.0, 2.0, 3)
+    (sub / "d.toml").write_text('base = "nowhere.toml"\n[grid]\nseed = [1]\n')
+    with pytest.raises(SceneError, match="d.toml: base 'nowhere.toml' not found"):
+        sweep_mod.load(sub / "d.toml")
+    (sub / "e.toml").write_text('base = "f.toml"\n[grid]\nseed = [1]\n')
+    (sub / "f.toml").write_text('base = "e.toml"\n[grid]\nseed = [1]\n')
+    with pytest.raises(SceneError, match="leads back to itself"):
+        sweep_mod.load(sub / "e.toml")

@@ -281,12 +281,13 @@ def sweep_corners():
     in ``runs/sweeps/`` (full and ``[reduced]``): each numeric ``model.*`` grid key at
     its largest value, ``model.polarity.mode`` at ``velocity`` when it is swept."""
     from spectralcells._toml import tomllib
+    from spectralcells.sweep import based_on
 
     out = []
     for path in sorted((HERE.parent / "runs" / "sweeps").glob("*.toml")):
         data = tomllib.loads(path.read_text())
         for variant in ("full", "reduced"):
-            fixed = dict(data.get("set", {}))
+            fixed = {**based_on(path, data)[0], **data.get("set", {})}
             grid = dict(data.get("grid", {}))
             if variant == "reduced":
                 if "reduced" not in data:
