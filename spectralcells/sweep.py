@@ -7,6 +7,8 @@ plot the runs::
     scene = "../quickstart.toml"    # optional base scene file, relative to this file
     base = "fig2c_local.toml"       # optional: that sweep file's [set] (and scene), which
                                     # this file's [set] overrides
+    grow_windows = true             # optional: a run that outgrows its per-cell windows
+                                    # goes on from its checkpoint on larger ones
     out = "out/sweeps/fig2c_shape"  # run directory (default out/sweeps/NAME)
     t_min = 10000                   # analysis drops t < t_min (the transient)
     csv = "../results/fig2c_shape.csv"  # one row per finished run (default OUT/NAME.csv),
@@ -97,6 +99,7 @@ class Sweep:
     plots: tuple[dict, ...] = ()
     csv: Path | None = None
     where: tuple[dict, ...] = ()
+    grow_windows: bool = False
 
     @property
     def dims(self) -> dict[str, str]:
@@ -123,8 +126,11 @@ class Sweep:
 
     @property
     def where_keys(self) -> list[str]:
-        """The keys some ``[[where]]`` sets: the results table gets a column for each."""
-        return list(dict.fromkeys(k for w in self.where for k in w["set"]))
+        """The keys some ``[[where]]`` sets, and ``numerics.window`` where the windows
+        may grow (``grow_windows``): the results table gets a column for each, the
+        value each run ran with."""
+        keys = [k for w in self.where for k in w["set"]]
+        return list(dict.fromkeys(keys + (["numerics.window"] if self.grow_windows else [])))
 
     def scene(self, point: dict[str, Any]):
         from . import scene as scene_mod
@@ -155,7 +161,7 @@ def load(path, reduced: bool = False, out: str | None = None) -> Sweep:
     except tomllib.TOMLDecodeError as exc:
         raise SceneError(f"sweep file {str(path)!r} is not valid TOML: {exc}") from None
     known = {"name", "scene", "out", "t_min", "set", "grid", "reduced", "plot", "analysis",
-             "csv", "where", "base"}
+             "csv", "where", "base", "grow_windows"}
     for key in data:
         if key not in known:
             raise SceneError(f"sweep file {path}: unknown key {key!r} "
@@ -202,8 +208,11 @@ def load(path, reduced: bool = False, out: str | None = None) -> Sweep:
                                  f"grid key ({', '.join(grid)})")
     outdir = Path(out or data.get("out") or Path("out") / "sweeps" / name)
     csv = (path.parent / data["csv"]) if "csv" in data else outdir / f"{name}.csv"
+    grow = data.get("grow_windows", False)
+    if not isinstance(grow, bool):
+        raise SceneError(f"sweep file {path}: grow_windows must be true or false, got {grow!r}")
     sw = Sweep(name=name, base_toml=base, set=sets, grid=grid, out=outdir, t_min=t_min,
-               analysis=analysis, plots=plots, csv=csv, where=where)
+               analysis=analysis, plots=plots, csv=csv, where=where, grow_windows=grow)
     for point in sw.points():   # fail early, with the scene's own message
         try:
             check_output_interval(sw.scene(point))
@@ -282,18 +291,18 @@ def relaxed_dir(path) -> Path:
 
 
 def run_point(scene_toml: str, overrides: dict, path: str, t_min, analysis: dict,
-              retry_failed: bool = False) -> dict:
+              retry_failed: bool = False, grow: bool = False) -> dict:
     """:func:`_run_point` holding the lock of the point's output (one writer per output,
     :mod:`spectralcells.outputlock`): a point being written by another process raises
     :class:`spectralcells.outputlock.OutputBusy`."""
     from .outputlock import OutputLock
 
     with OutputLock(path):
-        return _run_point(scene_toml, overrides, path, t_min, analysis, retry_failed)
+        return _run_point(scene_toml, overrides, path, t_min, analysis, retry_failed, grow)
 
 
 def _run_point(scene_toml: str, overrides: dict, path: str, t_min, analysis: dict,
-               retry_failed: bool = False) -> dict:
+               retry_failed: bool = False, grow: bool = False) -> dict:
     """Run one scene unless its output is complete, then analyse it. Runs on a worker.
 
     An interrupted run (a checkpoint, with the ``.part.nc`` it follows unless it was
@@ -301,11 +310,16 @@ def _run_point(scene_toml: str, overrides: dict, path: str, t_min, analysis: dic
     of :func:`spectralcells.analysis.summary` plus ``status`` (``ran``, ``resumed``,
     ``done`` (found complete), ``failed``) and ``wall`` seconds: a resumed run's earlier
     legs too, as far as its checkpoint records them (its last checkpoint's time; none
-    before checkpoints recorded it)."""
+    before checkpoints recorded it).
+
+    ``grow`` (the sweep's ``grow_windows``): a run the ``window`` check stops goes on
+    from its last checkpoint on the windows the check asks for
+    (:func:`spectralcells.guards.larger_window`), as often as it outgrows them, and a
+    run stopped on grown windows resumes on those; ``where`` then records the windows it
+    ended on."""
     from . import analysis as an
     from . import scene as scene_mod
     from .observers import SimulationDiverged
-    from .runner import run_scene
 
     path = Path(path)
     failed = path.with_suffix(".failed")
@@ -325,28 +339,36 @@ def _run_point(scene_toml: str, overrides: dict, path: str, t_min, analysis: dic
         part = path.with_name(path.stem + ".part.nc")
         part.parent.mkdir(parents=True, exist_ok=True)
         ckpt = checkpoint_path(part)
-        grow_from = _outgrown(path, scene) if retry_failed and not ckpt.exists() else None
+        grow_from = _outgrown(path, scene, grow) if retry_failed and not ckpt.exists() else None
         if grow_from is not None:
             # it failed because a cell outgrew its windows, and the scene now has larger
-            # ones: it goes on from its last good state, with the frames before it
+            # ones (or may grow them): it goes on from its last good state, with the
+            # frames before it
             if grow_from.with_name(path.stem + ".failed.nc").exists():
                 grow_from.with_name(path.stem + ".failed.nc").replace(part)
             grow_from.replace(ckpt)
+        if grow:
+            scene = _grown_scene(scene, ckpt, outgrown=grow_from is not None)
         status = "ran"
         kw = dict(progress=False, png=False, quiet=True, relaxed=relaxed, stop_file=stop)
         try:
-            # an interrupted run: continue it from its checkpoint, also one stopped in
-            # its relaxation (no .part.nc yet: the paper's relaxation is 2000 time units)
-            if ckpt.exists():
+            earlier = (compute_of(ckpt) or 0.0) if ckpt.exists() else 0.0
+            legs = []        # how each leg of this process began
+            while True:
                 try:
-                    earlier = compute_of(ckpt) or 0.0
-                    run_scene(scene, part, resume=True, **kw)
-                    status = "resumed"
-                except SceneError:   # checkpoint of another scene or unusable: start over
-                    earlier = 0.0
-                    run_scene(scene, part, force=True, **kw)
-            else:
-                run_scene(scene, part, force=True, **kw)
+                    _run_or_resume(scene, part, ckpt, kw, legs)
+                    break
+                except SimulationDiverged as exc:
+                    bigger = _next_window(scene, exc) if grow and ckpt.exists() else None
+                    if bigger is None:
+                        raise
+                    # the check asked for larger windows: go on from the last checkpoint
+                    # there, this process's compute counted once (earlier stays)
+                    scene = scene.with_overrides({"numerics.window": bigger})
+                finally:
+                    if legs[:1] == ["ran"]:
+                        earlier = 0.0   # no checkpoint, or another scene's: started over
+            status = "resumed" if legs[0] == "resumed" else "ran"
         except RunInterrupted as exc:   # OUT/STOP: checkpointed, to resume next time
             return {"status": "stopped", "time": exc.time,
                     "wall": earlier + _time.perf_counter() - t0}
@@ -368,6 +390,10 @@ def _run_point(scene_toml: str, overrides: dict, path: str, t_min, analysis: dic
         failed.unlink(missing_ok=True)
     res = an.summary(path, t_min=t_min, **analysis)
     res.update(status=status, wall=earlier + _time.perf_counter() - t0)
+    if grow:
+        # the windows the run ended on, which growth may have made larger than its
+        # scene's; read from the output, so a run found complete says it too
+        res["where"] = {"numerics.window": _output_window(path)}
     return res
 
 
@@ -636,7 +662,7 @@ def run(sweep: Sweep, scheduler: str | None = None, workers: int = 1,
         for pos, i in enumerate(todo):
             fut = client.submit(run_point, sweep.base_toml, sweep.overrides(points[i]),
                                 str(sweep.run_path(points[i])), sweep.t_min,
-                                sweep.analysis, retry_failed,
+                                sweep.analysis, retry_failed, sweep.grow_windows,
                                 key=f"{sweep.name}-{token}-{i}", pure=False,
                                 priority=len(todo) - pos)
             futures[fut] = i
@@ -765,42 +791,138 @@ def draw(sweep: Sweep, ds) -> list[Path]:
 # ----------------------------------------------------------------------------------------
 # command line
 
-def _outgrown(path: Path, scene) -> Path | None:
+def _run_or_resume(scene, part: Path, ckpt: Path, kw: dict, legs: list) -> None:
+    """Run ``scene`` into ``part``: from its checkpoint where there is one (an
+    interrupted run, also one stopped in its relaxation: no ``.part.nc`` yet), from the
+    start where there is none or it is another scene's. Appends to ``legs`` how this
+    leg began, ``"resumed"`` or ``"ran"`` (also when a guard then stops it)."""
+    from .runner import run_scene
+
+    if ckpt.exists():
+        legs.append("resumed")
+        try:
+            run_scene(scene, part, resume=True, **kw)
+            return
+        except SceneError:   # checkpoint of another scene or unusable: start over
+            legs.pop()
+    legs.append("ran")
+    run_scene(scene, part, force=True, **kw)
+
+
+def _output_window(path: Path) -> float:
+    """``numerics.window`` of the scene a finished output says it ran."""
+    import netCDF4
+
+    with netCDF4.Dataset(path) as ds:
+        return _window_of(str(ds.scene_toml))
+
+
+def _window_of(scene_or_toml) -> float:
+    """``numerics.window`` of a scene or of a scene's TOML (0: the whole box)."""
+    from . import scene as scene_mod
+
+    if isinstance(scene_or_toml, str):
+        scene_or_toml = scene_mod.loads(scene_or_toml)
+    return float(scene_or_toml.numerics.window)
+
+
+def _next_window(scene, exc) -> float | None:
+    """The windows a run stopped by ``exc`` goes on on with ``grow_windows``: those the
+    ``window`` check asks for (0: the whole box); ``None`` for any other stop."""
+    from .guards import larger_window
+
+    w = scene.numerics.window
+    if getattr(exc, "check", None) != "window" or not w:
+        return None
+    return larger_window(w, min(scene.domain.size), scene.cells.radius)
+
+
+def _checkpoint_toml(ckpt: Path) -> str | None:
+    """The scene TOML a checkpoint was written with; ``None`` where it cannot be read."""
+    try:
+        with np.load(ckpt, allow_pickle=False) as z:
+            return str(z["scene_toml"])
+    except (OSError, KeyError, ValueError):
+        return None
+
+
+def _grown_scene(scene, ckpt: Path, outgrown: bool = False):
+    """``scene`` on the windows a run's checkpoint has grown to (``grow_windows``: a run
+    stopped after it grew goes on on them, not on the smaller ones its scene names),
+    and on the next larger ones where ``outgrown`` (its failure on those windows being
+    retried). The scene as it is where the checkpoint differs otherwise."""
+    from .checkpoint import differences
+    from .guards import larger_window
+
+    toml = _checkpoint_toml(ckpt) if ckpt.is_file() else None
+    if toml is None:
+        return scene
+    w = _window_of(toml)
+    if w == scene.numerics.window or not scene.numerics.window:
+        on = scene
+    elif not w or w > scene.numerics.window:
+        on = scene.with_overrides({"numerics.window": w})
+    else:
+        return scene           # the scene's are the larger (a [[where]]): they grow it
+    try:
+        if differences(toml, on):
+            return scene
+    except SceneError:
+        return scene
+    if outgrown and w:
+        on = on.with_overrides({"numerics.window": larger_window(
+            w, min(scene.domain.size), scene.cells.radius)})
+    return on
+
+
+def _outgrown(path: Path, scene, grow: bool = False) -> Path | None:
     """The checkpoint a failed run at ``path`` left (``NAME.failed.ckpt.npz``) where
-    ``scene`` goes on from it on larger windows
-    (:func:`spectralcells.checkpoint.window_growth`): the run had stopped because a cell
-    outgrew its window, and a ``[[where]]`` has given it larger ones since. ``None``
-    where there is none, it cannot be read or the scene differs otherwise."""
+    ``scene`` goes on from it on larger windows: the run had stopped because a cell
+    outgrew its window, and a ``[[where]]`` has given it larger ones since
+    (:func:`spectralcells.checkpoint.window_growth`), or ``grow`` (the sweep's
+    ``grow_windows``) lets it grow them. ``None`` where there is none, it cannot be
+    read or the scene differs otherwise."""
     from .checkpoint import checkpoint_path, differences, window_growth
 
     ckpt = checkpoint_path(path.with_name(path.stem + ".failed.nc"))
+    note = path.with_suffix(".failed")
     if not ckpt.is_file():
         return None
-    try:
-        with np.load(ckpt, allow_pickle=False) as z:
-            toml = str(z["scene_toml"])
-        if window_growth(toml, scene) is None or differences(toml, scene):
-            return None
-    except (OSError, KeyError, ValueError, SceneError):
+    toml = _checkpoint_toml(ckpt)
+    if toml is None:
         return None
-    return ckpt
+    try:
+        if window_growth(toml, scene) is not None:
+            return None if differences(toml, scene) else ckpt
+        on_windows = note.is_file() and note.read_text().startswith("check 'window'")
+        if grow and on_windows and _grown_scene(scene, ckpt) is not scene \
+                or grow and on_windows and _window_of(toml) == scene.numerics.window \
+                and not differences(toml, scene):
+            return ckpt
+    except SceneError:
+        return None
+    return None
 
 
-def _progress(path: Path, scene, retry_failed: bool = False) -> str:
+def _progress(path: Path, scene, retry_failed: bool = False, grow: bool = False) -> str:
     """Where an interrupted run stands, from its checkpoint (``""`` for none): the time
     ``scene``'s run resumes at, of its relaxation or of its run, and on which windows
     where they grow; or that the run starts again, where the checkpoint cannot be read
     or was written with other settings (a ``[[where]]`` changed since, say), as
     :func:`run_point` then does. ``retry_failed``: a failed run that outgrew its windows
-    goes on from its last checkpoint on the larger ones the scene now has."""
+    goes on from its last checkpoint on the larger ones the scene now has (or, with
+    ``grow``, the sweep's ``grow_windows``, on those the window check asks for)."""
     from .checkpoint import checkpoint_path, differences, growth_text, window_growth
 
     ckpt = checkpoint_path(path.with_name(path.stem + ".part.nc"))
     failed = ""
-    if not ckpt.is_file() and retry_failed and _outgrown(path, scene) is not None:
-        ckpt, failed = _outgrown(path, scene), " from the failed run's checkpoint"
+    if not ckpt.is_file() and retry_failed and _outgrown(path, scene, grow) is not None:
+        ckpt, failed = _outgrown(path, scene, grow), " from the failed run's checkpoint"
     if not ckpt.is_file():
         return ""
+    named = scene.numerics.window
+    if grow:
+        scene = _grown_scene(scene, ckpt, outgrown=bool(failed))
     try:
         with np.load(ckpt, allow_pickle=False) as z:
             phase, t = str(z["phase"]), float(z["time"])
@@ -812,6 +934,9 @@ def _progress(path: Path, scene, retry_failed: bool = False) -> str:
         k, new, old = diff[0]
         return f"  [a checkpoint with {k} = {old!r}, not {new!r}: the run starts again]"
     on = f" on {growth_text(*grows)}" if grows else ""
+    if not grows and scene.numerics.window != named:
+        w = scene.numerics.window
+        on = f" on the windows it grew to ({f'{w:g}' if w else 'the whole box'})"
     if phase == "relax":
         return f"  [resumes{failed} its relaxation at {t:g} of {scene.cells.relax:g}{on}]"
     return f"  [resumes{failed} at t = {t:g} of {scene.time.duration:g}{on}]"
@@ -850,7 +975,8 @@ def _cmd(args):
             where_it_stands = ""
             if not done:
                 scene = sweep.scene(point)
-                where_it_stands = (_progress(path, scene, args.retry_failed)
+                where_it_stands = (_progress(path, scene, args.retry_failed,
+                                             sweep.grow_windows)
                                    or _relaxation(path, scene))
             print(f"{'done ' if done else 'to do'}  {path}"
                   + (f"  ({extra})" if extra else "") + where_it_stands)

@@ -736,3 +736,66 @@ def test_a_sweep_file_takes_the_set_of_its_base(tmp_path):
     (sub / "f.toml").write_text('base = "e.toml"\n[grid]\nseed = [1]\n')
     with pytest.raises(SceneError, match="leads back to itself"):
         sweep_mod.load(sub / "e.toml")
+
+
+def test_a_sweep_that_grows_windows_continues_a_run_that_outgrew_them(tmp_path, capsys):
+    """With ``grow_windows = true`` a run the window check stops on windows of 16 goes on
+    from its checkpoint at t = 30 on the windows the check asks for (24, the box less
+    five radii being 34), in the same pass, and its row records them; a checkpoint on
+    grown windows resumes on those, not on its scene's; and a failure found from before
+    is retried on grown windows."""
+    from spectralcells import checkpoint as ck
+    from spectralcells import scene as scene_mod
+    from spectralcells.cli import main
+    from spectralcells.simulation import initial_state
+
+    grows = GROWING.replace('name = "growing"', 'name = "growing"\ngrow_windows = true')
+    (tmp_path / "bad.toml").write_text(grows.replace("grow_windows = true",
+                                                     'grow_windows = "yes"'))
+    with pytest.raises(SceneError, match="grow_windows must be true or false"):
+        sweep_mod.load(tmp_path / "bad.toml")
+    (tmp_path / "g.toml").write_text(grows)
+    out = tmp_path / "runs"
+    sw = sweep_mod.load(tmp_path / "g.toml", out=str(out))
+    assert sw.grow_windows and sw.where_keys == ["numerics.window"]
+    pt = sw.points()[0]
+    path = sw.run_path(pt)
+    res = sweep_mod._run_point(sw.base_toml, sw.overrides(pt), str(path), sw.t_min, {},
+                               grow=True)
+    assert res["status"] == "ran" and res["where"] == {"numerics.window": 24.0}
+    assert sorted(p.name for p in out.iterdir() if p.suffix == ".nc") == [path.name]
+    with xr.open_dataset(path) as ds:
+        assert float(ds.time[-1]) == 60.0
+        assert "(windows grown from 16 to 24 at t = 30)" in ds.attrs["history"]
+    row = sweep_mod.csv_rows(sw, {0: res})[0]
+    assert row["numerics.window"] == 24.0
+    # found complete, the run says the windows it ended on
+    again = sweep_mod._run_point(sw.base_toml, sw.overrides(pt), str(path), sw.t_min, {},
+                                 grow=True)
+    assert again["status"] == "done" and again["where"] == {"numerics.window": 24.0}
+
+    # a checkpoint on grown windows: the scene goes on on them, and on larger ones still
+    # where the run outgrew them; a checkpoint of another scene leaves the scene as it is
+    scene = sw.scene(pt)
+    sc24 = scene.with_overrides({"numerics.window": 24.0})
+    sim, st = initial_state(sc24.with_overrides({"cells.relax": 1.0}))
+    ckpt = ck.save(tmp_path / "c.ckpt.npz", sc24, st)
+    assert sweep_mod._grown_scene(scene, ckpt).numerics.window == 24.0
+    assert sweep_mod._grown_scene(scene, ckpt, outgrown=True).numerics.window == 34.0
+    other = ck.save(tmp_path / "o.ckpt.npz", sc24.with_overrides({"time.dt": 0.25}), st)
+    assert sweep_mod._grown_scene(scene, other) is scene
+    assert sweep_mod._grown_scene(sc24.with_overrides({"numerics.window": 32.0}),
+                                  ckpt).numerics.window == 32.0   # the scene's are larger
+
+    # an older failure on windows of 16, retried: listed and run on grown windows
+    path2 = out / "seed=1_b.nc"
+    res = sweep_mod._run_point(sw.base_toml, sw.overrides(pt), str(path2), sw.t_min, {})
+    assert res["status"] == "failed"
+    assert sweep_mod._outgrown(path2, scene) is None
+    assert sweep_mod._outgrown(path2, scene, grow=True) is not None
+    assert sweep_mod._progress(path2, scene, retry_failed=True, grow=True).endswith(
+        "[resumes from the failed run's checkpoint at t = 30 of 60 on windows grown from "
+        "16 to 24]")
+    res = sweep_mod._run_point(sw.base_toml, sw.overrides(pt), str(path2), sw.t_min, {},
+                               retry_failed=True, grow=True)
+    assert res["status"] == "resumed" and res["where"] == {"numerics.window": 24.0}
