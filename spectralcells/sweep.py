@@ -855,10 +855,10 @@ def _grown_scene(scene, ckpt: Path, outgrown: bool = False):
     from .guards import larger_window
 
     toml = _checkpoint_toml(ckpt) if ckpt.is_file() else None
-    if toml is None:
+    if toml is None or not scene.numerics.window:   # none, or the scene on the box
         return scene
     w = _window_of(toml)
-    if w == scene.numerics.window or not scene.numerics.window:
+    if w == scene.numerics.window:
         on = scene
     elif not w or w > scene.numerics.window:
         on = scene.with_overrides({"numerics.window": w})
@@ -892,12 +892,10 @@ def _outgrown(path: Path, scene, grow: bool = False) -> Path | None:
     if toml is None:
         return None
     try:
-        if window_growth(toml, scene) is not None:
+        if window_growth(toml, scene) is not None:    # a [[where]] gave it larger ones
             return None if differences(toml, scene) else ckpt
         on_windows = note.is_file() and note.read_text().startswith("check 'window'")
-        if grow and on_windows and _grown_scene(scene, ckpt) is not scene \
-                or grow and on_windows and _window_of(toml) == scene.numerics.window \
-                and not differences(toml, scene):
+        if grow and on_windows and _grown_scene(scene, ckpt, outgrown=True) is not scene:
             return ckpt
     except SceneError:
         return None
