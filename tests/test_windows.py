@@ -438,3 +438,27 @@ def test_the_window_check_asks_for_windows_that_leave_a_gap_to_their_image():
     assert larger_window(16.0, 54.0, 4.0) == 24.0
     assert larger_window(32.0, 432.0, 4.0) == 48.0
     assert larger_window(36.0, 54.0, 4.0) == 0.0
+
+
+def test_the_command_line_resumes_an_outgrown_run_on_the_windows_its_message_names(
+        tmp_path, capsys):
+    """``spectralcells run`` stopped by the window check (exit 1) says which windows to
+    take and that ``--resume`` goes on from the checkpoint there; the resume with that
+    one ``--set`` (the run's other ``--set`` values come from its checkpoint) exits 0."""
+    from spectralcells.cli import main
+
+    scene = tmp_path / "q.toml"
+    scene.write_text(open("runs/quickstart.toml").read())
+    out = tmp_path / "q.nc"
+    sets = [a for k, v in {**GROW, "numerics.planner": "estimate",
+                           "numerics.wisdom": "false"}.items()
+            for a in ("--set", f"{k}={v}")]
+    common = ["--out", str(out), "--no-progress", "--no-png"]
+    assert main(["run", str(scene)] + sets + common) == 1
+    err = capsys.readouterr().err
+    assert "numerics.window than 16 (e.g. 24; with --resume the run goes on from its last " \
+           "checkpoint on the larger windows)" in err
+    assert main(["run", str(scene), "--resume", "--set", "numerics.window=24"] + common) == 0
+    with xr.open_dataset(out) as ds:
+        assert float(ds.time[-1]) == 60.0
+        assert "(windows grown from 16 to 24 at t = 30)" in ds.attrs["history"]
