@@ -221,6 +221,7 @@ def _run_locked(scene, out: Path, force, progress, png, quiet, resume, checkpoin
                               f"t = {saved.state.time:g})")
                 if saved.relaxation is not None:
                     relaxed = None   # a relaxation run partly on other windows: not kept
+                relaxation = saved.relaxation   # the grown relaxation goes on, not the old
             ck.check_state(saved, sim, ckpt_path)   # before anything is written
             state = saved.state
         else:

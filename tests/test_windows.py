@@ -462,3 +462,35 @@ def test_the_command_line_resumes_an_outgrown_run_on_the_windows_its_message_nam
     with xr.open_dataset(out) as ds:
         assert float(ds.time[-1]) == 60.0
         assert "(windows grown from 16 to 24 at t = 30)" in ds.attrs["history"]
+
+
+def test_a_relaxation_stopped_on_small_windows_goes_on_on_grown_ones(tmp_path):
+    """A run stopped in its relaxation on windows of 16 and resumed on 24 finishes the
+    relaxation on the grown windows and runs: its relaxed layer is the one a relaxation
+    on 24 from the start gives, within what the smaller windows' first half changed
+    (measured rms 3.9e-4 of phi). A relaxation that went on from the old windows'
+    spectra (the runner's bug this guards) blew up at once (phi -58 to 73)."""
+    from conftest import StopAt, Stopped
+    from spectralcells.simulation import start_relaxation
+
+    over = {"cells.relax": 20.0, "numerics.window": 16.0, "time.duration": 2.0,
+            "time.output_interval": 1.0, "output.checkpoint_interval": 2.0}
+    sc = make_scene(open("runs/quickstart.toml").read(), **over)
+    out = tmp_path / "r.nc"
+    sim = Simulation(sc)
+    rel = start_relaxation(sc, sim.geometry)
+    saver = ck.Checkpointer(ck.checkpoint_path(out), sc, sc.relaxation_scene().checkpoint_every,
+                            relaxation=rel)
+    with pytest.raises(Stopped):
+        initial_state(sc, sim, [saver, StopAt(21)], relaxation=rel)
+    assert ck.load(ck.checkpoint_path(out)).phase == "relax"
+    sc24 = sc.with_overrides({"numerics.window": 24.0})
+    run_scene(sc24, out, resume=True, progress=False, png=False, quiet=True)
+    ref = tmp_path / "ref.nc"
+    run_scene(sc24, ref, progress=False, png=False, quiet=True)
+    with xr.open_dataset(out) as a, xr.open_dataset(ref) as b:
+        assert "windows grown from 16 to 24 at relaxation t = 10" in a.attrs["history"]
+        pa, pb = a["phi"].values[0], b["phi"].values[0]
+        assert -0.05 < pa.min() and pa.max() < 1.5   # squeezed cells lift their bulk
+        rms = np.sqrt(np.mean((pa - pb) ** 2))
+        assert rms < 1e-3, rms
