@@ -354,6 +354,7 @@ def _run_point(scene_toml: str, overrides: dict, path: str, t_min, analysis: dic
         try:
             earlier = (compute_of(ckpt) or 0.0) if ckpt.exists() else 0.0
             legs = []        # how each leg of this process began
+            grew = []        # the window stops it went on from, for the sweep's log
             while True:
                 try:
                     _run_or_resume(scene, part, ckpt, kw, legs)
@@ -364,6 +365,9 @@ def _run_point(scene_toml: str, overrides: dict, path: str, t_min, analysis: dic
                         raise
                     # the check asked for larger windows: go on from the last checkpoint
                     # there, this process's compute counted once (earlier stays)
+                    grew.append(f"cell {exc.cell} outgrew {scene.numerics.window:g} at "
+                                f"t = {exc.time:g}, went on on "
+                                f"{f'{bigger:g}' if bigger else 'the whole box'}")
                     scene = scene.with_overrides({"numerics.window": bigger})
                 finally:
                     if legs[:1] == ["ran"]:
@@ -383,7 +387,7 @@ def _run_point(scene_toml: str, overrides: dict, path: str, t_min, analysis: dic
                     src.replace(dst)
                     message = message.replace(str(src), str(dst))
             failed.write_text(f"{message}\n")
-            return {"status": "failed", "message": message,
+            return {"status": "failed", "message": message, "grew": grew if grow else [],
                     "wall": earlier + _time.perf_counter() - t0}
         part.rename(path)
         ckpt.unlink(missing_ok=True)   # the run is complete: nothing left to resume
@@ -394,6 +398,7 @@ def _run_point(scene_toml: str, overrides: dict, path: str, t_min, analysis: dic
         # the windows the run ended on, which growth may have made larger than its
         # scene's; read from the output, so a run found complete says it too
         res["where"] = {"numerics.window": _output_window(path)}
+        res["grew"] = grew if status != "done" else []
     return res
 
 
@@ -694,7 +699,8 @@ def run(sweep: Sweep, scheduler: str | None = None, workers: int = 1,
             write_csv(sweep, results, kept=table)
             log(f"[{done}/{len(points)}] {name}: {res['status']}"
                 + (f" {res.get('state', '')} ({res['wall']:.1f} s)"
-                   if res["status"] != "failed" else f": {res.get('message', '')}"))
+                   if res["status"] != "failed" else f": {res.get('message', '')}")
+                + "".join(f"; {g}" for g in res.get("grew", [])))
     finally:
         client.close()
         if cluster is not None:

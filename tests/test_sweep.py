@@ -763,6 +763,8 @@ def test_a_sweep_that_grows_windows_continues_a_run_that_outgrew_them(tmp_path, 
     res = sweep_mod._run_point(sw.base_toml, sw.overrides(pt), str(path), sw.t_min, {},
                                grow=True)
     assert res["status"] == "ran" and res["where"] == {"numerics.window": 24.0}
+    assert len(res["grew"]) == 1 and res["grew"][0].endswith(
+        "outgrew 16 at t = 32.5, went on on 24"), res["grew"]
     assert sorted(p.name for p in out.iterdir() if p.suffix == ".nc") == [path.name]
     with xr.open_dataset(path) as ds:
         assert float(ds.time[-1]) == 60.0
