@@ -296,6 +296,24 @@ def t_step_profile(results, name="step_profile.csv", least=0.05):
     return table(["function", "ms/step, 1 thread", "ms/step, 2 threads", "speed-up"], out)
 
 
+def t_step_profile_one(results, name, least=0.1):
+    """A one-thread profile (``validation/step_profile.py --threads 1``): each function
+    above ``least`` ms, its share of the step, the transforms' callers named as such."""
+    rows = read_csv(results, name)
+    step = num(rows[0]["ms_1"])
+    calls = {"model:_fields": "inverse transforms of phi and lap phi",
+             "model:_explicit_fused_local": "inverse transforms of grad phi",
+             "model:_forward": "forward transform of the rate"}
+    out = []
+    for r in rows:
+        ms = num(r["ms_1"])
+        if r is rows[0] or r is rows[-1] or ms >= least:
+            what = calls.get(r["function"], "")
+            out.append([r["function"], what, f"{ms:.2f}",
+                        "" if r is rows[0] else f"{100 * ms / step:.0f} %"])
+    return table(["function", "what", "ms/step", "of the step"], out)
+
+
 def t_fft_threads(results):
     """fft_threads*.csv (one file a sitting): a batch's forward-inverse pair on one
     thread, on FFTW's two and as two one-thread halves at once."""
@@ -843,6 +861,8 @@ TABLES = {
     "step-profile": t_step_profile,
     "step-profile-union": lambda results: t_step_profile(results, "step_profile_union.csv"),
     "step-profile-box": lambda results: t_step_profile(results, "step_profile_box.csv", 0.1),
+    "step-profile-local-h05": lambda results: t_step_profile_one(
+        results, "step_profile_local_h05_w64.csv"),
     "fft-threads": t_fft_threads,
     "output-cost": t_output_cost,
     "windows-stats": t_windows_stats,

@@ -4,6 +4,7 @@ makes into compiled code (the fused numba kernels, FFTW's transforms) timed by
 
     python validation/step_profile.py --csv validation/results/step_profile.csv
     python validation/step_profile.py --set model.velocity=local --set time.scheme=sbdf2
+    python validation/step_profile.py --ckpt RUN.ckpt.npz --threads 2   # a sweep's run
 
 The paper scene on windows of 32 (:mod:`ab_step`'s state: 233 cells relaxed for 100
 time units, float64, ``dt = 1``) for ``--steps`` steps after three warm-up steps, once
@@ -30,8 +31,11 @@ sys.path.insert(0, str(HERE.parent))
 from _common import RESULTS, write_rows  # noqa: E402
 
 
-def profile_one(steps: int, threads: int, sets, geometry: str = "windows") -> dict:
-    """``{function: ms per step}`` of the timed steps, and ``"step"``: wall ms/step."""
+def profile_one(steps: int, threads: int, sets, geometry: str = "windows",
+                ckpt: str | None = None) -> dict:
+    """``{function: ms per step}`` of the timed steps, and ``"step"``: wall ms/step.
+    ``ckpt``: a run's checkpoint, stepped at its own scene (``sets`` on top), instead of
+    the paper scene's state."""
     import time
 
     import numpy as np
@@ -40,16 +44,26 @@ def profile_one(steps: int, threads: int, sets, geometry: str = "windows") -> di
     from spectralcells import scene as scene_mod
     from spectralcells.simulation import Simulation, fields_to_state
 
-    ov = {"numerics.threads": threads, "numerics.dtype": "float64", "cells.relax": 0.0,
-          "guards.every": 0, "guards.accuracy_every": 0,
-          "numerics.window": 32.0 if geometry == "windows" else 0.0, "time.dt": 1.0}
-    ov.update(scene_mod.parse_override(s) for s in sets)
-    scene = scene_mod.load(ab_step.ROOT / "runs" / "paper.toml", ov)
-    sim = Simulation(scene)
-    with np.load(ab_step.state_file(geometry)) as f:
-        state = fields_to_state(sim.cell_grid, f["phi"], f["theta"], np.random.default_rng(1))
-        if geometry == "windows":
-            state.origin = f["origin"].copy()
+    if ckpt is not None:
+        from spectralcells import checkpoint as ck
+
+        saved = ck.load(ckpt)
+        ov = {"numerics.threads": threads, "guards.every": 0, "guards.accuracy_every": 0}
+        ov.update(scene_mod.parse_override(s) for s in sets)
+        sim = Simulation(scene_mod.loads(saved.scene_toml, ov))
+        state = saved.state
+    else:
+        ov = {"numerics.threads": threads, "numerics.dtype": "float64", "cells.relax": 0.0,
+              "guards.every": 0, "guards.accuracy_every": 0,
+              "numerics.window": 32.0 if geometry == "windows" else 0.0, "time.dt": 1.0}
+        ov.update(scene_mod.parse_override(s) for s in sets)
+        scene = scene_mod.load(ab_step.ROOT / "runs" / "paper.toml", ov)
+        sim = Simulation(scene)
+        with np.load(ab_step.state_file(geometry)) as f:
+            state = fields_to_state(sim.cell_grid, f["phi"], f["theta"],
+                                    np.random.default_rng(1))
+            if geometry == "windows":
+                state.origin = f["origin"].copy()
     for _ in range(3):
         state = sim.advance(state, sim.evaluate(state))
     prof = cProfile.Profile()
@@ -122,14 +136,17 @@ def main(argv=None) -> int:
                    help="windows of 32 or the whole box")
     p.add_argument("--top", type=int, default=15, help="rows printed")
     p.add_argument("--csv", help="write the rows (function, ms/step at each thread count)")
+    p.add_argument("--ckpt", help="profile this run's checkpoint at its own scene (a "
+                                  "sweep's settings) instead of the paper scene")
     p.add_argument("--one", type=int, help=argparse.SUPPRESS)   # internal: one process
     a = p.parse_args(argv)
     if a.one is not None:
-        print(json.dumps(profile_one(a.steps, a.one, a.set, a.geometry)))
+        print(json.dumps(profile_one(a.steps, a.one, a.set, a.geometry, a.ckpt)))
         return 0
     print(f"# load average {os.getloadavg()[0]:.2f}, {os.cpu_count()} CPUs", flush=True)
     import ab_step
-    ab_step.state_file(a.geometry)   # made once here, before the timed processes
+    if a.ckpt is None:
+        ab_step.state_file(a.geometry)   # made once here, before the timed processes
     res = {}
     for t in (1, a.threads):
         env = dict(os.environ, NUMBA_NUM_THREADS=str(t))
@@ -137,7 +154,8 @@ def main(argv=None) -> int:
             env["OMP_NUM_THREADS"] = "1"
         out = subprocess.run([sys.executable, str(HERE), "--one", str(t), "--steps",
                               str(a.steps), "--geometry", a.geometry]
-                             + [x for s in a.set for x in ("--set", s)],
+                             + [x for s in a.set for x in ("--set", s)]
+                             + (["--ckpt", a.ckpt] if a.ckpt else []),
                              env=env, capture_output=True, text=True, check=True)
         res[t] = json.loads(out.stdout.splitlines()[-1])
     one, many = res[1], res[a.threads]
