@@ -179,13 +179,10 @@ def _sweep_set(sweep: str) -> dict:
     """The ``[set]`` of ``runs/sweeps/SWEEP.toml`` (empty without the file), with what
     its ``base`` gives it, read once: the tables ask it key by key and row by row."""
     from spectralcells._toml import tomllib
-    from spectralcells.sweep import based_on
+    from spectralcells.sweep import resolved_set
 
     p = ROOT / "runs" / "sweeps" / f"{sweep}.toml"
-    if not p.is_file():
-        return {}
-    data = tomllib.loads(p.read_text())
-    return {**based_on(p, data)[0], **data.get("set", {})}
+    return resolved_set(p, tomllib.loads(p.read_text())) if p.is_file() else {}
 
 
 def set_value(sweep: str, key: str):

@@ -167,7 +167,7 @@ def load(path, reduced: bool = False, out: str | None = None) -> Sweep:
             raise SceneError(f"sweep file {path}: unknown key {key!r} "
                              f"(known: {', '.join(sorted(known))})")
     name = data.get("name", path.stem)
-    inherited, scene_file = based_on(path, data)
+    _, scene_file = based_on(path, data)
     base = ""
     if scene_file is not None:
         sp, where_from = scene_file
@@ -175,7 +175,7 @@ def load(path, reduced: bool = False, out: str | None = None) -> Sweep:
             raise SceneError(f"sweep file {where_from}: scene {sp.name!r} not found "
                              f"(looked for {sp}; the path is relative to the sweep file)")
         base = read_text(sp, f"sweep file {where_from}: scene")
-    sets = {**inherited, **data.get("set", {})}
+    sets = resolved_set(path, data)
     grid = dict(data.get("grid", {}))
     t_min = data.get("t_min")
     analysis = dict(data.get("analysis", {}))
@@ -219,6 +219,12 @@ def load(path, reduced: bool = False, out: str | None = None) -> Sweep:
         except SceneError as exc:
             raise SceneError(f"sweep {name}, run {point}: {exc}") from None
     return sw
+
+
+def resolved_set(path: Path, data: dict) -> dict:
+    """The ``[set]`` of the sweep file at ``path`` (parsed: ``data``) over what its
+    ``base`` gives it: every run's settings before ``[[where]]`` and the grid."""
+    return {**based_on(Path(path), data)[0], **data.get("set", {})}
 
 
 def based_on(path: Path, data: dict, seen=()) -> tuple[dict, tuple | None]:

@@ -281,13 +281,13 @@ def sweep_corners():
     in ``runs/sweeps/`` (full and ``[reduced]``): each numeric ``model.*`` grid key at
     its largest value, ``model.polarity.mode`` at ``velocity`` when it is swept."""
     from spectralcells._toml import tomllib
-    from spectralcells.sweep import based_on
+    from spectralcells.sweep import resolved_set
 
     out = []
     for path in sorted((HERE.parent / "runs" / "sweeps").glob("*.toml")):
         data = tomllib.loads(path.read_text())
         for variant in ("full", "reduced"):
-            fixed = {**based_on(path, data)[0], **data.get("set", {})}
+            fixed = resolved_set(path, data)
             grid = dict(data.get("grid", {}))
             if variant == "reduced":
                 if "reduced" not in data:
