@@ -948,7 +948,7 @@ def _progress(path: Path, scene, retry_failed: bool = False, grow: bool = False)
         w = scene.numerics.window
         on = f" on the windows it grew to ({f'{w:g}' if w else 'the whole box'})"
     if phase == "relax":
-        return f"  [resumes{failed} its relaxation at {t:g} of {scene.cells.relax:g}{on}]"
+        return f"  [resumes its relaxation{failed} at {t:g} of {scene.cells.relax:g}{on}]"
     return f"  [resumes{failed} at t = {t:g} of {scene.time.duration:g}{on}]"
 
 
