@@ -333,6 +333,7 @@ def _run_point(scene_toml: str, overrides: dict, path: str, t_min, analysis: dic
     stop = path.parent / STOP_FILE
     t0 = _time.perf_counter()
     earlier = 0.0     # a resumed run's earlier legs, as its checkpoint records them
+    grew = []         # the window stops it went on from (grow), for the sweep's log
     status = "done"
     if failed.exists() and not retry_failed:
         return {"status": "failed", "message": failed.read_text().strip(), "wall": 0.0}
@@ -345,14 +346,16 @@ def _run_point(scene_toml: str, overrides: dict, path: str, t_min, analysis: dic
         part = path.with_name(path.stem + ".part.nc")
         part.parent.mkdir(parents=True, exist_ok=True)
         ckpt = checkpoint_path(part)
+        # where a failed run keeps its good frames and its last good state
+        kept = ((part, _failed_output(path)), (ckpt, checkpoint_path(_failed_output(path))))
         grow_from = _outgrown(path, scene, grow) if retry_failed and not ckpt.exists() else None
         if grow_from is not None:
             # it failed because a cell outgrew its windows, and the scene now has larger
             # ones (or may grow them): it goes on from its last good state, with the
             # frames before it
-            if grow_from.with_name(path.stem + ".failed.nc").exists():
-                grow_from.with_name(path.stem + ".failed.nc").replace(part)
-            grow_from.replace(ckpt)
+            for src, dst in kept:
+                if dst.exists():
+                    dst.replace(src)
         if grow:
             scene = _grown_scene(scene, ckpt, outgrown=grow_from is not None)
         status = "ran"
@@ -360,7 +363,6 @@ def _run_point(scene_toml: str, overrides: dict, path: str, t_min, analysis: dic
         try:
             earlier = (compute_of(ckpt) or 0.0) if ckpt.exists() else 0.0
             legs = []        # how each leg of this process began
-            grew = []        # the window stops it went on from, for the sweep's log
             while True:
                 try:
                     _run_or_resume(scene, part, ckpt, kw, legs)
@@ -387,13 +389,12 @@ def _run_point(scene_toml: str, overrides: dict, path: str, t_min, analysis: dic
             # with them (OUT/NAME.failed.ckpt.npz): a run stopped late still says what
             # its layer did; the observables are not taken from it
             message = str(exc)
-            for src, dst in ((part, path.with_name(path.stem + ".failed.nc")),
-                             (ckpt, checkpoint_path(path.with_name(path.stem + ".failed.nc")))):
+            for src, dst in kept:
                 if src.exists():
                     src.replace(dst)
                     message = message.replace(str(src), str(dst))
             failed.write_text(f"{message}\n")
-            return {"status": "failed", "message": message, "grew": grew if grow else [],
+            return {"status": "failed", "message": message, "grew": grew,
                     "wall": earlier + _time.perf_counter() - t0}
         part.rename(path)
         ckpt.unlink(missing_ok=True)   # the run is complete: nothing left to resume
@@ -404,7 +405,7 @@ def _run_point(scene_toml: str, overrides: dict, path: str, t_min, analysis: dic
         # the windows the run ended on, which growth may have made larger than its
         # scene's; read from the output, so a run found complete says it too
         res["where"] = {"numerics.window": _output_window(path)}
-        res["grew"] = grew if status != "done" else []
+        res["grew"] = grew
     return res
 
 
@@ -829,13 +830,17 @@ def _output_window(path: Path) -> float:
         return _window_of(str(ds.scene_toml))
 
 
-def _window_of(scene_or_toml) -> float:
-    """``numerics.window`` of a scene or of a scene's TOML (0: the whole box)."""
+def _window_of(scene_toml: str) -> float:
+    """``numerics.window`` of a scene's TOML (0: the whole box)."""
     from . import scene as scene_mod
 
-    if isinstance(scene_or_toml, str):
-        scene_or_toml = scene_mod.loads(scene_or_toml)
-    return float(scene_or_toml.numerics.window)
+    return float(scene_mod.loads(scene_toml).numerics.window)
+
+
+def _failed_output(path: Path) -> Path:
+    """Where a failed run at ``path`` keeps its good frames (``NAME.failed.nc``; its last
+    good state is that file's checkpoint, ``NAME.failed.ckpt.npz``)."""
+    return path.with_name(path.stem + ".failed.nc")
 
 
 def _next_window(scene, exc) -> float | None:
@@ -896,7 +901,7 @@ def _outgrown(path: Path, scene, grow: bool = False) -> Path | None:
     read or the scene differs otherwise."""
     from .checkpoint import checkpoint_path, differences, window_growth
 
-    ckpt = checkpoint_path(path.with_name(path.stem + ".failed.nc"))
+    ckpt = checkpoint_path(_failed_output(path))
     note = path.with_suffix(".failed")
     if not ckpt.is_file():
         return None
@@ -926,8 +931,9 @@ def _progress(path: Path, scene, retry_failed: bool = False, grow: bool = False)
 
     ckpt = checkpoint_path(path.with_name(path.stem + ".part.nc"))
     failed = ""
-    if not ckpt.is_file() and retry_failed and _outgrown(path, scene, grow) is not None:
-        ckpt, failed = _outgrown(path, scene, grow), " from the failed run's checkpoint"
+    outgrown = _outgrown(path, scene, grow) if not ckpt.is_file() and retry_failed else None
+    if outgrown is not None:
+        ckpt, failed = outgrown, " from the failed run's checkpoint"
     if not ckpt.is_file():
         return ""
     named = scene.numerics.window
