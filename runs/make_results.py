@@ -452,9 +452,10 @@ def t_seeds_local_strong(_):
     body = []
     for (_, z), rs in points(rows, "model.zeta").items():
         rs = sorted(rs, key=lambda r: int(r["seed"]))
+        done = {id(r) for r in ran(rs)}
         line = [f"{z:g}", ", ".join(r["seed"] for r in rs),
                 ", ".join(f"{num(r['time.dt']):g}" for r in rs)]
-        line += [", ".join(sig(num(r[o]), 3) if r["status"] != "failed" else "failed"
+        line += [", ".join(sig(num(r[o]), 3) if id(r) in done else "failed"
                            for r in rs) for o in OBS]
         body.append(line)
     return table(["zeta", "seeds", "dt", "rate", "D", "V", "V_a"], body)
